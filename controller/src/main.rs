@@ -1,0 +1,5 @@
+//! `tbm`: the operator's program for the trunk-bending machine.
+
+fn main() {
+    println!("tbm: not yet");
+}

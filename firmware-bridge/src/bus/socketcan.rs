@@ -1,0 +1,233 @@
+//! `socketcan:IFACE`: a Linux SocketCAN raw socket (`can0` on the machine, `vcan0` for rehearsal).
+//!
+//! Error frames are enabled and reported as [`BusEvent::Error`] with the decoded controller state
+//! (bus-off, error-passive, ...). On a kernel without CAN the open fails with
+//! [`BusErrorKind::Unsupported`] and a message naming the cause.
+
+use std::{io, time::Duration};
+
+use embedded_can::Frame as _;
+use socketcan::{CanSocket, Socket, SocketOptions};
+
+use super::{AttachOptions, Bus, BusError, BusErrorKind, BusEvent, BusStats};
+use crate::frame::{CanFrame, FrameKind};
+
+/// An open SocketCAN raw socket.
+pub struct SocketCanBus {
+    url: String,
+    socket: CanSocket,
+    nonblocking: bool,
+    timeout: Option<Duration>,
+    stats: BusStats,
+}
+
+/// Explain an `open` failure in operator words.
+fn open_error(iface: &str, url: &str, e: &io::Error) -> BusError {
+    match e.raw_os_error() {
+        // EAFNOSUPPORT: the kernel has no CAN protocol family (no can.ko / CONFIG_CAN).
+        Some(97) => BusError::new(
+            BusErrorKind::Unsupported,
+            url,
+            format!(
+                "this kernel has no SocketCAN (socket(AF_CAN) failed: {e}); \
+                 use --bus virtual:NAME for the shared-memory bus, or a kernel with the can and can-raw modules"
+            ),
+        ),
+        // ENODEV
+        Some(19) => BusError::new(
+            BusErrorKind::NotFound,
+            url,
+            format!(
+                "no CAN interface named {iface} ({e}); for a virtual one: \
+                 ip link add dev {iface} type vcan && ip link set up {iface}"
+            ),
+        ),
+        Some(1) | Some(13) => BusError::new(BusErrorKind::Permission, url, e.to_string()),
+        _ => BusError::new(BusErrorKind::Io, url, format!("cannot open {iface}: {e}")),
+    }
+}
+
+impl SocketCanBus {
+    /// Open and bind a raw CAN socket on `iface`.
+    pub fn open(iface: &str, options: &AttachOptions) -> Result<Self, BusError> {
+        let url = format!("socketcan:{iface}");
+        let socket = CanSocket::open(iface).map_err(|e| open_error(iface, &url, &e))?;
+        let setup = |r: io::Result<()>, what: &str| {
+            r.map_err(|e| BusError::new(BusErrorKind::Io, &url, format!("{what}: {e}")))
+        };
+        setup(socket.set_error_filter_accept_all(), "enable error frames")?;
+        setup(socket.set_recv_own_msgs(options.recv_own), "set recv_own_msgs")?;
+        Ok(Self {
+            url,
+            socket,
+            nonblocking: false,
+            timeout: None,
+            stats: BusStats::default(),
+        })
+    }
+
+    fn io_error(&self, what: &str, e: &io::Error) -> BusError {
+        let kind = match e.raw_os_error() {
+            Some(105) => BusErrorKind::TxQueueFull, // ENOBUFS
+            Some(100) => BusErrorKind::BusOff,      // ENETDOWN: interface down or bus-off
+            Some(6) | Some(19) => BusErrorKind::PeerGone, // ENXIO, ENODEV: interface removed
+            _ => BusErrorKind::Io,
+        };
+        BusError::new(kind, &self.url, format!("{what}: {e}"))
+    }
+
+    fn set_wait(&mut self, timeout: Duration) -> Result<(), BusError> {
+        if timeout.is_zero() {
+            if !self.nonblocking {
+                self.socket
+                    .set_nonblocking(true)
+                    .map_err(|e| self.io_error("set nonblocking", &e))?;
+                self.nonblocking = true;
+            }
+            return Ok(());
+        }
+        if self.nonblocking {
+            self.socket
+                .set_nonblocking(false)
+                .map_err(|e| self.io_error("set blocking", &e))?;
+            self.nonblocking = false;
+        }
+        if self.timeout != Some(timeout) {
+            self.socket
+                .set_read_timeout(timeout)
+                .map_err(|e| self.io_error("set read timeout", &e))?;
+            self.timeout = Some(timeout);
+        }
+        Ok(())
+    }
+}
+
+/// Convert a frame read from the kernel into ours.
+fn from_socketcan(frame: &socketcan::CanFrame) -> Option<CanFrame> {
+    match frame {
+        socketcan::CanFrame::Data(d) => CanFrame::data(d.id(), d.data()).ok(),
+        socketcan::CanFrame::Remote(r) => CanFrame::remote(r.id(), r.dlc()).ok(),
+        socketcan::CanFrame::Error(e) => {
+            let mut details = [0u8; 8];
+            let d = e.data();
+            details[..d.len().min(8)].copy_from_slice(&d[..d.len().min(8)]);
+            CanFrame::error(e.error_bits(), details).ok()
+        }
+    }
+}
+
+impl Bus for SocketCanBus {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
+        let out = match frame.kind() {
+            FrameKind::Data => socketcan::CanFrame::new(frame.id(), frame.payload()),
+            FrameKind::Remote => socketcan::CanFrame::new_remote(frame.id(), frame.dlc()),
+            FrameKind::Error => {
+                return Err(BusError::new(
+                    BusErrorKind::Io,
+                    &self.url,
+                    "error frames are generated by the controller and cannot be sent",
+                ));
+            }
+        };
+        let out = out.ok_or_else(|| BusError::new(BusErrorKind::Io, &self.url, "frame rejected"))?;
+        self.socket
+            .write_frame(&out)
+            .map_err(|e| self.io_error("send", &e))?;
+        self.stats.sent += 1;
+        Ok(())
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
+        self.set_wait(timeout)?;
+        match self.socket.read_frame() {
+            Ok(f) => match from_socketcan(&f) {
+                Some(frame) => {
+                    self.stats.received += 1;
+                    Ok(Some(super::classify(frame)))
+                }
+                None => Err(BusError::new(
+                    BusErrorKind::Io,
+                    &self.url,
+                    "kernel delivered a frame that is not classic CAN",
+                )),
+            },
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(None)
+            }
+            Err(e) => Err(self.io_error("receive", &e)),
+        }
+    }
+
+    fn stats(&self) -> BusStats {
+        self.stats
+    }
+
+    fn url(&self) -> &str {
+        &self.url
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The interface the SocketCAN tests use, or why they skip.
+    fn test_iface() -> Result<String, String> {
+        let iface = std::env::var("TBM_TEST_CAN_IFACE").unwrap_or_else(|_| "vcan0".into());
+        match CanSocket::open(&iface) {
+            Ok(_) => Ok(iface),
+            Err(e) => Err(format!("SKIPPED socketcan tests: cannot open {iface}: {e}")),
+        }
+    }
+
+    #[test]
+    fn open_failure_names_the_cause() {
+        let err = match SocketCanBus::open("nosuchcan9", &AttachOptions::default()) {
+            Err(e) => e,
+            Ok(_) => panic!("an interface named nosuchcan9 should not exist"),
+        };
+        // Without AF_CAN: Unsupported, naming the kernel; with it: NotFound, naming the interface.
+        match err.kind {
+            BusErrorKind::Unsupported => assert!(err.message.contains("no SocketCAN"), "{err}"),
+            BusErrorKind::NotFound => assert!(err.message.contains("nosuchcan9"), "{err}"),
+            k => panic!("unexpected kind {k:?}: {err}"),
+        }
+    }
+
+    #[test]
+    fn vcan_round_trip_timeout_and_own_messages() {
+        let iface = match test_iface() {
+            Ok(i) => i,
+            Err(why) => {
+                eprintln!("{why}");
+                return;
+            }
+        };
+        let opts = AttachOptions::default();
+        let mut a = SocketCanBus::open(&iface, &opts).unwrap();
+        let mut b = SocketCanBus::open(&iface, &opts).unwrap();
+        let mut own = SocketCanBus::open(
+            &iface,
+            &AttachOptions {
+                recv_own: true,
+                ..opts.clone()
+            },
+        )
+        .unwrap();
+        // Receive timeout on an idle bus.
+        assert_eq!(b.recv(Duration::from_millis(20)).unwrap(), None);
+        let f = CanFrame::std(0x181, &[1, 2, 3]).unwrap();
+        a.send(&f).unwrap();
+        assert_eq!(b.recv(Duration::from_secs(1)).unwrap(), Some(BusEvent::Frame(f)));
+        assert_eq!(own.recv(Duration::from_secs(1)).unwrap(), Some(BusEvent::Frame(f)));
+        assert_eq!(a.recv(Duration::ZERO).unwrap(), None, "no own frames without recv_own");
+        let g = CanFrame::std(0x182, &[9]).unwrap();
+        own.send(&g).unwrap();
+        assert_eq!(own.recv(Duration::from_secs(1)).unwrap(), Some(BusEvent::Frame(g)));
+    }
+}

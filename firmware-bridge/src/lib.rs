@@ -1,0 +1,12 @@
+//! The bus and the machine's nodes, seen from the master side.
+//!
+//! - [`frame`]: the classic CAN frame type (11/29-bit ids, 0..8 bytes, remote and error frames).
+//! - [`bus`]: the `Bus` interface and its transports (SocketCAN, shared-memory, in-process).
+//! - [`log`]: the `bus.log` writer/reader in candump `-l` format, and replay.
+//!
+//! This crate makes no control decisions.
+#![deny(missing_docs)]
+
+pub mod bus;
+pub mod frame;
+pub mod log;
