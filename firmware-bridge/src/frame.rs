@@ -174,9 +174,7 @@ impl CanFrame {
         let raw = self.raw_id();
         match self.kind {
             FrameKind::Error => ERR_FLAG | raw,
-            FrameKind::Remote => {
-                RTR_FLAG | raw | if self.is_extended() { EFF_FLAG } else { 0 }
-            }
+            FrameKind::Remote => RTR_FLAG | raw | if self.is_extended() { EFF_FLAG } else { 0 },
             FrameKind::Data => raw | if self.is_extended() { EFF_FLAG } else { 0 },
         }
     }
@@ -301,9 +299,15 @@ mod tests {
 
     #[test]
     fn invalid_frames_are_typed_errors() {
-        assert_eq!(CanFrame::std(0x800, &[]), Err(FrameError::StandardIdRange(0x800)));
+        assert_eq!(
+            CanFrame::std(0x800, &[]),
+            Err(FrameError::StandardIdRange(0x800))
+        );
         assert_eq!(CanFrame::std(0x1, &[0; 9]), Err(FrameError::TooLong(9)));
-        assert_eq!(ext_id(0x2000_0000), Err(FrameError::ExtendedIdRange(0x2000_0000)));
+        assert_eq!(
+            ext_id(0x2000_0000),
+            Err(FrameError::ExtendedIdRange(0x2000_0000))
+        );
         assert_eq!(
             CanFrame::remote(std_id(1).unwrap(), 9),
             Err(FrameError::TooLong(9))
@@ -324,7 +328,10 @@ mod tests {
 
     #[test]
     fn display_is_candump_notation() {
-        assert_eq!(CanFrame::std(0x181, &[1, 2]).unwrap().to_string(), "181#0102");
+        assert_eq!(
+            CanFrame::std(0x181, &[1, 2]).unwrap().to_string(),
+            "181#0102"
+        );
         assert_eq!(CanFrame::std(0x80, &[]).unwrap().to_string(), "080#");
         let r = CanFrame::remote(ext_id(0x1234_5678).unwrap(), 2).unwrap();
         assert_eq!(r.to_string(), "12345678#R2");
@@ -343,8 +350,8 @@ mod tests {
             .prop_map(|(id, d)| CanFrame::data(id, &d).unwrap());
         let remote = (0u16..=0x7FF, 0usize..=8)
             .prop_map(|(v, n)| CanFrame::remote(std_id(v).unwrap(), n).unwrap());
-        let error = (0u32..=EFF_MASK, any::<[u8; 8]>())
-            .prop_map(|(c, d)| CanFrame::error(c, d).unwrap());
+        let error =
+            (0u32..=EFF_MASK, any::<[u8; 8]>()).prop_map(|(c, d)| CanFrame::error(c, d).unwrap());
         prop_oneof![data, remote, error]
     }
 

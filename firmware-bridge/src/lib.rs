@@ -2,6 +2,7 @@
 //!
 //! - [`frame`]: the classic CAN frame type (11/29-bit ids, 0..8 bytes, remote and error frames).
 //! - [`bus`]: the `Bus` interface and its transports (SocketCAN, shared-memory, in-process).
+//! - [`gateway`]: the socketcand raw-mode TCP gateway (`tbm bus gateway`).
 //! - [`log`]: the `bus.log` writer/reader in candump `-l` format, and replay.
 //!
 //! This crate makes no control decisions.
@@ -9,4 +10,5 @@
 
 pub mod bus;
 pub mod frame;
+pub mod gateway;
 pub mod log;

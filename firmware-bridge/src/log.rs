@@ -13,7 +13,7 @@ use std::{
 
 use crate::{
     bus::{Bus, BusError},
-    frame::{CanFrame, ERR_FLAG, EFF_MASK, ext_id, std_id},
+    frame::{CanFrame, EFF_MASK, ERR_FLAG, ext_id, std_id},
 };
 
 /// One logged frame.
@@ -95,7 +95,10 @@ pub fn parse_frame(text: &str) -> Result<CanFrame, String> {
         8 => ext_id(id_val).map_err(|e| e.to_string())?,
         n => return Err(format!("id has {n} hex digits; expected 3 or 8")),
     };
-    if let Some(rest) = data_txt.strip_prefix('R').or_else(|| data_txt.strip_prefix('r')) {
+    if let Some(rest) = data_txt
+        .strip_prefix('R')
+        .or_else(|| data_txt.strip_prefix('r'))
+    {
         let len = match rest {
             "" => 0,
             d if d.len() == 1 => d
@@ -112,7 +115,7 @@ pub fn parse_frame(text: &str) -> Result<CanFrame, String> {
 fn parse_hex(s: &str) -> Result<Vec<u8>, String> {
     // candump -l never writes separators, but cansend accepts '.', so tolerate it.
     let digits: Vec<u8> = s.bytes().filter(|&b| b != b'.').collect();
-    if digits.len() % 2 != 0 {
+    if !digits.len().is_multiple_of(2) {
         return Err("odd number of hex digits".into());
     }
     if digits.len() > 16 {
@@ -208,9 +211,9 @@ impl<W: Write> LogWriter<W> {
         use std::fmt::Write as _;
         self.line.clear();
         // Writing into a String cannot fail.
-        let _ = write!(
+        let _ = writeln!(
             self.line,
-            "({}.{:06}) {} {}\n",
+            "({}.{:06}) {} {}",
             timestamp.as_secs(),
             timestamp.subsec_micros(),
             self.iface,
@@ -233,7 +236,9 @@ impl<W: Write> LogWriter<W> {
 /// Read a whole log. Malformed lines are errors with their line number, except a torn last line,
 /// which comes back as [`LogParseError::TornLastLine`] in the second element so the caller can say
 /// so and go on with what was read.
-pub fn read_log(input: impl BufRead) -> Result<(Vec<LogEntry>, Option<LogParseError>), LogParseError> {
+pub fn read_log(
+    input: impl BufRead,
+) -> Result<(Vec<LogEntry>, Option<LogParseError>), LogParseError> {
     let mut entries = Vec::new();
     let mut lines = input.split(b'\n').enumerate().peekable();
     while let Some((i, line)) = lines.next() {
@@ -248,7 +253,9 @@ pub fn read_log(input: impl BufRead) -> Result<(Vec<LogEntry>, Option<LogParseEr
             Ok(e) => entries.push(e),
             // `split` gives no empty element after a final '\n', so the last element is
             // unterminated exactly when the file does not end in a newline.
-            Err(_) if is_last => return Ok((entries, Some(LogParseError::TornLastLine { line: line_no }))),
+            Err(_) if is_last => {
+                return Ok((entries, Some(LogParseError::TornLastLine { line: line_no })));
+            }
             Err(e) => return Err(e),
         }
     }
@@ -308,7 +315,10 @@ mod tests {
         assert!(r.frame.is_extended());
         let err = parse_line("(1.000001) can0 20000040#0000000000000000", 1).unwrap();
         assert_eq!(err.frame.kind(), crate::frame::FrameKind::Error);
-        assert_eq!(format_line(e.timestamp, "vcan0", &e.frame), "(1700000000.123456) vcan0 181#0102");
+        assert_eq!(
+            format_line(e.timestamp, "vcan0", &e.frame),
+            "(1700000000.123456) vcan0 181#0102"
+        );
     }
 
     #[test]
@@ -346,7 +356,10 @@ mod tests {
         assert_eq!(entries.len(), 2);
         assert_eq!(torn, Some(LogParseError::TornLastLine { line: 3 }));
         let text = b"(1.000000) v 181#01\ngarbage\n(1.000100) v 181#02\n";
-        assert!(matches!(read_log(&text[..]), Err(LogParseError::Shape { line: 2, .. })));
+        assert!(matches!(
+            read_log(&text[..]),
+            Err(LogParseError::Shape { line: 2, .. })
+        ));
     }
 
     #[test]
@@ -359,18 +372,35 @@ mod tests {
         let mut waits = vec![];
         let sent = replay(&entries, &mut tx, ReplayPace::Recorded, |d| waits.push(d)).unwrap();
         assert_eq!(sent, 2);
-        assert_eq!(waits, vec![Duration::ZERO, Duration::from_millis(20), Duration::from_millis(40)]);
-        assert_eq!(rx.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(entries[0].frame)));
-        assert_eq!(rx.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(entries[1].frame)));
+        assert_eq!(
+            waits,
+            vec![
+                Duration::ZERO,
+                Duration::from_millis(20),
+                Duration::from_millis(40)
+            ]
+        );
+        assert_eq!(
+            rx.recv(Duration::ZERO).unwrap(),
+            Some(BusEvent::Frame(entries[0].frame))
+        );
+        assert_eq!(
+            rx.recv(Duration::ZERO).unwrap(),
+            Some(BusEvent::Frame(entries[1].frame))
+        );
     }
 
     fn any_frame() -> impl Strategy<Value = CanFrame> {
         prop_oneof![
             (0u16..=0x7FF, proptest::collection::vec(any::<u8>(), 0..=8))
                 .prop_map(|(i, d)| CanFrame::std(i, &d).unwrap()),
-            (0u32..=EFF_MASK, proptest::collection::vec(any::<u8>(), 0..=8))
+            (
+                0u32..=EFF_MASK,
+                proptest::collection::vec(any::<u8>(), 0..=8)
+            )
                 .prop_map(|(i, d)| CanFrame::data(ext_id(i).unwrap(), &d).unwrap()),
-            (0u16..=0x7FF, 0usize..=8).prop_map(|(i, n)| CanFrame::remote(std_id(i).unwrap(), n).unwrap()),
+            (0u16..=0x7FF, 0usize..=8)
+                .prop_map(|(i, n)| CanFrame::remote(std_id(i).unwrap(), n).unwrap()),
             (0u32..=EFF_MASK, any::<[u8; 8]>()).prop_map(|(c, d)| CanFrame::error(c, d).unwrap()),
         ]
     }

@@ -172,15 +172,34 @@ mod tests {
         }
         own.send(&f(0x182, 99)).unwrap();
         for i in 0..10 {
-            assert_eq!(b.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(f(0x181, i))));
+            assert_eq!(
+                b.recv(Duration::ZERO).unwrap(),
+                Some(BusEvent::Frame(f(0x181, i)))
+            );
         }
-        assert_eq!(b.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(f(0x182, 99))));
-        assert_eq!(a.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(f(0x182, 99))));
-        assert_eq!(a.recv(Duration::ZERO).unwrap(), None, "a must not get its own frames");
+        assert_eq!(
+            b.recv(Duration::ZERO).unwrap(),
+            Some(BusEvent::Frame(f(0x182, 99)))
+        );
+        assert_eq!(
+            a.recv(Duration::ZERO).unwrap(),
+            Some(BusEvent::Frame(f(0x182, 99)))
+        );
+        assert_eq!(
+            a.recv(Duration::ZERO).unwrap(),
+            None,
+            "a must not get its own frames"
+        );
         for i in 0..10 {
-            assert_eq!(own.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(f(0x181, i))));
+            assert_eq!(
+                own.recv(Duration::ZERO).unwrap(),
+                Some(BusEvent::Frame(f(0x181, i)))
+            );
         }
-        assert_eq!(own.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(f(0x182, 99))));
+        assert_eq!(
+            own.recv(Duration::ZERO).unwrap(),
+            Some(BusEvent::Frame(f(0x182, 99)))
+        );
     }
 
     #[test]
@@ -194,8 +213,14 @@ mod tests {
         for i in 0..100 {
             a.send(&f(0x100, i)).unwrap();
         }
-        assert_eq!(b.recv(Duration::ZERO).unwrap(), Some(BusEvent::Overflow { dropped: 96 }));
-        assert_eq!(b.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(f(0x100, 96))));
+        assert_eq!(
+            b.recv(Duration::ZERO).unwrap(),
+            Some(BusEvent::Overflow { dropped: 96 })
+        );
+        assert_eq!(
+            b.recv(Duration::ZERO).unwrap(),
+            Some(BusEvent::Frame(f(0x100, 96)))
+        );
         assert_eq!(b.stats().dropped, 96);
     }
 

@@ -13,6 +13,7 @@ use std::time::Duration;
 
 use crate::frame::CanFrame;
 
+pub mod exchange;
 pub mod inproc;
 mod queue;
 pub mod shm;
@@ -248,7 +249,10 @@ mod tests {
         assert_eq!(decode_error(&e(0x100, 0)), ControllerError::Restarted);
         assert_eq!(decode_error(&e(0x20, 0)), ControllerError::NoAck);
         assert_eq!(decode_error(&e(0x1000, 0)), ControllerError::Other(0x1000));
-        assert!(matches!(classify(e(0x40, 0)), BusEvent::Error(ControllerError::BusOff, _)));
+        assert!(matches!(
+            classify(e(0x40, 0)),
+            BusEvent::Error(ControllerError::BusOff, _)
+        ));
     }
 
     #[test]

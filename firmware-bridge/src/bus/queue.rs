@@ -64,8 +64,14 @@ mod tests {
             q.push(CanFrame::std(0x100, &[i]).unwrap());
         }
         assert_eq!(q.pop(), Some(BusEvent::Overflow { dropped: 3 }));
-        assert_eq!(q.pop(), Some(BusEvent::Frame(CanFrame::std(0x100, &[3]).unwrap())));
-        assert_eq!(q.pop(), Some(BusEvent::Frame(CanFrame::std(0x100, &[4]).unwrap())));
+        assert_eq!(
+            q.pop(),
+            Some(BusEvent::Frame(CanFrame::std(0x100, &[3]).unwrap()))
+        );
+        assert_eq!(
+            q.pop(),
+            Some(BusEvent::Frame(CanFrame::std(0x100, &[4]).unwrap()))
+        );
         assert_eq!(q.pop(), None);
         assert_eq!(q.dropped_total, 3);
     }

@@ -34,7 +34,7 @@ use crate::frame::{CanFrame, RawFrame};
 /// Most endpoints on one virtual bus.
 pub const MAX_ENDPOINTS: usize = 16;
 /// Largest receive queue an endpoint may ask for (frames).
-pub const MAX_QUEUE_LEN: usize = 4096;
+pub const MAX_QUEUE_LEN: usize = 65536;
 /// Environment variable naming the folder iceoryx2 keeps its files in.
 pub const IPC_ROOT_ENV: &str = "TBM_IPC_ROOT";
 /// Default of [`IPC_ROOT_ENV`].
@@ -117,8 +117,8 @@ impl ShmBus {
         let config = ipc_config().map_err(|e| BusError::new(io, &url, e))?;
         cleanup_dead_nodes(&config);
 
-        let node_name = NodeName::new(&options.node_name)
-            .map_err(|e| shm_err(&url, io, "bad node name", e))?;
+        let node_name =
+            NodeName::new(&options.node_name).map_err(|e| shm_err(&url, io, "bad node name", e))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)
@@ -196,9 +196,10 @@ impl ShmBus {
     fn drain(&mut self) -> Result<(), BusError> {
         self.batch.clear();
         loop {
-            let sample = self.subscriber.receive().map_err(|e| {
-                shm_err(&self.url, BusErrorKind::PeerGone, "receive failed", e)
-            })?;
+            let sample = self
+                .subscriber
+                .receive()
+                .map_err(|e| shm_err(&self.url, BusErrorKind::PeerGone, "receive failed", e))?;
             let Some(sample) = sample else { break };
             let origin = sample.origin().value();
             let f = *sample.payload();
@@ -227,7 +228,9 @@ impl ShmBus {
             };
             match CanFrame::from_raw(&raw) {
                 Ok(frame) => self.queue.push(frame),
-                Err(e) => tracing::warn!(url = %self.url, error = %e, "malformed frame in shared memory dropped"),
+                Err(e) => {
+                    tracing::warn!(url = %self.url, error = %e, "malformed frame in shared memory dropped")
+                }
             }
         }
         Ok(())
@@ -341,9 +344,19 @@ mod tests {
                 Some(BusEvent::Frame(f(0x181, i)))
             );
         }
-        assert_eq!(b.recv(Duration::from_secs(5)).unwrap(), Some(BusEvent::Frame(f(0x80, 0))));
-        assert_eq!(a.recv(Duration::from_secs(5)).unwrap(), Some(BusEvent::Frame(f(0x80, 0))));
-        assert_eq!(a.recv(Duration::ZERO).unwrap(), None, "no own frames without recv_own");
+        assert_eq!(
+            b.recv(Duration::from_secs(5)).unwrap(),
+            Some(BusEvent::Frame(f(0x80, 0)))
+        );
+        assert_eq!(
+            a.recv(Duration::from_secs(5)).unwrap(),
+            Some(BusEvent::Frame(f(0x80, 0)))
+        );
+        assert_eq!(
+            a.recv(Duration::ZERO).unwrap(),
+            None,
+            "no own frames without recv_own"
+        );
     }
 
     #[test]
@@ -361,13 +374,22 @@ mod tests {
         .unwrap();
         // The first frame from a sender is the baseline of its sequence numbers.
         a.send(&f(0x100, 255)).unwrap();
-        assert_eq!(b.recv(Duration::from_secs(5)).unwrap(), Some(BusEvent::Frame(f(0x100, 255))));
+        assert_eq!(
+            b.recv(Duration::from_secs(5)).unwrap(),
+            Some(BusEvent::Frame(f(0x100, 255)))
+        );
         for i in 0..50 {
             a.send(&f(0x100, i)).unwrap();
         }
-        assert_eq!(b.recv(Duration::from_secs(5)).unwrap(), Some(BusEvent::Overflow { dropped: 42 }));
+        assert_eq!(
+            b.recv(Duration::from_secs(5)).unwrap(),
+            Some(BusEvent::Overflow { dropped: 42 })
+        );
         for i in 42..50 {
-            assert_eq!(b.recv(Duration::ZERO).unwrap(), Some(BusEvent::Frame(f(0x100, i))));
+            assert_eq!(
+                b.recv(Duration::ZERO).unwrap(),
+                Some(BusEvent::Frame(f(0x100, i)))
+            );
         }
         assert_eq!(b.stats().dropped, 42);
     }

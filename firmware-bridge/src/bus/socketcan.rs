@@ -56,7 +56,10 @@ impl SocketCanBus {
             r.map_err(|e| BusError::new(BusErrorKind::Io, &url, format!("{what}: {e}")))
         };
         setup(socket.set_error_filter_accept_all(), "enable error frames")?;
-        setup(socket.set_recv_own_msgs(options.recv_own), "set recv_own_msgs")?;
+        setup(
+            socket.set_recv_own_msgs(options.recv_own),
+            "set recv_own_msgs",
+        )?;
         Ok(Self {
             url,
             socket,
@@ -68,8 +71,8 @@ impl SocketCanBus {
 
     fn io_error(&self, what: &str, e: &io::Error) -> BusError {
         let kind = match e.raw_os_error() {
-            Some(105) => BusErrorKind::TxQueueFull, // ENOBUFS
-            Some(100) => BusErrorKind::BusOff,      // ENETDOWN: interface down or bus-off
+            Some(105) => BusErrorKind::TxQueueFull,       // ENOBUFS
+            Some(100) => BusErrorKind::BusOff,            // ENETDOWN: interface down or bus-off
             Some(6) | Some(19) => BusErrorKind::PeerGone, // ENXIO, ENODEV: interface removed
             _ => BusErrorKind::Io,
         };
@@ -129,7 +132,8 @@ impl Bus for SocketCanBus {
                 ));
             }
         };
-        let out = out.ok_or_else(|| BusError::new(BusErrorKind::Io, &self.url, "frame rejected"))?;
+        let out =
+            out.ok_or_else(|| BusError::new(BusErrorKind::Io, &self.url, "frame rejected"))?;
         self.socket
             .write_frame(&out)
             .map_err(|e| self.io_error("send", &e))?;
@@ -154,7 +158,9 @@ impl Bus for SocketCanBus {
             Err(e)
                 if matches!(
                     e.kind(),
-                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+                    io::ErrorKind::WouldBlock
+                        | io::ErrorKind::TimedOut
+                        | io::ErrorKind::Interrupted
                 ) =>
             {
                 Ok(None)
@@ -223,11 +229,24 @@ mod tests {
         assert_eq!(b.recv(Duration::from_millis(20)).unwrap(), None);
         let f = CanFrame::std(0x181, &[1, 2, 3]).unwrap();
         a.send(&f).unwrap();
-        assert_eq!(b.recv(Duration::from_secs(1)).unwrap(), Some(BusEvent::Frame(f)));
-        assert_eq!(own.recv(Duration::from_secs(1)).unwrap(), Some(BusEvent::Frame(f)));
-        assert_eq!(a.recv(Duration::ZERO).unwrap(), None, "no own frames without recv_own");
+        assert_eq!(
+            b.recv(Duration::from_secs(1)).unwrap(),
+            Some(BusEvent::Frame(f))
+        );
+        assert_eq!(
+            own.recv(Duration::from_secs(1)).unwrap(),
+            Some(BusEvent::Frame(f))
+        );
+        assert_eq!(
+            a.recv(Duration::ZERO).unwrap(),
+            None,
+            "no own frames without recv_own"
+        );
         let g = CanFrame::std(0x182, &[9]).unwrap();
         own.send(&g).unwrap();
-        assert_eq!(own.recv(Duration::from_secs(1)).unwrap(), Some(BusEvent::Frame(g)));
+        assert_eq!(
+            own.recv(Duration::from_secs(1)).unwrap(),
+            Some(BusEvent::Frame(g))
+        );
     }
 }

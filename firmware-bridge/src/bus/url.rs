@@ -76,13 +76,31 @@ mod tests {
 
     #[test]
     fn parses_and_refuses() {
-        assert_eq!("socketcan:vcan0".parse(), Ok(BusUrl::SocketCan("vcan0".into())));
+        assert_eq!(
+            "socketcan:vcan0".parse(),
+            Ok(BusUrl::SocketCan("vcan0".into()))
+        );
         assert_eq!("virtual:bench".parse(), Ok(BusUrl::Virtual("bench".into())));
-        assert_eq!("inproc:t1".parse::<BusUrl>().unwrap().to_string(), "inproc:t1");
-        assert!(matches!("can0".parse::<BusUrl>(), Err(BusUrlError::Scheme(_))));
-        assert!(matches!("tcp:x".parse::<BusUrl>(), Err(BusUrlError::Scheme(_))));
-        assert!(matches!("virtual:".parse::<BusUrl>(), Err(BusUrlError::Name(_))));
-        assert!(matches!("virtual:a/b".parse::<BusUrl>(), Err(BusUrlError::Name(_))));
+        assert_eq!(
+            "inproc:t1".parse::<BusUrl>().unwrap().to_string(),
+            "inproc:t1"
+        );
+        assert!(matches!(
+            "can0".parse::<BusUrl>(),
+            Err(BusUrlError::Scheme(_))
+        ));
+        assert!(matches!(
+            "tcp:x".parse::<BusUrl>(),
+            Err(BusUrlError::Scheme(_))
+        ));
+        assert!(matches!(
+            "virtual:".parse::<BusUrl>(),
+            Err(BusUrlError::Name(_))
+        ));
+        assert!(matches!(
+            "virtual:a/b".parse::<BusUrl>(),
+            Err(BusUrlError::Name(_))
+        ));
         assert!(matches!(
             "virtual:0123456789abcdef".parse::<BusUrl>(),
             Err(BusUrlError::Name(_))

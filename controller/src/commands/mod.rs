@@ -1,0 +1,5 @@
+//! One module per `tbm` subcommand; each parses nothing itself and calls into the libraries.
+
+pub mod bench;
+pub mod bus;
+pub mod status;

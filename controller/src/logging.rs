@@ -1,0 +1,18 @@
+//! Log setup for the `tbm` binaries: `tracing` to stderr, `RUST_LOG` overrides the default, and
+//! iceoryx2's own log (target `iceoryx2_bb_loggers`) kept off the operator's terminal unless asked.
+
+use tracing_subscriber::EnvFilter;
+
+/// The default filter: our info, iceoryx2 silent.
+pub const DEFAULT_FILTER: &str = "info,iceoryx2_bb_loggers=off";
+
+/// Install the global subscriber. Safe to call once per process.
+pub fn init() {
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_FILTER));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}

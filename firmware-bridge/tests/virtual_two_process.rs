@@ -1,0 +1,151 @@
+//! Two separate processes on one `virtual:` bus: 100,000 frames at full speed arrive complete and
+//! in order; a process killed with SIGKILL does not stop the next one from attaching.
+//!
+//! The second process is this test binary run again with `TBM_TEST_ROLE` set.
+
+use std::{
+    io::{BufRead, BufReader},
+    process::{Command, Stdio},
+    time::Duration,
+};
+
+use firmware_bridge::bus::{
+    AttachOptions, Bus, BusEvent,
+    exchange::{ExchangeReport, run_receiver, run_sender},
+    shm::{IPC_ROOT_ENV, ShmBus},
+};
+
+const ROLE: &str = "TBM_TEST_ROLE";
+const FLOOD: u32 = 100_000;
+
+fn ipc_root() -> String {
+    std::env::temp_dir()
+        .join(format!("tbm-ipc-it-{}", std::process::id()))
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// Entry point of the child process; does nothing in a normal test run.
+#[test]
+fn child_role() {
+    let Ok(role) = std::env::var(ROLE) else {
+        return;
+    };
+    let bus_name = std::env::var("TBM_TEST_BUS").expect("bus name");
+    match role.as_str() {
+        "receiver" => {
+            let mut bus = ShmBus::attach(
+                &bus_name,
+                &AttachOptions {
+                    queue_len: firmware_bridge::bus::shm::MAX_QUEUE_LEN,
+                    node_name: "rx".into(),
+                    ..Default::default()
+                },
+            )
+            .expect("attach");
+            println!("ready");
+            let report = run_receiver(&mut bus, Duration::from_secs(20)).expect("receive");
+            println!("report {}", serde_json::to_string(&report).expect("json"));
+        }
+        "sleeper" => {
+            let _bus = ShmBus::attach(&bus_name, &AttachOptions::default()).expect("attach");
+            println!("ready");
+            std::thread::sleep(Duration::from_secs(60));
+        }
+        _ => panic!("unknown role"),
+    }
+}
+
+fn spawn(
+    role: &str,
+    bus: &str,
+    root: &str,
+) -> (std::process::Child, BufReader<std::process::ChildStdout>) {
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "child_role", "--nocapture", "--test-threads=1"])
+        .env(ROLE, role)
+        .env("TBM_TEST_BUS", bus)
+        .env(IPC_ROOT_ENV, root)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    loop {
+        line.clear();
+        assert!(
+            out.read_line(&mut line).unwrap() > 0,
+            "child exited before ready"
+        );
+        // libtest prints "test child_role ... " before the output, on the same line.
+        if line.trim().ends_with("ready") {
+            break;
+        }
+    }
+    (child, out)
+}
+
+#[test]
+fn hundred_thousand_frames_between_processes_none_lost_none_reordered() {
+    let root = ipc_root();
+    // SAFETY: set before this process attaches; the child gets it explicitly.
+    unsafe { std::env::set_var(IPC_ROOT_ENV, &root) };
+    let (mut child, mut out) = spawn("receiver", "it-flood", &root);
+    let mut tx = ShmBus::attach("it-flood", &AttachOptions::default()).unwrap();
+    run_sender(&mut tx, 0, 1000.0, FLOOD).unwrap();
+    let mut report = None;
+    let mut line = String::new();
+    while out.read_line(&mut line).unwrap() > 0 {
+        if let Some((_, json)) = line.trim().split_once("report ") {
+            report = Some(serde_json::from_str::<ExchangeReport>(json).unwrap());
+        }
+        line.clear();
+    }
+    assert!(child.wait().unwrap().success());
+    let r = report.expect("child report");
+    eprintln!(
+        "flood: {} of {} frames, {} reordered, {} dropped, {:.0} frames/s",
+        r.flood_received,
+        r.flood_expected,
+        r.flood_reordered,
+        r.dropped,
+        r.flood_rate_hz()
+    );
+    assert_eq!(r.flood_expected, u64::from(FLOOD));
+    assert_eq!(r.flood_received, u64::from(FLOOD), "frames lost");
+    assert_eq!(r.flood_reordered, 0, "frames reordered");
+    assert_eq!(r.dropped, 0);
+}
+
+#[test]
+fn sigkilled_process_does_not_block_the_next() {
+    let root = ipc_root();
+    // SAFETY: as above.
+    unsafe { std::env::set_var(IPC_ROOT_ENV, &root) };
+    // Fill every endpoint slot but one with processes, kill them all with SIGKILL.
+    let mut children = Vec::new();
+    for _ in 0..3 {
+        children.push(spawn("sleeper", "it-kill", &root).0);
+    }
+    for c in &mut children {
+        c.kill().unwrap(); // SIGKILL
+        c.wait().unwrap();
+    }
+    // Repeatedly attaching must keep working: stale slots are reclaimed.
+    for _ in 0..(firmware_bridge::bus::shm::MAX_ENDPOINTS + 2) {
+        let mut a = ShmBus::attach("it-kill", &AttachOptions::default()).unwrap();
+        let mut b = ShmBus::attach("it-kill", &AttachOptions::default()).unwrap();
+        let f = firmware_bridge::frame::CanFrame::std(0x123, &[1]).unwrap();
+        a.send(&f).unwrap();
+        assert_eq!(
+            b.recv(Duration::from_secs(5)).unwrap(),
+            Some(BusEvent::Frame(f))
+        );
+    }
+    let config = firmware_bridge::bus::shm::ipc_config().unwrap();
+    assert_eq!(
+        firmware_bridge::bus::shm::cleanup_dead_nodes(&config),
+        0,
+        "dead nodes left behind"
+    );
+}
