@@ -14,5 +14,7 @@ pub fn init() {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
+        // A closed stderr (`tbm ... 2>&1 | head`) must not turn every log line into a panic.
+        .log_internal_errors(false)
         .try_init();
 }

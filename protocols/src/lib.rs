@@ -4,5 +4,8 @@
 //! `(state, sample, now) -> setpoint`; the *analysis* turns a recorded trial into the paper's
 //! torque-angle characteristic (eq. 2 fit per flexion/extension *branch*) and stiffness figures.
 //!
-//! This crate does no I/O, reads no clock and starts no thread.
+//! This crate reads no clock and starts no thread; its only I/O is
+//! [`analysis::trial::read_trial_dir`], the thin edge that opens a trial's `samples.csv`.
 #![deny(missing_docs)]
+
+pub mod analysis;

@@ -17,6 +17,14 @@ use firmware_bridge::{
     log::{LogWriter, ReplayPace, read_log, replay},
 };
 
+/// A line for the operator on stderr; a closed stderr is not an error worth dying for.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 /// Bus tools.
 #[derive(Debug, Subcommand)]
 pub enum BusCommand {
@@ -81,7 +89,7 @@ pub fn run(cmd: BusCommand) -> anyhow::Result<()> {
             } else {
                 "send and receive"
             };
-            eprintln!(
+            say!(
                 "tbm bus gateway: {bus} on {} ({mode}); no discovery beacon",
                 gw.local_addr()?
             );
@@ -99,7 +107,7 @@ pub fn run(cmd: BusCommand) -> anyhow::Result<()> {
             let (entries, torn) =
                 read_log(BufReader::new(file)).with_context(|| format!("{}", log.display()))?;
             if let Some(t) = torn {
-                eprintln!("tbm bus replay: {}: {t}", log.display());
+                say!("tbm bus replay: {}: {t}", log.display());
             }
             let mut b = bus::open(&bus, &AttachOptions::default())?;
             let start = Instant::now();
@@ -115,7 +123,7 @@ pub fn run(cmd: BusCommand) -> anyhow::Result<()> {
                     std::thread::sleep(due - now);
                 }
             })?;
-            eprintln!(
+            say!(
                 "tbm bus replay: {sent} frames sent in {:.3} s",
                 start.elapsed().as_secs_f64()
             );
@@ -151,7 +159,7 @@ fn dump(url: &str, count: Option<u64>, seconds: Option<f64>) -> anyhow::Result<(
                 n += 1;
             }
             Some(BusEvent::Overflow { dropped }) => {
-                eprintln!("tbm bus dump: {dropped} frames dropped (receive queue full)");
+                say!("tbm bus dump: {dropped} frames dropped (receive queue full)");
             }
             None => {}
         }

@@ -1,0 +1,188 @@
+//! The five-parameter ansatz of eq. (2) (paper sect. 2.4.1): evaluation, slope and Jacobian.
+//!
+//! `M(phi) = C * sign(phi - phi_TP) * |phi - phi_TP|^nu + k_TP * (phi - phi_TP) + M_TP`,
+//! angles in degrees, torques in N m, `C` in N m deg^-nu, `k_TP` in N m / deg.
+//!
+//! `sign(0) = 0` (as Octave's `sign`, unlike [`f64::signum`]), so the power term vanishes at the
+//! turning point for every `nu >= 0`, including `nu = 0`.
+
+/// Number of parameters of eq. (2).
+pub const N_PARAMS: usize = 5;
+
+/// Smallest `|phi - phi_TP|` (deg) used in the Jacobian's `|x|^(nu - 1)` factor when `nu < 1`.
+///
+/// For `nu < 1` the exact derivative with respect to `phi_TP` is infinite at a sample that sits on
+/// the turning point; flooring `|x|` keeps the Jacobian finite (the residuals themselves are exact).
+pub const JACOBIAN_X_FLOOR_DEG: f64 = 1e-9;
+
+/// Parameters of eq. (2), in the paper's order `C, phi_TP, nu, k_TP, M_TP` (sect. 2.4.1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Eq2Params {
+    /// Coefficient of the power term, N m deg^-nu.
+    pub c: f64,
+    /// Turning-point angle, deg.
+    pub phi_tp_deg: f64,
+    /// Exponent of the power term (1: linear, < 1: concave, > 1: convex).
+    pub nu: f64,
+    /// Linear slope, which is the slope at the turning point for `nu > 1`, N m / deg.
+    pub k_tp: f64,
+    /// Torque at the turning point, N m.
+    pub m_tp_nm: f64,
+}
+
+/// `sign` with `sign(0) = 0`.
+fn sign0(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+impl Eq2Params {
+    /// The parameters as a vector in the paper's order.
+    pub fn to_array(self) -> [f64; N_PARAMS] {
+        [self.c, self.phi_tp_deg, self.nu, self.k_tp, self.m_tp_nm]
+    }
+
+    /// Parameters from a vector in the paper's order.
+    pub fn from_array(p: [f64; N_PARAMS]) -> Self {
+        Self {
+            c: p[0],
+            phi_tp_deg: p[1],
+            nu: p[2],
+            k_tp: p[3],
+            m_tp_nm: p[4],
+        }
+    }
+
+    /// Torque of eq. (2) at `phi_deg`, N m.
+    pub fn eval(&self, phi_deg: f64) -> f64 {
+        let x = phi_deg - self.phi_tp_deg;
+        let power = if x == 0.0 {
+            0.0
+        } else {
+            sign0(x) * x.abs().powf(self.nu)
+        };
+        self.c * power + self.k_tp * x + self.m_tp_nm
+    }
+
+    /// Slope dM/dphi of eq. (2) at `phi_deg`, N m / deg.
+    ///
+    /// At the turning point itself the slope is `k_TP` for `nu > 1`, `C + k_TP` for `nu = 1` and
+    /// infinite (for `C > 0`) for `nu < 1`.
+    pub fn slope(&self, phi_deg: f64) -> f64 {
+        let ax = (phi_deg - self.phi_tp_deg).abs();
+        let power_slope = if ax == 0.0 {
+            if self.nu > 1.0 || self.c == 0.0 {
+                0.0
+            } else if self.nu == 1.0 {
+                self.c
+            } else {
+                f64::INFINITY * self.c.signum()
+            }
+        } else {
+            self.c * self.nu * ax.powf(self.nu - 1.0)
+        };
+        power_slope + self.k_tp
+    }
+
+    /// Torque and its gradient with respect to the parameters (paper order) at `phi_deg`.
+    ///
+    /// The gradient is analytic; for `nu < 1`, `|x|` in `|x|^(nu - 1)` is floored at
+    /// [`JACOBIAN_X_FLOOR_DEG`] so that a sample on the turning point gives a finite derivative.
+    pub fn eval_with_gradient(&self, phi_deg: f64) -> (f64, [f64; N_PARAMS]) {
+        let x = phi_deg - self.phi_tp_deg;
+        let ax = x.abs();
+        let s = sign0(x);
+        let (power, d_nu) = if ax == 0.0 {
+            (0.0, 0.0)
+        } else {
+            let p = ax.powf(self.nu);
+            (s * p, self.c * s * p * ax.ln())
+        };
+        let ax_floor = if self.nu < 1.0 {
+            ax.max(JACOBIAN_X_FLOOR_DEG)
+        } else {
+            ax
+        };
+        let power_slope = if self.nu == 0.0 || ax_floor == 0.0 {
+            0.0
+        } else {
+            self.c * self.nu * ax_floor.powf(self.nu - 1.0)
+        };
+        let m = self.c * power + self.k_tp * x + self.m_tp_nm;
+        (m, [power, -(power_slope + self.k_tp), d_nu, x, 1.0])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(nu: f64) -> Eq2Params {
+        Eq2Params {
+            c: 0.05,
+            phi_tp_deg: -12.0,
+            nu,
+            k_tp: 0.2,
+            m_tp_nm: 1.5,
+        }
+    }
+
+    #[test]
+    fn value_at_turning_point_is_m_tp() {
+        for nu in [0.0, 0.5, 1.0, 2.5] {
+            assert_eq!(p(nu).eval(-12.0), 1.5);
+        }
+    }
+
+    #[test]
+    fn gradient_matches_central_differences() {
+        for nu in [0.4, 1.0, 1.7, 3.2] {
+            for phi in [-30.0, -12.5, -11.0, 4.0] {
+                let q = p(nu);
+                let (m, g) = q.eval_with_gradient(phi);
+                assert!((m - q.eval(phi)).abs() < 1e-12);
+                let a = q.to_array();
+                for i in 0..N_PARAMS {
+                    let h = 1e-6 * a[i].abs().max(1e-3);
+                    let mut up = a;
+                    let mut dn = a;
+                    up[i] += h;
+                    dn[i] -= h;
+                    let fd = (Eq2Params::from_array(up).eval(phi)
+                        - Eq2Params::from_array(dn).eval(phi))
+                        / (2.0 * h);
+                    assert!(
+                        (fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                        "nu {nu} phi {phi} param {i}: fd {fd} analytic {}",
+                        g[i]
+                    );
+                }
+                let h = 1e-6;
+                let fd = (q.eval(phi + h) - q.eval(phi - h)) / (2.0 * h);
+                assert!((fd - q.slope(phi)).abs() < 1e-5 * (1.0 + fd.abs()));
+                // d/dphi_TP = -dM/dphi away from the turning point
+                assert!((g[1] + q.slope(phi)).abs() < 1e-9 * (1.0 + fd.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn gradient_is_finite_on_the_turning_point() {
+        for nu in [0.0, 0.3, 1.0, 2.0] {
+            let (_, g) = p(nu).eval_with_gradient(-12.0);
+            assert!(g.iter().all(|v| v.is_finite()), "nu {nu}: {g:?}");
+        }
+    }
+
+    #[test]
+    fn slope_at_turning_point() {
+        assert_eq!(p(2.0).slope(-12.0), 0.2);
+        assert!((p(1.0).slope(-12.0) - 0.25).abs() < 1e-15);
+        assert_eq!(p(0.5).slope(-12.0), f64::INFINITY);
+    }
+}

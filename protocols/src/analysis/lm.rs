@@ -1,0 +1,401 @@
+//! A bounded Levenberg-Marquardt least-squares solver for a handful of parameters.
+//!
+//! Projected LM with an active set: a parameter that sits on a bound while the gradient pushes it
+//! outwards is frozen for the step; the damped normal equations `(JᵀJ + λ D) δ = -Jᵀr` are solved for
+//! the free parameters (Cholesky), the trial point is projected onto the box, and the step is kept
+//! when the sum of squared residuals drops (Nielsen's λ update, Marquardt's scaling `D = diag(JᵀJ)`). Iterates are always feasible.
+//!
+//! Stop when, in an accepted step, every parameter changed by less than `tol * max(|p_i|, 1)` and the
+//! summed squared residuals by less than `tol * max(S, 1)` (the paper's criterion, sect. 2.4.1, with
+//! `tol = 1e-10`), when the projected gradient vanishes exactly, or when no step decreases the
+//! residuals any more at a stationary point ([`LmStop::Stationary`]).
+
+// Index loops read like the linear algebra they implement.
+#![allow(clippy::needless_range_loop)]
+
+/// A least-squares problem with `N` parameters: residuals and their Jacobian.
+pub trait LeastSquares<const N: usize> {
+    /// Number of residuals.
+    fn residual_count(&self) -> usize;
+    /// Residuals at `p` written into `r` (`r.len() == self.len()`).
+    fn residuals(&self, p: &[f64; N], r: &mut [f64]);
+    /// Residuals and Jacobian rows `d r_i / d p` at `p`.
+    fn residuals_and_jacobian(&self, p: &[f64; N], r: &mut [f64], jac: &mut [[f64; N]]);
+}
+
+/// Box constraints `lower <= p <= upper`, element-wise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds<const N: usize> {
+    /// Lower bounds.
+    pub lower: [f64; N],
+    /// Upper bounds.
+    pub upper: [f64; N],
+}
+
+impl<const N: usize> Bounds<N> {
+    /// `p` projected onto the box.
+    pub fn project(&self, p: [f64; N]) -> [f64; N] {
+        let mut q = p;
+        for i in 0..N {
+            q[i] = q[i].max(self.lower[i]).min(self.upper[i]);
+        }
+        q
+    }
+}
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LmOptions {
+    /// Change tolerance for parameters and summed squared residuals (relative above 1, absolute below).
+    pub tol: f64,
+    /// Maximum number of iterations (Jacobian evaluations).
+    pub max_iterations: usize,
+}
+
+impl Default for LmOptions {
+    fn default() -> Self {
+        Self {
+            tol: 1e-10,
+            max_iterations: 2000,
+        }
+    }
+}
+
+/// Why the solver stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LmStop {
+    /// Parameters and summed squared residuals changed by less than the tolerance in the last step.
+    SmallChange,
+    /// The projected gradient is exactly zero (an exact fit or a vertex of the box).
+    ZeroGradient,
+    /// No step decreases the residuals any more and the residuals are orthogonal to every free
+    /// Jacobian column to within [`STATIONARY_COSINE`]: the minimum to machine precision (the final,
+    /// rejected step changed nothing).
+    Stationary,
+    /// No damping made the residuals decrease although the gradient does not vanish (a kink).
+    NoDecrease,
+    /// The iteration budget ran out.
+    MaxIterations,
+    /// The residuals at the starting point are not finite.
+    NonFiniteStart,
+}
+
+impl LmStop {
+    /// Whether the stop satisfies the convergence criterion.
+    pub fn converged(self) -> bool {
+        matches!(
+            self,
+            LmStop::SmallChange | LmStop::ZeroGradient | LmStop::Stationary
+        )
+    }
+}
+
+/// Result of a solver run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LmReport<const N: usize> {
+    /// Final parameters (always inside the bounds).
+    pub params: [f64; N],
+    /// Sum of squared residuals at `params`.
+    pub sum_sq: f64,
+    /// Iterations used.
+    pub iterations: usize,
+    /// Why it stopped.
+    pub stop: LmStop,
+}
+
+const LAMBDA_MAX: f64 = 1e32;
+const LAMBDA_START: f64 = 1e-3;
+
+/// Largest `|J_iᵀ r| / (|J_i| |r|)` over free parameters accepted as stationary (MINPACK's `gtol`).
+pub const STATIONARY_COSINE: f64 = 1e-6;
+
+/// MINPACK's gradient measure: the largest cosine between the residuals and a free Jacobian column.
+fn max_cosine<const N: usize>(a: &[[f64; N]; N], g: &[f64; N], s: f64, free: &[bool; N]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for i in 0..N {
+        if free[i] && a[i][i] > 0.0 && s > 0.0 {
+            worst = worst.max(g[i].abs() / (a[i][i] * s).sqrt());
+        }
+    }
+    worst
+}
+
+/// Minimise `Σ r_i(p)²` over the box `bounds`, starting from `p0` (projected onto the box first).
+pub fn minimize<const N: usize, P: LeastSquares<N>>(
+    problem: &P,
+    p0: [f64; N],
+    bounds: &Bounds<N>,
+    options: &LmOptions,
+) -> LmReport<N> {
+    let m = problem.residual_count();
+    let mut p = bounds.project(p0);
+    let mut r = vec![0.0; m];
+    let mut r_trial = vec![0.0; m];
+    let mut jac = vec![[0.0; N]; m];
+    problem.residuals_and_jacobian(&p, &mut r, &mut jac);
+    let mut s = sum_sq(&r);
+    if !s.is_finite() || jac.iter().flatten().any(|v| !v.is_finite()) {
+        return LmReport {
+            params: p,
+            sum_sq: s,
+            iterations: 0,
+            stop: LmStop::NonFiniteStart,
+        };
+    }
+    let (mut a, mut g) = normal_equations(&jac, &r);
+    let mut scale = [0.0; N];
+    update_scale(&mut scale, &a);
+    // λ is relative to the scaling D (Marquardt), so it starts dimensionless.
+    let mut lambda = LAMBDA_START;
+    let mut growth = 2.0;
+    let mut iterations = 1;
+    loop {
+        let free = free_set(&p, &g, bounds);
+        if (0..N).all(|i| !free[i] || g[i] == 0.0) {
+            return LmReport {
+                params: p,
+                sum_sq: s,
+                iterations,
+                stop: LmStop::ZeroGradient,
+            };
+        }
+        if iterations >= options.max_iterations {
+            return LmReport {
+                params: p,
+                sum_sq: s,
+                iterations,
+                stop: LmStop::MaxIterations,
+            };
+        }
+        // Inner loop: raise the damping until a step decreases S.
+        let accepted = loop {
+            if lambda > LAMBDA_MAX {
+                break None;
+            }
+            let Some(delta) = damped_step(&a, &g, &scale, lambda, &free) else {
+                lambda *= growth;
+                growth *= 2.0;
+                continue;
+            };
+            let mut trial = p;
+            for i in 0..N {
+                trial[i] += delta[i];
+            }
+            let trial = bounds.project(trial);
+            let mut h = [0.0; N];
+            for i in 0..N {
+                h[i] = trial[i] - p[i];
+            }
+            // Predicted decrease of S for the projected step under the linear model.
+            let mut pred = 0.0;
+            for i in 0..N {
+                let mut ah = 0.0;
+                for k in 0..N {
+                    ah += a[i][k] * h[k];
+                }
+                pred -= h[i] * (2.0 * g[i] + ah);
+            }
+            if h.iter().all(|v| *v == 0.0) {
+                // The projection ate the whole step: damp towards steepest descent.
+                lambda *= growth;
+                growth *= 2.0;
+                continue;
+            }
+            problem.residuals(&trial, &mut r_trial);
+            let s_trial = sum_sq(&r_trial);
+            if s_trial.is_finite() && s_trial < s && pred > 0.0 {
+                let rho = (s - s_trial) / pred;
+                lambda *= (1.0_f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+                growth = 2.0;
+                break Some((trial, h, s_trial));
+            }
+            lambda *= growth;
+            growth *= 2.0;
+        };
+        let Some((trial, h, s_trial)) = accepted else {
+            let stop = if max_cosine(&a, &g, s, &free) < STATIONARY_COSINE {
+                LmStop::Stationary
+            } else {
+                LmStop::NoDecrease
+            };
+            return LmReport {
+                params: p,
+                sum_sq: s,
+                iterations,
+                stop,
+            };
+        };
+        let small_params = (0..N).all(|i| h[i].abs() < options.tol * p[i].abs().max(1.0));
+        let small_sum = (s - s_trial).abs() < options.tol * s.max(1.0);
+        p = trial;
+        s = s_trial;
+        problem.residuals_and_jacobian(&p, &mut r, &mut jac);
+        iterations += 1;
+        if jac.iter().flatten().any(|v| !v.is_finite()) {
+            return LmReport {
+                params: p,
+                sum_sq: s,
+                iterations,
+                stop: LmStop::NoDecrease,
+            };
+        }
+        (a, g) = normal_equations(&jac, &r);
+        update_scale(&mut scale, &a);
+        if small_params && small_sum {
+            return LmReport {
+                params: p,
+                sum_sq: s,
+                iterations,
+                stop: LmStop::SmallChange,
+            };
+        }
+    }
+}
+
+fn sum_sq(r: &[f64]) -> f64 {
+    r.iter().map(|v| v * v).sum()
+}
+
+/// `JᵀJ` and `Jᵀr`.
+fn normal_equations<const N: usize>(jac: &[[f64; N]], r: &[f64]) -> ([[f64; N]; N], [f64; N]) {
+    let mut a = [[0.0; N]; N];
+    let mut g = [0.0; N];
+    for (row, ri) in jac.iter().zip(r) {
+        for i in 0..N {
+            g[i] += row[i] * ri;
+            for k in i..N {
+                a[i][k] += row[i] * row[k];
+            }
+        }
+    }
+    for i in 0..N {
+        for k in 0..i {
+            a[i][k] = a[k][i];
+        }
+    }
+    (a, g)
+}
+
+/// Marquardt's scaling: the current diagonal of `JᵀJ`. (Moré's running maximum was tried and
+/// freezes `phi_TP` after one huge `nu < 1` derivative near a sample.)
+fn update_scale<const N: usize>(scale: &mut [f64; N], a: &[[f64; N]; N]) {
+    for i in 0..N {
+        scale[i] = a[i][i];
+    }
+}
+
+/// Parameters free to move: not on a bound with the descent direction pointing outwards.
+fn free_set<const N: usize>(p: &[f64; N], g: &[f64; N], bounds: &Bounds<N>) -> [bool; N] {
+    let mut free = [true; N];
+    for i in 0..N {
+        let at_lower = p[i] <= bounds.lower[i] && g[i] > 0.0;
+        let at_upper = p[i] >= bounds.upper[i] && g[i] < 0.0;
+        let pinned = bounds.lower[i] >= bounds.upper[i];
+        free[i] = !(at_lower || at_upper || pinned);
+    }
+    free
+}
+
+/// Solve the damped normal equations on the free set; `None` if not positive definite.
+fn damped_step<const N: usize>(
+    a: &[[f64; N]; N],
+    g: &[f64; N],
+    scale: &[f64; N],
+    lambda: f64,
+    free: &[bool; N],
+) -> Option<[f64; N]> {
+    let idx: Vec<usize> = (0..N).filter(|&i| free[i]).collect();
+    let n = idx.len();
+    let mut l = vec![0.0; n * n];
+    for (ii, &i) in idx.iter().enumerate() {
+        for (kk, &k) in idx.iter().enumerate() {
+            l[ii * n + kk] = a[i][k];
+        }
+        l[ii * n + ii] += lambda * scale[i].max(1e-30);
+    }
+    // Cholesky in place (lower triangle).
+    for j in 0..n {
+        let mut d = l[j * n + j];
+        for k in 0..j {
+            d -= l[j * n + k] * l[j * n + k];
+        }
+        if !d.is_finite() || d <= 0.0 {
+            return None;
+        }
+        let d = d.sqrt();
+        l[j * n + j] = d;
+        for i in j + 1..n {
+            let mut v = l[i * n + j];
+            for k in 0..j {
+                v -= l[i * n + k] * l[j * n + k];
+            }
+            l[i * n + j] = v / d;
+        }
+    }
+    let mut y = vec![0.0; n];
+    for i in 0..n {
+        let mut v = -g[idx[i]];
+        for k in 0..i {
+            v -= l[i * n + k] * y[k];
+        }
+        y[i] = v / l[i * n + i];
+    }
+    let mut x = vec![0.0; n];
+    for i in (0..n).rev() {
+        let mut v = y[i];
+        for k in i + 1..n {
+            v -= l[k * n + i] * x[k];
+        }
+        x[i] = v / l[i * n + i];
+    }
+    let mut delta = [0.0; N];
+    for (ii, &i) in idx.iter().enumerate() {
+        delta[i] = x[ii];
+    }
+    delta.iter().all(|v| v.is_finite()).then_some(delta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rosenbrock as least squares: r = (10 (y - x²), 1 - x).
+    struct Rosenbrock;
+    impl LeastSquares<2> for Rosenbrock {
+        fn residual_count(&self) -> usize {
+            2
+        }
+        fn residuals(&self, p: &[f64; 2], r: &mut [f64]) {
+            r[0] = 10.0 * (p[1] - p[0] * p[0]);
+            r[1] = 1.0 - p[0];
+        }
+        fn residuals_and_jacobian(&self, p: &[f64; 2], r: &mut [f64], j: &mut [[f64; 2]]) {
+            self.residuals(p, r);
+            j[0] = [-20.0 * p[0], 10.0];
+            j[1] = [-1.0, 0.0];
+        }
+    }
+
+    #[test]
+    fn finds_the_rosenbrock_minimum() {
+        let b = Bounds {
+            lower: [-5.0, -5.0],
+            upper: [5.0, 5.0],
+        };
+        let rep = minimize(&Rosenbrock, [-1.2, 1.0], &b, &LmOptions::default());
+        assert!(rep.stop.converged(), "{rep:?}");
+        assert!((rep.params[0] - 1.0).abs() < 1e-8 && (rep.params[1] - 1.0).abs() < 1e-8);
+    }
+
+    #[test]
+    fn stops_on_an_active_bound() {
+        let b = Bounds {
+            lower: [-5.0, -5.0],
+            upper: [0.5, 5.0],
+        };
+        let rep = minimize(&Rosenbrock, [-1.2, 1.0], &b, &LmOptions::default());
+        assert!(rep.stop.converged(), "{rep:?}");
+        assert_eq!(rep.params[0], 0.5);
+        assert!((rep.params[1] - 0.25).abs() < 1e-8, "{rep:?}");
+    }
+}
