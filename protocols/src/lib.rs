@@ -9,3 +9,8 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod sample;
+pub mod setpoint;
+
+pub use sample::{DriveFeedback, DriveStatus, Sample};
+pub use setpoint::{AxisSetpoint, Phase, Setpoint};

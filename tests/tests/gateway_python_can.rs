@@ -25,6 +25,10 @@ fn python_can_available() -> bool {
 #[test]
 fn python_can_client_talks_to_a_virtual_bus_through_the_gateway() {
     if !python_can_available() {
+        assert!(
+            std::env::var_os("TBM_REQUIRE_INTEROP").is_none(),
+            "python-can is required here (TBM_REQUIRE_INTEROP is set) but not importable"
+        );
         eprintln!(
             "SKIPPED gateway interop test: python3 with python-can is not installed (pip install python-can)"
         );

@@ -12,37 +12,7 @@
 use std::io::Read;
 use std::path::Path;
 
-/// The protocol phase of a sample (DESIGN.md `phase` column).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Phase {
-    /// No force; the investigator moves the table.
-    Idle,
-    /// Static hold.
-    Hold,
-    /// Cyclic flexion, flexing half-cycle.
-    Flexion,
-    /// Cyclic flexion, extending half-cycle.
-    Extension,
-    /// Torque ramp.
-    Ramp,
-    /// Stopped.
-    Stop,
-}
-
-impl Phase {
-    /// Parse the lower-case name used in `samples.csv`.
-    pub fn parse(s: &str) -> Option<Self> {
-        Some(match s.trim() {
-            "idle" => Phase::Idle,
-            "hold" => Phase::Hold,
-            "flexion" => Phase::Flexion,
-            "extension" => Phase::Extension,
-            "ramp" => Phase::Ramp,
-            "stop" => Phase::Stop,
-            _ => return None,
-        })
-    }
-}
+pub use crate::setpoint::Phase;
 
 /// What is wrong with one value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
