@@ -172,9 +172,9 @@ pub fn open(url: &str, options: &AttachOptions) -> Result<Box<dyn Bus>, BusError
 pub mod error_class {
     /// TX timeout (by netdevice driver).
     pub const TX_TIMEOUT: u32 = 0x001;
-    /// Lost arbitration (data[0] = bit).
+    /// Lost arbitration (`data[0]` = bit).
     pub const LOSTARB: u32 = 0x002;
-    /// Controller problems (data[1] says which).
+    /// Controller problems (`data[1]` says which).
     pub const CRTL: u32 = 0x004;
     /// Protocol violations.
     pub const PROT: u32 = 0x008;
@@ -188,13 +188,13 @@ pub mod error_class {
     pub const BUSERROR: u32 = 0x080;
     /// Controller restarted.
     pub const RESTARTED: u32 = 0x100;
-    /// data[1]: RX buffer overflow.
+    /// `data[1]`: RX buffer overflow.
     pub const CRTL_RX_OVERFLOW: u8 = 0x01;
-    /// data[1]: TX buffer overflow.
+    /// `data[1]`: TX buffer overflow.
     pub const CRTL_TX_OVERFLOW: u8 = 0x02;
-    /// data[1]: RX or TX warning level reached.
+    /// `data[1]`: RX or TX warning level reached.
     pub const CRTL_WARNING: u8 = 0x04 | 0x08;
-    /// data[1]: RX or TX error passive.
+    /// `data[1]`: RX or TX error passive.
     pub const CRTL_PASSIVE: u8 = 0x10 | 0x20;
 }
 

@@ -1,0 +1,58 @@
+//! Entries of `events.jsonl`.
+
+use serde::Serialize;
+
+/// Something that happened during a trial, with the cycle it happened in.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// The protocol moved to another phase.
+    Phase {
+        /// Loop cycle.
+        cycle: u64,
+        /// Time since the loop started, s.
+        t_s: f64,
+        /// The new phase (`samples.csv` word).
+        phase: &'static str,
+        /// Repetition index.
+        repetition: u32,
+    },
+    /// The safety supervisor tripped.
+    Trip {
+        /// Loop cycle.
+        cycle: u64,
+        /// Time since the loop started, s.
+        t_s: f64,
+        /// The cause, in words.
+        cause: String,
+    },
+    /// The operator did something (start, pause, stop, acknowledge, ...).
+    Operator {
+        /// Loop cycle.
+        cycle: u64,
+        /// Time since the loop started, s.
+        t_s: f64,
+        /// What was asked.
+        action: String,
+        /// Accepted, or the reason for refusing.
+        outcome: String,
+    },
+    /// The sync pulse was raised (start of a measurement).
+    SyncPulse {
+        /// Loop cycle.
+        cycle: u64,
+        /// Time since the loop started, s.
+        t_s: f64,
+        /// Wall-clock time, s since the Unix epoch.
+        wall_s: f64,
+    },
+    /// Free text from the loop (start, end, warnings).
+    Note {
+        /// Loop cycle.
+        cycle: u64,
+        /// Time since the loop started, s.
+        t_s: f64,
+        /// The message.
+        text: String,
+    },
+}

@@ -1,0 +1,121 @@
+//! One `samples.csv` row: the sample, its labels and the supervisor's state.
+
+use std::fmt::Write as _;
+
+use protocols::{Phase, Sample};
+
+/// The first columns of `samples.csv`, always in this order (DESIGN.md, "Recorded trial").
+/// `cycle` is the protocol's repetition index (what the analysis splits branches by); the loop's
+/// SYNC count follows as `loop_cycle`.
+pub const COLUMNS: [&str; 10] = [
+    "t_s",
+    "cycle",
+    "phase",
+    "torque_a_nm",
+    "torque_b_nm",
+    "angle_a_deg",
+    "angle_b_deg",
+    "angle_s_deg",
+    "lumbar_deg",
+    "safety",
+];
+
+/// Most `sim_` columns a trial can carry.
+pub const MAX_EXTRA: usize = 16;
+
+/// One cycle's row. `Copy` and fixed-size so the loop hands it over without allocating.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    /// The cycle's sample.
+    pub sample: Sample,
+    /// Phase label.
+    pub phase: Phase,
+    /// Repetition index (the `cycle` column).
+    pub repetition: u32,
+    /// `armed`, `warning` or `tripped`.
+    pub safety: &'static str,
+    /// Values of the extra columns named when the recorder was created (`None` = empty).
+    pub extra: [Option<f64>; MAX_EXTRA],
+}
+
+impl Row {
+    /// A row without extra columns.
+    pub fn new(sample: Sample, phase: Phase, repetition: u32, safety: &'static str) -> Self {
+        Self {
+            sample,
+            phase,
+            repetition,
+            safety,
+            extra: [None; MAX_EXTRA],
+        }
+    }
+}
+
+/// The header line for `extra` column names (without newline).
+pub(super) fn header(extra: &[String]) -> String {
+    let mut h = COLUMNS.join(",");
+    h.push_str(",loop_cycle");
+    for name in extra {
+        h.push(',');
+        h.push_str(name);
+    }
+    h
+}
+
+fn opt(out: &mut String, v: Option<f64>) {
+    out.push(',');
+    if let Some(x) = v.filter(|x| x.is_finite()) {
+        let _ = write!(out, "{x}");
+    }
+}
+
+/// Append the row as a CSV line (with newline) to `out`.
+pub(super) fn format(out: &mut String, row: &Row, n_extra: usize) {
+    let s = &row.sample;
+    let _ = write!(out, "{}", s.t_s);
+    let _ = write!(out, ",{},{}", row.repetition, row.phase.as_str());
+    for v in [
+        s.torque_a_nm,
+        s.torque_b_nm,
+        s.angle_a_deg,
+        s.angle_b_deg,
+        s.angle_s_deg,
+        s.lumbar_deg,
+    ] {
+        opt(out, v);
+    }
+    let _ = write!(out, ",{},{}", row.safety, s.cycle);
+    for v in row.extra.iter().take(n_extra) {
+        opt(out, *v);
+    }
+    out.push('\n');
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_matches_the_header_and_the_analysis_reader() {
+        let sample = Sample {
+            cycle: 7,
+            t_s: 0.14,
+            torque_a_nm: Some(1.5),
+            angle_a_deg: Some(-50.25),
+            angle_s_deg: Some(f64::NAN),
+            ..Default::default()
+        };
+        let mut row = Row::new(sample, Phase::Flexion, 3, "armed");
+        row.extra[0] = Some(42.0);
+        let mut text = header(&["sim_ivd_l45_n".into()]);
+        text.push('\n');
+        format(&mut text, &row, 1);
+        assert_eq!(
+            text,
+            "t_s,cycle,phase,torque_a_nm,torque_b_nm,angle_a_deg,angle_b_deg,angle_s_deg,lumbar_deg,safety,loop_cycle,sim_ivd_l45_n\n\
+             0.14,3,flexion,1.5,,-50.25,,,,armed,7,42\n"
+        );
+        let parsed = protocols::analysis::trial::read_samples(text.as_bytes()).unwrap();
+        assert_eq!(parsed.torque_a_nm.len(), 1);
+    }
+}

@@ -1,0 +1,30 @@
+//! `trial.json`: what a reader needs to interpret a trial folder.
+
+use serde::{Deserialize, Serialize};
+
+/// The trial's description. Unknown to the recorder beyond serialising it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TrialMeta {
+    /// Subject id as the operator entered it.
+    pub subject: String,
+    /// Protocol name (idle, hold, cyclic, ramp, ...).
+    pub protocol: String,
+    /// Protocol parameters as given (TOML table as JSON).
+    pub parameters: serde_json::Value,
+    /// Safety limits in force (JSON).
+    pub limits: serde_json::Value,
+    /// `hardware` or `simulated`.
+    pub plant: String,
+    /// `tbm` version.
+    pub software_version: String,
+    /// The bus URL.
+    pub bus: String,
+    /// Start, RFC 3339 UTC.
+    pub start_time: String,
+    /// Wall-clock time of the sync pulse, s since the epoch, once raised.
+    pub sync_pulse_wall_s: Option<f64>,
+    /// End, RFC 3339 UTC, once finished.
+    pub end_time: Option<String>,
+    /// How it ended (completed, stopped, tripped: cause, recorder fault, ...).
+    pub outcome: Option<String>,
+}

@@ -1,0 +1,25 @@
+//! The CiA 402 drive profile, master side: control and status words, the power state machine
+//! as one transition table, modes of operation, the drive client that walks a drive to
+//! Operation enabled and back, the start-up sequence of SDO writes with read-back, and
+//! [`DriveLink`], which ties both to a [`crate::canopen::Master`].
+//!
+//! Sans-IO like [`crate::canopen`]: nothing here reads a clock or sends a frame.
+
+pub mod drive;
+pub mod link;
+pub mod mode;
+pub mod startup;
+pub mod state;
+pub mod words;
+
+pub use drive::{DriveClient, DriveEvent, Goal};
+pub use link::{DriveLink, PdoSlot};
+pub use mode::Mode;
+pub use startup::{
+    Startup, StartupConfig, StartupError, StartupStatus, StartupStep, startup_steps,
+};
+pub use state::{Command, PowerState, TRANSITIONS, Transition, Trigger, transition};
+pub use words::{Controlword, Statusword};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,283 @@
+//! The start-up sequence of a drive: the SDO writes safety relies on (DESIGN.md, "Safety",
+//! layer 1), each read back and compared. A differing read-back is a typed error.
+
+use std::time::Duration;
+
+use super::mode::{MODES_OF_OPERATION, MODES_OF_OPERATION_DISPLAY, Mode};
+use crate::canopen::NodeId;
+use crate::canopen::sdo::{SdoDone, SdoError, SdoEvent, SdoOp};
+
+/// Abort connection option code (CiA 402-2 §8.4.9, i16).
+pub const ABORT_CONNECTION_OPTION: u16 = 0x6007;
+/// Quick stop option code (CiA 402-2 §8.4.10, i16).
+pub const QUICK_STOP_OPTION: u16 = 0x605A;
+/// Max torque, per mille of rated torque (CiA 402-2 §8.4.31, u16).
+pub const MAX_TORQUE: u16 = 0x6072;
+/// Consumer heartbeat time (CiA 301 §7.5.2.33, u32 array: node id << 16 | time ms).
+pub const CONSUMER_HEARTBEAT_TIME: u16 = 0x1016;
+/// Producer heartbeat time (CiA 301 §7.5.2.34, u16 ms).
+pub const PRODUCER_HEARTBEAT_TIME: u16 = 0x1017;
+
+/// What a drive must hold before it is started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StartupConfig {
+    /// The master's node id, whose heartbeat the drive consumes.
+    pub master: NodeId,
+    /// The drive's consumer time for the master's heartbeat, ms (0x1016 sub 1).
+    pub consumer_time_ms: u16,
+    /// The drive's own heartbeat period, ms (0x1017).
+    pub producer_time_ms: u16,
+    /// Max torque, per mille of rated torque (0x6072).
+    pub max_torque_permille: u16,
+    /// Quick stop option code (0x605A).
+    pub quick_stop_option: i16,
+    /// Abort connection option code (0x6007): what the drive does when the master's heartbeat
+    /// is lost.
+    pub abort_connection_option: i16,
+    /// Mode of operation (0x6060, read back from 0x6061).
+    pub mode: Mode,
+}
+
+/// One write and its read-back.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StartupStep {
+    /// What it is, for messages.
+    pub what: &'static str,
+    /// Object written.
+    pub index: u16,
+    /// Sub-index written.
+    pub sub: u8,
+    /// Bytes written (little-endian).
+    pub value: Vec<u8>,
+    /// Object read back (0x6061 for 0x6060, otherwise the one written).
+    pub read_back: (u16, u8),
+}
+
+/// The steps in order: torque limit and stop behaviour first, then heartbeats, then the mode.
+pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
+    let step = |what, index, sub, value: Vec<u8>| StartupStep {
+        what,
+        index,
+        sub,
+        value,
+        read_back: (index, sub),
+    };
+    let consumer = u32::from(c.master.get()) << 16 | u32::from(c.consumer_time_ms);
+    vec![
+        step(
+            "max torque",
+            MAX_TORQUE,
+            0,
+            c.max_torque_permille.to_le_bytes().to_vec(),
+        ),
+        step(
+            "quick stop option",
+            QUICK_STOP_OPTION,
+            0,
+            c.quick_stop_option.to_le_bytes().to_vec(),
+        ),
+        step(
+            "abort connection option",
+            ABORT_CONNECTION_OPTION,
+            0,
+            c.abort_connection_option.to_le_bytes().to_vec(),
+        ),
+        step(
+            "heartbeat consumer",
+            CONSUMER_HEARTBEAT_TIME,
+            1,
+            consumer.to_le_bytes().to_vec(),
+        ),
+        step(
+            "heartbeat producer",
+            PRODUCER_HEARTBEAT_TIME,
+            0,
+            c.producer_time_ms.to_le_bytes().to_vec(),
+        ),
+        StartupStep {
+            what: "mode of operation",
+            index: MODES_OF_OPERATION,
+            sub: 0,
+            value: vec![c.mode.to_i8() as u8],
+            read_back: (MODES_OF_OPERATION_DISPLAY, 0),
+        },
+    ]
+}
+
+/// Why the start-up failed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum StartupError {
+    /// A write or read-back failed.
+    #[error("{what} ({index:#06x}:{sub}): {error}")]
+    Sdo {
+        /// The step.
+        what: &'static str,
+        /// Object.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+        /// Why.
+        error: SdoError,
+    },
+    /// The read-back differs from what was written.
+    #[error("{what} ({index:#06x}:{sub}): wrote {wrote:02x?}, read back {read:02x?}")]
+    Mismatch {
+        /// The step.
+        what: &'static str,
+        /// Object read back.
+        index: u16,
+        /// Sub-index read back.
+        sub: u8,
+        /// Bytes written.
+        wrote: Vec<u8>,
+        /// Bytes read.
+        read: Vec<u8>,
+    },
+}
+
+/// Where a start-up stands.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StartupStatus {
+    /// Steps remain.
+    Running,
+    /// Every value is written and confirmed.
+    Done,
+    /// Stopped at a step.
+    Failed(StartupError),
+}
+
+/// Whether a read-back equals what was written: the same bytes, or those followed by zero
+/// or sign-extension bytes (a server that answers a 2-byte object with 4 unsized bytes).
+pub fn same_value(wrote: &[u8], read: &[u8]) -> bool {
+    if wrote.is_empty() || read.is_empty() {
+        return wrote == read;
+    }
+    let n = wrote.len().min(read.len());
+    if wrote[..n] != read[..n] {
+        return false;
+    }
+    let rest = if wrote.len() > read.len() {
+        &wrote[n..]
+    } else {
+        &read[n..]
+    };
+    let sign = if wrote[n - 1] & 0x80 != 0 { 0xFF } else { 0x00 };
+    rest.iter().all(|b| *b == sign) || rest.iter().all(|b| *b == 0)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    Write,
+    AwaitWrite,
+    Read,
+    AwaitRead,
+}
+
+/// Runs the steps one SDO access at a time: write, read back, compare, next.
+#[derive(Debug, Clone)]
+pub struct Startup {
+    steps: Vec<StartupStep>,
+    at: usize,
+    phase: Phase,
+    status: StartupStatus,
+}
+
+impl Startup {
+    /// A start-up running `steps`.
+    pub fn new(steps: Vec<StartupStep>) -> Self {
+        let status = if steps.is_empty() {
+            StartupStatus::Done
+        } else {
+            StartupStatus::Running
+        };
+        Self {
+            steps,
+            at: 0,
+            phase: Phase::Write,
+            status,
+        }
+    }
+
+    /// The steps.
+    pub fn steps(&self) -> &[StartupStep] {
+        &self.steps
+    }
+
+    /// Running, done or failed.
+    pub fn status(&self) -> &StartupStatus {
+        &self.status
+    }
+
+    /// The next SDO access to run (one at a time; report it to [`handle_sdo`](Self::handle_sdo)).
+    #[must_use]
+    pub fn poll_sdo(&mut self) -> Option<SdoOp> {
+        if self.status != StartupStatus::Running {
+            return None;
+        }
+        let step = self.steps.get(self.at)?;
+        match self.phase {
+            Phase::Write => {
+                self.phase = Phase::AwaitWrite;
+                Some(SdoOp::Write {
+                    index: step.index,
+                    sub: step.sub,
+                    data: step.value.clone(),
+                })
+            }
+            Phase::Read => {
+                self.phase = Phase::AwaitRead;
+                Some(SdoOp::Read {
+                    index: step.read_back.0,
+                    sub: step.read_back.1,
+                })
+            }
+            Phase::AwaitWrite | Phase::AwaitRead => None,
+        }
+    }
+
+    /// Feed the result of the access last polled; returns whether it was the awaited one.
+    pub fn handle_sdo(&mut self, event: &SdoEvent, _now: Duration) -> bool {
+        let Some(step) = self.steps.get(self.at) else {
+            return false;
+        };
+        let awaited = match self.phase {
+            Phase::AwaitWrite => (step.index, step.sub),
+            Phase::AwaitRead => step.read_back,
+            Phase::Write | Phase::Read => return false,
+        };
+        if (event.index, event.sub) != awaited {
+            return false;
+        }
+        let fail = |error| StartupError::Sdo {
+            what: step.what,
+            index: awaited.0,
+            sub: awaited.1,
+            error,
+        };
+        match (&event.result, self.phase) {
+            (Err(e), _) => self.status = StartupStatus::Failed(fail(*e)),
+            (Ok(_), Phase::AwaitWrite) => self.phase = Phase::Read,
+            (Ok(SdoDone::Read(read)), _) if same_value(&step.value, read) => {
+                self.at += 1;
+                self.phase = Phase::Write;
+                if self.at == self.steps.len() {
+                    self.status = StartupStatus::Done;
+                }
+            }
+            (Ok(done), _) => {
+                let read = match done {
+                    SdoDone::Read(r) => r.clone(),
+                    SdoDone::Written => vec![],
+                };
+                self.status = StartupStatus::Failed(StartupError::Mismatch {
+                    what: step.what,
+                    index: awaited.0,
+                    sub: awaited.1,
+                    wrote: step.value.clone(),
+                    read,
+                });
+            }
+        }
+        true
+    }
+}
