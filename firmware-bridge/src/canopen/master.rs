@@ -14,7 +14,7 @@ use super::heartbeat::{
 };
 use super::nmt::{NmtCommand, NmtError, NmtState, NmtTarget, decode_heartbeat, encode_nmt};
 use super::node_id::{CobFunction, NodeId, classify, std_frame};
-use super::pdo::{PdoError, PdoMapping};
+use super::pdo::{PdoError, PdoMapping, PdoValues};
 use super::sdo::{DEFAULT_SDO_TIMEOUT, ProtocolError, SdoClient, SdoEvent, SdoOp, TransferId};
 use super::sync::{SyncConfig, SyncProducer};
 use crate::frame::{CanFrame, FrameKind};
@@ -97,7 +97,7 @@ pub enum MasterEvent {
         /// COB-ID.
         cob_id: u16,
         /// One value per mapped entry.
-        values: Vec<f64>,
+        values: PdoValues<f64>,
     },
     /// An emergency message.
     Emergency {
@@ -522,7 +522,7 @@ mod tests {
             MasterEvent::Pdo {
                 node: n(1),
                 cob_id: 0x181,
-                values: vec![0x0627 as f64, 30.0]
+                values: PdoValues::from_slice(&[0x0627 as f64, 30.0])
             }
         );
         assert!(matches!(

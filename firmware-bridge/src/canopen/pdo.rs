@@ -101,12 +101,54 @@ impl PdoEntry {
     }
 }
 
+/// Most entries one mapping may have (CiA 301 allows 64 one-bit entries; no PDO of this
+/// machine needs more than a handful, and a fixed bound keeps decoding allocation-free).
+pub const MAX_PDO_ENTRIES: usize = 16;
+
+/// The values of one PDO, one per mapped entry, held inline (no allocation per frame).
+#[derive(Clone, Copy, PartialEq)]
+pub struct PdoValues<T: Copy + Default> {
+    vals: [T; MAX_PDO_ENTRIES],
+    len: u8,
+}
+
+impl<T: Copy + Default> PdoValues<T> {
+    /// Values copied from a slice of at most [`MAX_PDO_ENTRIES`] (longer input is cut).
+    pub fn from_slice(values: &[T]) -> Self {
+        let mut vals = [T::default(); MAX_PDO_ENTRIES];
+        let n = values.len().min(MAX_PDO_ENTRIES);
+        vals[..n].copy_from_slice(&values[..n]);
+        Self { vals, len: n as u8 }
+    }
+
+    /// The values as a slice.
+    pub fn as_slice(&self) -> &[T] {
+        &self.vals[..usize::from(self.len)]
+    }
+}
+
+impl<T: Copy + Default> std::ops::Deref for PdoValues<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        self.as_slice()
+    }
+}
+
+impl<T: Copy + Default + std::fmt::Debug> std::fmt::Debug for PdoValues<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.as_slice()).finish()
+    }
+}
+
 /// Why a mapping could not be built or a PDO could not be packed or unpacked.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum PdoError {
     /// A mapping over 64 bits.
     #[error("mapping of {0} bits exceeds the 64 bits of a PDO")]
     TooManyBits(u32),
+    /// More entries than [`MAX_PDO_ENTRIES`].
+    #[error("mapping of {0} entries exceeds the {MAX_PDO_ENTRIES} this implementation holds")]
+    TooManyEntries(usize),
     /// An entry of 0 or more than 64 bits.
     #[error("entry {entry} has {bits} bits; 1..=64 allowed")]
     BadBitLength {
@@ -179,6 +221,9 @@ pub struct PdoMapping {
 impl PdoMapping {
     /// A mapping of these entries, checked (bit lengths, total, scales).
     pub fn new(entries: Vec<PdoEntry>) -> Result<Self, PdoError> {
+        if entries.len() > MAX_PDO_ENTRIES {
+            return Err(PdoError::TooManyEntries(entries.len()));
+        }
         let mut bits = 0u32;
         for (i, e) in entries.iter().enumerate() {
             if !(1..=64).contains(&e.bits) {
@@ -214,7 +259,7 @@ impl PdoMapping {
     }
 
     /// The raw bit pattern of each entry.
-    pub fn unpack_raw(&self, payload: &[u8]) -> Result<Vec<u64>, PdoError> {
+    pub fn unpack_raw(&self, payload: &[u8]) -> Result<PdoValues<u64>, PdoError> {
         let expected = self.dlc();
         if payload.len() < expected {
             return Err(PdoError::Truncated {
@@ -232,26 +277,24 @@ impl PdoMapping {
         word[..expected].copy_from_slice(payload);
         let word = u64::from_le_bytes(word);
         let mut at = 0u32;
-        Ok(self
-            .entries
-            .iter()
-            .map(|e| {
-                let v = word.checked_shr(at).unwrap_or(0) & e.mask();
-                at += u32::from(e.bits);
-                v
-            })
-            .collect())
+        let mut out = PdoValues::from_slice(&[]);
+        for (i, e) in self.entries.iter().enumerate() {
+            out.vals[i] = word.checked_shr(at).unwrap_or(0) & e.mask();
+            at += u32::from(e.bits);
+        }
+        out.len = self.entries.len() as u8;
+        Ok(out)
     }
 
     /// The engineering value of each entry.
-    pub fn unpack(&self, payload: &[u8]) -> Result<Vec<f64>, PdoError> {
+    pub fn unpack(&self, payload: &[u8]) -> Result<PdoValues<f64>, PdoError> {
         let raw = self.unpack_raw(payload)?;
-        Ok(self
-            .entries
-            .iter()
-            .zip(raw)
-            .map(|(e, r)| e.to_eng(r))
-            .collect())
+        let mut out = PdoValues::from_slice(&[]);
+        for (i, (e, r)) in self.entries.iter().zip(raw.iter()).enumerate() {
+            out.vals[i] = e.to_eng(*r);
+        }
+        out.len = raw.len;
+        Ok(out)
     }
 
     /// Pack raw bit patterns, one per entry; each must fit its bit length (signed ones may be
@@ -293,14 +336,13 @@ impl PdoMapping {
                 got: values.len(),
             });
         }
-        let mut raw = Vec::with_capacity(values.len());
+        let mut raw = [0u64; MAX_PDO_ENTRIES];
         for (i, (e, &v)) in self.entries.iter().zip(values).enumerate() {
-            raw.push(
-                e.from_eng(v)
-                    .ok_or(PdoError::OutOfRange { entry: i, value: v })?,
-            );
+            raw[i] = e
+                .from_eng(v)
+                .ok_or(PdoError::OutOfRange { entry: i, value: v })?;
         }
-        self.pack_raw(&raw)
+        self.pack_raw(&raw[..values.len()])
     }
 }
 
@@ -428,7 +470,8 @@ mod tests {
             let raw: Vec<u64> = m.entries().iter().zip(seed).map(|(e, s)| s & e.mask()).collect();
             let packed = m.pack_raw(&raw).unwrap();
             prop_assert_eq!(packed.as_bytes().len(), m.dlc());
-            prop_assert_eq!(m.unpack_raw(packed.as_bytes()).unwrap(), raw);
+            let back = m.unpack_raw(packed.as_bytes()).unwrap();
+            prop_assert_eq!(back.as_slice(), raw.as_slice());
         }
 
         #[test]

@@ -698,7 +698,7 @@ fn drive_link_routes_by_transfer_and_restarts_after_reboot() {
     let pdo = MasterEvent::Pdo {
         node: link.node(),
         cob_id: 0x182,
-        values: vec![f64::from(0x0250u16), 0.0, 0.0],
+        values: crate::canopen::pdo::PdoValues::from_slice(&[f64::from(0x0250u16), 0.0, 0.0]),
     };
     assert!(link.handle_event(&pdo, now));
     assert_eq!(
