@@ -1,9 +1,11 @@
 //! The controller of the trunk-bending machine: what `tbm` is made of.
 //!
+//! - [`bridge`]: PDO values to one `Sample` per cycle, drive commands to RPDO values.
 //! - [`recorder`]: the trial folder (`samples.csv`, `trial.json`, `events.jsonl`, `bus.log`),
 //!   written off the real-time thread.
 //!
 //! The binary (`src/main.rs`) is a thin shell over these modules and the other crates.
 #![deny(missing_docs)]
 
+pub mod bridge;
 pub mod recorder;

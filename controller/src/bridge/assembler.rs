@@ -1,0 +1,189 @@
+//! One [`Sample`] per cycle from the PDOs of that cycle. A field whose PDO did not arrive in the
+//! cycle stays `None` (stale); nothing is carried over from the previous cycle.
+
+use firmware_bridge::cia402::{PowerState, Statusword};
+use protocols::{DriveFeedback, DriveStatus, Sample};
+
+use super::signals::{DriveSlots, Signals, Slot};
+
+/// Builds the cycle's sample from PDO values.
+#[derive(Debug, Clone)]
+pub struct SampleAssembler {
+    signals: Signals,
+    sample: Sample,
+    /// Bit i: `signals.expected_tpdos[i]` arrived this cycle.
+    arrived: u64,
+    all: u64,
+}
+
+/// The drive status a statusword shows.
+pub fn drive_status(statusword: u16) -> DriveStatus {
+    match PowerState::from_statusword(Statusword::from_bits_retain(statusword)) {
+        Some(PowerState::OperationEnabled) => DriveStatus::Enabled,
+        Some(PowerState::QuickStopActive) => DriveStatus::QuickStop,
+        Some(PowerState::Fault | PowerState::FaultReactionActive) => DriveStatus::Fault,
+        _ => DriveStatus::Disabled,
+    }
+}
+
+fn take(slot: Slot, cob_id: u16, values: &[f64]) -> Option<f64> {
+    if slot.cob_id == cob_id {
+        values.get(slot.position).copied().filter(|v| v.is_finite())
+    } else {
+        None
+    }
+}
+
+fn drive_fields(fb: &mut DriveFeedback, slots: &DriveSlots, cob_id: u16, values: &[f64]) {
+    if let Some(sw) = take(slots.statusword, cob_id, values) {
+        fb.status = Some(drive_status(sw as u16));
+    }
+    if let Some(v) = take(slots.position_deg, cob_id, values) {
+        fb.position_deg = Some(v);
+    }
+    if let Some(v) = take(slots.torque_nm, cob_id, values) {
+        fb.torque_actual_nm = Some(v);
+    }
+    if let Some(v) = slots.velocity_deg_s.and_then(|s| take(s, cob_id, values)) {
+        fb.velocity_deg_s = Some(v);
+    }
+}
+
+impl SampleAssembler {
+    /// An assembler for these signals (at most 64 expected TPDOs).
+    pub fn new(signals: Signals) -> Self {
+        let n = signals.expected_tpdos.len().min(64);
+        let all = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+        Self {
+            signals,
+            sample: Sample::default(),
+            arrived: 0,
+            all,
+        }
+    }
+
+    /// The resolved signals.
+    pub fn signals(&self) -> &Signals {
+        &self.signals
+    }
+
+    /// Start a new cycle: every field becomes stale until its PDO arrives.
+    pub fn begin(&mut self, cycle: u64, t_s: f64) {
+        self.sample = Sample {
+            cycle,
+            t_s,
+            ..Sample::default()
+        };
+        self.arrived = 0;
+    }
+
+    /// Take the values of one received TPDO.
+    pub fn on_pdo(&mut self, cob_id: u16, values: &[f64]) {
+        let s = &self.signals;
+        let x = &mut self.sample;
+        if let Some(i) = s.expected_tpdos.iter().position(|c| *c == cob_id) {
+            self.arrived |= 1 << i.min(63);
+        }
+        macro_rules! set {
+            ($field:ident, $slot:expr) => {
+                if let Some(v) = take($slot, cob_id, values) {
+                    x.$field = Some(v);
+                }
+            };
+        }
+        set!(torque_a_nm, s.torque_a_nm);
+        set!(torque_b_nm, s.torque_b_nm);
+        set!(angle_a_deg, s.angle_a_deg);
+        set!(angle_b_deg, s.angle_b_deg);
+        set!(angle_s_deg, s.angle_s_deg);
+        if let Some(slot) = s.lumbar_deg {
+            set!(lumbar_deg, slot);
+        }
+        if let Some(v) = take(s.estop, cob_id, values) {
+            x.estop_pressed = Some(v != 0.0);
+        }
+        drive_fields(&mut x.drive_a, &s.drive_a, cob_id, values);
+        drive_fields(&mut x.drive_b, &s.drive_b, cob_id, values);
+    }
+
+    /// Record the drives' heartbeat health and any EMCY of this cycle.
+    pub fn set_drive_health(&mut self, heartbeat_ok: [bool; 2], emcy_code: [Option<u16>; 2]) {
+        self.sample.drive_a.heartbeat_ok = heartbeat_ok[0];
+        self.sample.drive_b.heartbeat_ok = heartbeat_ok[1];
+        self.sample.drive_a.emcy_code = emcy_code[0];
+        self.sample.drive_b.emcy_code = emcy_code[1];
+    }
+
+    /// Whether every expected TPDO of this cycle has arrived.
+    pub fn complete(&self) -> bool {
+        self.arrived & self.all == self.all
+    }
+
+    /// The sample so far.
+    pub fn sample(&self) -> &Sample {
+        &self.sample
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use firmware_bridge::busmap::BusMap;
+
+    fn assembler() -> SampleAssembler {
+        SampleAssembler::new(Signals::resolve(&BusMap::builtin(), true).unwrap())
+    }
+
+    #[test]
+    fn fields_fill_from_their_pdos_and_nothing_is_carried_over() {
+        let mut a = assembler();
+        let s = a.signals().clone();
+        a.begin(1, 0.02);
+        assert!(!a.complete());
+        // sensor TPDO1: torque_a, torque_b, angle_a, angle_b
+        a.on_pdo(s.torque_a_nm.cob_id, &[12.5, -1.0, -50.0, 3.0]);
+        assert_eq!(a.sample().torque_a_nm, Some(12.5));
+        assert_eq!(a.sample().angle_a_deg, Some(-50.0));
+        assert_eq!(a.sample().angle_s_deg, None, "its PDO has not arrived");
+        a.on_pdo(s.drive_a.statusword.cob_id, &[0x0627 as f64, -50.1, 11.9]);
+        assert_eq!(a.sample().drive_a.status, Some(DriveStatus::Enabled));
+        assert_eq!(a.sample().drive_a.torque_actual_nm, Some(11.9));
+        a.begin(2, 0.04);
+        assert_eq!(
+            a.sample().torque_a_nm,
+            None,
+            "stale in the next cycle until it arrives again"
+        );
+        assert_eq!(a.sample().cycle, 2);
+    }
+
+    #[test]
+    fn complete_when_every_expected_tpdo_arrived() {
+        let mut a = assembler();
+        a.begin(0, 0.0);
+        for cob in a.signals().expected_tpdos.clone() {
+            assert!(!a.complete());
+            a.on_pdo(cob, &[0.0; 8]);
+        }
+        assert!(a.complete());
+    }
+
+    #[test]
+    fn non_finite_values_are_stale_not_numbers() {
+        let mut a = assembler();
+        let s = a.signals().clone();
+        a.begin(0, 0.0);
+        a.on_pdo(s.torque_a_nm.cob_id, &[f64::NAN, 0.0, f64::INFINITY, 0.0]);
+        assert_eq!(a.sample().torque_a_nm, None);
+        assert_eq!(a.sample().angle_a_deg, None);
+    }
+
+    #[test]
+    fn statusword_maps_to_drive_status() {
+        assert_eq!(drive_status(0x0627), DriveStatus::Enabled);
+        assert_eq!(drive_status(0x0607), DriveStatus::QuickStop);
+        assert_eq!(drive_status(0x0608), DriveStatus::Fault);
+        assert_eq!(drive_status(0x0640), DriveStatus::Disabled);
+        assert_eq!(drive_status(0x0621), DriveStatus::Disabled);
+    }
+}
