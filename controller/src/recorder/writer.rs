@@ -128,7 +128,11 @@ fn classify(e: &io::Error) -> RecorderFault {
 impl Recorder {
     /// Create the trial folder `dir` (new, or existing and empty), write `trial.json` and the CSV
     /// header, and start the writer thread.
-    pub fn create(dir: &Path, meta: &TrialMeta, options: RecorderOptions) -> Result<Self, TrialDirError> {
+    pub fn create(
+        dir: &Path,
+        meta: &TrialMeta,
+        options: RecorderOptions,
+    ) -> Result<Self, TrialDirError> {
         if options.extra_columns.len() > MAX_EXTRA {
             return Err(TrialDirError::TooManyColumns(options.extra_columns.len()));
         }
@@ -146,7 +150,10 @@ impl Recorder {
         write_meta(dir, meta).map_err(io_err)?;
         let mut samples = BufWriter::new(create(&dir.join("samples.csv"))?);
         let events = BufWriter::new(create(&dir.join("events.jsonl"))?);
-        let bus = LogWriter::new(BufWriter::new(create(&dir.join("bus.log"))?), options.bus_iface.clone());
+        let bus = LogWriter::new(
+            BufWriter::new(create(&dir.join("bus.log"))?),
+            options.bus_iface.clone(),
+        );
         let header = row::header(&options.extra_columns);
         samples
             .write_all(header.as_bytes())
@@ -218,7 +225,13 @@ impl Drop for Recorder {
     }
 }
 
-fn run(rx: Receiver<Record>, mut files: Files, health: Arc<RecorderHealth>, n_extra: usize, flush_every: Duration) {
+fn run(
+    rx: Receiver<Record>,
+    mut files: Files,
+    health: Arc<RecorderHealth>,
+    n_extra: usize,
+    flush_every: Duration,
+) {
     let mut line = String::with_capacity(256);
     let mut last_flush = Instant::now();
     let mut rows = 0u64;
@@ -272,7 +285,12 @@ fn run(rx: Receiver<Record>, mut files: Files, health: Arc<RecorderHealth>, n_ex
 }
 
 /// Hand buffered data to the kernel and sync it, so a crash loses at most one flush period.
-fn flush_all(files: &mut Files, health: &RecorderHealth, rows: &mut u64, frames: &mut u64) -> io::Result<()> {
+fn flush_all(
+    files: &mut Files,
+    health: &RecorderHealth,
+    rows: &mut u64,
+    frames: &mut u64,
+) -> io::Result<()> {
     files.samples.flush()?;
     files.events.flush()?;
     files.bus.flush()?;
@@ -317,9 +335,13 @@ mod tests {
         )
         .unwrap();
         for c in 0..100 {
-            rec.try_record(Record::Row(Row::new(sample(c), Phase::Flexion, 0, "armed"))).unwrap();
-            rec.try_record(Record::Frame(Duration::from_secs(1), CanFrame::std(0x80, &[]).unwrap()))
+            rec.try_record(Record::Row(Row::new(sample(c), Phase::Flexion, 0, "armed")))
                 .unwrap();
+            rec.try_record(Record::Frame(
+                Duration::from_secs(1),
+                CanFrame::std(0x80, &[]).unwrap(),
+            ))
+            .unwrap();
         }
         rec.try_record(Record::Event(Event::Note {
             cycle: 99,
@@ -334,7 +356,8 @@ mod tests {
         assert_eq!(log.lines().count(), 100);
         let ev = fs::read_to_string(dir.join("events.jsonl")).unwrap();
         assert!(ev.contains("\"event\":\"note\""), "{ev}");
-        let meta: TrialMeta = serde_json::from_str(&fs::read_to_string(dir.join("trial.json")).unwrap()).unwrap();
+        let meta: TrialMeta =
+            serde_json::from_str(&fs::read_to_string(dir.join("trial.json")).unwrap()).unwrap();
         assert_eq!(meta.subject, "s01");
         let _ = fs::remove_dir_all(&dir);
     }
@@ -365,7 +388,10 @@ mod tests {
         .unwrap();
         // Far more than the queue holds, faster than any disk: some must be refused, none block.
         let refused = (0..100_000)
-            .filter(|&c| rec.try_record(Record::Row(Row::new(sample(c), Phase::Idle, 0, "armed"))).is_err())
+            .filter(|&c| {
+                rec.try_record(Record::Row(Row::new(sample(c), Phase::Idle, 0, "armed")))
+                    .is_err()
+            })
             .count();
         assert!(refused > 0);
         drop(rec);
@@ -395,14 +421,19 @@ mod tests {
         let h = health.clone();
         let t = thread::spawn(move || run(rx, files, h, 0, Duration::from_millis(1)));
         for c in 0..10 {
-            tx.send(Record::Row(Row::new(sample(c), Phase::Idle, 0, "armed"))).unwrap();
+            tx.send(Record::Row(Row::new(sample(c), Phase::Idle, 0, "armed")))
+                .unwrap();
         }
         // Let the rows be flushed before the disk "fills up".
         while health.rows_written() < 10 {
             thread::sleep(Duration::from_millis(1));
         }
         for _ in 0..10 {
-            tx.send(Record::Frame(Duration::ZERO, CanFrame::std(0x80, &[]).unwrap())).unwrap();
+            tx.send(Record::Frame(
+                Duration::ZERO,
+                CanFrame::std(0x80, &[]).unwrap(),
+            ))
+            .unwrap();
         }
         while health.fault().is_none() {
             thread::sleep(Duration::from_millis(1));
@@ -414,7 +445,11 @@ mod tests {
         t.join().unwrap();
         assert_eq!(health.fault(), Some(RecorderFault::DiskFull));
         let text = fs::read_to_string(dir.join("samples.csv")).unwrap();
-        assert_eq!(text.lines().count(), 11, "header and the 10 rows before the fault, intact");
+        assert_eq!(
+            text.lines().count(),
+            11,
+            "header and the 10 rows before the fault, intact"
+        );
         let _ = fs::remove_dir_all(&dir);
     }
 }

@@ -1,0 +1,10 @@
+//! Keeping time: absolute deadlines, overrun counting, and a real-time thread where the system
+//! permits. The cycle logic itself never reads a clock; it is handed `now`.
+
+mod clock;
+mod pacer;
+mod thread;
+
+pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use pacer::{Pacer, Wake};
+pub use thread::{RtSetup, spawn_rt};

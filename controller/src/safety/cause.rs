@@ -1,0 +1,466 @@
+//! *Trip causes*: why the supervisor removed torque, with the values that made it do so.
+//!
+//! Every cause has a fieldless [`CauseKind`]; the latched set of a trip is a [`CauseSet`], a
+//! bitset over the kinds, so that keeping "every cause seen while tripped" never allocates.
+
+use std::fmt;
+
+use protocols::Sample;
+use serde::{Serialize, Serializer};
+
+/// One of the two motor axes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub(crate) enum Axis {
+    /// Motor A: flexion/extension about axis A.
+    A,
+    /// Motor B: length adjustment about joint B.
+    B,
+}
+
+impl Axis {
+    /// Both axes, in command order (`commands[0]` is A).
+    pub(crate) const BOTH: [Axis; 2] = [Axis::A, Axis::B];
+
+    /// Index into per-axis arrays: A = 0, B = 1.
+    pub(crate) fn index(self) -> usize {
+        match self {
+            Axis::A => 0,
+            Axis::B => 1,
+        }
+    }
+}
+
+/// A sample field whose absence (stale, or a non-finite value) trips.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum Field {
+    /// Strain-gauge torque A (`Sample::torque_a_nm`).
+    TorqueA,
+    /// Strain-gauge torque B (`Sample::torque_b_nm`).
+    TorqueB,
+    /// Angle sensor A (`Sample::angle_a_deg`).
+    AngleA,
+    /// Angle sensor B (`Sample::angle_b_deg`).
+    AngleB,
+    /// Angle sensor S (`Sample::angle_s_deg`).
+    AngleS,
+    /// The e-stop input (`Sample::estop_pressed`).
+    Estop,
+    /// Drive A's statusword (`Sample::drive_a.status`).
+    DriveAStatus,
+    /// Drive B's statusword (`Sample::drive_b.status`).
+    DriveBStatus,
+}
+
+impl Field {
+    /// Every watched field, in evaluation order.
+    pub(crate) const ALL: [Field; 8] = [
+        Field::TorqueA,
+        Field::TorqueB,
+        Field::AngleA,
+        Field::AngleB,
+        Field::AngleS,
+        Field::Estop,
+        Field::DriveAStatus,
+        Field::DriveBStatus,
+    ];
+
+    /// Index into per-field arrays (position in [`Field::ALL`]).
+    pub(crate) fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Whether this field carries a usable value in `s` (present and, for numbers, finite).
+    pub(crate) fn is_fresh(self, s: &Sample) -> bool {
+        fn finite(v: Option<f64>) -> bool {
+            v.is_some_and(f64::is_finite)
+        }
+        match self {
+            Field::TorqueA => finite(s.torque_a_nm),
+            Field::TorqueB => finite(s.torque_b_nm),
+            Field::AngleA => finite(s.angle_a_deg),
+            Field::AngleB => finite(s.angle_b_deg),
+            Field::AngleS => finite(s.angle_s_deg),
+            Field::Estop => s.estop_pressed.is_some(),
+            Field::DriveAStatus => s.drive_a.status.is_some(),
+            Field::DriveBStatus => s.drive_b.status.is_some(),
+        }
+    }
+
+    fn stale_kind(self) -> CauseKind {
+        match self {
+            Field::TorqueA => CauseKind::StaleTorqueA,
+            Field::TorqueB => CauseKind::StaleTorqueB,
+            Field::AngleA => CauseKind::StaleAngleA,
+            Field::AngleB => CauseKind::StaleAngleB,
+            Field::AngleS => CauseKind::StaleAngleS,
+            Field::Estop => CauseKind::StaleEstop,
+            Field::DriveAStatus => CauseKind::StaleDriveAStatus,
+            Field::DriveBStatus => CauseKind::StaleDriveBStatus,
+        }
+    }
+}
+
+/// Where a measured velocity came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum VelocitySource {
+    /// Difference of two consecutive angle-sensor readings.
+    AngleSensor,
+    /// The drive's velocity actual (0x606C).
+    Drive,
+}
+
+/// Why a proposed setpoint was refused (it never reaches the drive).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum SetpointFault {
+    /// A NaN or infinite target, velocity or torque.
+    NotFinite,
+    /// A position target with neither a previous command nor a measured position to limit the
+    /// step against.
+    NoPositionReference,
+}
+
+/// Why the supervisor tripped, with the values that caused it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "cause")]
+pub(crate) enum TripCause {
+    /// Power-on / restart interlock: a new supervisor starts tripped and needs an acknowledge.
+    StartInterlock,
+    /// Strain-gauge torque over its limit (strictly greater).
+    TorqueOverLimit {
+        /// Axis.
+        axis: Axis,
+        /// Measured torque, N m.
+        torque_nm: f64,
+        /// The limit, N m.
+        limit_nm: f64,
+    },
+    /// Measured angular velocity over the trip bound.
+    VelocityOverLimit {
+        /// Axis.
+        axis: Axis,
+        /// Where the velocity was measured.
+        source: VelocitySource,
+        /// Measured velocity, deg/s.
+        velocity_deg_s: f64,
+        /// The trip bound, deg/s.
+        limit_deg_s: f64,
+    },
+    /// Angle sensor outside the machine's angle range.
+    AngleOutOfRange {
+        /// Axis.
+        axis: Axis,
+        /// Measured angle, deg.
+        angle_deg: f64,
+        /// Range minimum, deg.
+        min_deg: f64,
+        /// Range maximum, deg.
+        max_deg: f64,
+    },
+    /// Angle sensor A outside the subject's ROM widened by its margin.
+    RomExceeded {
+        /// Measured phi_A, deg.
+        angle_deg: f64,
+        /// ROM minimum minus margin, deg.
+        min_deg: f64,
+        /// ROM maximum plus margin, deg.
+        max_deg: f64,
+    },
+    /// A field missing (or non-finite) for more consecutive cycles than its tolerance.
+    Stale {
+        /// The field.
+        field: Field,
+        /// Consecutive cycles without a usable value.
+        cycles: u32,
+    },
+    /// A drive's heartbeat not within its consumer time for more cycles than tolerated.
+    HeartbeatLost {
+        /// Axis.
+        axis: Axis,
+        /// Consecutive cycles without heartbeat.
+        cycles: u32,
+    },
+    /// An EMCY from a drive.
+    Emcy {
+        /// Axis.
+        axis: Axis,
+        /// EMCY error code.
+        code: u16,
+    },
+    /// A drive in Fault while it was asked to follow a setpoint.
+    DriveFault {
+        /// Axis.
+        axis: Axis,
+    },
+    /// Gauge torque and drive torque actual disagree beyond the threshold for too long.
+    TorqueDisagreement {
+        /// Axis.
+        axis: Axis,
+        /// Strain-gauge torque, N m.
+        gauge_nm: f64,
+        /// Drive torque actual (0x6077), N m.
+        drive_nm: f64,
+        /// Consecutive disagreeing cycles.
+        cycles: u32,
+    },
+    /// Angle sensor A and drive A position actual disagree beyond the threshold for too long.
+    AngleDisagreement {
+        /// Angle sensor A, deg.
+        sensor_deg: f64,
+        /// Drive A position actual (0x6064), deg.
+        drive_deg: f64,
+        /// Consecutive disagreeing cycles.
+        cycles: u32,
+    },
+    /// The loop missed more cycles than tolerated.
+    LoopOverrun {
+        /// Cycles missed before this one.
+        missed_cycles: u32,
+    },
+    /// The operator's stop.
+    OperatorStop,
+    /// The e-stop input is pressed.
+    EstopPressed,
+    /// No sign of the operator's UI within the watchdog time while a protocol runs.
+    OperatorAbsent {
+        /// Cycles since the UI was last seen (`None`: never).
+        cycles_ago: Option<u32>,
+    },
+    /// The recorder's queue is full: a sample would be lost.
+    RecorderFull,
+    /// A proposed setpoint the filter refuses.
+    InvalidSetpoint {
+        /// Axis.
+        axis: Axis,
+        /// Why.
+        fault: SetpointFault,
+    },
+}
+
+impl TripCause {
+    /// The kind of this cause.
+    pub(crate) fn kind(&self) -> CauseKind {
+        use CauseKind as K;
+        let by_axis = |axis: &Axis, a: K, b: K| match axis {
+            Axis::A => a,
+            Axis::B => b,
+        };
+        match self {
+            TripCause::StartInterlock => K::StartInterlock,
+            TripCause::TorqueOverLimit { axis, .. } => {
+                by_axis(axis, K::TorqueAOverLimit, K::TorqueBOverLimit)
+            }
+            TripCause::VelocityOverLimit { axis, .. } => {
+                by_axis(axis, K::VelocityAOverLimit, K::VelocityBOverLimit)
+            }
+            TripCause::AngleOutOfRange { axis, .. } => {
+                by_axis(axis, K::AngleAOutOfRange, K::AngleBOutOfRange)
+            }
+            TripCause::RomExceeded { .. } => K::RomExceeded,
+            TripCause::Stale { field, .. } => field.stale_kind(),
+            TripCause::HeartbeatLost { axis, .. } => {
+                by_axis(axis, K::HeartbeatLostA, K::HeartbeatLostB)
+            }
+            TripCause::Emcy { axis, .. } => by_axis(axis, K::EmcyA, K::EmcyB),
+            TripCause::DriveFault { axis } => by_axis(axis, K::DriveFaultA, K::DriveFaultB),
+            TripCause::TorqueDisagreement { axis, .. } => {
+                by_axis(axis, K::TorqueDisagreementA, K::TorqueDisagreementB)
+            }
+            TripCause::AngleDisagreement { .. } => K::AngleDisagreementA,
+            TripCause::LoopOverrun { .. } => K::LoopOverrun,
+            TripCause::OperatorStop => K::OperatorStop,
+            TripCause::EstopPressed => K::EstopPressed,
+            TripCause::OperatorAbsent { .. } => K::OperatorAbsent,
+            TripCause::RecorderFull => K::RecorderFull,
+            TripCause::InvalidSetpoint { axis, .. } => {
+                by_axis(axis, K::InvalidSetpointA, K::InvalidSetpointB)
+            }
+        }
+    }
+}
+
+macro_rules! cause_kinds {
+    ($($kind:ident => $name:literal, $doc:literal;)*) => {
+        /// The kind of a [`TripCause`], without its values: one bit of a [`CauseSet`].
+        ///
+        /// The order is the evaluation order: when several causes appear in the same cycle, the
+        /// first kind in this order is the trip's primary cause (the torque limit comes first).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u8)]
+        pub(crate) enum CauseKind {
+            $(#[doc = $doc] $kind,)*
+        }
+
+        impl CauseKind {
+            /// Every kind, in evaluation order.
+            pub(crate) const ALL: &'static [CauseKind] = &[$(CauseKind::$kind,)*];
+
+            /// The name written in events.jsonl and in refusals.
+            pub(crate) fn name(self) -> &'static str {
+                match self {
+                    $(CauseKind::$kind => $name,)*
+                }
+            }
+        }
+    };
+}
+
+cause_kinds! {
+    TorqueAOverLimit => "torque_a_over_limit", "|M_A| over its limit.";
+    TorqueBOverLimit => "torque_b_over_limit", "|M_B| over its limit.";
+    EstopPressed => "estop_pressed", "The e-stop input is pressed.";
+    OperatorStop => "operator_stop", "The operator's stop.";
+    InvalidSetpointA => "invalid_setpoint_a", "A refused setpoint for axis A.";
+    InvalidSetpointB => "invalid_setpoint_b", "A refused setpoint for axis B.";
+    RomExceeded => "rom_exceeded", "phi_A outside the subject's ROM plus margin.";
+    AngleAOutOfRange => "angle_a_out_of_range", "phi_A outside the machine range.";
+    AngleBOutOfRange => "angle_b_out_of_range", "phi_B outside the machine range.";
+    VelocityAOverLimit => "velocity_a_over_limit", "Axis A velocity over its trip bound.";
+    VelocityBOverLimit => "velocity_b_over_limit", "Axis B velocity over its trip bound.";
+    StaleTorqueA => "stale_torque_a", "Torque A missing.";
+    StaleTorqueB => "stale_torque_b", "Torque B missing.";
+    StaleAngleA => "stale_angle_a", "Angle A missing.";
+    StaleAngleB => "stale_angle_b", "Angle B missing.";
+    StaleAngleS => "stale_angle_s", "Angle S missing.";
+    StaleEstop => "stale_estop", "E-stop input missing.";
+    StaleDriveAStatus => "stale_drive_a_status", "Drive A statusword missing.";
+    StaleDriveBStatus => "stale_drive_b_status", "Drive B statusword missing.";
+    HeartbeatLostA => "heartbeat_lost_a", "Drive A heartbeat lost.";
+    HeartbeatLostB => "heartbeat_lost_b", "Drive B heartbeat lost.";
+    EmcyA => "emcy_a", "EMCY from drive A.";
+    EmcyB => "emcy_b", "EMCY from drive B.";
+    DriveFaultA => "drive_fault_a", "Drive A in Fault.";
+    DriveFaultB => "drive_fault_b", "Drive B in Fault.";
+    TorqueDisagreementA => "torque_disagreement_a", "Gauge A vs drive A torque.";
+    TorqueDisagreementB => "torque_disagreement_b", "Gauge B vs drive B torque.";
+    AngleDisagreementA => "angle_disagreement_a", "Angle sensor A vs drive A position.";
+    LoopOverrun => "loop_overrun", "More missed cycles than tolerated.";
+    OperatorAbsent => "operator_absent", "Operator-presence watchdog expired.";
+    RecorderFull => "recorder_full", "The recorder's queue is full.";
+    StartInterlock => "start_interlock", "Restart interlock after power-on.";
+}
+
+/// Number of cause kinds (the size of per-kind arrays).
+pub(crate) const CAUSE_KINDS: usize = CauseKind::ALL.len();
+
+// A `CauseSet` is a `u64`.
+const _: () = assert!(CAUSE_KINDS <= 64);
+
+impl CauseKind {
+    /// Index into per-kind arrays.
+    pub(crate) fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl fmt::Display for CauseKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A set of cause kinds (a bitset: `Copy`, never allocates). Iterates in evaluation order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) struct CauseSet(u64);
+
+impl CauseSet {
+    /// The empty set.
+    pub(crate) const EMPTY: CauseSet = CauseSet(0);
+
+    /// Add a kind.
+    pub(crate) fn insert(&mut self, kind: CauseKind) {
+        self.0 |= 1 << kind.index();
+    }
+
+    /// Whether the set holds `kind`.
+    pub(crate) fn contains(self, kind: CauseKind) -> bool {
+        self.0 & (1 << kind.index()) != 0
+    }
+
+    /// Whether the set is empty.
+    pub(crate) fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// Number of kinds in the set.
+    pub(crate) fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    /// The kinds in the set, in evaluation order.
+    pub(crate) fn iter(self) -> impl Iterator<Item = CauseKind> {
+        CauseKind::ALL.iter().copied().filter(move |k| self.contains(*k))
+    }
+}
+
+impl fmt::Display for CauseSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, kind) in self.iter().enumerate() {
+            if i > 0 {
+                f.write_str(", ")?;
+            }
+            f.write_str(kind.name())?;
+        }
+        Ok(())
+    }
+}
+
+impl Serialize for CauseSet {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_seq(self.iter().map(CauseKind::name))
+    }
+}
+
+/// A latched cause: what, in which cycle, and the sample that showed it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub(crate) struct Trip {
+    /// `Sample::cycle` of the cycle that latched it.
+    pub(crate) cycle: u64,
+    /// The cause and its values.
+    pub(crate) cause: TripCause,
+    /// The sample of that cycle.
+    pub(crate) sample: Sample,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kinds_are_unique_and_indexed_in_order() {
+        for (i, k) in CauseKind::ALL.iter().enumerate() {
+            assert_eq!(k.index(), i);
+        }
+        let mut names: Vec<_> = CauseKind::ALL.iter().map(|k| k.name()).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), CAUSE_KINDS);
+    }
+
+    #[test]
+    fn torque_a_is_the_first_kind() {
+        assert_eq!(CauseKind::ALL[0], CauseKind::TorqueAOverLimit);
+    }
+
+    #[test]
+    fn set_lists_kinds_in_order() {
+        let mut s = CauseSet::EMPTY;
+        s.insert(CauseKind::RecorderFull);
+        s.insert(CauseKind::TorqueAOverLimit);
+        s.insert(CauseKind::TorqueAOverLimit);
+        assert_eq!(s.len(), 2);
+        assert_eq!(s.to_string(), "torque_a_over_limit, recorder_full");
+        assert!(s.contains(CauseKind::RecorderFull));
+        assert!(!s.contains(CauseKind::EmcyA));
+    }
+
+    #[test]
+    fn field_index_matches_all() {
+        for (i, f) in Field::ALL.iter().enumerate() {
+            assert_eq!(f.index(), i);
+        }
+    }
+}

@@ -1,0 +1,623 @@
+//! The *supervisor*: one pure state machine, called once per 20 ms cycle with that cycle's
+//! sample, the protocol's proposed setpoint and the loop's own flags; it returns the safety
+//! state and the filtered command for both drives.
+//!
+//! Order inside [`Supervisor::cycle`] (DESIGN.md "One 20 ms cycle", step 4):
+//! 1. judge the measurement (layer 3) and the loop's flags; any cause trips, and the trip is
+//!    latched with the cause and the sample;
+//! 2. only if still armed, filter the proposed setpoint (layer 2);
+//! 3. tripped: both drives get quick stop (always in the tripping cycle itself), then disable
+//!    once the drive reports disabled or fault or after `quick_stop_max_cycles` (layer 4).
+//!
+//! No clock, no I/O, no allocation, no panics: counts are in cycles, storage is fixed-size.
+
+use protocols::sample::SAMPLE_PERIOD_S;
+use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, Sample, Setpoint};
+use thiserror::Error;
+
+use super::cause::{
+    Axis, CAUSE_KINDS, CauseKind, CauseSet, Field, Trip, TripCause, VelocitySource,
+};
+use super::filter::{AxisContext, DriveCommand, filter_axis};
+use super::limits::{Limits, LimitsError};
+
+/// What the loop hands the supervisor each cycle.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CycleInput<'a> {
+    /// This cycle's sample (stale fields are `None`).
+    pub(crate) sample: &'a Sample,
+    /// The protocol's proposed setpoint for the next cycle.
+    pub(crate) proposed: &'a Setpoint,
+    /// Cycles the loop missed before this one (0 when on time).
+    pub(crate) missed_cycles: u32,
+    /// The operator pressed stop (UI or CLI) since the last cycle.
+    pub(crate) operator_stop: bool,
+    /// Cycles since the operator's UI was last heard from (`None`: never).
+    pub(crate) ui_alive_cycles_ago: Option<u32>,
+    /// The recorder's queue refused this cycle's row.
+    pub(crate) recorder_full: bool,
+    /// A protocol is running (limits are frozen, the operator watchdog is armed).
+    pub(crate) protocol_running: bool,
+}
+
+/// The supervisor's verdict.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum SafetyState {
+    /// Setpoints are filtered and followed.
+    Armed,
+    /// Armed, and a torque is in the warning band: the protocol must hold or reverse.
+    Warning,
+    /// Torque removed until acknowledged.
+    Tripped {
+        /// The first cause of this trip.
+        primary: TripCause,
+        /// Every cause latched since (including the primary).
+        causes: CauseSet,
+    },
+}
+
+impl SafetyState {
+    /// The word written in `samples.csv`'s `safety` column.
+    pub(crate) fn as_str(&self) -> &'static str {
+        match self {
+            SafetyState::Armed => "armed",
+            SafetyState::Warning => "warning",
+            SafetyState::Tripped { .. } => "tripped",
+        }
+    }
+}
+
+/// What the supervisor decided this cycle.
+#[must_use = "the commands are what the drives must get this cycle"]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct CycleOutput {
+    /// The state after this cycle.
+    pub(crate) state: SafetyState,
+    /// A torque is in the warning band (also while tripped): the protocol holds or reverses.
+    pub(crate) warning: bool,
+    /// The commands for drive A (`[0]`) and drive B (`[1]`).
+    pub(crate) commands: [DriveCommand; 2],
+    /// The trip that began in this cycle (its primary cause), for events.jsonl.
+    pub(crate) new_trip: Option<Trip>,
+    /// Every cause latched in this cycle (details: [`Supervisor::trip`]).
+    pub(crate) new_causes: CauseSet,
+}
+
+/// An acknowledge the supervisor refused.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub(crate) enum AckRefused {
+    /// Nothing is latched.
+    #[error("nothing to acknowledge: the supervisor is not tripped")]
+    NotTripped,
+    /// The protocol must be stopped first, or it would resume pushing.
+    #[error("a protocol is still running: stop it before acknowledging")]
+    ProtocolRunning,
+    /// These conditions are still present.
+    #[error("causes still present: {0}")]
+    CausesRemain(CauseSet),
+}
+
+/// A `set_limits` the supervisor refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub(crate) enum SetLimitsRefused {
+    /// Limits are fixed for the duration of a protocol (DESIGN.md layer 4).
+    #[error("limits cannot change while a protocol runs")]
+    ProtocolRunning,
+    /// The new limits are invalid.
+    #[error(transparent)]
+    Invalid(#[from] LimitsError),
+}
+
+/// The loop's flags of the last cycle (the "current" state of the non-sample causes).
+#[derive(Debug, Clone, Copy, Default)]
+struct Flags {
+    missed_cycles: u32,
+    operator_stop: bool,
+    ui_alive_cycles_ago: Option<u32>,
+    recorder_full: bool,
+    protocol_running: bool,
+}
+
+/// Where a drive is in the quick-stop-then-disable sequence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StopStage {
+    /// Quick stop sent this many times so far.
+    QuickStop { sent: u32 },
+    /// Disable.
+    Disable,
+}
+
+/// The causes found in one evaluation, at most one per kind (fixed-size, no allocation).
+#[derive(Debug, Clone, Copy)]
+struct Found([Option<TripCause>; CAUSE_KINDS]);
+
+impl Found {
+    fn new() -> Self {
+        Found([None; CAUSE_KINDS])
+    }
+
+    fn put(&mut self, cause: TripCause) {
+        self.0[cause.kind().index()] = Some(cause);
+    }
+
+    fn has(&self, kind: CauseKind) -> bool {
+        self.0[kind.index()].is_some()
+    }
+
+    fn remove(&mut self, kind: CauseKind) {
+        self.0[kind.index()] = None;
+    }
+
+    fn set(&self) -> CauseSet {
+        let mut s = CauseSet::EMPTY;
+        for c in self.0.iter().flatten() {
+            s.insert(c.kind());
+        }
+        s
+    }
+}
+
+const FIELDS: usize = Field::ALL.len();
+
+/// A value that can be used: present and finite.
+fn usable(v: Option<f64>) -> Option<f64> {
+    v.filter(|x| x.is_finite())
+}
+
+fn drive(s: &Sample, axis: Axis) -> &DriveFeedback {
+    match axis {
+        Axis::A => &s.drive_a,
+        Axis::B => &s.drive_b,
+    }
+}
+
+fn gauge_torque_nm(s: &Sample, axis: Axis) -> Option<f64> {
+    usable(match axis {
+        Axis::A => s.torque_a_nm,
+        Axis::B => s.torque_b_nm,
+    })
+}
+
+fn sensor_angle_deg(s: &Sample, axis: Axis) -> Option<f64> {
+    usable(match axis {
+        Axis::A => s.angle_a_deg,
+        Axis::B => s.angle_b_deg,
+    })
+}
+
+fn axis_setpoint(p: &Setpoint, axis: Axis) -> &AxisSetpoint {
+    match axis {
+        Axis::A => &p.a,
+        Axis::B => &p.b,
+    }
+}
+
+/// Angular velocity from two consecutive angle-sensor readings, deg/s, with the time step
+/// taken from the cycle numbers (exact in lock-step; `None` if the cycle did not advance).
+fn sensor_rate_deg_s(s: &Sample, prev: Option<&Sample>, axis: Axis) -> Option<f64> {
+    let prev = prev?;
+    let cycles = s.cycle.checked_sub(prev.cycle).filter(|n| *n > 0)?;
+    let dt_s = cycles as f64 * SAMPLE_PERIOD_S;
+    Some((sensor_angle_deg(s, axis)? - sensor_angle_deg(prev, axis)?) / dt_s)
+        .filter(|v| v.is_finite())
+}
+
+/// Every condition present right now, without tolerances or durations: what the sample and
+/// the flags show in this instant. Counted causes (stale, heartbeat, disagreement) carry
+/// `cycles: 0` here; [`Supervisor::cycle`] applies their counts.
+fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -> Found {
+    let mut f = Found::new();
+    for axis in Axis::BOTH {
+        let al = l.axis(axis);
+        let d = drive(s, axis);
+        if let Some(t) = gauge_torque_nm(s, axis)
+            && t.abs() > al.torque_limit_nm
+        {
+            f.put(TripCause::TorqueOverLimit { axis, torque_nm: t, limit_nm: al.torque_limit_nm });
+        }
+        let limit_deg_s = al.trip_velocity_deg_s;
+        let measured = [
+            (VelocitySource::AngleSensor, sensor_rate_deg_s(s, prev, axis)),
+            (VelocitySource::Drive, usable(d.velocity_deg_s)),
+        ];
+        for (source, v) in measured {
+            if let Some(v) = v
+                && v.abs() > limit_deg_s
+            {
+                f.put(TripCause::VelocityOverLimit { axis, source, velocity_deg_s: v, limit_deg_s });
+                break;
+            }
+        }
+        if let Some(a) = sensor_angle_deg(s, axis)
+            && (a < al.angle_min_deg || a > al.angle_max_deg)
+        {
+            f.put(TripCause::AngleOutOfRange {
+                axis,
+                angle_deg: a,
+                min_deg: al.angle_min_deg,
+                max_deg: al.angle_max_deg,
+            });
+        }
+        if !d.heartbeat_ok {
+            f.put(TripCause::HeartbeatLost { axis, cycles: 0 });
+        }
+        if let Some(code) = d.emcy_code {
+            f.put(TripCause::Emcy { axis, code });
+        }
+        if d.status == Some(DriveStatus::Fault) {
+            f.put(TripCause::DriveFault { axis });
+        }
+        if let (Some(g), Some(t)) = (gauge_torque_nm(s, axis), usable(d.torque_actual_nm))
+            && (g - t).abs() > l.torque_disagreement_nm
+        {
+            f.put(TripCause::TorqueDisagreement { axis, gauge_nm: g, drive_nm: t, cycles: 0 });
+        }
+    }
+    if let (Some(rom), Some(a)) = (&l.rom, sensor_angle_deg(s, Axis::A)) {
+        let (min_deg, max_deg) = rom.trip_bounds_deg();
+        if a < min_deg || a > max_deg {
+            f.put(TripCause::RomExceeded { angle_deg: a, min_deg, max_deg });
+        }
+    }
+    if let (Some(a), Some(p)) = (sensor_angle_deg(s, Axis::A), usable(s.drive_a.position_deg))
+        && (a - p).abs() > l.angle_disagreement_deg
+    {
+        f.put(TripCause::AngleDisagreement { sensor_deg: a, drive_deg: p, cycles: 0 });
+    }
+    for field in Field::ALL {
+        if !field.is_fresh(s) {
+            f.put(TripCause::Stale { field, cycles: 0 });
+        }
+    }
+    if s.estop_pressed == Some(true) {
+        f.put(TripCause::EstopPressed);
+    }
+    if flags.missed_cycles > l.overrun_tolerance_cycles {
+        f.put(TripCause::LoopOverrun { missed_cycles: flags.missed_cycles });
+    }
+    if flags.operator_stop {
+        f.put(TripCause::OperatorStop);
+    }
+    let ui_expired = flags.ui_alive_cycles_ago.is_none_or(|n| n > l.operator_watchdog_cycles);
+    if flags.protocol_running && ui_expired {
+        f.put(TripCause::OperatorAbsent { cycles_ago: flags.ui_alive_cycles_ago });
+    }
+    if flags.recorder_full {
+        f.put(TripCause::RecorderFull);
+    }
+    f
+}
+
+/// Count a condition over consecutive cycles: keep it in `found` (with its count) only once
+/// the count exceeds `tolerance`. `evaluable = false` (a value missing) leaves the count as is.
+fn count(found: &mut Found, kind: CauseKind, counter: &mut u32, tolerance: u32, evaluable: bool) {
+    let Some(cause) = found.0[kind.index()].as_mut() else {
+        if evaluable {
+            *counter = 0;
+        }
+        return;
+    };
+    *counter = counter.saturating_add(1);
+    if *counter > tolerance {
+        match cause {
+            TripCause::Stale { cycles, .. }
+            | TripCause::HeartbeatLost { cycles, .. }
+            | TripCause::TorqueDisagreement { cycles, .. }
+            | TripCause::AngleDisagreement { cycles, .. } => *cycles = *counter,
+            _ => {}
+        }
+    } else {
+        found.remove(kind);
+    }
+}
+
+/// The safety supervisor. See the module doc for the order of one cycle.
+#[derive(Debug, Clone)]
+pub(crate) struct Supervisor {
+    limits: Limits,
+    /// The first cause of the current trip; `None` when armed.
+    primary: Option<Trip>,
+    /// Every cause latched in the current trip.
+    causes: CauseSet,
+    /// The first occurrence of each latched cause.
+    latched: [Option<Trip>; CAUSE_KINDS],
+    stale_cycles: [u32; FIELDS],
+    heartbeat_lost_cycles: [u32; 2],
+    torque_disagreement_cycles: [u32; 2],
+    angle_disagreement_cycles: u32,
+    stop: [StopStage; 2],
+    /// The position target sent last cycle, per axis (the reference of the step limit).
+    last_position_deg: [Option<f64>; 2],
+    previous: Option<Sample>,
+    flags: Flags,
+}
+
+impl Supervisor {
+    /// A supervisor enforcing `limits`. It starts tripped by
+    /// [`TripCause::StartInterlock`] (restart interlock): nothing moves before an operator
+    /// acknowledge on a clean sample.
+    pub(crate) fn new(limits: Limits) -> Result<Self, LimitsError> {
+        limits.validate()?;
+        let start = Trip { cycle: 0, cause: TripCause::StartInterlock, sample: Sample::default() };
+        let mut causes = CauseSet::EMPTY;
+        causes.insert(CauseKind::StartInterlock);
+        let mut latched = [None; CAUSE_KINDS];
+        latched[CauseKind::StartInterlock.index()] = Some(start);
+        Ok(Supervisor {
+            limits,
+            primary: Some(start),
+            causes,
+            latched,
+            stale_cycles: [0; FIELDS],
+            heartbeat_lost_cycles: [0; 2],
+            torque_disagreement_cycles: [0; 2],
+            angle_disagreement_cycles: 0,
+            stop: [StopStage::Disable; 2],
+            last_position_deg: [None; 2],
+            previous: None,
+            flags: Flags::default(),
+        })
+    }
+
+    /// The limits in force.
+    pub(crate) fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// The state now (as in the last [`CycleOutput`], or after an acknowledge).
+    pub(crate) fn state(&self) -> SafetyState {
+        match &self.primary {
+            Some(t) => SafetyState::Tripped { primary: t.cause, causes: self.causes },
+            None => SafetyState::Armed,
+        }
+    }
+
+    /// Whether a trip is latched.
+    pub(crate) fn is_tripped(&self) -> bool {
+        self.primary.is_some()
+    }
+
+    /// The latched occurrence of `kind` (its values, cycle and sample), if latched.
+    pub(crate) fn trip(&self, kind: CauseKind) -> Option<&Trip> {
+        self.latched[kind.index()].as_ref()
+    }
+
+    /// The primary cause of the current trip.
+    pub(crate) fn primary(&self) -> Option<&Trip> {
+        self.primary.as_ref()
+    }
+
+    /// Run one cycle: judge the sample and flags, then (if still armed) filter the proposed
+    /// setpoint. A trip found here removes torque in this very cycle's commands.
+    pub(crate) fn cycle(&mut self, input: &CycleInput<'_>) -> CycleOutput {
+        let s = input.sample;
+        self.flags = Flags {
+            missed_cycles: input.missed_cycles,
+            operator_stop: input.operator_stop,
+            ui_alive_cycles_ago: input.ui_alive_cycles_ago,
+            recorder_full: input.recorder_full,
+            protocol_running: input.protocol_running,
+        };
+        let mut found = instantaneous(&self.limits, s, self.previous.as_ref(), &self.flags);
+        self.apply_counts(&mut found, s);
+        for axis in Axis::BOTH {
+            // "In Fault when it should be enabled": armed and asked to follow something.
+            let asked = !matches!(axis_setpoint(input.proposed, axis), AxisSetpoint::Disabled);
+            if self.is_tripped() || !asked {
+                found.remove(match axis {
+                    Axis::A => CauseKind::DriveFaultA,
+                    Axis::B => CauseKind::DriveFaultB,
+                });
+            }
+        }
+        let mut new_trip = None;
+        let mut new_causes = CauseSet::EMPTY;
+        self.latch(&found, s, &mut new_trip, &mut new_causes);
+
+        let warning = self.warning(s);
+        let commands = if self.is_tripped() {
+            self.stop_commands(s)
+        } else {
+            match self.filter(input.proposed, s) {
+                Ok(commands) => commands,
+                Err(refused) => {
+                    self.latch(&refused, s, &mut new_trip, &mut new_causes);
+                    self.stop_commands(s)
+                }
+            }
+        };
+        for (axis, cmd) in Axis::BOTH.into_iter().zip(commands.iter()) {
+            self.last_position_deg[axis.index()] = match cmd {
+                DriveCommand::Follow(AxisSetpoint::Position { angle_deg, .. }) => Some(*angle_deg),
+                _ => None,
+            };
+        }
+        self.previous = Some(*s);
+        CycleOutput {
+            state: self.state(),
+            warning: warning.iter().any(|w| *w),
+            commands,
+            new_trip,
+            new_causes,
+        }
+        .with_warning_state()
+    }
+
+    /// Clear the trip, if no cause is present in `current` (the latest sample) nor in the last
+    /// cycle's flags. Events (EMCY, operator stop, overrun, recorder full) count as gone once
+    /// the latest sample/flags no longer show them; the restart interlock and refused
+    /// setpoints are gone by being acknowledged.
+    pub(crate) fn acknowledge(&mut self, current: &Sample) -> Result<(), AckRefused> {
+        if !self.is_tripped() {
+            return Err(AckRefused::NotTripped);
+        }
+        if self.flags.protocol_running {
+            return Err(AckRefused::ProtocolRunning);
+        }
+        let present = instantaneous(&self.limits, current, self.previous.as_ref(), &self.flags);
+        let present = present.set();
+        if !present.is_empty() {
+            return Err(AckRefused::CausesRemain(present));
+        }
+        self.primary = None;
+        self.causes = CauseSet::EMPTY;
+        self.latched = [None; CAUSE_KINDS];
+        self.stale_cycles = [0; FIELDS];
+        self.heartbeat_lost_cycles = [0; 2];
+        self.torque_disagreement_cycles = [0; 2];
+        self.angle_disagreement_cycles = 0;
+        self.last_position_deg = [None; 2];
+        Ok(())
+    }
+
+    /// Replace the limits (e.g. with the ROM from a capture). Refused while a protocol runs
+    /// (as of the last cycle) and when invalid.
+    pub(crate) fn set_limits(&mut self, limits: Limits) -> Result<(), SetLimitsRefused> {
+        if self.flags.protocol_running {
+            return Err(SetLimitsRefused::ProtocolRunning);
+        }
+        limits.validate()?;
+        self.limits = limits;
+        Ok(())
+    }
+
+    fn apply_counts(&mut self, found: &mut Found, s: &Sample) {
+        let st = &self.limits.stale;
+        for field in Field::ALL {
+            let tolerance = match field {
+                Field::TorqueA => st.torque_a,
+                Field::TorqueB => st.torque_b,
+                Field::AngleA => st.angle_a,
+                Field::AngleB => st.angle_b,
+                Field::AngleS => st.angle_s,
+                Field::Estop => st.estop,
+                Field::DriveAStatus | Field::DriveBStatus => st.drive_status,
+            };
+            let kind = TripCause::Stale { field, cycles: 0 }.kind();
+            count(found, kind, &mut self.stale_cycles[field.index()], tolerance, true);
+        }
+        for axis in Axis::BOTH {
+            let i = axis.index();
+            let kind = TripCause::HeartbeatLost { axis, cycles: 0 }.kind();
+            let tolerance = self.limits.heartbeat_loss_cycles;
+            count(found, kind, &mut self.heartbeat_lost_cycles[i], tolerance, true);
+            let evaluable = gauge_torque_nm(s, axis).is_some()
+                && usable(drive(s, axis).torque_actual_nm).is_some();
+            let kind =
+                TripCause::TorqueDisagreement { axis, gauge_nm: 0.0, drive_nm: 0.0, cycles: 0 }
+                    .kind();
+            let duration = self.limits.torque_disagreement_cycles;
+            count(found, kind, &mut self.torque_disagreement_cycles[i], duration, evaluable);
+        }
+        let evaluable = sensor_angle_deg(s, Axis::A).is_some()
+            && usable(s.drive_a.position_deg).is_some();
+        let duration = self.limits.angle_disagreement_cycles;
+        count(
+            found,
+            CauseKind::AngleDisagreementA,
+            &mut self.angle_disagreement_cycles,
+            duration,
+            evaluable,
+        );
+    }
+
+    /// Latch every cause in `found` not yet latched; the first (in [`CauseKind`] order) of a
+    /// new trip becomes its primary and starts the quick-stop sequence.
+    fn latch(
+        &mut self,
+        found: &Found,
+        s: &Sample,
+        new_trip: &mut Option<Trip>,
+        new_causes: &mut CauseSet,
+    ) {
+        for cause in found.0.iter().flatten() {
+            let kind = cause.kind();
+            if self.causes.contains(kind) {
+                continue;
+            }
+            let trip = Trip { cycle: s.cycle, cause: *cause, sample: *s };
+            self.causes.insert(kind);
+            new_causes.insert(kind);
+            self.latched[kind.index()] = Some(trip);
+            if self.primary.is_none() {
+                self.primary = Some(trip);
+                *new_trip = Some(trip);
+                self.stop = [StopStage::QuickStop { sent: 0 }; 2];
+            }
+        }
+    }
+
+    /// Torque in the warning band, per axis.
+    fn warning(&self, s: &Sample) -> [bool; 2] {
+        Axis::BOTH.map(|axis| {
+            let limit = self.limits.axis(axis).torque_limit_nm;
+            gauge_torque_nm(s, axis).is_some_and(|t| t.abs() >= self.limits.warning_fraction * limit)
+        })
+    }
+
+    /// Filter both axes; any refusal is returned as the causes to latch.
+    fn filter(
+        &self,
+        proposed: &Setpoint,
+        s: &Sample,
+    ) -> Result<[DriveCommand; 2], Found> {
+        let mut refused = Found::new();
+        let mut commands = [DriveCommand::Disable; 2];
+        for axis in Axis::BOTH {
+            let i = axis.index();
+            let limits = self.limits.axis(axis);
+            let rom = match axis {
+                Axis::A => self.limits.rom.as_ref(),
+                Axis::B => None,
+            };
+            let reference_deg = self.last_position_deg[i]
+                .or(usable(drive(s, axis).position_deg))
+                .or(sensor_angle_deg(s, axis));
+            let ctx = AxisContext {
+                limits,
+                allowed_deg: limits.allowed_deg(rom),
+                warning_nm: self.limits.warning_fraction * limits.torque_limit_nm,
+                measured_torque_nm: gauge_torque_nm(s, axis),
+                reference_deg,
+            };
+            match filter_axis(axis_setpoint(proposed, axis), &ctx) {
+                Ok(cmd) => commands[i] = cmd,
+                Err(fault) => refused.put(TripCause::InvalidSetpoint { axis, fault }),
+            }
+        }
+        if refused.set().is_empty() { Ok(commands) } else { Err(refused) }
+    }
+
+    /// The commands of a tripped cycle: quick stop (always in the first tripped cycle), then
+    /// disable once the drive reports disabled or fault, or after `quick_stop_max_cycles`.
+    fn stop_commands(&mut self, s: &Sample) -> [DriveCommand; 2] {
+        let max = self.limits.quick_stop_max_cycles;
+        Axis::BOTH.map(|axis| {
+            let stage = &mut self.stop[axis.index()];
+            if let StopStage::QuickStop { sent } = *stage {
+                let stopped = matches!(
+                    drive(s, axis).status,
+                    Some(DriveStatus::Disabled | DriveStatus::Fault)
+                );
+                *stage = if sent > 0 && (stopped || sent >= max) {
+                    StopStage::Disable
+                } else {
+                    StopStage::QuickStop { sent: sent.saturating_add(1) }
+                };
+            }
+            match *stage {
+                StopStage::QuickStop { .. } => DriveCommand::QuickStop,
+                StopStage::Disable => DriveCommand::Disable,
+            }
+        })
+    }
+}
+
+impl CycleOutput {
+    fn with_warning_state(mut self) -> Self {
+        if self.warning && self.state == SafetyState::Armed {
+            self.state = SafetyState::Warning;
+        }
+        self
+    }
+}
