@@ -1,6 +1,7 @@
 //! The controller of the trunk-bending machine: what `tbm` is made of.
 //!
 //! - [`bridge`]: PDO values to one `Sample` per cycle, drive commands to RPDO values.
+//! - [`control`]: the control core: CANopen master, drive links, bring-up, one sample per cycle.
 //! - [`rt`]: clocks, absolute-deadline pacing, the real-time thread.
 //! - [`recorder`]: the trial folder (`samples.csv`, `trial.json`, `events.jsonl`, `bus.log`),
 //!   written off the real-time thread.
@@ -9,5 +10,6 @@
 #![deny(missing_docs)]
 
 pub mod bridge;
+pub mod control;
 pub mod recorder;
 pub mod rt;

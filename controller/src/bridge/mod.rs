@@ -7,4 +7,4 @@ mod assembler;
 mod signals;
 
 pub use assembler::SampleAssembler;
-pub use signals::{Signals, SignalsError, Slot};
+pub use signals::{DriveSlots, DriveTargets, Signals, SignalsError, Slot};

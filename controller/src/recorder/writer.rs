@@ -22,6 +22,8 @@ use super::{
 };
 
 /// What the loop hands to the writer.
+// Rows travel inline: boxing them would allocate in the 50 Hz loop.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Record {
     /// One cycle's row.

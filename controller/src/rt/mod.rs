@@ -2,9 +2,11 @@
 //! permits. The cycle logic itself never reads a clock; it is handed `now`.
 
 mod clock;
+mod cycle_loop;
 mod pacer;
 mod thread;
 
 pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use cycle_loop::{CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, Timing};
 pub use pacer::{Pacer, Wake};
 pub use thread::{RtSetup, spawn_rt};

@@ -92,6 +92,12 @@ impl DriveLink {
         &self.client
     }
 
+    /// Whether an SDO access of this drive is submitted and not yet answered (lock-step waits for
+    /// it so that SDO traffic never races the SYNCs).
+    pub fn sdo_in_flight(&self) -> bool {
+        !self.transfers.is_empty()
+    }
+
     /// The drive client, to set goals and take the controlword and events.
     pub fn client_mut(&mut self) -> &mut DriveClient {
         &mut self.client

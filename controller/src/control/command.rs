@@ -1,0 +1,144 @@
+//! What the loop asks of each drive per cycle, and the RPDO image it is packed into.
+
+use firmware_bridge::{
+    canopen::pdo::MAX_PDO_ENTRIES,
+    canopen::{Master, MasterConfig},
+    cia402::{Goal, Mode},
+};
+use protocols::AxisSetpoint;
+
+use crate::bridge::{Signals, Slot};
+
+/// One drive's command for the next cycle: where its power state should go, in which mode, and
+/// the targets (only the mode's own target matters to the drive).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisCommand {
+    /// Power-state goal.
+    pub goal: Goal,
+    /// Operating mode to select (None: leave as is).
+    pub mode: Option<Mode>,
+    /// Target position 0x607A, deg.
+    pub position_deg: f64,
+    /// Target torque 0x6071, N m.
+    pub torque_nm: f64,
+    /// Target velocity 0x60FF, deg/s.
+    pub velocity_deg_s: f64,
+}
+
+impl AxisCommand {
+    /// Disabled (switch on disabled), holding `position_deg` as the target so that an enable in
+    /// CSP starts without a jump.
+    pub fn disabled(position_deg: f64) -> Self {
+        Self {
+            goal: Goal::Disabled,
+            mode: None,
+            position_deg,
+            torque_nm: 0.0,
+            velocity_deg_s: 0.0,
+        }
+    }
+
+    /// Quick stop (per 0x605A in the drive).
+    pub fn quick_stop(position_deg: f64) -> Self {
+        Self {
+            goal: Goal::QuickStop,
+            ..Self::disabled(position_deg)
+        }
+    }
+
+    /// Follow a protocol's setpoint; `position_deg` is the current position, kept as the
+    /// position target in torque mode.
+    pub fn follow(setpoint: &AxisSetpoint, position_deg: f64) -> Self {
+        match *setpoint {
+            AxisSetpoint::Disabled => Self::disabled(position_deg),
+            AxisSetpoint::Torque { torque_nm } => Self {
+                goal: Goal::Enabled,
+                mode: Some(Mode::CyclicSyncTorque),
+                position_deg,
+                torque_nm,
+                velocity_deg_s: 0.0,
+            },
+            AxisSetpoint::Position {
+                angle_deg,
+                velocity_deg_s,
+            } => Self {
+                goal: Goal::Enabled,
+                mode: Some(Mode::CyclicSyncPosition),
+                position_deg: angle_deg,
+                torque_nm: 0.0,
+                velocity_deg_s,
+            },
+            AxisSetpoint::Profile {
+                angle_deg,
+                velocity_deg_s,
+            } => Self {
+                goal: Goal::Enabled,
+                mode: Some(Mode::ProfilePosition),
+                position_deg: angle_deg,
+                torque_nm: 0.0,
+                velocity_deg_s,
+            },
+        }
+    }
+}
+
+/// The values of every RPDO the controller sends, kept between cycles.
+#[derive(Debug, Clone)]
+pub(super) struct RpdoImage {
+    pdos: Vec<(u16, [f64; MAX_PDO_ENTRIES], usize)>,
+    drive: [[Slot; 3]; 2],
+    drive_velocity: [Option<Slot>; 2],
+    sync_pulse: Slot,
+}
+
+impl RpdoImage {
+    pub(super) fn new(config: &MasterConfig, s: &Signals) -> Self {
+        let pdos = config
+            .rpdos
+            .iter()
+            .map(|p| (p.cob_id, [0.0; MAX_PDO_ENTRIES], p.mapping.entries().len()))
+            .collect();
+        let t = |d: &crate::bridge::DriveTargets| [d.position_deg, d.torque_nm, d.controlword];
+        Self {
+            pdos,
+            drive: [t(&s.drive_a_targets), t(&s.drive_b_targets)],
+            drive_velocity: [
+                s.drive_a_targets.velocity_deg_s,
+                s.drive_b_targets.velocity_deg_s,
+            ],
+            sync_pulse: s.sync_pulse,
+        }
+    }
+
+    fn set(&mut self, slot: Slot, v: f64) {
+        if let Some(p) = self.pdos.iter_mut().find(|p| p.0 == slot.cob_id)
+            && slot.position < p.2
+        {
+            p.1[slot.position] = v;
+        }
+    }
+
+    pub(super) fn set_drive(&mut self, i: usize, c: &AxisCommand, controlword: u16) {
+        let [pos, torque, cw] = self.drive[i];
+        self.set(pos, c.position_deg);
+        self.set(torque, c.torque_nm);
+        self.set(cw, f64::from(controlword));
+        if let Some(v) = self.drive_velocity[i] {
+            self.set(v, c.velocity_deg_s);
+        }
+    }
+
+    pub(super) fn set_sync_pulse(&mut self, on: bool) {
+        self.set(self.sync_pulse, if on { 1.0 } else { 0.0 });
+    }
+
+    /// Queue every RPDO on the master (values it cannot encode are logged, the PDO is skipped:
+    /// the drive then keeps its last target for one cycle and the supervisor sees the rest).
+    pub(super) fn send(&self, master: &mut Master) {
+        for (cob, values, n) in &self.pdos {
+            if let Err(e) = master.send_pdo(*cob, &values[..*n]) {
+                tracing::error!(cob_id = cob, error = %e, "RPDO not sent");
+            }
+        }
+    }
+}

@@ -1,0 +1,287 @@
+//! The control core for one machine: the CANopen master, both drive links and the sample
+//! assembler, driven by frames and `now` (sans-IO). The loop shell feeds it frames, calls
+//! [`Control::begin_cycle`] at each deadline and [`Control::end_cycle`] once the cycle's PDOs are
+//! in, and sends what [`Control::poll_transmit`] returns.
+//!
+//! Bring-up: NMT reset communication → boot-ups → each drive's start-up (writes and reads back
+//! 0x6072, 0x605A, 0x6007, 0x1016, 0x1017, 0x6060) → NMT start → [`Connection::Ready`]. From then on
+//! every cycle yields a [`Sample`]; drives stay disabled until commanded.
+
+mod command;
+
+use std::time::Duration;
+
+use firmware_bridge::{
+    busmap::{BusMap, BusMapError},
+    canopen::{
+        Master, MasterEvent, NodeId,
+        heartbeat::{HeartbeatEvent, Liveness},
+        nmt::{NmtCommand, NmtTarget},
+    },
+    cia402::{DriveLink, Goal, StartupStatus},
+    frame::CanFrame,
+};
+use protocols::Sample;
+
+use crate::bridge::{SampleAssembler, Signals, SignalsError};
+pub use command::AxisCommand;
+
+/// Where the connection to the machine's nodes stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Connection {
+    /// Waiting for the nodes' boot-ups after NMT reset communication.
+    Booting,
+    /// Drive start-up SDOs in progress.
+    Configuring,
+    /// All nodes operational; samples flow.
+    Ready,
+    /// A start-up failed (a read-back differed, an SDO aborted): the reason is in the log.
+    Failed,
+}
+
+/// Why the control core could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    /// The bus map is invalid.
+    #[error(transparent)]
+    BusMap(#[from] BusMapError),
+    /// A needed signal is missing.
+    #[error(transparent)]
+    Signals(#[from] SignalsError),
+    /// A drive is missing from the bus map.
+    #[error("bus map has no drive named {0}")]
+    NoDrive(&'static str),
+}
+
+/// Something the loop should know or log.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControlEvent {
+    /// The connection state changed.
+    Connection(Connection),
+    /// A drive's start-up failed (text for the log).
+    StartupFailed {
+        /// Drive index (0 = A).
+        drive: usize,
+        /// Why.
+        reason: String,
+    },
+    /// A node's heartbeat was lost.
+    HeartbeatLost(NodeId),
+    /// A node rebooted.
+    Rebooted(NodeId),
+    /// A frame that was not understood (kept for the log; the bus log has the frame).
+    Unknown(String),
+}
+
+const DRIVES: [&str; 2] = ["drive_a", "drive_b"];
+
+/// The control core.
+pub struct Control {
+    master: Master,
+    drives: [DriveLink; 2],
+    drive_nodes: [NodeId; 2],
+    nodes: Vec<NodeId>,
+    assembler: SampleAssembler,
+    connection: Connection,
+    booted: Vec<NodeId>,
+    emcy: [Option<u16>; 2],
+    events: std::collections::VecDeque<ControlEvent>,
+    rpdo: command::RpdoImage,
+    started: bool,
+}
+
+impl Control {
+    /// A core for the machine a bus map describes. `simulated` also takes the simulation-only
+    /// instrument node.
+    pub fn new(map: &BusMap, simulated: bool) -> Result<Self, ControlError> {
+        let config = map.master_config(simulated)?;
+        let nodes = config.nodes.iter().map(|n| n.id).collect();
+        let signals = Signals::resolve(map, simulated)?;
+        let link = |i: usize| {
+            DriveLink::from_busmap(map, DRIVES[i]).ok_or(ControlError::NoDrive(DRIVES[i]))
+        };
+        let drives = [link(0)?, link(1)?];
+        let drive_nodes = [drives[0].node(), drives[1].node()];
+        let rpdo = command::RpdoImage::new(&config, &signals);
+        Ok(Self {
+            master: Master::new(config),
+            drives,
+            drive_nodes,
+            nodes,
+            assembler: SampleAssembler::new(signals),
+            connection: Connection::Booting,
+            booted: Vec::new(),
+            emcy: [None; 2],
+            events: Default::default(),
+            rpdo,
+            started: false,
+        })
+    }
+
+    /// Where the connection stands.
+    pub fn connection(&self) -> Connection {
+        self.connection
+    }
+
+    /// Start at `now`: SYNC and heartbeat timers begin, all nodes are reset (communication) so
+    /// that their boot-ups start the bring-up.
+    pub fn start(&mut self, now: Duration) {
+        self.master.start(now);
+        self.master
+            .nmt(NmtCommand::ResetCommunication, NmtTarget::All);
+        self.started = true;
+    }
+
+    /// A frame from the bus.
+    pub fn handle_frame(&mut self, frame: &CanFrame, now: Duration) {
+        if let Err(e) = self.master.handle_frame(frame, now) {
+            self.events.push_back(ControlEvent::Unknown(e.to_string()));
+        }
+        self.process(now);
+    }
+
+    /// Advance timers to `now`: at a cycle deadline this emits the SYNC. Starts a new sample.
+    pub fn begin_cycle(&mut self, cycle: u64, now: Duration) {
+        self.master.handle_timeout(now);
+        self.process(now);
+        self.assembler.begin(cycle, now.as_secs_f64());
+        self.emcy = [None; 2];
+    }
+
+    /// Whether the cycle can be closed: every expected TPDO arrived and no SDO access is in
+    /// flight (so that, in lock-step, SDO traffic never races the SYNCs). Before the nodes are
+    /// operational, never: the loop's guard time decides.
+    pub fn cycle_complete(&self) -> bool {
+        match self.connection {
+            Connection::Ready => {
+                self.assembler.complete() && !self.drives.iter().any(DriveLink::sdo_in_flight)
+            }
+            Connection::Failed => true,
+            Connection::Booting | Connection::Configuring => false,
+        }
+    }
+
+    /// Close the cycle's sample: what arrived, plus the drives' heartbeat health and EMCYs.
+    pub fn close_cycle(&mut self) -> Sample {
+        let hb = [0, 1].map(|i| self.master.liveness(self.drive_nodes[i]) == Some(Liveness::Alive));
+        self.assembler.set_drive_health(hb, self.emcy);
+        *self.assembler.sample()
+    }
+
+    /// Pack the cycle's decision into RPDOs (once the nodes are operational) and let the drive
+    /// links submit their SDO accesses.
+    pub fn send_commands(&mut self, now: Duration, commands: &[AxisCommand; 2], sync_pulse: bool) {
+        if self.connection == Connection::Ready {
+            for (i, c) in commands.iter().enumerate() {
+                let client = self.drives[i].client_mut();
+                if client.goal() != c.goal {
+                    client.set_goal(c.goal, now);
+                }
+                if let Some(mode) = c.mode
+                    && client.confirmed_mode() != Some(mode)
+                {
+                    client.set_mode(mode, now);
+                }
+                let cw = client.controlword().bits();
+                self.rpdo.set_drive(i, c, cw);
+            }
+            self.rpdo.set_sync_pulse(sync_pulse);
+            self.rpdo.send(&mut self.master);
+        }
+        for d in &mut self.drives {
+            d.pump(&mut self.master, now);
+        }
+    }
+
+    /// The next frame to send.
+    pub fn poll_transmit(&mut self) -> Option<CanFrame> {
+        self.master.poll_transmit()
+    }
+
+    /// The next event for the loop's log.
+    pub fn poll_event(&mut self) -> Option<ControlEvent> {
+        self.events.pop_front()
+    }
+
+    /// When the core next needs `begin_cycle`/`handle_timeout` besides the cycle deadline.
+    pub fn poll_timeout(&self) -> Option<Duration> {
+        self.master.poll_timeout()
+    }
+
+    /// The current power state of drive `i` as the client sees it.
+    pub fn drive_client(&self, i: usize) -> &firmware_bridge::cia402::DriveClient {
+        self.drives[i].client()
+    }
+
+    fn set_connection(&mut self, c: Connection) {
+        if self.connection != c {
+            self.connection = c;
+            self.events.push_back(ControlEvent::Connection(c));
+        }
+    }
+
+    fn process(&mut self, now: Duration) {
+        while let Some(ev) = self.master.poll_event() {
+            for d in &mut self.drives {
+                d.handle_event(&ev, now);
+            }
+            match &ev {
+                MasterEvent::Pdo { cob_id, values, .. } => self.assembler.on_pdo(*cob_id, values),
+                MasterEvent::Emergency { node, emergency } => {
+                    if let Some(i) = self.drive_nodes.iter().position(|n| n == node) {
+                        self.emcy[i] = Some(emergency.code);
+                    }
+                }
+                MasterEvent::Heartbeat(HeartbeatEvent::BootUp { node })
+                    if !self.booted.contains(node) =>
+                {
+                    self.booted.push(*node);
+                }
+                MasterEvent::Heartbeat(HeartbeatEvent::Lost { node, .. }) => {
+                    self.events.push_back(ControlEvent::HeartbeatLost(*node));
+                }
+                MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node }) => {
+                    self.events.push_back(ControlEvent::Rebooted(*node));
+                    if self.drive_nodes.contains(node) {
+                        self.set_connection(Connection::Configuring);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if !self.started {
+            return;
+        }
+        match self.connection {
+            Connection::Booting if self.nodes.iter().all(|n| self.booted.contains(n)) => {
+                self.set_connection(Connection::Configuring);
+            }
+            Connection::Configuring => {
+                for d in &mut self.drives {
+                    d.pump(&mut self.master, now);
+                }
+                for i in 0..2 {
+                    if let StartupStatus::Failed(e) = self.drives[i].startup_status() {
+                        let reason = e.to_string();
+                        self.events
+                            .push_back(ControlEvent::StartupFailed { drive: i, reason });
+                        self.set_connection(Connection::Failed);
+                        return;
+                    }
+                }
+                if self
+                    .drives
+                    .iter()
+                    .all(|d| *d.startup_status() == StartupStatus::Done)
+                {
+                    self.master.nmt(NmtCommand::Start, NmtTarget::All);
+                    for d in &mut self.drives {
+                        d.client_mut().set_goal(Goal::Disabled, now);
+                    }
+                    self.set_connection(Connection::Ready);
+                }
+            }
+            _ => {}
+        }
+    }
+}

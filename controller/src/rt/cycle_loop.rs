@@ -1,0 +1,212 @@
+//! The thin shell around [`Control`]: one cycle per SYNC period, frames between the bus and the
+//! core, the cycle's decision taken by a [`CycleHandler`].
+//!
+//! - Real time: wake at absolute deadlines ([`Pacer`]), send SYNC, collect the cycle's PDOs until
+//!   all have arrived or the collect window closes, decide, send RPDOs.
+//! - Lock-step: time is `cycle × period` (the plant advances one period per SYNC); the cycle is
+//!   closed when all its PDOs have arrived (and no SDO is in flight), with a wall-clock guard so
+//!   that a silent node cannot hang the loop. Same code, deterministic.
+
+use std::{
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    },
+    time::{Duration, Instant, SystemTime, UNIX_EPOCH},
+};
+
+use firmware_bridge::{
+    bus::{Bus, BusError, BusEvent},
+    frame::CanFrame,
+};
+use protocols::Sample;
+
+use super::{Clock, MonotonicClock, Pacer};
+use crate::control::{AxisCommand, Connection, Control, ControlEvent};
+
+/// How the loop keeps time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Timing {
+    /// Absolute deadlines on the monotonic clock; PDOs are awaited at most `collect` after SYNC.
+    RealTime {
+        /// Collect window after SYNC.
+        collect: Duration,
+    },
+    /// Virtual time advanced by one period per cycle; a cycle waits at most `guard` of wall time.
+    LockStep {
+        /// Wall-clock guard per cycle.
+        guard: Duration,
+    },
+}
+
+/// What the handler learns about a cycle besides the sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleInfo {
+    /// Cycle number.
+    pub cycle: u64,
+    /// The core's connection state.
+    pub connection: Connection,
+    /// All expected PDOs arrived in time.
+    pub complete: bool,
+    /// Cycles skipped before this one (real time: late wake-up).
+    pub missed_cycles: u32,
+    /// Wake-up lateness (real time), zero in lock-step.
+    pub lateness: Duration,
+    /// From the last PDO of the cycle to the decision (for `tbm bench loop`).
+    pub last_pdo_to_decision: Option<Duration>,
+}
+
+/// The cycle's decision: the safety supervisor and the protocol live behind this.
+pub trait CycleHandler {
+    /// Decide the drive commands for this cycle's sample.
+    fn on_cycle(&mut self, sample: &Sample, info: &CycleInfo) -> Decision;
+    /// Every frame sent or received, with the wall-clock time (for `bus.log`).
+    fn on_frame(&mut self, _wall: Duration, _frame: &CanFrame) {}
+    /// Events of the control core (connection, heartbeat loss, ...).
+    fn on_event(&mut self, _event: &ControlEvent) {}
+    /// Whether the loop should end after this cycle.
+    fn finished(&self) -> bool {
+        false
+    }
+}
+
+/// The handler's output for one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Drive A and B.
+    pub commands: [AxisCommand; 2],
+    /// Raise the sync pulse output.
+    pub sync_pulse: bool,
+}
+
+/// Counters of a finished loop.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LoopReport {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles closed without all their PDOs.
+    pub incomplete_cycles: u64,
+    /// Wake-ups later than one period.
+    pub overruns: u64,
+    /// Cycles skipped.
+    pub missed_cycles: u64,
+}
+
+fn wall_now() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+}
+
+/// The loop over a bus.
+pub struct CycleLoop {
+    /// The SYNC period.
+    pub period: Duration,
+    /// Real time or lock-step.
+    pub timing: Timing,
+}
+
+impl CycleLoop {
+    fn flush(
+        control: &mut Control,
+        bus: &mut dyn Bus,
+        handler: &mut dyn CycleHandler,
+    ) -> Result<(), BusError> {
+        while let Some(f) = control.poll_transmit() {
+            bus.send(&f)?;
+            handler.on_frame(wall_now(), &f);
+        }
+        while let Some(e) = control.poll_event() {
+            handler.on_event(&e);
+        }
+        Ok(())
+    }
+
+    /// Run until `stop` is set or the handler is finished.
+    pub fn run(
+        &self,
+        bus: &mut dyn Bus,
+        control: &mut Control,
+        handler: &mut dyn CycleHandler,
+        stop: &Arc<AtomicBool>,
+    ) -> Result<LoopReport, BusError> {
+        let clock = MonotonicClock::new();
+        let mut pacer = Pacer::new(self.period, clock.now());
+        let mut report = LoopReport::default();
+        let mut cycle: u64 = 0;
+        let lockstep = matches!(self.timing, Timing::LockStep { .. });
+        let virtual_now = |k: u64| self.period * (k as u32);
+        control.start(if lockstep {
+            Duration::ZERO
+        } else {
+            clock.now()
+        });
+        Self::flush(control, bus, handler)?;
+        while !stop.load(Ordering::Relaxed) && !handler.finished() {
+            // 1. Wake at the deadline.
+            let (now, missed, lateness) = match self.timing {
+                Timing::RealTime { .. } => {
+                    let deadline = pacer.next_deadline();
+                    let t = clock.now();
+                    if deadline > t {
+                        std::thread::sleep(deadline - t);
+                    }
+                    let w = pacer.woke(clock.now());
+                    (clock.now(), w.missed, w.lateness)
+                }
+                Timing::LockStep { .. } => (virtual_now(cycle), 0, Duration::ZERO),
+            };
+            // 2. SYNC out.
+            control.begin_cycle(cycle, now);
+            Self::flush(control, bus, handler)?;
+            // 3. Collect the cycle's PDOs.
+            let window_end = Instant::now()
+                + match self.timing {
+                    Timing::RealTime { collect } => collect,
+                    Timing::LockStep { guard } => guard,
+                };
+            let mut last_pdo: Option<Instant> = None;
+            while !control.cycle_complete() {
+                let left = window_end.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    break;
+                }
+                match bus.recv(left)? {
+                    Some(BusEvent::Frame(f)) | Some(BusEvent::Error(_, f)) => {
+                        handler.on_frame(wall_now(), &f);
+                        let t = if lockstep { now } else { clock.now() };
+                        control.handle_frame(&f, t);
+                        last_pdo = Some(Instant::now());
+                    }
+                    Some(BusEvent::Overflow { dropped }) => {
+                        tracing::warn!(dropped, "receive queue overflowed");
+                    }
+                    None => {}
+                }
+            }
+            let complete = control.cycle_complete();
+            if !complete && control.connection() == Connection::Ready {
+                report.incomplete_cycles += 1;
+            }
+            // 4. Decide.
+            let info = CycleInfo {
+                cycle,
+                connection: control.connection(),
+                complete,
+                missed_cycles: missed,
+                lateness,
+                last_pdo_to_decision: last_pdo.map(|t| t.elapsed()),
+            };
+            let sample = control.close_cycle();
+            let decision = handler.on_cycle(&sample, &info);
+            // 5. RPDOs out.
+            control.send_commands(now, &decision.commands, decision.sync_pulse);
+            Self::flush(control, bus, handler)?;
+            cycle += 1;
+        }
+        report.cycles = cycle;
+        report.overruns = pacer.overruns;
+        report.missed_cycles = pacer.missed_total;
+        Ok(report)
+    }
+}
