@@ -2,6 +2,7 @@
 //!
 //! - [`bridge`]: PDO values to one `Sample` per cycle, drive commands to RPDO values.
 //! - [`control`]: the control core: CANopen master, drive links, bring-up, one sample per cycle.
+//! - [`ipc`]: live state out and operator commands in, over iceoryx2, with the session token.
 //! - [`rt`]: clocks, absolute-deadline pacing, the real-time thread.
 //! - [`recorder`]: the trial folder (`samples.csv`, `trial.json`, `events.jsonl`, `bus.log`),
 //!   written off the real-time thread.
@@ -11,5 +12,6 @@
 
 pub mod bridge;
 pub mod control;
+pub mod ipc;
 pub mod recorder;
 pub mod rt;

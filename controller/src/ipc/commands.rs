@@ -1,0 +1,323 @@
+//! Operator commands by request-response (`tbm/<instance>/cmd`): each checked against the
+//! current state by the controller and answered with acceptance or the reason for refusing.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::{
+    port::{client::Client, server::Server},
+    prelude::*,
+};
+
+use super::{IpcError, SessionToken, Text, ipc_err, node, service_name};
+
+/// What the operator asks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum RequestKind {
+    /// Operator presence (the UI sends it every cycle it is alive).
+    Presence = 0,
+    /// Start the protocol in `body` (TOML) for the subject in `text`.
+    Start = 1,
+    /// Pause the running protocol (hold where it is).
+    Pause = 2,
+    /// Resume a paused protocol.
+    Resume = 3,
+    /// Stop: trips at once (torque removed), protocol ends.
+    Stop = 4,
+    /// Software e-stop: trips at once.
+    EStop = 5,
+    /// Acknowledge a trip once every cause has cleared.
+    Acknowledge = 6,
+    /// Replace the limits with the TOML in `body` (refused while a protocol runs).
+    SetLimits = 7,
+    /// Mark the current angle A as the subject's neutral (idle only).
+    MarkNeutral = 8,
+    /// Begin recording the ROM extremes (idle only).
+    RomBegin = 9,
+    /// End the ROM test and keep its extremes.
+    RomEnd = 10,
+}
+
+impl RequestKind {
+    const ALL: [RequestKind; 11] = [
+        RequestKind::Presence,
+        RequestKind::Start,
+        RequestKind::Pause,
+        RequestKind::Resume,
+        RequestKind::Stop,
+        RequestKind::EStop,
+        RequestKind::Acknowledge,
+        RequestKind::SetLimits,
+        RequestKind::MarkNeutral,
+        RequestKind::RomBegin,
+        RequestKind::RomEnd,
+    ];
+
+    /// The kind a wire byte stands for (`None` for an unknown byte: the request is refused).
+    pub fn from_u8(b: u8) -> Option<Self> {
+        Self::ALL.iter().copied().find(|k| *k as u8 == b)
+    }
+}
+
+/// A request: the session token, the kind, a short text and a body (TOML).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tbm::OperatorRequest")]
+pub struct OperatorRequest {
+    /// The session token.
+    pub token: u128,
+    /// What is asked ([`RequestKind`] as a byte; shared memory never holds an enum).
+    pub kind: u8,
+    /// Padding.
+    pub _pad: [u8; 1],
+    /// Bytes used in `body`.
+    pub body_len: u16,
+    /// A short argument (subject id).
+    pub text: Text,
+    /// A TOML document (protocol, limits), up to 4000 bytes.
+    pub body: [u8; 4000],
+}
+
+/// A command as the controller handles it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OperatorCommand {
+    /// What is asked.
+    pub kind: RequestKind,
+    /// The short argument.
+    pub text: String,
+    /// The TOML body.
+    pub body: String,
+}
+
+/// The answer.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tbm::OperatorReply")]
+pub struct OperatorReply {
+    /// 1 accepted, 0 refused.
+    pub accepted: u8,
+    /// Why refused, or what happened.
+    pub reason: Text,
+}
+
+impl OperatorReply {
+    /// Accepted, with a note.
+    pub fn ok(note: &str) -> Self {
+        Self {
+            accepted: 1,
+            reason: Text::new(note),
+        }
+    }
+
+    /// Refused, with the reason.
+    pub fn refused(reason: &str) -> Self {
+        Self {
+            accepted: 0,
+            reason: Text::new(reason),
+        }
+    }
+}
+
+impl OperatorRequest {
+    /// A request; `Err` when `body` exceeds 4000 bytes.
+    pub fn new(
+        token: SessionToken,
+        kind: RequestKind,
+        text: &str,
+        body: &str,
+    ) -> Result<Self, String> {
+        if body.len() > 4000 {
+            return Err(format!("{} bytes of TOML; at most 4000", body.len()));
+        }
+        let mut b = [0u8; 4000];
+        b[..body.len()].copy_from_slice(body.as_bytes());
+        Ok(Self {
+            token: token.0,
+            kind: kind as u8,
+            _pad: [0],
+            body_len: body.len() as u16,
+            text: Text::new(text),
+            body: b,
+        })
+    }
+}
+
+type S = ipc_threadsafe::Service;
+
+fn open(
+    node: &Node<S>,
+    instance: &str,
+) -> Result<
+    iceoryx2::service::port_factory::request_response::PortFactory<
+        S,
+        OperatorRequest,
+        (),
+        OperatorReply,
+        (),
+    >,
+    IpcError,
+> {
+    node.service_builder(&service_name(instance, "cmd")?)
+        .request_response::<OperatorRequest, OperatorReply>()
+        .max_clients(8)
+        .max_servers(1)
+        .open_or_create()
+        .map_err(|e| ipc_err("command service", e))
+}
+
+/// The controller's side: polled once per cycle.
+pub struct CommandServer {
+    server: Server<S, OperatorRequest, (), OperatorReply, ()>,
+    token: SessionToken,
+    _node: Node<S>,
+}
+
+impl CommandServer {
+    /// Create the command service of `instance`, accepting only `token`.
+    pub fn create(instance: &str, token: SessionToken) -> Result<Self, IpcError> {
+        let node = node("tbm-cmd")?;
+        let server = open(&node, instance)?
+            .server_builder()
+            .create()
+            .map_err(|e| ipc_err("command server (is another tbm running?)", e))?;
+        Ok(Self {
+            server,
+            token,
+            _node: node,
+        })
+    }
+
+    /// Handle every waiting request with `handle`; requests without the session token are
+    /// refused here. Returns how many were handled.
+    pub fn poll(&self, mut handle: impl FnMut(&OperatorCommand) -> OperatorReply) -> usize {
+        let mut n = 0;
+        while let Ok(Some(active)) = self.server.receive() {
+            n += 1;
+            let req = active.payload();
+            let kind = RequestKind::from_u8(req.kind);
+            let reply = if req.token != self.token.0 {
+                OperatorReply::refused("not the operator's session: wrong or missing session token")
+            } else if let Some(kind) = kind {
+                let len = usize::from(req.body_len).min(req.body.len());
+                let cmd = OperatorCommand {
+                    kind,
+                    text: req.text.as_str().to_string(),
+                    body: String::from_utf8_lossy(&req.body[..len]).into_owned(),
+                };
+                handle(&cmd)
+            } else {
+                OperatorReply::refused("unknown command")
+            };
+            if let Err(e) = active.send_copy(reply) {
+                tracing::warn!(error = ?e, "command reply not delivered");
+            }
+        }
+        n
+    }
+}
+
+/// A UI's or CLI's side.
+pub struct CommandClient {
+    client: Client<S, OperatorRequest, (), OperatorReply, ()>,
+    token: SessionToken,
+    _node: Node<S>,
+}
+
+impl CommandClient {
+    /// Attach to the command service of `instance` with the session token.
+    pub fn attach(instance: &str, token: SessionToken) -> Result<Self, IpcError> {
+        let node = node("tbm-ui")?;
+        let client = open(&node, instance)?
+            .client_builder()
+            .create()
+            .map_err(|e| ipc_err("command client", e))?;
+        Ok(Self {
+            client,
+            token,
+            _node: node,
+        })
+    }
+
+    /// Send a command and wait up to `timeout` for the answer.
+    pub fn call(
+        &self,
+        kind: RequestKind,
+        text: &str,
+        body: &str,
+        timeout: Duration,
+    ) -> Result<OperatorReply, IpcError> {
+        let req = OperatorRequest::new(self.token, kind, text, body)
+            .map_err(|e| ipc_err("request", e))?;
+        let pending = self.client.send_copy(req).map_err(|e| ipc_err("send", e))?;
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(r) = pending.receive().map_err(|e| ipc_err("receive", e))? {
+                return Ok(*r.payload());
+            }
+            if Instant::now() >= end {
+                return Err(ipc_err("reply", "no answer from the controller in time"));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn private_root() {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            let dir = std::env::temp_dir().join(format!("tbm-ipc-ctl-{}", std::process::id()));
+            // SAFETY: set once before any IPC in this test binary.
+            unsafe { std::env::set_var(firmware_bridge::bus::shm::IPC_ROOT_ENV, &dir) };
+        });
+    }
+
+    #[test]
+    fn commands_need_the_session_token() {
+        private_root();
+        let token = SessionToken::create("t1").unwrap();
+        assert_eq!(SessionToken::read("t1").unwrap(), token);
+        let server = CommandServer::create("t1", token).unwrap();
+        let good = CommandClient::attach("t1", token).unwrap();
+        let bad = CommandClient::attach("t1", SessionToken(token.0 ^ 1)).unwrap();
+        let t = std::thread::spawn(move || {
+            let a = good
+                .call(RequestKind::Stop, "", "", Duration::from_secs(5))
+                .unwrap();
+            let b = bad
+                .call(RequestKind::Stop, "", "", Duration::from_secs(5))
+                .unwrap();
+            (a.accepted, b.accepted, b.reason.as_str().to_string())
+        });
+        let mut seen = 0;
+        let end = Instant::now() + Duration::from_secs(10);
+        while seen < 2 && Instant::now() < end {
+            seen += server.poll(|c| {
+                assert_eq!(c.kind, RequestKind::Stop);
+                OperatorReply::ok("stopped")
+            });
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let (a, b, why) = t.join().unwrap();
+        assert_eq!((a, b), (1, 0));
+        assert!(why.contains("session token"), "{why}");
+    }
+
+    #[test]
+    fn state_reaches_a_monitor() {
+        private_root();
+        let publisher = super::super::StatePublisher::create("t2").unwrap();
+        let monitor = super::super::StateSubscriber::attach("t2").unwrap();
+        let s = super::super::LiveState {
+            cycle: 42,
+            ..Default::default()
+        };
+        publisher.publish(&s);
+        let mut got = vec![];
+        monitor.drain(|x| got.push(x.cycle)).unwrap();
+        assert_eq!(got, vec![42]);
+    }
+}

@@ -1,0 +1,62 @@
+//! Fixed-size text for shared-memory messages (no pointers cross processes).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Up to 191 bytes of UTF-8, cut at a character boundary.
+#[derive(Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct Text {
+    len: u8,
+    bytes: [u8; 191],
+}
+
+impl Text {
+    /// Most bytes a text holds.
+    pub const CAPACITY: usize = 191;
+
+    /// `s`, cut to the capacity at a character boundary.
+    pub fn new(s: &str) -> Self {
+        let mut end = s.len().min(Self::CAPACITY);
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        let mut bytes = [0u8; 191];
+        bytes[..end].copy_from_slice(&s.as_bytes()[..end]);
+        Self {
+            len: end as u8,
+            bytes,
+        }
+    }
+
+    /// The text (empty if the bytes are not UTF-8, which `new` never produces).
+    pub fn as_str(&self) -> &str {
+        let n = usize::from(self.len).min(Self::CAPACITY);
+        std::str::from_utf8(&self.bytes[..n]).unwrap_or("")
+    }
+}
+
+impl Default for Text {
+    fn default() -> Self {
+        Self::new("")
+    }
+}
+
+impl std::fmt::Debug for Text {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cuts_at_a_character_boundary() {
+        let long = "ä".repeat(200);
+        let t = Text::new(&long);
+        assert!(t.as_str().len() <= Text::CAPACITY);
+        assert!(t.as_str().chars().all(|c| c == 'ä'));
+        assert_eq!(Text::new("trip: torque").as_str(), "trip: torque");
+    }
+}

@@ -1,0 +1,81 @@
+//! The session token: proof that a command comes from the operator's session.
+
+use std::{
+    fs::{self, OpenOptions},
+    io::{Read, Write},
+    os::unix::fs::OpenOptionsExt,
+    path::PathBuf,
+};
+
+/// A random 128-bit token.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct SessionToken(pub u128);
+
+impl std::fmt::Debug for SessionToken {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("SessionToken(..)")
+    }
+}
+
+/// The token file could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum TokenError {
+    /// I/O on the token file.
+    #[error("session token {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file does not hold a token.
+    #[error("session token {0}: not a token (is another tbm running? start the UI from it)")]
+    Malformed(PathBuf),
+}
+
+fn path(instance: &str) -> Result<PathBuf, TokenError> {
+    let root = std::env::var(firmware_bridge::bus::shm::IPC_ROOT_ENV)
+        .unwrap_or_else(|_| firmware_bridge::bus::shm::DEFAULT_IPC_ROOT.into());
+    Ok(PathBuf::from(root).join(format!("{instance}.token")))
+}
+
+impl SessionToken {
+    /// A fresh token from the kernel's random source, written to the instance's token file
+    /// (mode 0600, replacing an old one).
+    pub fn create(instance: &str) -> Result<Self, TokenError> {
+        let p = path(instance)?;
+        let io = |source| TokenError::Io {
+            path: p.clone(),
+            source,
+        };
+        let mut raw = [0u8; 16];
+        fs::File::open("/dev/urandom")
+            .and_then(|mut f| f.read_exact(&mut raw))
+            .map_err(io)?;
+        let token = u128::from_le_bytes(raw);
+        if let Some(dir) = p.parent() {
+            fs::create_dir_all(dir).map_err(io)?;
+        }
+        let _ = fs::remove_file(&p);
+        let mut f = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(&p)
+            .map_err(io)?;
+        writeln!(f, "{token:032x}").map_err(io)?;
+        Ok(Self(token))
+    }
+
+    /// Read the instance's token (what a UI started by the operator does).
+    pub fn read(instance: &str) -> Result<Self, TokenError> {
+        let p = path(instance)?;
+        let text = fs::read_to_string(&p).map_err(|source| TokenError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        u128::from_str_radix(text.trim(), 16)
+            .map(Self)
+            .map_err(|_| TokenError::Malformed(p))
+    }
+}
