@@ -4,8 +4,10 @@
 //! - [`control`]: the control core: CANopen master, drive links, bring-up, one sample per cycle.
 //! - [`ipc`]: live state out and operator commands in, over iceoryx2, with the session token.
 //! - [`rt`]: clocks, absolute-deadline pacing, the real-time thread.
+//! - [`probe`]: hardware or simulation: listen for the machine's heartbeats on SocketCAN.
 //! - [`recorder`]: the trial folder (`samples.csv`, `trial.json`, `events.jsonl`, `bus.log`),
 //!   written off the real-time thread.
+//! - [`tui`]: the operator's terminal UI (pure app state and rendering, a thin crossterm shell).
 //!
 //! The binary (`src/main.rs`) is a thin shell over these modules and the other crates.
 #![deny(missing_docs)]
@@ -13,5 +15,7 @@
 pub mod bridge;
 pub mod control;
 pub mod ipc;
+pub mod probe;
 pub mod recorder;
 pub mod rt;
+pub mod tui;
