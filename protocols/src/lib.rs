@@ -9,6 +9,8 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+/// The measurement protocols (idle, B set-up, static hold, cyclic flexion, torque ramp) as pure step functions.
+pub mod protocol;
 pub mod sample;
 pub mod setpoint;
 
