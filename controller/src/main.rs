@@ -9,9 +9,6 @@ use clap::{Parser, Subcommand};
 
 mod commands;
 mod logging;
-// Not yet called by the real-time loop; exercised by its tests until then.
-#[allow(dead_code)]
-mod safety;
 
 /// The trunk-bending machine controller.
 #[derive(Debug, Parser)]

@@ -78,15 +78,15 @@ pub struct OperatorRequest {
     pub body: [u8; 4000],
 }
 
-/// A command as the controller handles it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct OperatorCommand {
+/// A command as the controller handles it, borrowed from shared memory (no allocation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OperatorCommand<'a> {
     /// What is asked.
     pub kind: RequestKind,
     /// The short argument.
-    pub text: String,
-    /// The TOML body.
-    pub body: String,
+    pub text: &'a str,
+    /// The TOML body (empty if it is not UTF-8).
+    pub body: &'a str,
 }
 
 /// The answer.
@@ -189,7 +189,7 @@ impl CommandServer {
 
     /// Handle every waiting request with `handle`; requests without the session token are
     /// refused here. Returns how many were handled.
-    pub fn poll(&self, mut handle: impl FnMut(&OperatorCommand) -> OperatorReply) -> usize {
+    pub fn poll(&self, mut handle: impl FnMut(&OperatorCommand<'_>) -> OperatorReply) -> usize {
         let mut n = 0;
         while let Ok(Some(active)) = self.server.receive() {
             n += 1;
@@ -201,8 +201,8 @@ impl CommandServer {
                 let len = usize::from(req.body_len).min(req.body.len());
                 let cmd = OperatorCommand {
                     kind,
-                    text: req.text.as_str().to_string(),
-                    body: String::from_utf8_lossy(&req.body[..len]).into_owned(),
+                    text: req.text.as_str(),
+                    body: std::str::from_utf8(&req.body[..len]).unwrap_or(""),
                 };
                 handle(&cmd)
             } else {

@@ -18,6 +18,7 @@
 mod event;
 mod health;
 mod row;
+pub mod timestamp;
 mod trial_meta;
 mod writer;
 

@@ -11,7 +11,7 @@ use serde::{Serialize, Serializer};
 /// One of the two motor axes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "lowercase")]
-pub(crate) enum Axis {
+pub enum Axis {
     /// Motor A: flexion/extension about axis A.
     A,
     /// Motor B: length adjustment about joint B.
@@ -20,10 +20,10 @@ pub(crate) enum Axis {
 
 impl Axis {
     /// Both axes, in command order (`commands[0]` is A).
-    pub(crate) const BOTH: [Axis; 2] = [Axis::A, Axis::B];
+    pub const BOTH: [Axis; 2] = [Axis::A, Axis::B];
 
     /// Index into per-axis arrays: A = 0, B = 1.
-    pub(crate) fn index(self) -> usize {
+    pub fn index(self) -> usize {
         match self {
             Axis::A => 0,
             Axis::B => 1,
@@ -34,7 +34,7 @@ impl Axis {
 /// A sample field whose absence (stale, or a non-finite value) trips.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub(crate) enum Field {
+pub enum Field {
     /// Strain-gauge torque A (`Sample::torque_a_nm`).
     TorqueA,
     /// Strain-gauge torque B (`Sample::torque_b_nm`).
@@ -55,7 +55,7 @@ pub(crate) enum Field {
 
 impl Field {
     /// Every watched field, in evaluation order.
-    pub(crate) const ALL: [Field; 8] = [
+    pub const ALL: [Field; 8] = [
         Field::TorqueA,
         Field::TorqueB,
         Field::AngleA,
@@ -67,12 +67,12 @@ impl Field {
     ];
 
     /// Index into per-field arrays (position in [`Field::ALL`]).
-    pub(crate) fn index(self) -> usize {
+    pub fn index(self) -> usize {
         self as usize
     }
 
     /// Whether this field carries a usable value in `s` (present and, for numbers, finite).
-    pub(crate) fn is_fresh(self, s: &Sample) -> bool {
+    pub fn is_fresh(self, s: &Sample) -> bool {
         fn finite(v: Option<f64>) -> bool {
             v.is_some_and(f64::is_finite)
         }
@@ -88,6 +88,7 @@ impl Field {
         }
     }
 
+    /// The kind of this field's [`TripCause::Stale`].
     fn stale_kind(self) -> CauseKind {
         match self {
             Field::TorqueA => CauseKind::StaleTorqueA,
@@ -105,7 +106,7 @@ impl Field {
 /// Where a measured velocity came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub(crate) enum VelocitySource {
+pub enum VelocitySource {
     /// Difference of two consecutive angle-sensor readings.
     AngleSensor,
     /// The drive's velocity actual (0x606C).
@@ -115,7 +116,7 @@ pub(crate) enum VelocitySource {
 /// Why a proposed setpoint was refused (it never reaches the drive).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub(crate) enum SetpointFault {
+pub enum SetpointFault {
     /// A NaN or infinite target, velocity or torque.
     NotFinite,
     /// A position target with neither a previous command nor a measured position to limit the
@@ -126,7 +127,7 @@ pub(crate) enum SetpointFault {
 /// Why the supervisor tripped, with the values that caused it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "cause")]
-pub(crate) enum TripCause {
+pub enum TripCause {
     /// Power-on / restart interlock: a new supervisor starts tripped and needs an acknowledge.
     StartInterlock,
     /// Strain-gauge torque over its limit (strictly greater).
@@ -242,7 +243,7 @@ pub(crate) enum TripCause {
 
 impl TripCause {
     /// The kind of this cause.
-    pub(crate) fn kind(&self) -> CauseKind {
+    pub fn kind(&self) -> CauseKind {
         use CauseKind as K;
         let by_axis = |axis: &Axis, a: K, b: K| match axis {
             Axis::A => a,
@@ -282,6 +283,7 @@ impl TripCause {
     }
 }
 
+/// Defines [`CauseKind`] with its evaluation order, names and docs from one list.
 macro_rules! cause_kinds {
     ($($kind:ident => $name:literal, $doc:literal;)*) => {
         /// The kind of a [`TripCause`], without its values: one bit of a [`CauseSet`].
@@ -290,16 +292,16 @@ macro_rules! cause_kinds {
         /// first kind in this order is the trip's primary cause (the torque limit comes first).
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
         #[repr(u8)]
-        pub(crate) enum CauseKind {
+        pub enum CauseKind {
             $(#[doc = $doc] $kind,)*
         }
 
         impl CauseKind {
             /// Every kind, in evaluation order.
-            pub(crate) const ALL: &'static [CauseKind] = &[$(CauseKind::$kind,)*];
+            pub const ALL: &'static [CauseKind] = &[$(CauseKind::$kind,)*];
 
             /// The name written in events.jsonl and in refusals.
-            pub(crate) fn name(self) -> &'static str {
+            pub fn name(self) -> &'static str {
                 match self {
                     $(CauseKind::$kind => $name,)*
                 }
@@ -344,14 +346,14 @@ cause_kinds! {
 }
 
 /// Number of cause kinds (the size of per-kind arrays).
-pub(crate) const CAUSE_KINDS: usize = CauseKind::ALL.len();
+pub const CAUSE_KINDS: usize = CauseKind::ALL.len();
 
 // A `CauseSet` is a `u64`.
 const _: () = assert!(CAUSE_KINDS <= 64);
 
 impl CauseKind {
     /// Index into per-kind arrays.
-    pub(crate) fn index(self) -> usize {
+    pub fn index(self) -> usize {
         self as usize
     }
 }
@@ -364,35 +366,38 @@ impl fmt::Display for CauseKind {
 
 /// A set of cause kinds (a bitset: `Copy`, never allocates). Iterates in evaluation order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub(crate) struct CauseSet(u64);
+pub struct CauseSet(u64);
 
 impl CauseSet {
     /// The empty set.
-    pub(crate) const EMPTY: CauseSet = CauseSet(0);
+    pub const EMPTY: CauseSet = CauseSet(0);
 
     /// Add a kind.
-    pub(crate) fn insert(&mut self, kind: CauseKind) {
+    pub fn insert(&mut self, kind: CauseKind) {
         self.0 |= 1 << kind.index();
     }
 
     /// Whether the set holds `kind`.
-    pub(crate) fn contains(self, kind: CauseKind) -> bool {
+    pub fn contains(self, kind: CauseKind) -> bool {
         self.0 & (1 << kind.index()) != 0
     }
 
     /// Whether the set is empty.
-    pub(crate) fn is_empty(self) -> bool {
+    pub fn is_empty(self) -> bool {
         self.0 == 0
     }
 
     /// Number of kinds in the set.
-    pub(crate) fn len(self) -> usize {
+    pub fn len(self) -> usize {
         self.0.count_ones() as usize
     }
 
     /// The kinds in the set, in evaluation order.
-    pub(crate) fn iter(self) -> impl Iterator<Item = CauseKind> {
-        CauseKind::ALL.iter().copied().filter(move |k| self.contains(*k))
+    pub fn iter(self) -> impl Iterator<Item = CauseKind> {
+        CauseKind::ALL
+            .iter()
+            .copied()
+            .filter(move |k| self.contains(*k))
     }
 }
 
@@ -416,13 +421,13 @@ impl Serialize for CauseSet {
 
 /// A latched cause: what, in which cycle, and the sample that showed it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub(crate) struct Trip {
+pub struct Trip {
     /// `Sample::cycle` of the cycle that latched it.
-    pub(crate) cycle: u64,
+    pub cycle: u64,
     /// The cause and its values.
-    pub(crate) cause: TripCause,
+    pub cause: TripCause,
     /// The sample of that cycle.
-    pub(crate) sample: Sample,
+    pub sample: Sample,
 }
 
 #[cfg(test)]

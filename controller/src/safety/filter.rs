@@ -10,7 +10,7 @@ use super::limits::AxisLimits;
 
 /// What the supervisor lets one drive do this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub(crate) enum DriveCommand {
+pub enum DriveCommand {
     /// Follow this (filtered) setpoint. Never `AxisSetpoint::Disabled`: that is [`Self::Disable`].
     Follow(AxisSetpoint),
     /// Quick stop (CiA 402 controlword "quick stop"): brake and remove torque.
@@ -22,34 +22,34 @@ pub(crate) enum DriveCommand {
 
 impl DriveCommand {
     /// Whether this command lets the drive produce torque on its own target.
-    pub(crate) fn is_follow(&self) -> bool {
+    pub fn is_follow(&self) -> bool {
         matches!(self, DriveCommand::Follow(_))
     }
 }
 
 /// What the filter knows about one axis this cycle.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct AxisContext<'a> {
+pub struct AxisContext<'a> {
     /// The axis' limits.
-    pub(crate) limits: &'a AxisLimits,
+    pub limits: &'a AxisLimits,
     /// Position targets are kept in [min, max], deg (machine range, narrowed to the ROM).
-    pub(crate) allowed_deg: (f64, f64),
+    pub allowed_deg: (f64, f64),
     /// Warning band threshold, N m (|torque| at or above it is in the band).
-    pub(crate) warning_nm: f64,
+    pub warning_nm: f64,
     /// This cycle's strain-gauge torque, N m (`None`: stale or non-finite).
-    pub(crate) measured_torque_nm: Option<f64>,
+    pub measured_torque_nm: Option<f64>,
     /// Where the position step is measured from: the previous position target, else the
     /// measured position, deg.
-    pub(crate) reference_deg: Option<f64>,
+    pub reference_deg: Option<f64>,
 }
 
 /// `v` limited to [lo, hi]; never panics (unlike `f64::clamp`), `hi` wins if `lo > hi`.
-pub(crate) fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
+pub fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
     v.max(lo).min(hi)
 }
 
 /// The largest position change a target may make in one cycle, deg.
-pub(crate) fn max_step_deg(limits: &AxisLimits) -> f64 {
+pub fn max_step_deg(limits: &AxisLimits) -> f64 {
     limits.max_velocity_deg_s * SAMPLE_PERIOD_S
 }
 
@@ -66,7 +66,7 @@ pub(crate) fn max_step_deg(limits: &AxisLimits) -> f64 {
 /// - Profile (PP): the target is clamped to the allowed interval, |velocity| to max velocity.
 ///
 /// A NaN or infinite input, or a position target with no reference, is refused.
-pub(crate) fn filter_axis(
+pub fn filter_axis(
     proposed: &AxisSetpoint,
     ctx: &AxisContext<'_>,
 ) -> Result<DriveCommand, SetpointFault> {
@@ -86,25 +86,39 @@ pub(crate) fn filter_axis(
             let torque_nm = clamp(torque_nm, -cap_nm, cap_nm);
             Ok(DriveCommand::Follow(AxisSetpoint::Torque { torque_nm }))
         }
-        AxisSetpoint::Position { angle_deg, velocity_deg_s } => {
+        AxisSetpoint::Position {
+            angle_deg,
+            velocity_deg_s,
+        } => {
             if !angle_deg.is_finite() || !velocity_deg_s.is_finite() {
                 return Err(SetpointFault::NotFinite);
             }
-            let reference = ctx.reference_deg.ok_or(SetpointFault::NoPositionReference)?;
+            let reference = ctx
+                .reference_deg
+                .ok_or(SetpointFault::NoPositionReference)?;
             let target = clamp(angle_deg, lo, hi);
             let step = max_step_deg(l);
             let angle_deg = reference + clamp(target - reference, -step, step);
             let vmax = l.max_velocity_deg_s;
             let velocity_deg_s = clamp(velocity_deg_s, -vmax, vmax);
-            Ok(DriveCommand::Follow(AxisSetpoint::Position { angle_deg, velocity_deg_s }))
+            Ok(DriveCommand::Follow(AxisSetpoint::Position {
+                angle_deg,
+                velocity_deg_s,
+            }))
         }
-        AxisSetpoint::Profile { angle_deg, velocity_deg_s } => {
+        AxisSetpoint::Profile {
+            angle_deg,
+            velocity_deg_s,
+        } => {
             if !angle_deg.is_finite() || !velocity_deg_s.is_finite() {
                 return Err(SetpointFault::NotFinite);
             }
             let angle_deg = clamp(angle_deg, lo, hi);
             let velocity_deg_s = velocity_deg_s.abs().min(l.max_velocity_deg_s);
-            Ok(DriveCommand::Follow(AxisSetpoint::Profile { angle_deg, velocity_deg_s }))
+            Ok(DriveCommand::Follow(AxisSetpoint::Profile {
+                angle_deg,
+                velocity_deg_s,
+            }))
         }
     }
 }
@@ -162,10 +176,16 @@ mod tests {
         assert_eq!(t(-79.0), -75.0);
         // Below the band the full limit applies.
         let c = ctx(&l, Some(71.0), None);
-        assert_eq!(torque(filter_axis(&AxisSetpoint::Torque { torque_nm: 79.0 }, &c).unwrap()), 79.0);
+        assert_eq!(
+            torque(filter_axis(&AxisSetpoint::Torque { torque_nm: 79.0 }, &c).unwrap()),
+            79.0
+        );
         // Without a measurement: no more than the warning threshold.
         let c = ctx(&l, None, None);
-        assert_eq!(torque(filter_axis(&AxisSetpoint::Torque { torque_nm: 79.0 }, &c).unwrap()), 72.0);
+        assert_eq!(
+            torque(filter_axis(&AxisSetpoint::Torque { torque_nm: 79.0 }, &c).unwrap()),
+            72.0
+        );
     }
 
     #[test]
@@ -174,8 +194,14 @@ mod tests {
         let c = ctx(&l, Some(0.0), Some(-50.0));
         let p = |deg| {
             angle(
-                filter_axis(&AxisSetpoint::Position { angle_deg: deg, velocity_deg_s: 0.0 }, &c)
-                    .unwrap(),
+                filter_axis(
+                    &AxisSetpoint::Position {
+                        angle_deg: deg,
+                        velocity_deg_s: 0.0,
+                    },
+                    &c,
+                )
+                .unwrap(),
             )
         };
         assert!((p(-40.0) - (-49.6)).abs() < 1e-9);
@@ -184,8 +210,14 @@ mod tests {
         let c = ctx(&l, Some(0.0), Some(-0.1));
         let p = |deg| {
             angle(
-                filter_axis(&AxisSetpoint::Position { angle_deg: deg, velocity_deg_s: 99.0 }, &c)
-                    .unwrap(),
+                filter_axis(
+                    &AxisSetpoint::Position {
+                        angle_deg: deg,
+                        velocity_deg_s: 99.0,
+                    },
+                    &c,
+                )
+                .unwrap(),
             )
         };
         assert_eq!(p(30.0), 0.0);
@@ -194,10 +226,19 @@ mod tests {
     #[test]
     fn position_outside_the_interval_moves_back_not_out() {
         let l = Limits::default().axis_a;
-        let c = AxisContext { allowed_deg: (-70.0, -20.0), ..ctx(&l, Some(0.0), Some(-18.0)) };
+        let c = AxisContext {
+            allowed_deg: (-70.0, -20.0),
+            ..ctx(&l, Some(0.0), Some(-18.0))
+        };
         let out = angle(
-            filter_axis(&AxisSetpoint::Position { angle_deg: 0.0, velocity_deg_s: 0.0 }, &c)
-                .unwrap(),
+            filter_axis(
+                &AxisSetpoint::Position {
+                    angle_deg: 0.0,
+                    velocity_deg_s: 0.0,
+                },
+                &c,
+            )
+            .unwrap(),
         );
         assert!((out - (-18.4)).abs() < 1e-9, "{out}");
     }
@@ -206,12 +247,20 @@ mod tests {
     fn profile_clamped() {
         let l = Limits::default().axis_b;
         let c = ctx(&l, Some(0.0), None);
-        let cmd =
-            filter_axis(&AxisSetpoint::Profile { angle_deg: 200.0, velocity_deg_s: -50.0 }, &c)
-                .unwrap();
+        let cmd = filter_axis(
+            &AxisSetpoint::Profile {
+                angle_deg: 200.0,
+                velocity_deg_s: -50.0,
+            },
+            &c,
+        )
+        .unwrap();
         assert_eq!(
             cmd,
-            DriveCommand::Follow(AxisSetpoint::Profile { angle_deg: 90.0, velocity_deg_s: 10.0 })
+            DriveCommand::Follow(AxisSetpoint::Profile {
+                angle_deg: 90.0,
+                velocity_deg_s: 10.0
+            })
         );
     }
 
@@ -220,18 +269,44 @@ mod tests {
         let l = Limits::default().axis_a;
         let c = ctx(&l, Some(0.0), Some(-50.0));
         for sp in [
-            AxisSetpoint::Torque { torque_nm: f64::NAN },
-            AxisSetpoint::Torque { torque_nm: f64::INFINITY },
-            AxisSetpoint::Position { angle_deg: f64::NAN, velocity_deg_s: 0.0 },
-            AxisSetpoint::Position { angle_deg: 0.0, velocity_deg_s: f64::NEG_INFINITY },
-            AxisSetpoint::Profile { angle_deg: f64::NAN, velocity_deg_s: 1.0 },
+            AxisSetpoint::Torque {
+                torque_nm: f64::NAN,
+            },
+            AxisSetpoint::Torque {
+                torque_nm: f64::INFINITY,
+            },
+            AxisSetpoint::Position {
+                angle_deg: f64::NAN,
+                velocity_deg_s: 0.0,
+            },
+            AxisSetpoint::Position {
+                angle_deg: 0.0,
+                velocity_deg_s: f64::NEG_INFINITY,
+            },
+            AxisSetpoint::Profile {
+                angle_deg: f64::NAN,
+                velocity_deg_s: 1.0,
+            },
         ] {
-            assert_eq!(filter_axis(&sp, &c), Err(SetpointFault::NotFinite), "{sp:?}");
+            assert_eq!(
+                filter_axis(&sp, &c),
+                Err(SetpointFault::NotFinite),
+                "{sp:?}"
+            );
         }
-        assert_eq!(filter_axis(&AxisSetpoint::Disabled, &c), Ok(DriveCommand::Disable));
+        assert_eq!(
+            filter_axis(&AxisSetpoint::Disabled, &c),
+            Ok(DriveCommand::Disable)
+        );
         let c = ctx(&l, Some(0.0), None);
         assert_eq!(
-            filter_axis(&AxisSetpoint::Position { angle_deg: -50.0, velocity_deg_s: 0.0 }, &c),
+            filter_axis(
+                &AxisSetpoint::Position {
+                    angle_deg: -50.0,
+                    velocity_deg_s: 0.0
+                },
+                &c
+            ),
             Err(SetpointFault::NoPositionReference)
         );
     }

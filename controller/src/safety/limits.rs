@@ -22,106 +22,106 @@ use thiserror::Error;
 /// Hard maximum and default of the torque limit of axis A, N m: "the machine resistance
 /// measured as the torque M_A around the machine axis A [...] was set to maximally 80 Nm"
 /// (paper sect. 3.1.1; DESIGN.md "What the machine is").
-pub(crate) const TORQUE_A_HARD_MAX_NM: f64 = 80.0;
+pub const TORQUE_A_HARD_MAX_NM: f64 = 80.0;
 
 /// Default torque limit of axis B, N m (length adjustment needs far less than flexion).
-pub(crate) const TORQUE_B_DEFAULT_NM: f64 = 40.0;
+pub const TORQUE_B_DEFAULT_NM: f64 = 40.0;
 
 /// Hard maximum of the torque limit of axis B, N m: the drives' max torque 0x6072 = 800 per
 /// mille of the 100 N m rated torque (firmware-bridge/busmap/default.toml).
-pub(crate) const TORQUE_B_HARD_MAX_NM: f64 = 80.0;
+pub const TORQUE_B_HARD_MAX_NM: f64 = 80.0;
 
 /// Default warning band: 90 % of the limit (issue 5, "Safety supervisor").
-pub(crate) const WARNING_FRACTION_DEFAULT: f64 = 0.9;
+pub const WARNING_FRACTION_DEFAULT: f64 = 0.9;
 
 /// Most cycles a stale field, a lost heartbeat or an overrun may be tolerated (100 ms at
 /// 50 Hz): issue 5's system test wants a silent sensor node tripped within 2 cycles by default.
-pub(crate) const MAX_TOLERANCE_CYCLES: u32 = 5;
+pub const MAX_TOLERANCE_CYCLES: u32 = 5;
 
 /// Longest configurable disagreement duration and quick-stop wait, cycles (2 s at 50 Hz).
-pub(crate) const MAX_DURATION_CYCLES: u32 = 100;
+pub const MAX_DURATION_CYCLES: u32 = 100;
 
 /// Longest operator-presence watchdog, cycles (10 s at 50 Hz).
-pub(crate) const MAX_WATCHDOG_CYCLES: u32 = 500;
+pub const MAX_WATCHDOG_CYCLES: u32 = 500;
 
 /// Bounds of one motor axis.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub(crate) struct AxisLimits {
+pub struct AxisLimits {
     /// |strain-gauge torque| above this trips; torque targets are clamped to it, N m.
-    pub(crate) torque_limit_nm: f64,
+    pub torque_limit_nm: f64,
     /// Command side: position targets move at most this fast (step per cycle), deg/s.
-    pub(crate) max_velocity_deg_s: f64,
+    pub max_velocity_deg_s: f64,
     /// Measurement side: a measured |velocity| above this trips, deg/s (>= max_velocity_deg_s).
-    pub(crate) trip_velocity_deg_s: f64,
+    pub trip_velocity_deg_s: f64,
     /// Machine angle range, minimum, deg.
-    pub(crate) angle_min_deg: f64,
+    pub angle_min_deg: f64,
     /// Machine angle range, maximum, deg.
-    pub(crate) angle_max_deg: f64,
+    pub angle_max_deg: f64,
 }
 
 /// The subject's range of motion on phi_A, from the ROM capture.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(crate) struct RomBounds {
+pub struct RomBounds {
     /// Smallest phi_A reached in the ROM capture, deg.
-    pub(crate) min_deg: f64,
+    pub min_deg: f64,
     /// Largest phi_A reached in the ROM capture, deg.
-    pub(crate) max_deg: f64,
+    pub max_deg: f64,
     /// Position targets stay inside [min, max]; the measured angle trips outside
     /// [min - margin, max + margin], deg.
-    pub(crate) margin_deg: f64,
+    pub margin_deg: f64,
 }
 
 /// Consecutive cycles each field may be missing before it trips (0: the first miss trips).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct StaleTolerance {
+pub struct StaleTolerance {
     /// Torque A, cycles.
-    pub(crate) torque_a: u32,
+    pub torque_a: u32,
     /// Torque B, cycles.
-    pub(crate) torque_b: u32,
+    pub torque_b: u32,
     /// Angle A, cycles.
-    pub(crate) angle_a: u32,
+    pub angle_a: u32,
     /// Angle B, cycles.
-    pub(crate) angle_b: u32,
+    pub angle_b: u32,
     /// Angle S, cycles.
-    pub(crate) angle_s: u32,
+    pub angle_s: u32,
     /// E-stop input, cycles.
-    pub(crate) estop: u32,
+    pub estop: u32,
     /// Drive statuswords (A and B), cycles.
-    pub(crate) drive_status: u32,
+    pub drive_status: u32,
 }
 
 /// Everything the supervisor enforces. Build with [`Limits::default`] or [`Limits::from_toml`];
 /// the supervisor validates again whatever it is given.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub(crate) struct Limits {
+pub struct Limits {
     /// Motor A (flexion/extension).
-    pub(crate) axis_a: AxisLimits,
+    pub axis_a: AxisLimits,
     /// Motor B (length).
-    pub(crate) axis_b: AxisLimits,
+    pub axis_b: AxisLimits,
     /// Warning band: |torque| at or above this fraction of the limit, in (0, 1].
-    pub(crate) warning_fraction: f64,
+    pub warning_fraction: f64,
     /// Subject ROM on phi_A; `None` until captured.
-    pub(crate) rom: Option<RomBounds>,
+    pub rom: Option<RomBounds>,
     /// Stale tolerance per field.
-    pub(crate) stale: StaleTolerance,
+    pub stale: StaleTolerance,
     /// Consecutive cycles a drive heartbeat may be lost before it trips.
-    pub(crate) heartbeat_loss_cycles: u32,
+    pub heartbeat_loss_cycles: u32,
     /// Gauge vs drive torque-actual difference that counts as disagreement, N m.
-    pub(crate) torque_disagreement_nm: f64,
+    pub torque_disagreement_nm: f64,
     /// Trip when torques disagree for more consecutive cycles than this.
-    pub(crate) torque_disagreement_cycles: u32,
+    pub torque_disagreement_cycles: u32,
     /// Angle sensor A vs drive A position difference that counts as disagreement, deg.
-    pub(crate) angle_disagreement_deg: f64,
+    pub angle_disagreement_deg: f64,
     /// Trip when angles disagree for more consecutive cycles than this.
-    pub(crate) angle_disagreement_cycles: u32,
+    pub angle_disagreement_cycles: u32,
     /// Trip when the loop missed more cycles than this before a cycle (1: beyond one cycle).
-    pub(crate) overrun_tolerance_cycles: u32,
+    pub overrun_tolerance_cycles: u32,
     /// While a protocol runs, trip when the UI was last seen more cycles ago than this.
-    pub(crate) operator_watchdog_cycles: u32,
+    pub operator_watchdog_cycles: u32,
     /// After a trip, command quick stop for at most this many cycles, then disable.
-    pub(crate) quick_stop_max_cycles: u32,
+    pub quick_stop_max_cycles: u32,
 }
 
 impl Default for Limits {
@@ -161,7 +161,7 @@ impl Default for Limits {
 
 /// A limits file or value refused.
 #[derive(Debug, Clone, PartialEq, Error)]
-pub(crate) enum LimitsError {
+pub enum LimitsError {
     /// Not TOML, a wrong type, a negative count or an unknown key (the message names it).
     #[error("limits file: {0}")]
     Parse(String),
@@ -177,41 +177,69 @@ pub(crate) enum LimitsError {
     },
 }
 
+/// An [`LimitsError::Invalid`].
 fn invalid(key: &'static str, value: f64, reason: &'static str) -> LimitsError {
     LimitsError::Invalid { key, value, reason }
 }
 
+/// `v` must be finite.
 fn finite(key: &'static str, v: f64) -> Result<(), LimitsError> {
-    if v.is_finite() { Ok(()) } else { Err(invalid(key, v, "not a finite number")) }
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(key, v, "not a finite number"))
+    }
 }
 
+/// `v` must be finite and greater than zero.
 fn positive(key: &'static str, v: f64) -> Result<(), LimitsError> {
     finite(key, v)?;
-    if v > 0.0 { Ok(()) } else { Err(invalid(key, v, "must be greater than zero")) }
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, v, "must be greater than zero"))
+    }
 }
 
+/// A count of cycles must not exceed `max`.
 fn at_most(key: &'static str, v: u32, max: u32) -> Result<(), LimitsError> {
-    if v <= max { Ok(()) } else { Err(invalid(key, f64::from(v), "too many cycles")) }
+    if v <= max {
+        Ok(())
+    } else {
+        Err(invalid(key, f64::from(v), "too many cycles"))
+    }
 }
 
+/// The file keys of one axis' values, for refusals that name them.
 struct AxisKeys {
+    /// `torque_limit_nm`.
     torque: &'static str,
+    /// Why a torque limit above the hard maximum is refused (with its source).
+    torque_over_max: &'static str,
+    /// `max_velocity_deg_s`.
     max_velocity: &'static str,
+    /// `trip_velocity_deg_s`.
     trip_velocity: &'static str,
+    /// `angle_min_deg`.
     angle_min: &'static str,
+    /// `angle_max_deg`.
     angle_max: &'static str,
 }
 
+/// Keys of `[axis_a]`.
 const AXIS_A_KEYS: AxisKeys = AxisKeys {
     torque: "axis_a.torque_limit_nm",
+    torque_over_max: "above the hard maximum of 80 N m (paper sect. 3.1.1)",
     max_velocity: "axis_a.max_velocity_deg_s",
     trip_velocity: "axis_a.trip_velocity_deg_s",
     angle_min: "axis_a.angle_min_deg",
     angle_max: "axis_a.angle_max_deg",
 };
 
+/// Keys of `[axis_b]`.
 const AXIS_B_KEYS: AxisKeys = AxisKeys {
     torque: "axis_b.torque_limit_nm",
+    torque_over_max: "above the hard maximum of 80 N m (drive max torque 0x6072)",
     max_velocity: "axis_b.max_velocity_deg_s",
     trip_velocity: "axis_b.trip_velocity_deg_s",
     angle_min: "axis_b.angle_min_deg",
@@ -219,13 +247,14 @@ const AXIS_B_KEYS: AxisKeys = AxisKeys {
 };
 
 impl AxisLimits {
+    /// Check one axis; `torque_max_nm` is its hard maximum.
     fn validate(&self, keys: &AxisKeys, torque_max_nm: f64) -> Result<(), LimitsError> {
         positive(keys.torque, self.torque_limit_nm)?;
         if self.torque_limit_nm > torque_max_nm {
             return Err(invalid(
                 keys.torque,
                 self.torque_limit_nm,
-                "above the hard maximum (80 N m, paper sect. 3.1.1)",
+                keys.torque_over_max,
             ));
         }
         positive(keys.max_velocity, self.max_velocity_deg_s)?;
@@ -240,15 +269,22 @@ impl AxisLimits {
         finite(keys.angle_min, self.angle_min_deg)?;
         finite(keys.angle_max, self.angle_max_deg)?;
         if self.angle_min_deg >= self.angle_max_deg {
-            return Err(invalid(keys.angle_max, self.angle_max_deg, "not above angle_min_deg"));
+            return Err(invalid(
+                keys.angle_max,
+                self.angle_max_deg,
+                "not above angle_min_deg",
+            ));
         }
         Ok(())
     }
 
     /// The allowed position-target interval: the machine range, narrowed to `rom` if given.
-    pub(crate) fn allowed_deg(&self, rom: Option<&RomBounds>) -> (f64, f64) {
+    pub fn allowed_deg(&self, rom: Option<&RomBounds>) -> (f64, f64) {
         match rom {
-            Some(r) => (self.angle_min_deg.max(r.min_deg), self.angle_max_deg.min(r.max_deg)),
+            Some(r) => (
+                self.angle_min_deg.max(r.min_deg),
+                self.angle_max_deg.min(r.max_deg),
+            ),
             None => (self.angle_min_deg, self.angle_max_deg),
         }
     }
@@ -256,27 +292,35 @@ impl AxisLimits {
 
 impl RomBounds {
     /// The trip interval: [min - margin, max + margin], deg.
-    pub(crate) fn trip_bounds_deg(&self) -> (f64, f64) {
-        (self.min_deg - self.margin_deg, self.max_deg + self.margin_deg)
+    pub fn trip_bounds_deg(&self) -> (f64, f64) {
+        (
+            self.min_deg - self.margin_deg,
+            self.max_deg + self.margin_deg,
+        )
     }
 }
 
 impl Limits {
     /// Parse and validate a limits file.
-    pub(crate) fn from_toml(text: &str) -> Result<Limits, LimitsError> {
-        let file: LimitsFile = toml::from_str(text).map_err(|e| LimitsError::Parse(e.to_string()))?;
+    pub fn from_toml(text: &str) -> Result<Limits, LimitsError> {
+        let file: LimitsFile =
+            toml::from_str(text).map_err(|e| LimitsError::Parse(e.to_string()))?;
         let limits = file.into_limits();
         limits.validate()?;
         Ok(limits)
     }
 
     /// Check every value; the error names the first offending key.
-    pub(crate) fn validate(&self) -> Result<(), LimitsError> {
+    pub fn validate(&self) -> Result<(), LimitsError> {
         self.axis_a.validate(&AXIS_A_KEYS, TORQUE_A_HARD_MAX_NM)?;
         self.axis_b.validate(&AXIS_B_KEYS, TORQUE_B_HARD_MAX_NM)?;
         positive("warning_fraction", self.warning_fraction)?;
         if self.warning_fraction > 1.0 {
-            return Err(invalid("warning_fraction", self.warning_fraction, "above 1"));
+            return Err(invalid(
+                "warning_fraction",
+                self.warning_fraction,
+                "above 1",
+            ));
         }
         if let Some(rom) = &self.rom {
             finite("rom.min_deg", rom.min_deg)?;
@@ -289,10 +333,18 @@ impl Limits {
                 return Err(invalid("rom.max_deg", rom.max_deg, "not above rom.min_deg"));
             }
             if rom.min_deg < self.axis_a.angle_min_deg {
-                return Err(invalid("rom.min_deg", rom.min_deg, "below axis_a.angle_min_deg"));
+                return Err(invalid(
+                    "rom.min_deg",
+                    rom.min_deg,
+                    "below axis_a.angle_min_deg",
+                ));
             }
             if rom.max_deg > self.axis_a.angle_max_deg {
-                return Err(invalid("rom.max_deg", rom.max_deg, "above axis_a.angle_max_deg"));
+                return Err(invalid(
+                    "rom.max_deg",
+                    rom.max_deg,
+                    "above axis_a.angle_max_deg",
+                ));
             }
         }
         let s = &self.stale;
@@ -303,8 +355,16 @@ impl Limits {
         at_most("stale.angle_s", s.angle_s, MAX_TOLERANCE_CYCLES)?;
         at_most("stale.estop", s.estop, MAX_TOLERANCE_CYCLES)?;
         at_most("stale.drive_status", s.drive_status, MAX_TOLERANCE_CYCLES)?;
-        at_most("heartbeat_loss_cycles", self.heartbeat_loss_cycles, MAX_TOLERANCE_CYCLES)?;
-        at_most("overrun_tolerance_cycles", self.overrun_tolerance_cycles, MAX_TOLERANCE_CYCLES)?;
+        at_most(
+            "heartbeat_loss_cycles",
+            self.heartbeat_loss_cycles,
+            MAX_TOLERANCE_CYCLES,
+        )?;
+        at_most(
+            "overrun_tolerance_cycles",
+            self.overrun_tolerance_cycles,
+            MAX_TOLERANCE_CYCLES,
+        )?;
         positive("torque_disagreement_nm", self.torque_disagreement_nm)?;
         at_most(
             "torque_disagreement_cycles",
@@ -312,26 +372,42 @@ impl Limits {
             MAX_DURATION_CYCLES,
         )?;
         positive("angle_disagreement_deg", self.angle_disagreement_deg)?;
-        at_most("angle_disagreement_cycles", self.angle_disagreement_cycles, MAX_DURATION_CYCLES)?;
+        at_most(
+            "angle_disagreement_cycles",
+            self.angle_disagreement_cycles,
+            MAX_DURATION_CYCLES,
+        )?;
         if self.operator_watchdog_cycles == 0 {
-            return Err(invalid("operator_watchdog_cycles", 0.0, "must be at least 1"));
+            return Err(invalid(
+                "operator_watchdog_cycles",
+                0.0,
+                "must be at least 1",
+            ));
         }
-        at_most("operator_watchdog_cycles", self.operator_watchdog_cycles, MAX_WATCHDOG_CYCLES)?;
+        at_most(
+            "operator_watchdog_cycles",
+            self.operator_watchdog_cycles,
+            MAX_WATCHDOG_CYCLES,
+        )?;
         if self.quick_stop_max_cycles == 0 {
             return Err(invalid("quick_stop_max_cycles", 0.0, "must be at least 1"));
         }
-        at_most("quick_stop_max_cycles", self.quick_stop_max_cycles, MAX_DURATION_CYCLES)?;
+        at_most(
+            "quick_stop_max_cycles",
+            self.quick_stop_max_cycles,
+            MAX_DURATION_CYCLES,
+        )?;
         Ok(())
     }
 
     /// These limits with the subject's ROM from a capture (validate before use).
-    pub(crate) fn with_rom(mut self, rom: RomBounds) -> Limits {
+    pub fn with_rom(mut self, rom: RomBounds) -> Limits {
         self.rom = Some(rom);
         self
     }
 
     /// The limits of one axis.
-    pub(crate) fn axis(&self, axis: super::cause::Axis) -> &AxisLimits {
+    pub fn axis(&self, axis: super::cause::Axis) -> &AxisLimits {
         match axis {
             super::cause::Axis::A => &self.axis_a,
             super::cause::Axis::B => &self.axis_b,
@@ -342,6 +418,10 @@ impl Limits {
 /// The file's shape: every key optional, so a partial `[axis_b]` keeps axis B's own defaults.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[allow(
+    clippy::missing_docs_in_private_items,
+    reason = "mirrors `Limits` field by field"
+)]
 struct LimitsFile {
     axis_a: Option<AxisFile>,
     axis_b: Option<AxisFile>,
@@ -358,8 +438,13 @@ struct LimitsFile {
     quick_stop_max_cycles: Option<u32>,
 }
 
+/// An `[axis_*]` table: every key optional.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[allow(
+    clippy::missing_docs_in_private_items,
+    reason = "mirrors `AxisLimits` field by field"
+)]
 struct AxisFile {
     torque_limit_nm: Option<f64>,
     max_velocity_deg_s: Option<f64>,
@@ -369,6 +454,7 @@ struct AxisFile {
 }
 
 impl AxisFile {
+    /// The keys given, over the defaults `d`.
     fn over(self, d: AxisLimits) -> AxisLimits {
         AxisLimits {
             torque_limit_nm: self.torque_limit_nm.unwrap_or(d.torque_limit_nm),
@@ -381,6 +467,7 @@ impl AxisFile {
 }
 
 impl LimitsFile {
+    /// The keys given, over [`Limits::default`].
     fn into_limits(self) -> Limits {
         let d = Limits::default();
         Limits {
@@ -389,12 +476,18 @@ impl LimitsFile {
             warning_fraction: self.warning_fraction.unwrap_or(d.warning_fraction),
             rom: self.rom,
             stale: self.stale.unwrap_or(d.stale),
-            heartbeat_loss_cycles: self.heartbeat_loss_cycles.unwrap_or(d.heartbeat_loss_cycles),
-            torque_disagreement_nm: self.torque_disagreement_nm.unwrap_or(d.torque_disagreement_nm),
+            heartbeat_loss_cycles: self
+                .heartbeat_loss_cycles
+                .unwrap_or(d.heartbeat_loss_cycles),
+            torque_disagreement_nm: self
+                .torque_disagreement_nm
+                .unwrap_or(d.torque_disagreement_nm),
             torque_disagreement_cycles: self
                 .torque_disagreement_cycles
                 .unwrap_or(d.torque_disagreement_cycles),
-            angle_disagreement_deg: self.angle_disagreement_deg.unwrap_or(d.angle_disagreement_deg),
+            angle_disagreement_deg: self
+                .angle_disagreement_deg
+                .unwrap_or(d.angle_disagreement_deg),
             angle_disagreement_cycles: self
                 .angle_disagreement_cycles
                 .unwrap_or(d.angle_disagreement_cycles),
@@ -404,7 +497,9 @@ impl LimitsFile {
             operator_watchdog_cycles: self
                 .operator_watchdog_cycles
                 .unwrap_or(d.operator_watchdog_cycles),
-            quick_stop_max_cycles: self.quick_stop_max_cycles.unwrap_or(d.quick_stop_max_cycles),
+            quick_stop_max_cycles: self
+                .quick_stop_max_cycles
+                .unwrap_or(d.quick_stop_max_cycles),
         }
     }
 }
@@ -434,8 +529,10 @@ mod tests {
 
     #[test]
     fn partial_file_keeps_other_defaults() {
-        let l = Limits::from_toml("[axis_a]\ntorque_limit_nm = 60.0\n[axis_b]\nmax_velocity_deg_s = 5.0\n")
-            .unwrap();
+        let l = Limits::from_toml(
+            "[axis_a]\ntorque_limit_nm = 60.0\n[axis_b]\nmax_velocity_deg_s = 5.0\n",
+        )
+        .unwrap();
         assert_eq!(l.axis_a.torque_limit_nm, 60.0);
         assert_eq!(l.axis_b.torque_limit_nm, TORQUE_B_DEFAULT_NM);
         assert_eq!(l.axis_b.max_velocity_deg_s, 5.0);
@@ -485,14 +582,29 @@ mod tests {
     #[test]
     fn other_ranges_refused() {
         let cases = [
-            ("[axis_b]\ntorque_limit_nm = 90.0\n", "axis_b.torque_limit_nm"),
+            (
+                "[axis_b]\ntorque_limit_nm = 90.0\n",
+                "axis_b.torque_limit_nm",
+            ),
             ("warning_fraction = 1.5\n", "warning_fraction"),
-            ("[axis_a]\ntrip_velocity_deg_s = 5.0\n", "axis_a.trip_velocity_deg_s"),
+            (
+                "[axis_a]\ntrip_velocity_deg_s = 5.0\n",
+                "axis_a.trip_velocity_deg_s",
+            ),
             ("[axis_a]\nangle_min_deg = 10.0\n", "axis_a.angle_max_deg"),
-            ("[rom]\nmin_deg = -20.0\nmax_deg = -70.0\nmargin_deg = 1.0\n", "rom.max_deg"),
-            ("[rom]\nmin_deg = -200.0\nmax_deg = -70.0\nmargin_deg = 1.0\n", "rom.min_deg"),
+            (
+                "[rom]\nmin_deg = -20.0\nmax_deg = -70.0\nmargin_deg = 1.0\n",
+                "rom.max_deg",
+            ),
+            (
+                "[rom]\nmin_deg = -200.0\nmax_deg = -70.0\nmargin_deg = 1.0\n",
+                "rom.min_deg",
+            ),
             ("[stale]\nangle_s = 6\n", "stale.angle_s"),
-            ("overrun_tolerance_cycles = 50\n", "overrun_tolerance_cycles"),
+            (
+                "overrun_tolerance_cycles = 50\n",
+                "overrun_tolerance_cycles",
+            ),
             ("operator_watchdog_cycles = 0\n", "operator_watchdog_cycles"),
             ("quick_stop_max_cycles = 0\n", "quick_stop_max_cycles"),
         ];

@@ -8,6 +8,23 @@
 //! *Limits* are validated at load and frozen while a protocol runs.
 //!
 //! Must not: read a clock, do I/O, allocate in a cycle, or panic on any input.
+//!
+//! The real-time loop, once per cycle, after the bridge assembled the sample and the protocol
+//! proposed a setpoint:
+//!
+//! ```text
+//! let out = supervisor.cycle(&CycleInput { sample: &sample, proposed: &setpoint,
+//!     missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, protocol_running });
+//! drive_a <- out.commands[0]; drive_b <- out.commands[1]   // Follow / QuickStop / Disable
+//! protocol <- out.warning (hold or reverse); publish out.state (SafetyState::as_str)
+//! events.jsonl <- out.new_trip, and supervisor.trip(kind) for each kind in out.new_causes
+//! ```
+//!
+//! Between cycles, on an operator command: `supervisor.acknowledge(&latest_sample)` and
+//! `supervisor.set_limits(limits)`, each refused with a reason. A new supervisor starts
+//! tripped by the restart interlock ([`TripCause::StartInterlock`]).
+
+#![deny(clippy::missing_docs_in_private_items)]
 
 mod cause;
 mod filter;
@@ -19,12 +36,12 @@ mod tests;
 
 // Until the real-time loop uses them, only the tests do.
 #[allow(unused_imports)]
-pub(crate) use cause::{Axis, CauseKind, CauseSet, Field, SetpointFault, Trip, TripCause};
+pub use cause::{Axis, CauseKind, CauseSet, Field, SetpointFault, Trip, TripCause};
 #[allow(unused_imports)]
-pub(crate) use filter::DriveCommand;
+pub use filter::DriveCommand;
 #[allow(unused_imports)]
-pub(crate) use limits::{Limits, LimitsError, RomBounds, TORQUE_A_HARD_MAX_NM};
+pub use limits::{Limits, LimitsError, RomBounds, TORQUE_A_HARD_MAX_NM};
 #[allow(unused_imports)]
-pub(crate) use supervisor::{
+pub use supervisor::{
     AckRefused, CycleInput, CycleOutput, SafetyState, SetLimitsRefused, Supervisor,
 };

@@ -16,33 +16,33 @@ use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, Sample, Setpoint};
 use thiserror::Error;
 
 use super::cause::{
-    Axis, CAUSE_KINDS, CauseKind, CauseSet, Field, Trip, TripCause, VelocitySource,
+    Axis, CAUSE_KINDS, CauseKind, CauseSet, Field, SetpointFault, Trip, TripCause, VelocitySource,
 };
 use super::filter::{AxisContext, DriveCommand, filter_axis};
-use super::limits::{Limits, LimitsError};
+use super::limits::{Limits, LimitsError, RomBounds};
 
 /// What the loop hands the supervisor each cycle.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct CycleInput<'a> {
+pub struct CycleInput<'a> {
     /// This cycle's sample (stale fields are `None`).
-    pub(crate) sample: &'a Sample,
+    pub sample: &'a Sample,
     /// The protocol's proposed setpoint for the next cycle.
-    pub(crate) proposed: &'a Setpoint,
+    pub proposed: &'a Setpoint,
     /// Cycles the loop missed before this one (0 when on time).
-    pub(crate) missed_cycles: u32,
+    pub missed_cycles: u32,
     /// The operator pressed stop (UI or CLI) since the last cycle.
-    pub(crate) operator_stop: bool,
+    pub operator_stop: bool,
     /// Cycles since the operator's UI was last heard from (`None`: never).
-    pub(crate) ui_alive_cycles_ago: Option<u32>,
+    pub ui_alive_cycles_ago: Option<u32>,
     /// The recorder's queue refused this cycle's row.
-    pub(crate) recorder_full: bool,
+    pub recorder_full: bool,
     /// A protocol is running (limits are frozen, the operator watchdog is armed).
-    pub(crate) protocol_running: bool,
+    pub protocol_running: bool,
 }
 
 /// The supervisor's verdict.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum SafetyState {
+pub enum SafetyState {
     /// Setpoints are filtered and followed.
     Armed,
     /// Armed, and a torque is in the warning band: the protocol must hold or reverse.
@@ -58,7 +58,7 @@ pub(crate) enum SafetyState {
 
 impl SafetyState {
     /// The word written in `samples.csv`'s `safety` column.
-    pub(crate) fn as_str(&self) -> &'static str {
+    pub fn as_str(&self) -> &'static str {
         match self {
             SafetyState::Armed => "armed",
             SafetyState::Warning => "warning",
@@ -70,22 +70,22 @@ impl SafetyState {
 /// What the supervisor decided this cycle.
 #[must_use = "the commands are what the drives must get this cycle"]
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct CycleOutput {
+pub struct CycleOutput {
     /// The state after this cycle.
-    pub(crate) state: SafetyState,
+    pub state: SafetyState,
     /// A torque is in the warning band (also while tripped): the protocol holds or reverses.
-    pub(crate) warning: bool,
+    pub warning: bool,
     /// The commands for drive A (`[0]`) and drive B (`[1]`).
-    pub(crate) commands: [DriveCommand; 2],
+    pub commands: [DriveCommand; 2],
     /// The trip that began in this cycle (its primary cause), for events.jsonl.
-    pub(crate) new_trip: Option<Trip>,
+    pub new_trip: Option<Trip>,
     /// Every cause latched in this cycle (details: [`Supervisor::trip`]).
-    pub(crate) new_causes: CauseSet,
+    pub new_causes: CauseSet,
 }
 
 /// An acknowledge the supervisor refused.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
-pub(crate) enum AckRefused {
+pub enum AckRefused {
     /// Nothing is latched.
     #[error("nothing to acknowledge: the supervisor is not tripped")]
     NotTripped,
@@ -99,7 +99,7 @@ pub(crate) enum AckRefused {
 
 /// A `set_limits` the supervisor refused.
 #[derive(Debug, Clone, PartialEq, Error)]
-pub(crate) enum SetLimitsRefused {
+pub enum SetLimitsRefused {
     /// Limits are fixed for the duration of a protocol (DESIGN.md layer 4).
     #[error("limits cannot change while a protocol runs")]
     ProtocolRunning,
@@ -111,10 +111,15 @@ pub(crate) enum SetLimitsRefused {
 /// The loop's flags of the last cycle (the "current" state of the non-sample causes).
 #[derive(Debug, Clone, Copy, Default)]
 struct Flags {
+    /// [`CycleInput::missed_cycles`].
     missed_cycles: u32,
+    /// [`CycleInput::operator_stop`].
     operator_stop: bool,
+    /// [`CycleInput::ui_alive_cycles_ago`].
     ui_alive_cycles_ago: Option<u32>,
+    /// [`CycleInput::recorder_full`].
     recorder_full: bool,
+    /// [`CycleInput::protocol_running`].
     protocol_running: bool,
 }
 
@@ -122,7 +127,10 @@ struct Flags {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum StopStage {
     /// Quick stop sent this many times so far.
-    QuickStop { sent: u32 },
+    QuickStop {
+        /// Quick stops sent.
+        sent: u32,
+    },
     /// Disable.
     Disable,
 }
@@ -132,22 +140,22 @@ enum StopStage {
 struct Found([Option<TripCause>; CAUSE_KINDS]);
 
 impl Found {
+    /// Nothing found.
     fn new() -> Self {
         Found([None; CAUSE_KINDS])
     }
 
+    /// Record `cause` (replacing one of the same kind).
     fn put(&mut self, cause: TripCause) {
         self.0[cause.kind().index()] = Some(cause);
     }
 
-    fn has(&self, kind: CauseKind) -> bool {
-        self.0[kind.index()].is_some()
-    }
-
+    /// Forget the cause of `kind`.
     fn remove(&mut self, kind: CauseKind) {
         self.0[kind.index()] = None;
     }
 
+    /// The kinds found.
     fn set(&self) -> CauseSet {
         let mut s = CauseSet::EMPTY;
         for c in self.0.iter().flatten() {
@@ -157,6 +165,7 @@ impl Found {
     }
 }
 
+/// Number of watched fields.
 const FIELDS: usize = Field::ALL.len();
 
 /// A value that can be used: present and finite.
@@ -164,6 +173,7 @@ fn usable(v: Option<f64>) -> Option<f64> {
     v.filter(|x| x.is_finite())
 }
 
+/// The feedback of `axis`' drive.
 fn drive(s: &Sample, axis: Axis) -> &DriveFeedback {
     match axis {
         Axis::A => &s.drive_a,
@@ -171,6 +181,7 @@ fn drive(s: &Sample, axis: Axis) -> &DriveFeedback {
     }
 }
 
+/// The strain-gauge torque of `axis`, N m, if usable.
 fn gauge_torque_nm(s: &Sample, axis: Axis) -> Option<f64> {
     usable(match axis {
         Axis::A => s.torque_a_nm,
@@ -178,6 +189,7 @@ fn gauge_torque_nm(s: &Sample, axis: Axis) -> Option<f64> {
     })
 }
 
+/// The angle sensor of `axis`, deg, if usable.
 fn sensor_angle_deg(s: &Sample, axis: Axis) -> Option<f64> {
     usable(match axis {
         Axis::A => s.angle_a_deg,
@@ -185,6 +197,7 @@ fn sensor_angle_deg(s: &Sample, axis: Axis) -> Option<f64> {
     })
 }
 
+/// The proposed setpoint of `axis`.
 fn axis_setpoint(p: &Setpoint, axis: Axis) -> &AxisSetpoint {
     match axis {
         Axis::A => &p.a,
@@ -213,18 +226,30 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
         if let Some(t) = gauge_torque_nm(s, axis)
             && t.abs() > al.torque_limit_nm
         {
-            f.put(TripCause::TorqueOverLimit { axis, torque_nm: t, limit_nm: al.torque_limit_nm });
+            f.put(TripCause::TorqueOverLimit {
+                axis,
+                torque_nm: t,
+                limit_nm: al.torque_limit_nm,
+            });
         }
         let limit_deg_s = al.trip_velocity_deg_s;
         let measured = [
-            (VelocitySource::AngleSensor, sensor_rate_deg_s(s, prev, axis)),
+            (
+                VelocitySource::AngleSensor,
+                sensor_rate_deg_s(s, prev, axis),
+            ),
             (VelocitySource::Drive, usable(d.velocity_deg_s)),
         ];
         for (source, v) in measured {
             if let Some(v) = v
                 && v.abs() > limit_deg_s
             {
-                f.put(TripCause::VelocityOverLimit { axis, source, velocity_deg_s: v, limit_deg_s });
+                f.put(TripCause::VelocityOverLimit {
+                    axis,
+                    source,
+                    velocity_deg_s: v,
+                    limit_deg_s,
+                });
                 break;
             }
         }
@@ -250,19 +275,32 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
         if let (Some(g), Some(t)) = (gauge_torque_nm(s, axis), usable(d.torque_actual_nm))
             && (g - t).abs() > l.torque_disagreement_nm
         {
-            f.put(TripCause::TorqueDisagreement { axis, gauge_nm: g, drive_nm: t, cycles: 0 });
+            f.put(TripCause::TorqueDisagreement {
+                axis,
+                gauge_nm: g,
+                drive_nm: t,
+                cycles: 0,
+            });
         }
     }
     if let (Some(rom), Some(a)) = (&l.rom, sensor_angle_deg(s, Axis::A)) {
         let (min_deg, max_deg) = rom.trip_bounds_deg();
         if a < min_deg || a > max_deg {
-            f.put(TripCause::RomExceeded { angle_deg: a, min_deg, max_deg });
+            f.put(TripCause::RomExceeded {
+                angle_deg: a,
+                min_deg,
+                max_deg,
+            });
         }
     }
     if let (Some(a), Some(p)) = (sensor_angle_deg(s, Axis::A), usable(s.drive_a.position_deg))
         && (a - p).abs() > l.angle_disagreement_deg
     {
-        f.put(TripCause::AngleDisagreement { sensor_deg: a, drive_deg: p, cycles: 0 });
+        f.put(TripCause::AngleDisagreement {
+            sensor_deg: a,
+            drive_deg: p,
+            cycles: 0,
+        });
     }
     for field in Field::ALL {
         if !field.is_fresh(s) {
@@ -273,14 +311,20 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
         f.put(TripCause::EstopPressed);
     }
     if flags.missed_cycles > l.overrun_tolerance_cycles {
-        f.put(TripCause::LoopOverrun { missed_cycles: flags.missed_cycles });
+        f.put(TripCause::LoopOverrun {
+            missed_cycles: flags.missed_cycles,
+        });
     }
     if flags.operator_stop {
         f.put(TripCause::OperatorStop);
     }
-    let ui_expired = flags.ui_alive_cycles_ago.is_none_or(|n| n > l.operator_watchdog_cycles);
+    let ui_expired = flags
+        .ui_alive_cycles_ago
+        .is_none_or(|n| n > l.operator_watchdog_cycles);
     if flags.protocol_running && ui_expired {
-        f.put(TripCause::OperatorAbsent { cycles_ago: flags.ui_alive_cycles_ago });
+        f.put(TripCause::OperatorAbsent {
+            cycles_ago: flags.ui_alive_cycles_ago,
+        });
     }
     if flags.recorder_full {
         f.put(TripCause::RecorderFull);
@@ -313,7 +357,8 @@ fn count(found: &mut Found, kind: CauseKind, counter: &mut u32, tolerance: u32, 
 
 /// The safety supervisor. See the module doc for the order of one cycle.
 #[derive(Debug, Clone)]
-pub(crate) struct Supervisor {
+pub struct Supervisor {
+    /// The limits in force (validated).
     limits: Limits,
     /// The first cause of the current trip; `None` when armed.
     primary: Option<Trip>,
@@ -321,14 +366,21 @@ pub(crate) struct Supervisor {
     causes: CauseSet,
     /// The first occurrence of each latched cause.
     latched: [Option<Trip>; CAUSE_KINDS],
+    /// Consecutive cycles each field has been missing.
     stale_cycles: [u32; FIELDS],
+    /// Consecutive cycles each drive's heartbeat has been lost.
     heartbeat_lost_cycles: [u32; 2],
+    /// Consecutive cycles gauge and drive torque have disagreed, per axis.
     torque_disagreement_cycles: [u32; 2],
+    /// Consecutive cycles angle sensor A and drive A position have disagreed.
     angle_disagreement_cycles: u32,
+    /// Where each drive is in the quick-stop-then-disable sequence.
     stop: [StopStage; 2],
     /// The position target sent last cycle, per axis (the reference of the step limit).
     last_position_deg: [Option<f64>; 2],
+    /// The last cycle's sample (for the angle-sensor velocity).
     previous: Option<Sample>,
+    /// The last cycle's flags.
     flags: Flags,
 }
 
@@ -336,9 +388,13 @@ impl Supervisor {
     /// A supervisor enforcing `limits`. It starts tripped by
     /// [`TripCause::StartInterlock`] (restart interlock): nothing moves before an operator
     /// acknowledge on a clean sample.
-    pub(crate) fn new(limits: Limits) -> Result<Self, LimitsError> {
+    pub fn new(limits: Limits) -> Result<Self, LimitsError> {
         limits.validate()?;
-        let start = Trip { cycle: 0, cause: TripCause::StartInterlock, sample: Sample::default() };
+        let start = Trip {
+            cycle: 0,
+            cause: TripCause::StartInterlock,
+            sample: Sample::default(),
+        };
         let mut causes = CauseSet::EMPTY;
         causes.insert(CauseKind::StartInterlock);
         let mut latched = [None; CAUSE_KINDS];
@@ -360,36 +416,39 @@ impl Supervisor {
     }
 
     /// The limits in force.
-    pub(crate) fn limits(&self) -> &Limits {
+    pub fn limits(&self) -> &Limits {
         &self.limits
     }
 
     /// The state now (as in the last [`CycleOutput`], or after an acknowledge).
-    pub(crate) fn state(&self) -> SafetyState {
+    pub fn state(&self) -> SafetyState {
         match &self.primary {
-            Some(t) => SafetyState::Tripped { primary: t.cause, causes: self.causes },
+            Some(t) => SafetyState::Tripped {
+                primary: t.cause,
+                causes: self.causes,
+            },
             None => SafetyState::Armed,
         }
     }
 
     /// Whether a trip is latched.
-    pub(crate) fn is_tripped(&self) -> bool {
+    pub fn is_tripped(&self) -> bool {
         self.primary.is_some()
     }
 
     /// The latched occurrence of `kind` (its values, cycle and sample), if latched.
-    pub(crate) fn trip(&self, kind: CauseKind) -> Option<&Trip> {
+    pub fn trip(&self, kind: CauseKind) -> Option<&Trip> {
         self.latched[kind.index()].as_ref()
     }
 
     /// The primary cause of the current trip.
-    pub(crate) fn primary(&self) -> Option<&Trip> {
+    pub fn primary(&self) -> Option<&Trip> {
         self.primary.as_ref()
     }
 
     /// Run one cycle: judge the sample and flags, then (if still armed) filter the proposed
     /// setpoint. A trip found here removes torque in this very cycle's commands.
-    pub(crate) fn cycle(&mut self, input: &CycleInput<'_>) -> CycleOutput {
+    pub fn cycle(&mut self, input: &CycleInput<'_>) -> CycleOutput {
         let s = input.sample;
         self.flags = Flags {
             missed_cycles: input.missed_cycles,
@@ -420,7 +479,13 @@ impl Supervisor {
         } else {
             match self.filter(input.proposed, s) {
                 Ok(commands) => commands,
-                Err(refused) => {
+                Err(faults) => {
+                    let mut refused = Found::new();
+                    for (axis, fault) in Axis::BOTH.into_iter().zip(faults) {
+                        if let Some(fault) = fault {
+                            refused.put(TripCause::InvalidSetpoint { axis, fault });
+                        }
+                    }
                     self.latch(&refused, s, &mut new_trip, &mut new_causes);
                     self.stop_commands(s)
                 }
@@ -447,7 +512,7 @@ impl Supervisor {
     /// cycle's flags. Events (EMCY, operator stop, overrun, recorder full) count as gone once
     /// the latest sample/flags no longer show them; the restart interlock and refused
     /// setpoints are gone by being acknowledged.
-    pub(crate) fn acknowledge(&mut self, current: &Sample) -> Result<(), AckRefused> {
+    pub fn acknowledge(&mut self, current: &Sample) -> Result<(), AckRefused> {
         if !self.is_tripped() {
             return Err(AckRefused::NotTripped);
         }
@@ -472,7 +537,7 @@ impl Supervisor {
 
     /// Replace the limits (e.g. with the ROM from a capture). Refused while a protocol runs
     /// (as of the last cycle) and when invalid.
-    pub(crate) fn set_limits(&mut self, limits: Limits) -> Result<(), SetLimitsRefused> {
+    pub fn set_limits(&mut self, limits: Limits) -> Result<(), SetLimitsRefused> {
         if self.flags.protocol_running {
             return Err(SetLimitsRefused::ProtocolRunning);
         }
@@ -481,6 +546,14 @@ impl Supervisor {
         Ok(())
     }
 
+    /// Set the subject's ROM from a capture: [`Supervisor::set_limits`] with only the ROM
+    /// changed (refused alike).
+    pub fn set_rom(&mut self, rom: RomBounds) -> Result<(), SetLimitsRefused> {
+        self.set_limits(self.limits.with_rom(rom))
+    }
+
+    /// Apply the stale tolerances, heartbeat tolerance and disagreement durations to the
+    /// instantaneous conditions in `found`, counting consecutive cycles.
     fn apply_counts(&mut self, found: &mut Found, s: &Sample) {
         let st = &self.limits.stale;
         for field in Field::ALL {
@@ -494,23 +567,45 @@ impl Supervisor {
                 Field::DriveAStatus | Field::DriveBStatus => st.drive_status,
             };
             let kind = TripCause::Stale { field, cycles: 0 }.kind();
-            count(found, kind, &mut self.stale_cycles[field.index()], tolerance, true);
+            count(
+                found,
+                kind,
+                &mut self.stale_cycles[field.index()],
+                tolerance,
+                true,
+            );
         }
         for axis in Axis::BOTH {
             let i = axis.index();
             let kind = TripCause::HeartbeatLost { axis, cycles: 0 }.kind();
             let tolerance = self.limits.heartbeat_loss_cycles;
-            count(found, kind, &mut self.heartbeat_lost_cycles[i], tolerance, true);
+            count(
+                found,
+                kind,
+                &mut self.heartbeat_lost_cycles[i],
+                tolerance,
+                true,
+            );
             let evaluable = gauge_torque_nm(s, axis).is_some()
                 && usable(drive(s, axis).torque_actual_nm).is_some();
-            let kind =
-                TripCause::TorqueDisagreement { axis, gauge_nm: 0.0, drive_nm: 0.0, cycles: 0 }
-                    .kind();
+            let kind = TripCause::TorqueDisagreement {
+                axis,
+                gauge_nm: 0.0,
+                drive_nm: 0.0,
+                cycles: 0,
+            }
+            .kind();
             let duration = self.limits.torque_disagreement_cycles;
-            count(found, kind, &mut self.torque_disagreement_cycles[i], duration, evaluable);
+            count(
+                found,
+                kind,
+                &mut self.torque_disagreement_cycles[i],
+                duration,
+                evaluable,
+            );
         }
-        let evaluable = sensor_angle_deg(s, Axis::A).is_some()
-            && usable(s.drive_a.position_deg).is_some();
+        let evaluable =
+            sensor_angle_deg(s, Axis::A).is_some() && usable(s.drive_a.position_deg).is_some();
         let duration = self.limits.angle_disagreement_cycles;
         count(
             found,
@@ -535,7 +630,11 @@ impl Supervisor {
             if self.causes.contains(kind) {
                 continue;
             }
-            let trip = Trip { cycle: s.cycle, cause: *cause, sample: *s };
+            let trip = Trip {
+                cycle: s.cycle,
+                cause: *cause,
+                sample: *s,
+            };
             self.causes.insert(kind);
             new_causes.insert(kind);
             self.latched[kind.index()] = Some(trip);
@@ -551,17 +650,18 @@ impl Supervisor {
     fn warning(&self, s: &Sample) -> [bool; 2] {
         Axis::BOTH.map(|axis| {
             let limit = self.limits.axis(axis).torque_limit_nm;
-            gauge_torque_nm(s, axis).is_some_and(|t| t.abs() >= self.limits.warning_fraction * limit)
+            gauge_torque_nm(s, axis)
+                .is_some_and(|t| t.abs() >= self.limits.warning_fraction * limit)
         })
     }
 
-    /// Filter both axes; any refusal is returned as the causes to latch.
+    /// Filter both axes; any refusal is returned per axis.
     fn filter(
         &self,
         proposed: &Setpoint,
         s: &Sample,
-    ) -> Result<[DriveCommand; 2], Found> {
-        let mut refused = Found::new();
+    ) -> Result<[DriveCommand; 2], [Option<SetpointFault>; 2]> {
+        let mut refused = [None; 2];
         let mut commands = [DriveCommand::Disable; 2];
         for axis in Axis::BOTH {
             let i = axis.index();
@@ -582,14 +682,23 @@ impl Supervisor {
             };
             match filter_axis(axis_setpoint(proposed, axis), &ctx) {
                 Ok(cmd) => commands[i] = cmd,
-                Err(fault) => refused.put(TripCause::InvalidSetpoint { axis, fault }),
+                Err(fault) => refused[i] = Some(fault),
             }
         }
-        if refused.set().is_empty() { Ok(commands) } else { Err(refused) }
+        if refused.iter().all(Option::is_none) {
+            Ok(commands)
+        } else {
+            Err(refused)
+        }
     }
 
     /// The commands of a tripped cycle: quick stop (always in the first tripped cycle), then
     /// disable once the drive reports disabled or fault, or after `quick_stop_max_cycles`.
+    ///
+    /// A drive reporting *Quick stop active* is still braking on its quick-stop ramp (0x605A
+    /// option 2 ends in Switch on disabled by itself): it keeps getting quick stop, because
+    /// "disable voltage" in that state (CiA 402 transition 12) would cut the ramp short and
+    /// let the axis coast.
     fn stop_commands(&mut self, s: &Sample) -> [DriveCommand; 2] {
         let max = self.limits.quick_stop_max_cycles;
         Axis::BOTH.map(|axis| {
@@ -602,7 +711,9 @@ impl Supervisor {
                 *stage = if sent > 0 && (stopped || sent >= max) {
                     StopStage::Disable
                 } else {
-                    StopStage::QuickStop { sent: sent.saturating_add(1) }
+                    StopStage::QuickStop {
+                        sent: sent.saturating_add(1),
+                    }
                 };
             }
             match *stage {
@@ -614,6 +725,7 @@ impl Supervisor {
 }
 
 impl CycleOutput {
+    /// Armed with a torque in the warning band is [`SafetyState::Warning`].
     fn with_warning_state(mut self) -> Self {
         if self.warning && self.state == SafetyState::Armed {
             self.state = SafetyState::Warning;

@@ -2,6 +2,10 @@
 //! test here (or beside its code in limits.rs / filter.rs / cause.rs) that fails if it breaks.
 //! Lock-step: durations are counted in cycles, nothing sleeps or reads a clock.
 
+// Many steps only set the scene; their output is not what the test looks at.
+#![allow(unused_must_use)]
+#![allow(clippy::missing_docs_in_private_items, reason = "test helpers")]
+
 use protocols::sample::SAMPLE_PERIOD_S;
 use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, Phase, Sample, Setpoint};
 
@@ -38,7 +42,10 @@ fn good(cycle: u64) -> Sample {
 fn idle() -> Setpoint {
     Setpoint {
         a: AxisSetpoint::Torque { torque_nm: 0.0 },
-        b: AxisSetpoint::Position { angle_deg: 0.0, velocity_deg_s: 0.0 },
+        b: AxisSetpoint::Position {
+            angle_deg: 0.0,
+            velocity_deg_s: 0.0,
+        },
         phase: Phase::Idle,
         ..Setpoint::default()
     }
@@ -88,8 +95,17 @@ struct Rig {
 impl Rig {
     /// Armed: one good cycle, then the start interlock acknowledged.
     fn new(limits: Limits) -> Rig {
-        let mut rig = Rig { sup: Supervisor::new(limits).unwrap(), next_cycle: 1, last: good(0) };
-        let out = rig.step(|_| {});
+        Rig::with_base(limits, |_| {})
+    }
+
+    /// Armed on a good sample changed by `base` (e.g. another start angle).
+    fn with_base(limits: Limits, base: impl Fn(&mut Sample)) -> Rig {
+        let mut rig = Rig {
+            sup: Supervisor::new(limits).unwrap(),
+            next_cycle: 1,
+            last: good(0),
+        };
+        let out = rig.step(base);
         assert!(matches!(out.state, SafetyState::Tripped { .. }));
         rig.sup.acknowledge(&rig.last).unwrap();
         assert_eq!(rig.sup.state(), SafetyState::Armed);
@@ -105,7 +121,12 @@ impl Rig {
         self.step_full(f, &idle(), Flags::default())
     }
 
-    fn step_full(&mut self, f: impl FnOnce(&mut Sample), p: &Setpoint, flags: Flags) -> CycleOutput {
+    fn step_full(
+        &mut self,
+        f: impl FnOnce(&mut Sample),
+        p: &Setpoint,
+        flags: Flags,
+    ) -> CycleOutput {
         let mut s = good(self.next_cycle);
         f(&mut s);
         self.next_cycle += 1;
@@ -144,14 +165,20 @@ fn no_follow(out: &CycleOutput) -> bool {
 fn starts_tripped_by_the_restart_interlock() {
     let mut sup = Supervisor::new(Limits::default()).unwrap();
     let s = good(1);
-    let torque = Setpoint { a: AxisSetpoint::Torque { torque_nm: 10.0 }, ..idle() };
+    let torque = Setpoint {
+        a: AxisSetpoint::Torque { torque_nm: 10.0 },
+        ..idle()
+    };
     let out = sup.cycle(&input(&s, &torque, Flags::default()));
     assert_eq!(primary_kind(&out), Some(CauseKind::StartInterlock));
     assert!(no_follow(&out));
     sup.acknowledge(&s).unwrap();
     let out = sup.cycle(&input(&good(2), &torque, Flags::default()));
     assert_eq!(out.state, SafetyState::Armed);
-    assert_eq!(out.commands[0], DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 10.0 }));
+    assert_eq!(
+        out.commands[0],
+        DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 10.0 })
+    );
 }
 
 #[test]
@@ -162,20 +189,32 @@ fn torque_a_trips_on_the_first_sample_over_80_not_at_80() {
             s.torque_a_nm = Some(t);
             s.drive_a.torque_actual_nm = Some(t);
         });
-        assert!(!matches!(out.state, SafetyState::Tripped { .. }), "tripped at {t} N m");
+        assert!(
+            !matches!(out.state, SafetyState::Tripped { .. }),
+            "tripped at {t} N m"
+        );
         assert!(out.commands[0].is_follow(), "at {t} N m");
     }
     let out = rig.step(|s| {
         s.torque_a_nm = Some(80.0001);
         s.drive_a.torque_actual_nm = Some(80.0001);
     });
-    let trip = out.new_trip.expect("tripped on the first sample over the limit");
+    let trip = out
+        .new_trip
+        .expect("tripped on the first sample over the limit");
     assert_eq!(
         trip.cause,
-        TripCause::TorqueOverLimit { axis: Axis::A, torque_nm: 80.0001, limit_nm: 80.0 }
+        TripCause::TorqueOverLimit {
+            axis: Axis::A,
+            torque_nm: 80.0001,
+            limit_nm: 80.0
+        }
     );
     assert_eq!(trip.cycle, rig.last.cycle);
-    assert_eq!(trip.sample, rig.last, "latched with the sample that caused it");
+    assert_eq!(
+        trip.sample, rig.last,
+        "latched with the sample that caused it"
+    );
     assert_eq!(primary_kind(&out), Some(CauseKind::TorqueAOverLimit));
 }
 
@@ -192,10 +231,16 @@ fn negative_torque_over_the_limit_trips_too() {
 #[test]
 fn torque_is_removed_in_the_tripping_cycle() {
     let mut rig = Rig::armed();
-    let push = Setpoint { a: AxisSetpoint::Torque { torque_nm: 79.0 }, ..idle() };
+    let push = Setpoint {
+        a: AxisSetpoint::Torque { torque_nm: 79.0 },
+        ..idle()
+    };
     let out = rig.step_full(|s| s.torque_a_nm = Some(80.5), &push, Flags::default());
     assert!(out.new_trip.is_some());
-    assert_eq!(out.commands, QUICK_STOP, "the output of the tripping cycle is quick stop");
+    assert_eq!(
+        out.commands, QUICK_STOP,
+        "the output of the tripping cycle is quick stop"
+    );
 }
 
 #[test]
@@ -221,7 +266,10 @@ fn quick_stop_then_disable_when_the_drive_reports_disabled() {
         s.drive_a.status = Some(DriveStatus::QuickStop);
         s.drive_b.status = Some(DriveStatus::Disabled);
     });
-    assert_eq!(out.commands, [DriveCommand::QuickStop, DriveCommand::Disable]);
+    assert_eq!(
+        out.commands,
+        [DriveCommand::QuickStop, DriveCommand::Disable]
+    );
     let out = rig.step(|s| s.drive_a.status = Some(DriveStatus::Disabled));
     assert_eq!(out.commands, [DriveCommand::Disable; 2]);
     // Stays disabled whatever the drives report.
@@ -231,7 +279,10 @@ fn quick_stop_then_disable_when_the_drive_reports_disabled() {
 
 #[test]
 fn quick_stop_gives_up_after_n_cycles_and_disables() {
-    let limits = Limits { quick_stop_max_cycles: 3, ..Limits::default() };
+    let limits = Limits {
+        quick_stop_max_cycles: 3,
+        ..Limits::default()
+    };
     let mut rig = Rig::new(limits);
     let out = rig.step(|s| s.estop_pressed = Some(true));
     assert_eq!(out.commands, QUICK_STOP);
@@ -250,7 +301,9 @@ fn acknowledge_refused_while_the_cause_remains_then_accepted() {
     let out = rig.step(|s| s.torque_a_nm = Some(85.0));
     assert!(no_follow(&out));
     let err = rig.sup.acknowledge(&rig.last).unwrap_err();
-    let AckRefused::CausesRemain(remaining) = err else { panic!("{err:?}") };
+    let AckRefused::CausesRemain(remaining) = err else {
+        panic!("{err:?}")
+    };
     assert!(remaining.contains(CauseKind::TorqueAOverLimit));
     assert!(err.to_string().contains("torque_a_over_limit"), "{err}");
     assert!(rig.sup.is_tripped());
@@ -273,15 +326,21 @@ fn acknowledge_lists_every_remaining_cause() {
     current.angle_s_deg = None;
     let err = rig.sup.acknowledge(&current).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("torque_a_over_limit") && msg.contains("stale_angle_s"), "{msg}");
+    assert!(
+        msg.contains("torque_a_over_limit") && msg.contains("stale_angle_s"),
+        "{msg}"
+    );
     // Only the angle remains stale: refused, naming it alone.
     current.torque_a_nm = Some(0.0);
     let err = rig.sup.acknowledge(&current).unwrap_err();
-    assert_eq!(err, AckRefused::CausesRemain({
-        let mut s = CauseSet::EMPTY;
-        s.insert(CauseKind::StaleAngleS);
-        s
-    }));
+    assert_eq!(
+        err,
+        AckRefused::CausesRemain({
+            let mut s = CauseSet::EMPTY;
+            s.insert(CauseKind::StaleAngleS);
+            s
+        })
+    );
     rig.sup.acknowledge(&good(100)).unwrap();
 }
 
@@ -289,10 +348,20 @@ fn acknowledge_lists_every_remaining_cause() {
 fn acknowledge_refused_when_not_tripped_or_protocol_running() {
     let mut rig = Rig::armed();
     assert_eq!(rig.sup.acknowledge(&good(5)), Err(AckRefused::NotTripped));
-    let running = Flags { protocol_running: true, operator_stop: true, ..Flags::default() };
+    let running = Flags {
+        protocol_running: true,
+        operator_stop: true,
+        ..Flags::default()
+    };
     rig.step_flags(running);
-    rig.step_flags(Flags { protocol_running: true, ..Flags::default() });
-    assert_eq!(rig.sup.acknowledge(&rig.last), Err(AckRefused::ProtocolRunning));
+    rig.step_flags(Flags {
+        protocol_running: true,
+        ..Flags::default()
+    });
+    assert_eq!(
+        rig.sup.acknowledge(&rig.last),
+        Err(AckRefused::ProtocolRunning)
+    );
     rig.step_flags(Flags::default());
     rig.sup.acknowledge(&rig.last).unwrap();
 }
@@ -309,7 +378,11 @@ fn event_causes_are_gone_once_no_longer_present() {
 
     // Operator stop and overrun: judged by the last cycle's flags.
     let mut rig = Rig::armed();
-    rig.step_flags(Flags { operator_stop: true, missed_cycles: 3, ..Flags::default() });
+    rig.step_flags(Flags {
+        operator_stop: true,
+        missed_cycles: 3,
+        ..Flags::default()
+    });
     let err = rig.sup.acknowledge(&rig.last).unwrap_err();
     assert!(err.to_string().contains("operator_stop") && err.to_string().contains("loop_overrun"));
     rig.step_flags(Flags::default());
@@ -327,7 +400,11 @@ fn every_cause_seen_while_tripped_is_kept_and_the_first_is_primary() {
     let out = rig.step(|s| s.estop_pressed = Some(true));
     let all = causes(&out);
     assert_eq!(all.len(), 3);
-    for k in [CauseKind::TorqueAOverLimit, CauseKind::StaleAngleS, CauseKind::EstopPressed] {
+    for k in [
+        CauseKind::TorqueAOverLimit,
+        CauseKind::StaleAngleS,
+        CauseKind::EstopPressed,
+    ] {
         assert!(all.contains(k), "{k}");
     }
     assert_eq!(primary_kind(&out), Some(CauseKind::TorqueAOverLimit));
@@ -345,10 +422,14 @@ fn torque_a_is_primary_when_several_causes_appear_together() {
             s.torque_a_nm = Some(100.0);
         },
         &idle(),
-        Flags { recorder_full: true, ..Flags::default() },
+        Flags {
+            recorder_full: true,
+            ..Flags::default()
+        },
     );
     assert_eq!(primary_kind(&out), Some(CauseKind::TorqueAOverLimit));
-    assert_eq!(out.new_causes.len(), 4, "{}", out.new_causes); // + torque disagreement A
+    // Torque disagreement A is there too, but not for longer than its duration yet.
+    assert_eq!(out.new_causes.len(), 3, "{}", out.new_causes);
 }
 
 // ------------------------------------------------------------------------------ each cause
@@ -363,7 +444,7 @@ fn assert_trips(
     proposed: &Setpoint,
     kind: CauseKind,
 ) -> TripCause {
-    let mut rig = Rig::new(limits);
+    let mut rig = Rig::with_base(limits, &warm);
     let out = rig.step_full(&warm, proposed, Flags::default());
     assert!(!rig.sup.is_tripped(), "warm-up tripped: {:?}", out.state);
     let out = rig.step_full(&trip, proposed, flags);
@@ -373,8 +454,13 @@ fn assert_trips(
 }
 
 /// Like [`assert_trips`] but the second cycle must not trip.
-fn assert_no_trip(limits: Limits, warm: impl Fn(&mut Sample), next: impl Fn(&mut Sample), flags: Flags) {
-    let mut rig = Rig::new(limits);
+fn assert_no_trip(
+    limits: Limits,
+    warm: impl Fn(&mut Sample),
+    next: impl Fn(&mut Sample),
+    flags: Flags,
+) {
+    let mut rig = Rig::with_base(limits, &warm);
     rig.step(&warm);
     let out = rig.step_full(&next, &idle(), flags);
     assert!(!rig.sup.is_tripped(), "tripped: {:?}", out.state);
@@ -387,8 +473,22 @@ fn torque_b_over_its_own_limit() {
     let at = |s: &mut Sample| s.torque_b_nm = Some(40.0);
     assert_no_trip(Limits::default(), none, at, Flags::default());
     let over = |s: &mut Sample| s.torque_b_nm = Some(-40.0001);
-    let c = assert_trips(Limits::default(), none, over, Flags::default(), &idle(), CauseKind::TorqueBOverLimit);
-    assert_eq!(c, TripCause::TorqueOverLimit { axis: Axis::B, torque_nm: -40.0001, limit_nm: 40.0 });
+    let c = assert_trips(
+        Limits::default(),
+        none,
+        over,
+        Flags::default(),
+        &idle(),
+        CauseKind::TorqueBOverLimit,
+    );
+    assert_eq!(
+        c,
+        TripCause::TorqueOverLimit {
+            axis: Axis::B,
+            torque_nm: -40.0001,
+            limit_nm: 40.0
+        }
+    );
 }
 
 #[test]
@@ -401,24 +501,65 @@ fn velocity_from_the_angle_sensor() {
         }
     };
     assert_no_trip(Limits::default(), none, moved(0.59), Flags::default());
-    let c = assert_trips(Limits::default(), none, moved(0.61), Flags::default(), &idle(), CauseKind::VelocityAOverLimit);
-    let TripCause::VelocityOverLimit { source, velocity_deg_s, .. } = c else { panic!("{c:?}") };
+    let c = assert_trips(
+        Limits::default(),
+        none,
+        moved(0.61),
+        Flags::default(),
+        &idle(),
+        CauseKind::VelocityAOverLimit,
+    );
+    let TripCause::VelocityOverLimit {
+        source,
+        velocity_deg_s,
+        ..
+    } = c
+    else {
+        panic!("{c:?}")
+    };
     assert_eq!(source, cause::VelocitySource::AngleSensor);
     assert!((velocity_deg_s - 30.5).abs() < 1e-6);
     let moved_b = |s: &mut Sample| {
         s.angle_b_deg = Some(-0.31);
         s.drive_b.position_deg = Some(-0.31);
     };
-    assert_trips(Limits::default(), none, moved_b, Flags::default(), &idle(), CauseKind::VelocityBOverLimit);
+    assert_trips(
+        Limits::default(),
+        none,
+        moved_b,
+        Flags::default(),
+        &idle(),
+        CauseKind::VelocityBOverLimit,
+    );
 }
 
 #[test]
 fn velocity_from_the_drive() {
     let v = |s: &mut Sample| s.drive_a.velocity_deg_s = Some(-30.5);
-    let c = assert_trips(Limits::default(), none, v, Flags::default(), &idle(), CauseKind::VelocityAOverLimit);
-    assert!(matches!(c, TripCause::VelocityOverLimit { source: cause::VelocitySource::Drive, .. }));
+    let c = assert_trips(
+        Limits::default(),
+        none,
+        v,
+        Flags::default(),
+        &idle(),
+        CauseKind::VelocityAOverLimit,
+    );
+    assert!(matches!(
+        c,
+        TripCause::VelocityOverLimit {
+            source: cause::VelocitySource::Drive,
+            ..
+        }
+    ));
     let v = |s: &mut Sample| s.drive_b.velocity_deg_s = Some(15.5);
-    assert_trips(Limits::default(), none, v, Flags::default(), &idle(), CauseKind::VelocityBOverLimit);
+    assert_trips(
+        Limits::default(),
+        none,
+        v,
+        Flags::default(),
+        &idle(),
+        CauseKind::VelocityBOverLimit,
+    );
     let ok = |s: &mut Sample| s.drive_a.velocity_deg_s = Some(30.0);
     assert_no_trip(Limits::default(), none, ok, Flags::default());
 }
@@ -432,18 +573,36 @@ fn angle_past_the_machine_range() {
         }
     };
     assert_no_trip(Limits::default(), at(-119.9), at(-120.0), Flags::default());
-    assert_trips(Limits::default(), at(-119.9), at(-120.01), Flags::default(), &idle(), CauseKind::AngleAOutOfRange);
+    assert_trips(
+        Limits::default(),
+        at(-119.9),
+        at(-120.01),
+        Flags::default(),
+        &idle(),
+        CauseKind::AngleAOutOfRange,
+    );
     let b = |a: f64| {
         move |s: &mut Sample| {
             s.angle_b_deg = Some(a);
             s.drive_b.position_deg = Some(a);
         }
     };
-    assert_trips(Limits::default(), b(89.9), b(90.01), Flags::default(), &idle(), CauseKind::AngleBOutOfRange);
+    assert_trips(
+        Limits::default(),
+        b(89.9),
+        b(90.01),
+        Flags::default(),
+        &idle(),
+        CauseKind::AngleBOutOfRange,
+    );
 }
 
 fn with_rom() -> Limits {
-    Limits::default().with_rom(RomBounds { min_deg: -70.0, max_deg: -20.0, margin_deg: 3.0 })
+    Limits::default().with_rom(RomBounds {
+        min_deg: -70.0,
+        max_deg: -20.0,
+        margin_deg: 3.0,
+    })
 }
 
 #[test]
@@ -455,14 +614,36 @@ fn subject_rom_plus_margin() {
         }
     };
     assert_no_trip(with_rom(), at(-72.9), at(-73.0), Flags::default());
-    let c = assert_trips(with_rom(), at(-72.9), at(-73.01), Flags::default(), &idle(), CauseKind::RomExceeded);
-    assert_eq!(c, TripCause::RomExceeded { angle_deg: -73.01, min_deg: -73.0, max_deg: -17.0 });
-    assert_trips(with_rom(), at(-17.1), at(-16.99), Flags::default(), &idle(), CauseKind::RomExceeded);
+    let c = assert_trips(
+        with_rom(),
+        at(-72.9),
+        at(-73.01),
+        Flags::default(),
+        &idle(),
+        CauseKind::RomExceeded,
+    );
+    assert_eq!(
+        c,
+        TripCause::RomExceeded {
+            angle_deg: -73.01,
+            min_deg: -73.0,
+            max_deg: -17.0
+        }
+    );
+    assert_trips(
+        with_rom(),
+        at(-17.1),
+        at(-16.99),
+        Flags::default(),
+        &idle(),
+        CauseKind::RomExceeded,
+    );
 }
 
 #[test]
 fn each_stale_field_trips_on_its_first_missing_cycle() {
-    let cases: [(fn(&mut Sample), CauseKind); 8] = [
+    type Change = fn(&mut Sample);
+    let cases: [(Change, CauseKind); 8] = [
         (|s| s.torque_a_nm = None, CauseKind::StaleTorqueA),
         (|s| s.torque_b_nm = None, CauseKind::StaleTorqueB),
         (|s| s.angle_a_deg = None, CauseKind::StaleAngleA),
@@ -473,7 +654,14 @@ fn each_stale_field_trips_on_its_first_missing_cycle() {
         (|s| s.drive_b.status = None, CauseKind::StaleDriveBStatus),
     ];
     for (stale, kind) in cases {
-        let c = assert_trips(Limits::default(), none, stale, Flags::default(), &idle(), kind);
+        let c = assert_trips(
+            Limits::default(),
+            none,
+            stale,
+            Flags::default(),
+            &idle(),
+            kind,
+        );
         assert!(matches!(c, TripCause::Stale { cycles: 1, .. }), "{c:?}");
     }
 }
@@ -482,9 +670,23 @@ fn each_stale_field_trips_on_its_first_missing_cycle() {
 fn a_non_finite_reading_counts_as_stale() {
     for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         let bad = move |s: &mut Sample| s.torque_a_nm = Some(v);
-        assert_trips(Limits::default(), none, bad, Flags::default(), &idle(), CauseKind::StaleTorqueA);
+        assert_trips(
+            Limits::default(),
+            none,
+            bad,
+            Flags::default(),
+            &idle(),
+            CauseKind::StaleTorqueA,
+        );
         let bad = move |s: &mut Sample| s.angle_s_deg = Some(v);
-        assert_trips(Limits::default(), none, bad, Flags::default(), &idle(), CauseKind::StaleAngleS);
+        assert_trips(
+            Limits::default(),
+            none,
+            bad,
+            Flags::default(),
+            &idle(),
+            CauseKind::StaleAngleS,
+        );
     }
 }
 
@@ -506,7 +708,10 @@ fn stale_tolerance_is_counted_in_consecutive_cycles() {
     assert_eq!(primary_kind(&out), Some(CauseKind::StaleAngleS));
     assert_eq!(
         out.new_trip.unwrap().cause,
-        TripCause::Stale { field: Field::AngleS, cycles: 3 }
+        TripCause::Stale {
+            field: Field::AngleS,
+            cycles: 3
+        }
     );
 }
 
@@ -525,11 +730,28 @@ fn limits_stale(n: u32) -> super::limits::StaleTolerance {
 #[test]
 fn lost_drive_heartbeat() {
     let a = |s: &mut Sample| s.drive_a.heartbeat_ok = false;
-    assert_trips(Limits::default(), none, a, Flags::default(), &idle(), CauseKind::HeartbeatLostA);
+    assert_trips(
+        Limits::default(),
+        none,
+        a,
+        Flags::default(),
+        &idle(),
+        CauseKind::HeartbeatLostA,
+    );
     let b = |s: &mut Sample| s.drive_b.heartbeat_ok = false;
-    assert_trips(Limits::default(), none, b, Flags::default(), &idle(), CauseKind::HeartbeatLostB);
+    assert_trips(
+        Limits::default(),
+        none,
+        b,
+        Flags::default(),
+        &idle(),
+        CauseKind::HeartbeatLostB,
+    );
     // With a tolerance of 1 cycle, the second lost cycle trips.
-    let mut rig = Rig::new(Limits { heartbeat_loss_cycles: 1, ..Limits::default() });
+    let mut rig = Rig::new(Limits {
+        heartbeat_loss_cycles: 1,
+        ..Limits::default()
+    });
     rig.step(a);
     assert!(!rig.sup.is_tripped());
     assert_eq!(primary_kind(&rig.step(a)), Some(CauseKind::HeartbeatLostA));
@@ -538,21 +760,58 @@ fn lost_drive_heartbeat() {
 #[test]
 fn emcy_from_either_drive() {
     let a = |s: &mut Sample| s.drive_a.emcy_code = Some(0x8130);
-    let c = assert_trips(Limits::default(), none, a, Flags::default(), &idle(), CauseKind::EmcyA);
-    assert_eq!(c, TripCause::Emcy { axis: Axis::A, code: 0x8130 });
+    let c = assert_trips(
+        Limits::default(),
+        none,
+        a,
+        Flags::default(),
+        &idle(),
+        CauseKind::EmcyA,
+    );
+    assert_eq!(
+        c,
+        TripCause::Emcy {
+            axis: Axis::A,
+            code: 0x8130
+        }
+    );
     let b = |s: &mut Sample| s.drive_b.emcy_code = Some(0x2310);
-    assert_trips(Limits::default(), none, b, Flags::default(), &idle(), CauseKind::EmcyB);
+    assert_trips(
+        Limits::default(),
+        none,
+        b,
+        Flags::default(),
+        &idle(),
+        CauseKind::EmcyB,
+    );
 }
 
 #[test]
 fn drive_fault_when_it_should_be_enabled() {
     let fault_a = |s: &mut Sample| s.drive_a.status = Some(DriveStatus::Fault);
-    assert_trips(Limits::default(), none, fault_a, Flags::default(), &idle(), CauseKind::DriveFaultA);
+    assert_trips(
+        Limits::default(),
+        none,
+        fault_a,
+        Flags::default(),
+        &idle(),
+        CauseKind::DriveFaultA,
+    );
     let fault_b = |s: &mut Sample| s.drive_b.status = Some(DriveStatus::Fault);
-    assert_trips(Limits::default(), none, fault_b, Flags::default(), &idle(), CauseKind::DriveFaultB);
+    assert_trips(
+        Limits::default(),
+        none,
+        fault_b,
+        Flags::default(),
+        &idle(),
+        CauseKind::DriveFaultB,
+    );
     // Asked to be disabled: a fault is no trip (but still blocks an acknowledge).
     let mut rig = Rig::armed();
-    let off = Setpoint { a: AxisSetpoint::Disabled, ..idle() };
+    let off = Setpoint {
+        a: AxisSetpoint::Disabled,
+        ..idle()
+    };
     let out = rig.step_full(fault_a, &off, Flags::default());
     assert!(!rig.sup.is_tripped(), "{:?}", out.state);
     assert_eq!(out.commands[0], DriveCommand::Disable);
@@ -577,7 +836,12 @@ fn torque_disagreement_counted_in_cycles() {
     let out = rig.step(disagree);
     assert_eq!(
         out.new_trip.unwrap().cause,
-        TripCause::TorqueDisagreement { axis: Axis::A, gauge_nm: 20.0, drive_nm: 9.9, cycles: 6 }
+        TripCause::TorqueDisagreement {
+            axis: Axis::A,
+            gauge_nm: 20.0,
+            drive_nm: 9.9,
+            cycles: 6
+        }
     );
     assert_eq!(out.commands, QUICK_STOP);
     // Exactly at the threshold is agreement.
@@ -589,7 +853,10 @@ fn torque_disagreement_counted_in_cycles() {
         });
     }
     assert!(!rig.sup.is_tripped());
-    let mut rig = Rig::new(Limits { torque_disagreement_cycles: 0, ..Limits::default() });
+    let mut rig = Rig::new(Limits {
+        torque_disagreement_cycles: 0,
+        ..Limits::default()
+    });
     let out = rig.step(|s| s.drive_b.torque_actual_nm = Some(10.01));
     assert_eq!(primary_kind(&out), Some(CauseKind::TorqueDisagreementB));
 }
@@ -605,18 +872,33 @@ fn angle_disagreement_counted_in_cycles() {
     let out = rig.step(disagree);
     assert_eq!(
         out.new_trip.unwrap().cause,
-        TripCause::AngleDisagreement { sensor_deg: -50.0, drive_deg: -52.5, cycles: 6 }
+        TripCause::AngleDisagreement {
+            sensor_deg: -50.0,
+            drive_deg: -52.5,
+            cycles: 6
+        }
     );
 }
 
 #[test]
 fn loop_overrun_beyond_one_cycle() {
-    assert_no_trip(Limits::default(), none, none, Flags { missed_cycles: 1, ..Flags::default() });
+    assert_no_trip(
+        Limits::default(),
+        none,
+        none,
+        Flags {
+            missed_cycles: 1,
+            ..Flags::default()
+        },
+    );
     let c = assert_trips(
         Limits::default(),
         none,
         none,
-        Flags { missed_cycles: 2, ..Flags::default() },
+        Flags {
+            missed_cycles: 2,
+            ..Flags::default()
+        },
         &idle(),
         CauseKind::LoopOverrun,
     );
@@ -625,33 +907,100 @@ fn loop_overrun_beyond_one_cycle() {
 
 #[test]
 fn operator_stop_estop_and_recorder_full() {
-    let stop = Flags { operator_stop: true, ..Flags::default() };
-    assert_trips(Limits::default(), none, none, stop, &idle(), CauseKind::OperatorStop);
+    let stop = Flags {
+        operator_stop: true,
+        ..Flags::default()
+    };
+    assert_trips(
+        Limits::default(),
+        none,
+        none,
+        stop,
+        &idle(),
+        CauseKind::OperatorStop,
+    );
     let e = |s: &mut Sample| s.estop_pressed = Some(true);
-    assert_trips(Limits::default(), none, e, Flags::default(), &idle(), CauseKind::EstopPressed);
-    let full = Flags { recorder_full: true, ..Flags::default() };
-    assert_trips(Limits::default(), none, none, full, &idle(), CauseKind::RecorderFull);
+    assert_trips(
+        Limits::default(),
+        none,
+        e,
+        Flags::default(),
+        &idle(),
+        CauseKind::EstopPressed,
+    );
+    let full = Flags {
+        recorder_full: true,
+        ..Flags::default()
+    };
+    assert_trips(
+        Limits::default(),
+        none,
+        none,
+        full,
+        &idle(),
+        CauseKind::RecorderFull,
+    );
 }
 
 #[test]
 fn operator_presence_watchdog_while_a_protocol_runs() {
-    let running = |ago| Flags { protocol_running: true, ui_alive_cycles_ago: ago, ..Flags::default() };
+    let running = |ago| Flags {
+        protocol_running: true,
+        ui_alive_cycles_ago: ago,
+        ..Flags::default()
+    };
     // Default watchdog 50 cycles.
     assert_no_trip(Limits::default(), none, none, running(Some(50)));
-    let c = assert_trips(Limits::default(), none, none, running(Some(51)), &idle(), CauseKind::OperatorAbsent);
-    assert_eq!(c, TripCause::OperatorAbsent { cycles_ago: Some(51) });
-    assert_trips(Limits::default(), none, none, running(None), &idle(), CauseKind::OperatorAbsent);
+    let c = assert_trips(
+        Limits::default(),
+        none,
+        none,
+        running(Some(51)),
+        &idle(),
+        CauseKind::OperatorAbsent,
+    );
+    assert_eq!(
+        c,
+        TripCause::OperatorAbsent {
+            cycles_ago: Some(51)
+        }
+    );
+    assert_trips(
+        Limits::default(),
+        none,
+        none,
+        running(None),
+        &idle(),
+        CauseKind::OperatorAbsent,
+    );
     // No protocol: no watchdog.
-    let idle_flags = Flags { ui_alive_cycles_ago: None, ..Flags::default() };
+    let idle_flags = Flags {
+        ui_alive_cycles_ago: None,
+        ..Flags::default()
+    };
     assert_no_trip(Limits::default(), none, none, idle_flags);
 }
 
 #[test]
 fn invalid_setpoint_trips_with_the_safe_command() {
     for (p, kind) in [
-        (Setpoint { a: AxisSetpoint::Torque { torque_nm: f64::NAN }, ..idle() }, CauseKind::InvalidSetpointA),
         (
-            Setpoint { b: AxisSetpoint::Position { angle_deg: 0.0, velocity_deg_s: f64::INFINITY }, ..idle() },
+            Setpoint {
+                a: AxisSetpoint::Torque {
+                    torque_nm: f64::NAN,
+                },
+                ..idle()
+            },
+            CauseKind::InvalidSetpointA,
+        ),
+        (
+            Setpoint {
+                b: AxisSetpoint::Position {
+                    angle_deg: 0.0,
+                    velocity_deg_s: f64::INFINITY,
+                },
+                ..idle()
+            },
             CauseKind::InvalidSetpointB,
         ),
     ] {
@@ -664,24 +1013,89 @@ fn invalid_setpoint_trips_with_the_safe_command() {
     }
 }
 
+#[test]
+fn sensor_velocity_uses_the_cycle_numbers_across_a_missed_cycle() {
+    // 1.0 deg over 2 cycles (one missed) is 25 deg/s: under the 30 deg/s bound. Taken as one
+    // cycle it would be 50 deg/s.
+    let mut rig = Rig::armed();
+    let one_missed = Flags {
+        missed_cycles: 1,
+        ..Flags::default()
+    };
+    let out = rig.step_full(
+        |s| {
+            s.cycle += 1;
+            s.angle_a_deg = Some(-49.0);
+            s.drive_a.position_deg = Some(-49.0);
+        },
+        &idle(),
+        one_missed,
+    );
+    assert!(!rig.sup.is_tripped(), "{:?}", out.state);
+    // The same step in one cycle trips.
+    let out = rig.step(|s| {
+        s.cycle += 1;
+        s.angle_a_deg = Some(-48.0);
+        s.drive_a.position_deg = Some(-48.0);
+    });
+    assert_eq!(primary_kind(&out), Some(CauseKind::VelocityAOverLimit));
+}
+
+#[test]
+fn trips_serialize_for_events_jsonl() {
+    let mut rig = Rig::armed();
+    let out = rig.step(|s| s.torque_a_nm = Some(80.5));
+    let trip = out.new_trip.unwrap();
+    let json = serde_json::to_string(&trip).unwrap();
+    assert!(json.contains(r#""cause":"torque_over_limit""#), "{json}");
+    assert!(json.contains(r#""axis":"a""#), "{json}");
+    assert!(json.contains(r#""torque_nm":80.5"#), "{json}");
+    assert!(
+        json.contains(&format!(r#""cycle":{}"#, rig.last.cycle)),
+        "{json}"
+    );
+    assert_eq!(
+        serde_json::to_string(&out.new_causes).unwrap(),
+        r#"["torque_a_over_limit"]"#
+    );
+    assert_eq!(out.state.as_str(), "tripped");
+    assert_eq!(SafetyState::Armed.as_str(), "armed");
+    assert_eq!(SafetyState::Warning.as_str(), "warning");
+}
+
 // ------------------------------------------------------------------------------ warning band
 
 #[test]
 fn warning_band_holds_torque_and_is_reported() {
     let mut rig = Rig::armed();
-    let push = Setpoint { a: AxisSetpoint::Torque { torque_nm: 79.0 }, ..idle() };
+    let push = Setpoint {
+        a: AxisSetpoint::Torque { torque_nm: 79.0 },
+        ..idle()
+    };
     let out = rig.step_full(|s| s.torque_a_nm = Some(71.9), &push, Flags::default());
     assert_eq!(out.state, SafetyState::Armed);
     assert!(!out.warning);
-    assert_eq!(out.commands[0], DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 79.0 }));
+    assert_eq!(
+        out.commands[0],
+        DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 79.0 })
+    );
     let out = rig.step_full(|s| s.torque_a_nm = Some(72.0), &push, Flags::default());
     assert_eq!(out.state, SafetyState::Warning);
     assert!(out.warning);
-    assert_eq!(out.commands[0], DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 72.0 }));
+    assert_eq!(
+        out.commands[0],
+        DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 72.0 })
+    );
     // Backing off is allowed.
-    let back = Setpoint { a: AxisSetpoint::Torque { torque_nm: 50.0 }, ..idle() };
+    let back = Setpoint {
+        a: AxisSetpoint::Torque { torque_nm: 50.0 },
+        ..idle()
+    };
     let out = rig.step_full(|s| s.torque_a_nm = Some(75.0), &back, Flags::default());
-    assert_eq!(out.commands[0], DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 50.0 }));
+    assert_eq!(
+        out.commands[0],
+        DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 50.0 })
+    );
     // B's band is its own.
     let out = rig.step(|s| s.torque_b_nm = Some(36.0));
     assert_eq!(out.state, SafetyState::Warning);
@@ -694,21 +1108,40 @@ fn no_setpoint_beyond_the_limits_leaves() {
     let mut rig = Rig::new(with_rom());
     let wild = Setpoint {
         a: AxisSetpoint::Torque { torque_nm: 1e9 },
-        b: AxisSetpoint::Profile { angle_deg: 1e9, velocity_deg_s: 1e9 },
+        b: AxisSetpoint::Profile {
+            angle_deg: 1e9,
+            velocity_deg_s: 1e9,
+        },
         ..idle()
     };
     let out = rig.step_full(|_| {}, &wild, Flags::default());
-    assert_eq!(out.commands[0], DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 80.0 }));
+    assert_eq!(
+        out.commands[0],
+        DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 80.0 })
+    );
     assert_eq!(
         out.commands[1],
-        DriveCommand::Follow(AxisSetpoint::Profile { angle_deg: 90.0, velocity_deg_s: 10.0 })
+        DriveCommand::Follow(AxisSetpoint::Profile {
+            angle_deg: 90.0,
+            velocity_deg_s: 10.0
+        })
     );
     // Position A towards 0 deg: clamped to the ROM (-20), approached at 20 deg/s at most.
-    let far = Setpoint { a: AxisSetpoint::Position { angle_deg: 0.0, velocity_deg_s: 500.0 }, ..idle() };
+    let far = Setpoint {
+        a: AxisSetpoint::Position {
+            angle_deg: 0.0,
+            velocity_deg_s: 500.0,
+        },
+        ..idle()
+    };
     let mut last = -50.0;
     for _ in 0..200 {
         let out = rig.step_full(|_| {}, &far, Flags::default());
-        let DriveCommand::Follow(AxisSetpoint::Position { angle_deg, velocity_deg_s }) = out.commands[0] else {
+        let DriveCommand::Follow(AxisSetpoint::Position {
+            angle_deg,
+            velocity_deg_s,
+        }) = out.commands[0]
+        else {
             panic!("{:?}", out.commands[0]);
         };
         assert!(angle_deg - last <= 0.4 + 1e-9, "step {}", angle_deg - last);
@@ -724,13 +1157,31 @@ fn no_setpoint_beyond_the_limits_leaves() {
 #[test]
 fn limits_cannot_change_while_a_protocol_runs() {
     let mut rig = Rig::armed();
-    rig.step_flags(Flags { protocol_running: true, ..Flags::default() });
+    rig.step_flags(Flags {
+        protocol_running: true,
+        ..Flags::default()
+    });
     let lower = Limits {
-        axis_a: super::limits::AxisLimits { torque_limit_nm: 60.0, ..Limits::default().axis_a },
+        axis_a: super::limits::AxisLimits {
+            torque_limit_nm: 60.0,
+            ..Limits::default().axis_a
+        },
         ..Limits::default()
     };
-    assert_eq!(rig.sup.set_limits(lower), Err(SetLimitsRefused::ProtocolRunning));
-    assert_eq!(rig.sup.set_limits(with_rom()), Err(SetLimitsRefused::ProtocolRunning));
+    assert_eq!(
+        rig.sup.set_limits(lower),
+        Err(SetLimitsRefused::ProtocolRunning)
+    );
+    assert_eq!(
+        rig.sup.set_limits(with_rom()),
+        Err(SetLimitsRefused::ProtocolRunning)
+    );
+    let rom = RomBounds {
+        min_deg: -70.0,
+        max_deg: -20.0,
+        margin_deg: 3.0,
+    };
+    assert_eq!(rig.sup.set_rom(rom), Err(SetLimitsRefused::ProtocolRunning));
     assert_eq!(rig.sup.limits(), &Limits::default());
     rig.step_flags(Flags::default());
     rig.sup.set_limits(lower).unwrap();
@@ -743,14 +1194,26 @@ fn limits_cannot_change_while_a_protocol_runs() {
 #[test]
 fn invalid_limits_refused_by_the_supervisor() {
     let over = Limits {
-        axis_a: super::limits::AxisLimits { torque_limit_nm: 81.0, ..Limits::default().axis_a },
+        axis_a: super::limits::AxisLimits {
+            torque_limit_nm: 81.0,
+            ..Limits::default().axis_a
+        },
         ..Limits::default()
     };
     assert!(Supervisor::new(over).is_err());
     let mut rig = Rig::armed();
-    assert!(matches!(rig.sup.set_limits(over), Err(SetLimitsRefused::Invalid(_))));
-    let nan = Limits { warning_fraction: f64::NAN, ..Limits::default() };
-    assert!(matches!(rig.sup.set_limits(nan), Err(SetLimitsRefused::Invalid(_))));
+    assert!(matches!(
+        rig.sup.set_limits(over),
+        Err(SetLimitsRefused::Invalid(_))
+    ));
+    let nan = Limits {
+        warning_fraction: f64::NAN,
+        ..Limits::default()
+    };
+    assert!(matches!(
+        rig.sup.set_limits(nan),
+        Err(SetLimitsRefused::Invalid(_))
+    ));
     assert_eq!(rig.sup.limits(), &Limits::default());
 }
 
@@ -791,7 +1254,13 @@ static ALLOC: alloc_count::Counting = alloc_count::Counting;
 #[test]
 fn the_cycle_does_not_allocate() {
     let mut rig = Rig::new(with_rom());
-    let moving = Setpoint { a: AxisSetpoint::Position { angle_deg: -30.0, velocity_deg_s: 10.0 }, ..idle() };
+    let moving = Setpoint {
+        a: AxisSetpoint::Position {
+            angle_deg: -30.0,
+            velocity_deg_s: 10.0,
+        },
+        ..idle()
+    };
     let samples: Vec<Sample> = (100..400).map(good).collect();
     let mut tripping = good(400);
     tripping.torque_a_nm = Some(99.0);
@@ -802,7 +1271,9 @@ fn the_cycle_does_not_allocate() {
     }
     let out = rig.sup.cycle(&input(&tripping, &moving, Flags::default()));
     let refused = rig.sup.acknowledge(&tripping);
-    let _ = rig.sup.cycle(&input(&samples[0], &moving, Flags::default()));
+    let _ = rig
+        .sup
+        .cycle(&input(&samples[0], &moving, Flags::default()));
     let after = alloc_count::count();
     assert!(out.new_trip.is_some() && refused.is_err());
     assert_eq!(after, before, "allocations in the steady-state cycle");
@@ -810,7 +1281,7 @@ fn the_cycle_does_not_allocate() {
 
 // ------------------------------------------------------------------------------ property test
 
-mod prop {
+mod property {
     use proptest::prelude::*;
 
     use super::*;
@@ -870,6 +1341,10 @@ mod prop {
         flags: Flags,
         proposed: Setpoint,
         ack: bool,
+        /// Most cycles are clean (plausible, in-range readings, finite proposals), so that the
+        /// armed path is exercised; the rest use the wild values above.
+        wild: bool,
+        clean_torque: [f64; 2],
     }
 
     prop_compose! {
@@ -912,16 +1387,79 @@ mod prop {
             a in axis_setpoint(),
             b in axis_setpoint(),
             ack in prop::bool::weighted(0.3),
+            wild in prop::bool::weighted(0.05),
+            clean_torque in [-81.0..81.0f64, -40.5..40.5f64],
         ) -> Step {
             let (torque, drive_torque_delta, angle_step, angle_glitch, position_delta, velocity, angle_s) = m;
             let (estop, status, heartbeat, emcy, flags) = e;
             let proposed = Setpoint { a, b, ..Setpoint::default() };
-            Step { torque, drive_torque_delta, angle_step, angle_glitch, position_delta, velocity, angle_s, estop, status, heartbeat, emcy, flags, proposed, ack }
+            Step { torque, drive_torque_delta, angle_step, angle_glitch, position_delta, velocity, angle_s, estop, status, heartbeat, emcy, flags, proposed, ack, wild, clean_torque }
         }
     }
 
+    /// A clean version of `st`: plausible readings, no events, finite proposals.
+    fn clean(st: &Step) -> Step {
+        let finite_or = |v: Option<f64>, lo: f64, hi: f64| usable(v).unwrap_or(0.0).clamp(lo, hi);
+        let mut c = st.clone();
+        for ax in 0..2 {
+            c.torque[ax] = Some(st.clean_torque[ax]);
+            c.drive_torque_delta[ax] = Some(finite_or(st.drive_torque_delta[ax], -5.0, 5.0));
+            c.angle_glitch[ax] = None;
+            c.position_delta[ax] = Some(finite_or(st.position_delta[ax], -1.5, 1.5));
+            c.status[ax] = Some(DriveStatus::Enabled);
+            c.heartbeat[ax] = true;
+            c.emcy[ax] = None;
+        }
+        c.velocity = [
+            Some(finite_or(st.velocity[0], -25.0, 25.0)),
+            Some(finite_or(st.velocity[1], -12.0, 12.0)),
+        ];
+        c.angle_s = Some(finite_or(st.angle_s, -30.0, 30.0));
+        c.estop = Some(false);
+        c.flags = Flags {
+            missed_cycles: 0,
+            operator_stop: false,
+            ui_alive_cycles_ago: Some(st.flags.ui_alive_cycles_ago.unwrap_or(0).min(10)),
+            recorder_full: false,
+            protocol_running: st.flags.protocol_running,
+        };
+        let fix = |sp: AxisSetpoint| {
+            let f = |v: f64| if v.is_finite() { v } else { 0.0 };
+            match sp {
+                AxisSetpoint::Disabled => sp,
+                AxisSetpoint::Torque { torque_nm } => AxisSetpoint::Torque {
+                    torque_nm: f(torque_nm),
+                },
+                AxisSetpoint::Position {
+                    angle_deg,
+                    velocity_deg_s,
+                } => AxisSetpoint::Position {
+                    angle_deg: f(angle_deg),
+                    velocity_deg_s: f(velocity_deg_s),
+                },
+                AxisSetpoint::Profile {
+                    angle_deg,
+                    velocity_deg_s,
+                } => AxisSetpoint::Profile {
+                    angle_deg: f(angle_deg),
+                    velocity_deg_s: f(velocity_deg_s),
+                },
+            }
+        };
+        c.proposed.a = fix(st.proposed.a);
+        c.proposed.b = fix(st.proposed.b);
+        c
+    }
+
     fn limits() -> impl Strategy<Value = Limits> {
-        prop_oneof![Just(Limits::default()), Just(with_rom())]
+        let lowered = (5.0..=80.0f64, 5.0..=40.0f64, 0.5..=1.0f64).prop_map(|(a, b, w)| {
+            let mut l = with_rom();
+            l.axis_a.torque_limit_nm = a;
+            l.axis_b.torque_limit_nm = b;
+            l.warning_fraction = w;
+            l
+        });
+        prop_oneof![Just(Limits::default()), Just(with_rom()), lowered]
     }
 
     fn usable(v: Option<f64>) -> Option<f64> {
@@ -948,10 +1486,13 @@ mod prop {
             let mut angle = [-50.0f64, 0.0];
             let mut prev_position: [Option<f64>; 2] = [None; 2];
             let mut followed = 0usize;
+            let mut armed_follows = 0usize;
             for (i, st) in steps.iter().enumerate() {
+                let st = &if st.wild { st.clone() } else { clean(st) };
                 let mut s = good(i as u64 + 1);
-                for ax in 0..2 {
-                    angle[ax] = (angle[ax] + st.angle_step[ax]).clamp(-125.0, 95.0);
+                let scale = if st.wild { 1.0 } else { 0.6 };
+                for (a, step) in angle.iter_mut().zip(st.angle_step) {
+                    *a = (*a + scale * step).clamp(-125.0, 95.0);
                 }
                 let sensor = |ax: usize| st.angle_glitch[ax].unwrap_or(Some(angle[ax]));
                 let plus = |v: Option<f64>, d: Option<f64>| v.zip(d).map(|(v, d)| v + d);
@@ -996,6 +1537,7 @@ mod prop {
                     match out.commands[ax] {
                         DriveCommand::Follow(sp) => {
                             followed += 1;
+                            armed_follows += usize::from(!latched);
                             match sp {
                                 AxisSetpoint::Disabled => prop_assert!(false, "Follow(Disabled)"),
                                 AxisSetpoint::Torque { torque_nm } => {
@@ -1042,9 +1584,8 @@ mod prop {
                     }
                 }
             }
-            // Not a claim, a sanity check that the generator reaches the armed path at all
-            // (only over long runs, short ones may stay tripped).
-            let _ = followed;
+            // Every Follow seen came while armed (restating the latch claim as a count).
+            prop_assert_eq!(followed, armed_follows);
         }
     }
 }

@@ -1,0 +1,130 @@
+//! Operator commands, each checked against the current state.
+
+use protocols::{
+    Sample,
+    protocol::{ProtocolSpec, RomCapture},
+};
+
+use super::{Executor, TrialPlan, live};
+use crate::{
+    ipc::{OperatorCommand, OperatorReply, RequestKind},
+    recorder::{Event, Record},
+    safety::{Limits, RomBounds},
+};
+
+/// Margin around the captured ROM before the measured angle trips, deg.
+const ROM_MARGIN_DEG: f64 = 3.0;
+
+impl Executor {
+    pub(super) fn poll_commands(&mut self, sample: &Sample) {
+        let Some(server) = self.commands.take() else {
+            return;
+        };
+        server.poll(|cmd| {
+            let reply = self.handle_command(cmd, sample);
+            if cmd.kind != RequestKind::Presence {
+                let outcome = if reply.accepted == 1 {
+                    format!("accepted: {}", reply.reason.as_str())
+                } else {
+                    format!("refused: {}", reply.reason.as_str())
+                };
+                tracing::info!("operator {:?}: {outcome}", cmd.kind);
+                let (cycle, t_s) = (sample.cycle, sample.t_s);
+                self.record(Record::Event(Event::Operator {
+                    cycle,
+                    t_s,
+                    action: format!("{:?}", cmd.kind),
+                    outcome,
+                }));
+            }
+            reply
+        });
+        self.commands = Some(server);
+    }
+
+    /// Apply one operator command; the reply says what happened or why not.
+    pub fn handle_command(&mut self, cmd: &OperatorCommand<'_>, sample: &Sample) -> OperatorReply {
+        match cmd.kind {
+            RequestKind::Presence => {
+                self.ui_last_seen_cycle = Some(self.cycle);
+                OperatorReply::ok("")
+            }
+            RequestKind::Stop | RequestKind::EStop => {
+                self.operator_stop = true;
+                OperatorReply::ok("stop: torque removed")
+            }
+            RequestKind::Start => {
+                let spec = match ProtocolSpec::from_toml(cmd.body) {
+                    Ok(s) => s,
+                    Err(e) => return OperatorReply::refused(&e.to_string()),
+                };
+                let subject = if cmd.text.trim().is_empty() {
+                    return OperatorReply::refused("a subject id is needed to start a trial");
+                } else {
+                    cmd.text.trim().to_string()
+                };
+                match self.start(TrialPlan { spec, subject }, sample) {
+                    Ok(()) => OperatorReply::ok("started"),
+                    Err(e) => OperatorReply::refused(&e),
+                }
+            }
+            // A paused cyclic protocol would resume from its last velocity with a jump; until the
+            // protocols brake and resume along their own S-curve, pausing is refused.
+            RequestKind::Pause | RequestKind::Resume => OperatorReply::refused(
+                "pause is not available yet: Stop ends the trial safely (torque removed)",
+            ),
+            RequestKind::Acknowledge => match self.supervisor.acknowledge(sample) {
+                Ok(()) => OperatorReply::ok("acknowledged: armed"),
+                Err(e) => OperatorReply::refused(&e.to_string()),
+            },
+            RequestKind::SetLimits => {
+                let limits = match Limits::from_toml(cmd.body) {
+                    Ok(l) => l,
+                    Err(e) => return OperatorReply::refused(&e.to_string()),
+                };
+                match self.supervisor.set_limits(limits) {
+                    Ok(()) => {
+                        live::limits_into(&mut self.live, self.supervisor.limits());
+                        OperatorReply::ok("limits set")
+                    }
+                    Err(e) => OperatorReply::refused(&e.to_string()),
+                }
+            }
+            RequestKind::MarkNeutral if self.protocol.is_some() => {
+                OperatorReply::refused("mark neutral in idle, with no protocol running")
+            }
+            RequestKind::MarkNeutral => match sample.angle_a_deg {
+                Some(a) => {
+                    self.subject.neutral_angle_a_deg = Some(a);
+                    OperatorReply::ok(&format!("neutral at {a:.1} deg"))
+                }
+                None => OperatorReply::refused("angle A is stale: cannot mark neutral"),
+            },
+            RequestKind::RomBegin if self.protocol.is_some() => {
+                OperatorReply::refused("the ROM test is done in idle, with no protocol running")
+            }
+            RequestKind::RomBegin => {
+                self.rom = Some(RomCapture::new());
+                OperatorReply::ok("ROM test: move the table to both extremes, then end it")
+            }
+            RequestKind::RomEnd => {
+                let Some(rom) = self.rom.take() else {
+                    return OperatorReply::refused("no ROM test running");
+                };
+                let Some((min_deg, max_deg)) = rom.extremes_deg() else {
+                    return OperatorReply::refused("no angle was seen during the ROM test");
+                };
+                self.subject.rom_flexion_angle_a_deg = rom.flexion_extreme_deg();
+                self.subject.rom_extension_angle_a_deg = rom.extension_extreme_deg();
+                match self.supervisor.set_rom(RomBounds {
+                    min_deg,
+                    max_deg,
+                    margin_deg: ROM_MARGIN_DEG,
+                }) {
+                    Ok(()) => OperatorReply::ok(&format!("ROM {min_deg:.1} .. {max_deg:.1} deg")),
+                    Err(e) => OperatorReply::refused(&e.to_string()),
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,99 @@
+//! Filling the published [`LiveState`] from a cycle.
+
+use protocols::{DriveStatus, Phase, Sample, protocol::Protocol};
+
+use crate::{
+    control::{AxisCommand, Connection},
+    ipc::{LiveState, Text},
+    rt::CycleInfo,
+    safety::{CycleOutput, Limits, SafetyState},
+};
+
+fn nan(v: Option<f64>) -> f64 {
+    v.unwrap_or(f64::NAN)
+}
+
+fn status(s: Option<DriveStatus>) -> u8 {
+    match s {
+        Some(DriveStatus::Disabled) => 0,
+        Some(DriveStatus::Enabled) => 1,
+        Some(DriveStatus::QuickStop) => 2,
+        Some(DriveStatus::Fault) => 3,
+        None => 255,
+    }
+}
+
+/// The limits shown with the values.
+pub(super) fn limits_into(live: &mut LiveState, limits: &Limits) {
+    live.limit_torque_a_nm = limits.axis_a.torque_limit_nm;
+    live.limit_torque_b_nm = limits.axis_b.torque_limit_nm;
+    live.warning_torque_a_nm = limits.axis_a.torque_limit_nm * limits.warning_fraction;
+}
+
+/// One cycle into the live state (no allocation: fixed-size text).
+pub(super) fn update(
+    live: &mut LiveState,
+    s: &Sample,
+    info: &CycleInfo,
+    out: &CycleOutput,
+    commands: &[AxisCommand; 2],
+    protocol: Option<&dyn Protocol>,
+) {
+    live.cycle = s.cycle;
+    live.t_s = s.t_s;
+    live.torque_a_nm = nan(s.torque_a_nm);
+    live.torque_b_nm = nan(s.torque_b_nm);
+    live.angle_a_deg = nan(s.angle_a_deg);
+    live.angle_b_deg = nan(s.angle_b_deg);
+    live.angle_s_deg = nan(s.angle_s_deg);
+    live.lumbar_deg = nan(s.lumbar_deg);
+    live.command_torque_a_nm = commands[0].torque_nm;
+    live.command_angle_a_deg = commands[0].position_deg;
+    live.drive_status = [status(s.drive_a.status), status(s.drive_b.status)];
+    live.connection = match info.connection {
+        Connection::Booting => 0,
+        Connection::Configuring => 1,
+        Connection::Ready => 2,
+        Connection::Failed => 3,
+    };
+    if !info.complete && info.connection == Connection::Ready {
+        live.incomplete_cycles += 1;
+    }
+    if info.missed_cycles > 0 {
+        live.overruns += 1;
+    }
+    live.safety = match out.state {
+        SafetyState::Armed => 0,
+        SafetyState::Warning => 1,
+        SafetyState::Tripped { .. } => 2,
+    };
+    if let Some(t) = out.new_trip {
+        let cause = super::describe_cause(&t.cause);
+        live.trip_cause = Text::new(&format!("{cause} (cycle {})", t.cycle));
+    }
+    if live.safety != 2 {
+        live.trip_cause = Text::default();
+    }
+    match protocol {
+        Some(p) => {
+            let g = p.progress();
+            live.protocol_running = 1;
+            live.phase = match g.phase {
+                Phase::Idle => 0,
+                Phase::Hold => 1,
+                Phase::Flexion => 2,
+                Phase::Extension => 3,
+                Phase::Ramp => 4,
+                Phase::Stop => 5,
+            };
+            live.repetition = g.cycle;
+            live.repetitions_total = g.cycles_total;
+            live.elapsed_s = g.elapsed_s;
+            live.remaining_s = g.remaining_s.unwrap_or(f64::NAN);
+        }
+        None => {
+            live.protocol_running = 0;
+            live.phase = 255;
+        }
+    }
+}

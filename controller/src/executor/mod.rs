@@ -1,0 +1,440 @@
+//! The *executor*: what happens in each cycle between the sample and the RPDOs. It steps the
+//! running protocol, lets the safety supervisor judge the sample and filter the setpoint, turns
+//! the supervisor's drive commands into CiA 402 commands, hands the row, the frames and the
+//! events to the recorder, publishes the live state and answers operator commands.
+//!
+//! Rules it keeps:
+//! - the supervisor has the last word: nothing reaches the drives except its filtered commands;
+//! - a trip ends the running protocol and its trial (outcome `tripped: <cause>`);
+//! - limits and the subject's ROM change only while no protocol runs;
+//! - operator commands are refused with a reason when they do not fit the current state.
+
+mod commands;
+mod live;
+mod trial;
+
+use firmware_bridge::frame::CanFrame;
+use protocols::{
+    Phase, Sample, Setpoint,
+    protocol::{Protocol, RomCapture, StepInput, SubjectSetup},
+};
+
+use crate::{
+    control::{AxisCommand, Connection, ControlEvent},
+    ipc::{CommandServer, LiveState, StatePublisher},
+    recorder::{Event, Record, Row},
+    rt::{CycleHandler, CycleInfo, Decision},
+    safety::{CycleInput, DriveCommand, Limits, SafetyState, Supervisor},
+};
+
+pub use trial::{TrialPlan, TrialSettings};
+
+/// Cycles a headless run goes on after a trip so the drives' quick stop completes (1 s at 50 Hz).
+const TRIP_EXIT_CYCLES: u64 = 50;
+
+/// Who the operator is for the presence watchdog.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Presence {
+    /// A headless run: the command line is the operator; no watchdog.
+    Headless,
+    /// A UI sends presence messages; silence longer than the limits' watchdog trips.
+    Ui,
+}
+
+/// The executor's state between cycles.
+pub struct Executor {
+    supervisor: Supervisor,
+    settings: TrialSettings,
+    subject: SubjectSetup,
+    rom: Option<RomCapture>,
+    protocol: Option<Box<dyn Protocol>>,
+    trial: Option<trial::RunningTrial>,
+    /// Protocols queued to start once the machine is ready (headless runs).
+    plan: Vec<TrialPlan>,
+    operator_stop: bool,
+    recorder_full: bool,
+    warning: bool,
+    presence: Presence,
+    ui_last_seen_cycle: Option<u64>,
+    last_sample: Sample,
+    last_setpoint: Setpoint,
+    last_phase: Option<Phase>,
+    cycle: u64,
+    commands: Option<CommandServer>,
+    publisher: Option<StatePublisher>,
+    live: LiveState,
+    finished: bool,
+    finish_at_cycle: Option<u64>,
+    exit_when_done: bool,
+    completed: Vec<(std::path::PathBuf, String)>,
+    closing: Vec<std::thread::JoinHandle<(std::path::PathBuf, String)>>,
+}
+
+impl Executor {
+    /// An executor with these limits (validated) and settings.
+    pub fn new(
+        limits: Limits,
+        settings: TrialSettings,
+        presence: Presence,
+    ) -> Result<Self, String> {
+        let supervisor = Supervisor::new(limits).map_err(|e| e.to_string())?;
+        let mut live = LiveState {
+            simulated: u8::from(settings.simulated),
+            bus: crate::ipc::Text::new(&settings.bus_url),
+            ..LiveState::default()
+        };
+        live::limits_into(&mut live, supervisor.limits());
+        Ok(Self {
+            supervisor,
+            settings,
+            subject: SubjectSetup {
+                neutral_angle_a_deg: None,
+                rom_flexion_angle_a_deg: None,
+                rom_extension_angle_a_deg: None,
+                length_b_deg: 0.0,
+            },
+            rom: None,
+            protocol: None,
+            trial: None,
+            plan: Vec::new(),
+            operator_stop: false,
+            recorder_full: false,
+            warning: false,
+            presence,
+            ui_last_seen_cycle: None,
+            last_sample: Sample::default(),
+            last_setpoint: Setpoint::default(),
+            last_phase: None,
+            cycle: 0,
+            commands: None,
+            publisher: None,
+            live,
+            finished: false,
+            finish_at_cycle: None,
+            exit_when_done: false,
+            completed: Vec::new(),
+            closing: Vec::new(),
+        })
+    }
+
+    /// Serve operator commands and publish the live state on iceoryx2.
+    pub fn with_ipc(mut self, commands: CommandServer, publisher: StatePublisher) -> Self {
+        self.commands = Some(commands);
+        self.publisher = Some(publisher);
+        self
+    }
+
+    /// Run these protocols one after another once the machine is ready, then finish.
+    pub fn with_plan(mut self, plan: Vec<TrialPlan>) -> Self {
+        self.plan = plan;
+        self.plan.reverse();
+        self.exit_when_done = true;
+        self
+    }
+
+    /// The subject's neutral angle and ROM, when known beforehand.
+    pub fn with_subject(mut self, subject: SubjectSetup) -> Self {
+        self.subject = subject;
+        self
+    }
+
+    /// The supervisor's current state.
+    pub fn safety_state(&self) -> SafetyState {
+        self.supervisor.state()
+    }
+
+    fn protocol_running(&self) -> bool {
+        self.protocol.is_some()
+    }
+
+    fn ui_alive_cycles_ago(&self) -> Option<u32> {
+        match self.presence {
+            Presence::Headless => Some(0),
+            Presence::Ui => self
+                .ui_last_seen_cycle
+                .map(|c| self.cycle.saturating_sub(c).min(u64::from(u32::MAX)) as u32),
+        }
+    }
+
+    fn record(&mut self, record: Record) {
+        if let Some(t) = &self.trial
+            && t.recorder.try_record(record).is_err()
+        {
+            self.recorder_full = true;
+        }
+    }
+
+    fn note(&mut self, text: String) {
+        tracing::info!("{text}");
+        let (cycle, t_s) = (self.last_sample.cycle, self.last_sample.t_s);
+        self.record(Record::Event(Event::Note { cycle, t_s, text }));
+    }
+
+    /// What the protocol proposes this cycle (no protocol: drives off).
+    fn propose(&mut self, sample: &Sample) -> Setpoint {
+        let stop_requested = self.operator_stop;
+        match &mut self.protocol {
+            Some(p) => p.step(&StepInput {
+                sample,
+                warning: self.warning,
+                stop_requested,
+            }),
+            None => Setpoint::default(),
+        }
+    }
+
+    fn start_next_planned(&mut self, sample: &Sample) {
+        if self.protocol.is_some() {
+            return;
+        }
+        // A headless run is started by the operator on the command line: that is the
+        // acknowledge of the start interlock, taken once the first clean sample is in (it is
+        // refused, and retried next cycle, while any cause is present).
+        if self.presence == Presence::Headless && self.supervisor.is_tripped() {
+            let only_interlock = matches!(
+                self.supervisor.state(),
+                SafetyState::Tripped { primary: crate::safety::TripCause::StartInterlock, causes } if causes.len() == 1
+            );
+            if !only_interlock || self.supervisor.acknowledge(sample).is_err() {
+                return;
+            }
+            self.note("start interlock acknowledged by the command line".into());
+        }
+        if self.supervisor.is_tripped() {
+            return;
+        }
+        let Some(plan) = self.plan.pop() else {
+            if self.exit_when_done {
+                self.finished = true;
+            }
+            return;
+        };
+        if let Err(e) = self.start(plan, sample) {
+            tracing::error!("cannot start the protocol: {e}");
+            self.completed
+                .push((Default::default(), format!("not started: {e}")));
+            if self.exit_when_done {
+                self.finished = true;
+            }
+        }
+    }
+
+    fn start(&mut self, plan: TrialPlan, sample: &Sample) -> Result<(), String> {
+        if self.protocol.is_some() {
+            return Err("a protocol is already running".into());
+        }
+        if self.supervisor.is_tripped() {
+            return Err("the supervisor is tripped: acknowledge first".into());
+        }
+        let mut subject = self.subject;
+        if subject.neutral_angle_a_deg.is_none() {
+            subject.neutral_angle_a_deg = sample.angle_a_deg;
+        }
+        let protocol = plan.spec.build(&subject).map_err(|e| e.to_string())?;
+        let running = trial::RunningTrial::open(&plan, &self.settings, self.supervisor.limits())?;
+        self.note(format!(
+            "protocol {} started for subject {}, trial folder {}",
+            plan.spec_name(),
+            plan.subject,
+            running.recorder.dir().display()
+        ));
+        self.live.protocol = crate::ipc::Text::new(plan.spec_name());
+        self.trial = Some(running);
+        self.protocol = Some(protocol);
+        self.operator_stop = false;
+        self.recorder_full = false;
+        self.last_phase = None;
+        let (cycle, t_s) = (sample.cycle, sample.t_s);
+        self.record(Record::Event(Event::Note {
+            cycle,
+            t_s,
+            text: "start".into(),
+        }));
+        Ok(())
+    }
+
+    /// End the protocol now; the trial's files are closed on a thread of their own, so the
+    /// cycle that ends it (e.g. a trip) sends its commands without waiting for the disk.
+    fn finish_trial(&mut self, outcome: String) {
+        self.protocol = None;
+        self.operator_stop = false;
+        if let Some(t) = self.trial.take() {
+            let dir = t.recorder.dir().to_path_buf();
+            tracing::info!(dir = %dir.display(), "trial ended: {outcome}");
+            let handle = std::thread::Builder::new()
+                .name("tbm-trial-close".into())
+                .spawn(move || {
+                    let fault = t.finish(&outcome);
+                    let outcome = match fault {
+                        Some(f) => format!("{outcome}; recorder fault: {f:?}"),
+                        None => outcome,
+                    };
+                    (dir, outcome)
+                });
+            match handle {
+                Ok(h) => self.closing.push(h),
+                Err(e) => tracing::error!("cannot close the trial: {e}"),
+            }
+        }
+    }
+
+    /// Wait for every trial being closed; returns (folder, outcome) of every trial so far.
+    pub fn wait_for_trials(&mut self) -> &[(std::path::PathBuf, String)] {
+        for h in self.closing.drain(..) {
+            if let Ok(r) = h.join() {
+                self.completed.push(r);
+            }
+        }
+        &self.completed
+    }
+}
+
+/// A trip cause in words for logs and events (its JSON form: kind and values).
+pub(crate) fn describe_cause(cause: &crate::safety::TripCause) -> String {
+    serde_json::to_string(cause).unwrap_or_else(|_| format!("{cause:?}"))
+}
+
+/// The CiA 402 command for one supervisor decision.
+fn to_axis_command(c: &DriveCommand, position_deg: Option<f64>) -> AxisCommand {
+    let here = position_deg.unwrap_or(0.0);
+    match c {
+        DriveCommand::Follow(sp) => AxisCommand::follow(sp, here),
+        DriveCommand::QuickStop => AxisCommand::quick_stop(here),
+        DriveCommand::Disable => AxisCommand::disabled(here),
+    }
+}
+
+impl CycleHandler for Executor {
+    fn on_cycle(&mut self, sample: &Sample, info: &CycleInfo) -> Decision {
+        self.cycle = info.cycle;
+        self.poll_commands(sample);
+        if info.connection == Connection::Ready {
+            self.start_next_planned(sample);
+        }
+        if let Some(rom) = &mut self.rom {
+            rom.observe(sample);
+        }
+        let ready = info.connection == Connection::Ready;
+        let proposed = if ready {
+            self.propose(sample)
+        } else {
+            Setpoint::default()
+        };
+        let protocol_running = self.protocol_running();
+        let out = self.supervisor.cycle(&CycleInput {
+            sample,
+            proposed: &proposed,
+            missed_cycles: info.missed_cycles,
+            operator_stop: std::mem::take(&mut self.operator_stop),
+            ui_alive_cycles_ago: self.ui_alive_cycles_ago(),
+            recorder_full: std::mem::take(&mut self.recorder_full),
+            protocol_running,
+        });
+        self.warning = out.warning;
+        // Before the nodes are operational nothing is followed, whatever was proposed.
+        let commands = if ready {
+            [
+                to_axis_command(&out.commands[0], sample.drive_a.position_deg),
+                to_axis_command(&out.commands[1], sample.drive_b.position_deg),
+            ]
+        } else {
+            [
+                AxisCommand::disabled(sample.drive_a.position_deg.unwrap_or(0.0)),
+                AxisCommand::disabled(sample.drive_b.position_deg.unwrap_or(0.0)),
+            ]
+        };
+        // The row of this cycle, labelled as the protocol labelled it (stop when tripped).
+        let phase = match out.state {
+            SafetyState::Tripped { .. } if self.protocol.is_some() => Phase::Stop,
+            _ => proposed.phase,
+        };
+        if self.trial.is_some() {
+            self.record(Record::Row(Row::new(
+                *sample,
+                phase,
+                proposed.cycle_index,
+                out.state.as_str(),
+            )));
+            if self.last_phase != Some(phase) {
+                self.last_phase = Some(phase);
+                self.record(Record::Event(Event::Phase {
+                    cycle: sample.cycle,
+                    t_s: sample.t_s,
+                    phase: phase.as_str(),
+                    repetition: proposed.cycle_index,
+                }));
+            }
+            if proposed.sync_pulse {
+                let wall_s = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map(|d| d.as_secs_f64())
+                    .unwrap_or(0.0);
+                if let Some(t) = &mut self.trial {
+                    t.sync_pulse(wall_s);
+                }
+                self.record(Record::Event(Event::SyncPulse {
+                    cycle: sample.cycle,
+                    t_s: sample.t_s,
+                    wall_s,
+                }));
+            }
+        }
+        if let Some(trip) = out.new_trip {
+            let cause = describe_cause(&trip.cause);
+            tracing::warn!(cycle = trip.cycle, "TRIP: {cause}");
+            self.record(Record::Event(Event::Trip {
+                cycle: trip.cycle,
+                t_s: trip.sample.t_s,
+                cause: cause.clone(),
+            }));
+            if self.protocol.is_some() {
+                self.finish_trial(format!("tripped: {cause}"));
+            }
+            if self.exit_when_done {
+                // A headless run ends after a trip, once the drives had time to stop (1 s).
+                self.plan.clear();
+                self.finish_at_cycle = Some(info.cycle + TRIP_EXIT_CYCLES);
+            }
+        } else if let Some(p) = &self.protocol
+            && let Some(outcome) = p.outcome()
+        {
+            self.finish_trial(format!("{outcome:?}").to_lowercase());
+        }
+        self.last_sample = *sample;
+        self.last_setpoint = proposed;
+        live::update(
+            &mut self.live,
+            sample,
+            info,
+            &out,
+            &commands,
+            self.protocol.as_deref(),
+        );
+        if let Some(p) = &self.publisher {
+            p.publish(&self.live);
+        }
+        Decision {
+            commands,
+            sync_pulse: proposed.sync_pulse && !self.supervisor.is_tripped(),
+        }
+    }
+
+    fn on_frame(&mut self, wall: std::time::Duration, frame: &CanFrame) {
+        if self.trial.is_some() {
+            self.record(Record::Frame(wall, *frame));
+        }
+    }
+
+    fn on_event(&mut self, event: &ControlEvent) {
+        tracing::info!("{event:?}");
+        if let ControlEvent::StartupFailed { .. } = event
+            && self.exit_when_done
+        {
+            self.finished = true;
+        }
+    }
+
+    fn finished(&self) -> bool {
+        self.finished || self.finish_at_cycle.is_some_and(|c| self.cycle >= c)
+    }
+}

@@ -1,0 +1,139 @@
+//! One trial: its plan, its folder and recorder, its `trial.json`.
+
+use std::{path::PathBuf, time::SystemTime};
+
+use protocols::protocol::ProtocolSpec;
+
+use crate::{
+    recorder::{Record, Recorder, RecorderFault, RecorderOptions, TrialMeta, timestamp},
+    safety::Limits,
+};
+
+/// What to run: a protocol for a subject.
+#[derive(Debug, Clone)]
+pub struct TrialPlan {
+    /// The protocol, validated.
+    pub spec: ProtocolSpec,
+    /// Subject id.
+    pub subject: String,
+}
+
+impl TrialPlan {
+    /// The protocol's TOML name.
+    pub fn spec_name(&self) -> &'static str {
+        self.spec.name()
+    }
+}
+
+/// What every trial of this run shares.
+#[derive(Debug, Clone)]
+pub struct TrialSettings {
+    /// Folder under which each trial gets its own folder.
+    pub out_dir: PathBuf,
+    /// The plant is the simulation.
+    pub simulated: bool,
+    /// The bus URL.
+    pub bus_url: String,
+    /// Interface name for `bus.log`.
+    pub bus_iface: String,
+}
+
+/// A trial being recorded.
+pub(super) struct RunningTrial {
+    pub(super) recorder: Recorder,
+    meta: TrialMeta,
+}
+
+fn subject_slug(s: &str) -> String {
+    let slug: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(40)
+        .collect();
+    if slug.is_empty() {
+        "subject".into()
+    } else {
+        slug
+    }
+}
+
+impl RunningTrial {
+    pub(super) fn open(
+        plan: &TrialPlan,
+        settings: &TrialSettings,
+        limits: &Limits,
+    ) -> Result<Self, String> {
+        let now = SystemTime::now();
+        let name = format!(
+            "{}-{}-{}",
+            subject_slug(&plan.subject),
+            plan.spec_name(),
+            timestamp::compact_utc(now)
+        );
+        let mut dir = settings.out_dir.join(&name);
+        let mut n = 1;
+        while dir.exists() {
+            n += 1;
+            dir = settings.out_dir.join(format!("{name}-{n}"));
+        }
+        let meta = TrialMeta {
+            subject: plan.subject.clone(),
+            protocol: plan.spec_name().into(),
+            parameters: serde_json::to_value(&plan.spec).unwrap_or_default(),
+            limits: serde_json::to_value(limits).unwrap_or_default(),
+            plant: if settings.simulated {
+                "simulated"
+            } else {
+                "hardware"
+            }
+            .into(),
+            software_version: concat!("tbm ", env!("CARGO_PKG_VERSION")).into(),
+            bus: settings.bus_url.clone(),
+            start_time: timestamp::rfc3339_utc(now),
+            ..TrialMeta::default()
+        };
+        let recorder = Recorder::create(
+            &dir,
+            &meta,
+            RecorderOptions {
+                bus_iface: settings.bus_iface.clone(),
+                ..RecorderOptions::default()
+            },
+        )
+        .map_err(|e| e.to_string())?;
+        Ok(Self { recorder, meta })
+    }
+
+    pub(super) fn sync_pulse(&mut self, wall_s: f64) {
+        if self.meta.sync_pulse_wall_s.is_none() {
+            self.meta.sync_pulse_wall_s = Some(wall_s);
+            let _ = self
+                .recorder
+                .try_record(Record::Meta(Box::new(self.meta.clone())));
+        }
+    }
+
+    /// Write the outcome into `trial.json`, drain and close the files.
+    pub(super) fn finish(mut self, outcome: &str) -> Option<RecorderFault> {
+        self.meta.end_time = Some(timestamp::rfc3339_utc(SystemTime::now()));
+        self.meta.outcome = Some(outcome.to_string());
+        // The queue may be full at a trip; the final meta must not be lost, so retry briefly.
+        let mut meta = Record::Meta(Box::new(self.meta.clone()));
+        for _ in 0..200 {
+            match self.recorder.try_record(meta) {
+                Ok(()) => break,
+                Err(_) => {
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                    meta = Record::Meta(Box::new(self.meta.clone()));
+                }
+            }
+        }
+        self.recorder.finish()
+    }
+}
