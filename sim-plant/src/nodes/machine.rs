@@ -1,0 +1,753 @@
+//! [`SimMachine`]: the machine's emulated nodes coupled to the physics, with the fault effects.
+//!
+//! Sans-IO like its nodes: frames go in with [`SimMachine::handle_frame`] (which says whether it
+//! was a SYNC), time goes in with [`SimMachine::advance`] (one physics step) and
+//! [`SimMachine::handle_timeout`] (heartbeats), frames come out of
+//! [`SimMachine::poll_transmit`]. The runner decides when: in lock-step one `advance` of one
+//! SYNC period per SYNC; in real time one per wall-clock tick.
+//!
+//! On a SYNC every node first applies its RPDOs and samples its TPDOs from the state the last
+//! physics step left (a drive's statusword therefore answers last cycle's controlword).
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::time::Duration;
+
+use firmware_bridge::busmap::{BusMap, Direction, NodeKind};
+use firmware_bridge::canopen::NodeId;
+use firmware_bridge::canopen::node_id::COB_SYNC;
+use firmware_bridge::frame::{CanFrame, FrameKind, ext_id, std_id};
+
+use super::drive::{DriveApp, DriveConfig};
+use super::instrument::{InstrumentApp, InstrumentValues};
+use super::node::{CanopenNode, NodeError};
+use super::prng::Rng;
+use super::sensor::{SensorApp, SensorModel};
+use crate::faults::{Fault, FaultChange, FaultEngine, FaultError, MAX_FRAMES, ScheduledFault};
+use crate::physics::{
+    DriveCommand, DriveCommands, DriveMode, ParamsError, Plant, PlantOutputs, PlantParams,
+};
+
+/// Everything the machine is built from.
+#[derive(Debug, Clone)]
+pub struct MachineConfig {
+    /// The bus map (node ids, PDOs, SYNC period).
+    pub busmap: BusMap,
+    /// The physics' parameters (the virtual subject).
+    pub params: PlantParams,
+    /// Seed of the sensor noise and of garbage frames.
+    pub seed: u64,
+    /// The sensor node's measurement model.
+    pub sensor: SensorModel,
+    /// Emulate the simulation-only instrument node.
+    pub instrument: bool,
+    /// Faults scheduled from the start.
+    pub faults: Vec<ScheduledFault>,
+}
+
+impl MachineConfig {
+    /// The built-in bus map, the default subject, seed 1, the instrument on, no faults.
+    pub fn new(params: PlantParams) -> Self {
+        Self {
+            busmap: BusMap::builtin(),
+            params,
+            seed: 1,
+            sensor: SensorModel::default(),
+            instrument: true,
+            faults: vec![],
+        }
+    }
+}
+
+/// Why the machine could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MachineError {
+    /// The physics refused its parameters.
+    #[error("physics: {0}")]
+    Physics(#[from] ParamsError),
+    /// A node of the bus map could not be emulated.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// The bus map lacks a node the machine needs.
+    #[error("bus map: {0}")]
+    BusMap(String),
+    /// A scheduled fault names nothing.
+    #[error(transparent)]
+    Fault(#[from] FaultError),
+}
+
+/// Which emulated node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum NodeRef {
+    /// Drive A.
+    DriveA,
+    /// Drive B.
+    DriveB,
+    /// The sensor node.
+    Sensor,
+    /// The instrument node.
+    Instrument,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Effects {
+    silenced: BTreeSet<NodeRef>,
+    stale: BTreeMap<u16, u32>,
+    delay: BTreeMap<NodeRef, u32>,
+    babble: Vec<(u16, u32)>,
+    spike_nm: [Option<f64>; 2],
+    spastic: Option<(f64, f64, f64, f64)>,
+}
+
+/// The emulated machine: drive A, drive B, the sensor node, the instrument, and the physics.
+pub struct SimMachine {
+    plant: Plant,
+    drive_a: CanopenNode<DriveApp>,
+    drive_b: CanopenNode<DriveApp>,
+    sensor: CanopenNode<SensorApp>,
+    instrument: Option<CanopenNode<InstrumentApp>>,
+    tpdo_cobs: BTreeMap<NodeRef, Vec<u16>>,
+    names: BTreeMap<String, NodeRef>,
+    faults: FaultEngine,
+    effects: Effects,
+    delayed: VecDeque<(u64, CanFrame)>,
+    tx: VecDeque<CanFrame>,
+    cycle: u64,
+    rng: Rng,
+    sync_period: Duration,
+    peak_torque_nm: [f64; 2],
+    outputs: PlantOutputs,
+}
+
+impl std::fmt::Debug for SimMachine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimMachine")
+            .field("cycle", &self.cycle)
+            .field("drive_a", &self.drive_a.app().state())
+            .field("drive_b", &self.drive_b.app().state())
+            .finish_non_exhaustive()
+    }
+}
+
+impl SimMachine {
+    /// Build the machine from the bus map's drive, sensor and instrument nodes.
+    pub fn new(config: MachineConfig) -> Result<Self, MachineError> {
+        let map = &config.busmap;
+        let find = |kind: NodeKind, k: usize| {
+            map.nodes
+                .iter()
+                .filter(|n| n.kind == kind)
+                .nth(k)
+                .ok_or_else(|| MachineError::BusMap(format!("no {kind:?} node #{k}")))
+        };
+        let (sa, sb) = (find(NodeKind::Drive, 0)?, find(NodeKind::Drive, 1)?);
+        let ss = find(NodeKind::Sensor, 0)?;
+        let peak = [
+            config.params.drive_a.peak_torque_nm,
+            config.params.drive_b.peak_torque_nm,
+        ];
+        let drive_a = CanopenNode::new(sa, DriveApp::new("drive_a", drive_config(sa, peak[0])))?;
+        let drive_b = CanopenNode::new(sb, DriveApp::new("drive_b", drive_config(sb, peak[1])))?;
+        let sensor = CanopenNode::new(ss, SensorApp::new(config.sensor, config.seed))?;
+        let instrument = match (config.instrument, find(NodeKind::Instrument, 0)) {
+            (true, Ok(si)) => Some(CanopenNode::new(si, InstrumentApp::new())?),
+            _ => None,
+        };
+        let mut names = BTreeMap::new();
+        let mut tpdo_cobs = BTreeMap::new();
+        for (r, section) in [
+            (NodeRef::DriveA, Some(sa)),
+            (NodeRef::DriveB, Some(sb)),
+            (NodeRef::Sensor, Some(ss)),
+            (
+                NodeRef::Instrument,
+                instrument.as_ref().and(find(NodeKind::Instrument, 0).ok()),
+            ),
+        ] {
+            let Some(s) = section else { continue };
+            names.insert(s.name.clone(), r);
+            let id = s
+                .node_id()
+                .ok_or_else(|| MachineError::BusMap(s.name.clone()))?;
+            let cobs = s
+                .tpdo
+                .iter()
+                .filter_map(|p| p.resolved_cob_id(id, Direction::Tpdo))
+                .collect();
+            tpdo_cobs.insert(r, cobs);
+        }
+        let sync_period = Duration::from_millis(u64::from(map.master.sync_period_ms.max(1)));
+        let plant = Plant::new(config.params.clone())?;
+        let outputs = *plant.outputs();
+        let mut m = Self {
+            plant,
+            drive_a,
+            drive_b,
+            sensor,
+            instrument,
+            tpdo_cobs,
+            names,
+            faults: FaultEngine::new(),
+            effects: Effects::default(),
+            delayed: VecDeque::new(),
+            tx: VecDeque::new(),
+            cycle: 0,
+            rng: Rng::new(config.seed ^ 0x6761_7262_6167_6521),
+            sync_period,
+            peak_torque_nm: peak,
+            outputs,
+        };
+        for f in config.faults {
+            m.inject(f)?;
+        }
+        m.share_outputs(Duration::ZERO);
+        Ok(m)
+    }
+
+    /// The SYNC period of the bus map: what one lock-step advance covers.
+    pub fn sync_period(&self) -> Duration {
+        self.sync_period
+    }
+
+    /// SYNCs received so far.
+    pub fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    /// The physics' outputs after the last step.
+    pub fn outputs(&self) -> &PlantOutputs {
+        &self.outputs
+    }
+
+    /// Drive A.
+    pub fn drive_a(&self) -> &CanopenNode<DriveApp> {
+        &self.drive_a
+    }
+
+    /// Drive B.
+    pub fn drive_b(&self) -> &CanopenNode<DriveApp> {
+        &self.drive_b
+    }
+
+    /// The sensor node.
+    pub fn sensor(&self) -> &CanopenNode<SensorApp> {
+        &self.sensor
+    }
+
+    /// The instrument node, if emulated.
+    pub fn instrument(&self) -> Option<&CanopenNode<InstrumentApp>> {
+        self.instrument.as_ref()
+    }
+
+    /// Active faults.
+    pub fn active_faults(&self) -> Vec<Fault> {
+        self.faults.active().cloned().collect()
+    }
+
+    /// Pending faults.
+    pub fn pending_faults(&self) -> Vec<ScheduledFault> {
+        self.faults.pending().cloned().collect()
+    }
+
+    fn node_ref(&self, kind: &'static str, name: &str) -> Result<NodeRef, FaultError> {
+        self.names.get(name).copied().ok_or(FaultError::Invalid {
+            kind,
+            why: format!(
+                "no emulated node {name:?} (nodes: {})",
+                self.names.keys().cloned().collect::<Vec<_>>().join(", ")
+            ),
+        })
+    }
+
+    /// Schedule a fault (checked against the bus map); it starts at its cycle, or at the next
+    /// SYNC when that has passed.
+    pub fn inject(&mut self, fault: ScheduledFault) -> Result<(), FaultError> {
+        let kind = fault.fault.kind();
+        match &fault.fault {
+            Fault::Silence { node } | Fault::DelayPdo { node, .. } => {
+                self.node_ref(kind, node)?;
+            }
+            Fault::DriveFault { node, .. } => {
+                let r = self.node_ref(kind, node)?;
+                if !matches!(r, NodeRef::DriveA | NodeRef::DriveB) {
+                    return Err(FaultError::Invalid {
+                        kind,
+                        why: format!("{node} is not a drive"),
+                    });
+                }
+            }
+            Fault::Stale { node, tpdo } => {
+                let r = self.node_ref(kind, node)?;
+                let n = self.tpdo_cobs.get(&r).map_or(0, Vec::len);
+                if !(1..=n).contains(&usize::from(*tpdo)) {
+                    return Err(FaultError::Invalid {
+                        kind,
+                        why: format!("{node} has TPDOs 1..={n}"),
+                    });
+                }
+            }
+            Fault::Spastic { from, per_s, max }
+                if !(0.0..=1.0).contains(from)
+                    || !(0.0..=1.0).contains(max)
+                    || !per_s.is_finite() =>
+            {
+                return Err(FaultError::Invalid {
+                    kind,
+                    why: "stimulation must be in 0..=1".into(),
+                });
+            }
+            Fault::Garbage { count: n }
+            | Fault::Unknown { count: n }
+            | Fault::Babble { per_cycle: n, .. }
+                if *n > MAX_FRAMES =>
+            {
+                return Err(FaultError::Invalid {
+                    kind,
+                    why: format!("{n} frames is over the limit of {MAX_FRAMES}"),
+                });
+            }
+            _ => {}
+        }
+        tracing::info!(fault = %fault, "fault scheduled");
+        self.faults.add(fault);
+        Ok(())
+    }
+
+    /// End every fault and drop the pending ones.
+    pub fn clear_faults(&mut self, now: Duration) {
+        for c in self.faults.clear() {
+            self.end_fault(&c, now);
+        }
+    }
+
+    /// Power on every node at `now`: boot-up messages, Pre-operational, drives in Switch on
+    /// disabled.
+    pub fn boot(&mut self, now: Duration) {
+        for d in [&mut self.drive_a, &mut self.drive_b] {
+            d.with_app(now, |app, _| app.power_on());
+            d.boot(now);
+        }
+        self.sensor.boot(now);
+        if let Some(i) = &mut self.instrument {
+            i.boot(now);
+        }
+        self.run_faults(now);
+        self.collect();
+    }
+
+    /// Feed a frame seen on the bus at `now`; returns whether it was a SYNC (the lock-step
+    /// runner then advances one period). Never panics.
+    pub fn handle_frame(&mut self, frame: &CanFrame, now: Duration) -> bool {
+        let sync = frame.kind() == FrameKind::Data && frame.std_id() == Some(COB_SYNC);
+        if sync {
+            self.cycle += 1;
+            self.run_faults(now);
+            self.release_delayed();
+        }
+        self.drive_a.handle_frame(frame, now);
+        self.drive_b.handle_frame(frame, now);
+        self.sensor.handle_frame(frame, now);
+        if let Some(i) = &mut self.instrument {
+            i.handle_frame(frame, now);
+        }
+        self.collect();
+        if sync {
+            self.babble();
+        }
+        sync
+    }
+
+    /// Advance the physics by `period` ending at `now`: the drives' commands, one physics
+    /// step, the actual values back into the nodes.
+    pub fn advance(&mut self, period: Duration, now: Duration) {
+        let dt = period.as_secs_f64();
+        if dt <= 0.0 {
+            return;
+        }
+        let mut cmd = [DriveCommand::FREE; 2];
+        for (k, d) in [&mut self.drive_a, &mut self.drive_b]
+            .into_iter()
+            .enumerate()
+        {
+            cmd[k] = d.with_app(now, |app, ctx| app.command(dt, ctx));
+            if let Some(nm) = self.effects.spike_nm[k] {
+                let peak = self.peak_torque_nm[k];
+                cmd[k] = DriveCommand {
+                    mode: DriveMode::Torque {
+                        torque_nm: nm.clamp(-peak, peak),
+                    },
+                    max_torque_nm: peak,
+                };
+            }
+        }
+        if let Some((from, per_s, max, t0)) = self.effects.spastic {
+            let u = (from + per_s * (now.as_secs_f64() - t0)).clamp(0.0, max);
+            set_stimulation(&mut self.plant, u);
+        }
+        let commands = DriveCommands {
+            a: cmd[0],
+            b: cmd[1],
+        };
+        self.outputs = *self.plant.step(&commands, dt);
+        let o = self.outputs;
+        self.drive_a.with_app(now, |app, ctx| {
+            app.update(
+                o.angle_a_deg,
+                o.velocity_a_deg_s,
+                o.motor_torque_a_nm,
+                dt,
+                ctx,
+            )
+        });
+        self.drive_b.with_app(now, |app, ctx| {
+            app.update(
+                o.angle_b_deg,
+                o.velocity_b_deg_s,
+                o.motor_torque_b_nm,
+                dt,
+                ctx,
+            )
+        });
+        self.share_outputs(now);
+        self.collect();
+    }
+
+    fn share_outputs(&mut self, now: Duration) {
+        let o = self.outputs;
+        self.sensor.with_app(now, |app, _| {
+            app.set_truth([
+                o.torque_a_nm,
+                o.torque_b_nm,
+                o.angle_a_deg,
+                o.angle_b_deg,
+                o.angle_s_deg,
+            ])
+        });
+        if let Some(i) = &mut self.instrument {
+            i.with_app(now, |app, _| {
+                app.set_values(InstrumentValues {
+                    lumbar_deg: o.lumbar_angle_deg,
+                    l45_compression_n: o.l45_ivd_compression_n,
+                    l45_shear_n: 0.0,
+                    l45_moment_nm: o.l45_torque_nm,
+                })
+            });
+        }
+    }
+
+    /// When [`handle_timeout`](Self::handle_timeout) is due next.
+    pub fn poll_timeout(&self) -> Option<Duration> {
+        [
+            self.drive_a.poll_timeout(),
+            self.drive_b.poll_timeout(),
+            self.sensor.poll_timeout(),
+            self.instrument.as_ref().and_then(CanopenNode::poll_timeout),
+        ]
+        .into_iter()
+        .flatten()
+        .min()
+    }
+
+    /// Run what is due at `now`: heartbeats, the drives' heartbeat consumers.
+    pub fn handle_timeout(&mut self, now: Duration) {
+        self.drive_a.handle_timeout(now);
+        self.drive_b.handle_timeout(now);
+        self.sensor.handle_timeout(now);
+        if let Some(i) = &mut self.instrument {
+            i.handle_timeout(now);
+        }
+        self.collect();
+    }
+
+    /// The next frame to send.
+    #[must_use]
+    pub fn poll_transmit(&mut self) -> Option<CanFrame> {
+        self.tx.pop_front()
+    }
+
+    fn collect(&mut self) {
+        let mut out: Vec<(NodeRef, CanFrame)> = vec![];
+        while let Some(f) = self.drive_a.poll_transmit() {
+            out.push((NodeRef::DriveA, f));
+        }
+        while let Some(f) = self.drive_b.poll_transmit() {
+            out.push((NodeRef::DriveB, f));
+        }
+        while let Some(f) = self.sensor.poll_transmit() {
+            out.push((NodeRef::Sensor, f));
+        }
+        if let Some(i) = &mut self.instrument {
+            while let Some(f) = i.poll_transmit() {
+                out.push((NodeRef::Instrument, f));
+            }
+        }
+        for (node, f) in out {
+            if self.effects.silenced.contains(&node) {
+                continue;
+            }
+            let cob = f.std_id().unwrap_or(0);
+            if self.effects.stale.contains_key(&cob) {
+                continue;
+            }
+            let is_tpdo = self.tpdo_cobs.get(&node).is_some_and(|c| c.contains(&cob));
+            match self.effects.delay.get(&node) {
+                Some(&d) if is_tpdo && d > 0 => {
+                    self.delayed.push_back((self.cycle + u64::from(d), f));
+                }
+                _ => self.tx.push_back(f),
+            }
+        }
+    }
+
+    fn release_delayed(&mut self) {
+        while let Some((due, _)) = self.delayed.front() {
+            if *due > self.cycle {
+                break;
+            }
+            if let Some((_, f)) = self.delayed.pop_front() {
+                self.tx.push_back(f);
+            }
+        }
+    }
+
+    fn babble(&mut self) {
+        for &(cob, n) in &self.effects.babble {
+            for k in 0..n {
+                let b = (k as u16).to_le_bytes();
+                let c = (self.cycle as u32).to_le_bytes();
+                if let Ok(f) = CanFrame::std(
+                    cob & 0x7FF,
+                    &[0xBA, 0xBB, b[0], b[1], c[0], c[1], c[2], c[3]],
+                ) {
+                    self.tx.push_back(f);
+                }
+            }
+        }
+    }
+
+    fn run_faults(&mut self, now: Duration) {
+        let (ended, started) = self.faults.poll(self.cycle);
+        for c in ended {
+            self.end_fault(&c, now);
+        }
+        for c in started {
+            self.start_fault(&c, now);
+        }
+    }
+
+    fn start_fault(&mut self, c: &FaultChange, now: Duration) {
+        tracing::warn!(
+            id = c.id,
+            cycle = self.cycle,
+            kind = c.fault.kind(),
+            fault = %serde_json::to_string(&c.fault).unwrap_or_default(),
+            "fault injection: start"
+        );
+        let now_s = now.as_secs_f64();
+        match &c.fault {
+            Fault::Silence { node } => {
+                if let Some(r) = self.names.get(node) {
+                    self.effects.silenced.insert(*r);
+                }
+            }
+            Fault::Freeze { channel } => self.sensor.with_app(now, |app, _| {
+                if let Some(f) = app.fault_mut(channel.index()) {
+                    f.frozen = true;
+                }
+            }),
+            Fault::Stale { node, tpdo } => {
+                if let Some(cob) = self.tpdo_cob(node, *tpdo) {
+                    *self.effects.stale.entry(cob).or_default() += 1;
+                }
+            }
+            Fault::GaugeOffset { axis, nm } => self.sensor.with_app(now, |app, _| {
+                if let Some(f) = app.fault_mut(axis.index()) {
+                    f.offset += nm;
+                }
+            }),
+            Fault::GaugeDrift { axis, nm_per_s } => self.sensor.with_app(now, |app, _| {
+                if let Some(f) = app.fault_mut(axis.index()) {
+                    // Keep what drifted so far as offset, then drift at the new rate.
+                    f.offset += f.drift_per_s * (now_s - f.drift_since_s).max(0.0);
+                    f.drift_per_s = *nm_per_s;
+                    f.drift_since_s = now_s;
+                }
+            }),
+            Fault::TorqueSpike { axis, nm } => self.effects.spike_nm[axis.index()] = Some(*nm),
+            Fault::Spastic { from, per_s, max } => {
+                tracing::warn!(
+                    "spastic subject: the physics has no stimulation input yet; \
+                     the stimulation ramp is logged only"
+                );
+                self.effects.spastic = Some((*from, *per_s, *max, now_s));
+            }
+            Fault::DriveFault { node, code } => {
+                let code = *code;
+                match self.names.get(node) {
+                    Some(NodeRef::DriveA) => {
+                        self.drive_a.with_app(now, |a, _| a.inject_fault(code))
+                    }
+                    Some(NodeRef::DriveB) => {
+                        self.drive_b.with_app(now, |a, _| a.inject_fault(code))
+                    }
+                    _ => {}
+                }
+            }
+            Fault::Garbage { count } => {
+                for _ in 0..*count {
+                    let r = self.rng.next_u64();
+                    let id = (1 + (r % 0x7FF)) as u16;
+                    let len = ((r >> 16) % 9) as usize;
+                    let data = ((r >> 24) ^ self.rng.next_u64()).to_le_bytes();
+                    if let Ok(f) = CanFrame::std(id, &data[..len]) {
+                        self.tx.push_back(f);
+                    }
+                }
+            }
+            Fault::Unknown { count } => {
+                for k in 0..*count {
+                    let b = (k as u16).to_le_bytes();
+                    let f = match k % 5 {
+                        0 => {
+                            ext_id(0x18FF_0000 | k).and_then(|id| CanFrame::data(id, &[0xDE, 0xAD]))
+                        }
+                        1 => CanFrame::std(0x7E5, &[0x04, 0, 0, 0, 0, 0, 0, 0]),
+                        2 => CanFrame::std(0x100, &b),
+                        3 => CanFrame::std(0x7FF, &[0x55; 8]),
+                        _ => std_id(0x181).and_then(|id| CanFrame::remote(id, 8)),
+                    };
+                    if let Ok(f) = f {
+                        self.tx.push_back(f);
+                    }
+                }
+            }
+            Fault::DelayPdo { node, delay } => {
+                if let Some(r) = self.names.get(node) {
+                    self.effects.delay.insert(*r, *delay);
+                }
+            }
+            Fault::Babble { cob_id, per_cycle } => {
+                self.effects.babble.push((*cob_id, *per_cycle));
+            }
+            Fault::Estop { pressed } => {
+                let p = *pressed;
+                self.sensor.with_app(now, |app, _| app.set_estop(p));
+            }
+        }
+    }
+
+    fn end_fault(&mut self, c: &FaultChange, now: Duration) {
+        tracing::warn!(
+            id = c.id,
+            cycle = self.cycle,
+            kind = c.fault.kind(),
+            "fault injection: end"
+        );
+        let now_s = now.as_secs_f64();
+        match &c.fault {
+            Fault::Silence { node } => {
+                if let Some(r) = self.names.get(node) {
+                    self.effects.silenced.remove(r);
+                }
+            }
+            Fault::Freeze { channel } => self.sensor.with_app(now, |app, _| {
+                if let Some(f) = app.fault_mut(channel.index()) {
+                    f.frozen = false;
+                }
+            }),
+            Fault::Stale { node, tpdo } => {
+                if let Some(cob) = self.tpdo_cob(node, *tpdo)
+                    && let Some(n) = self.effects.stale.get_mut(&cob)
+                {
+                    *n -= 1;
+                    if *n == 0 {
+                        self.effects.stale.remove(&cob);
+                    }
+                }
+            }
+            Fault::GaugeOffset { axis, nm } => self.sensor.with_app(now, |app, _| {
+                if let Some(f) = app.fault_mut(axis.index()) {
+                    f.offset -= nm;
+                }
+            }),
+            Fault::GaugeDrift { axis, .. } => self.sensor.with_app(now, |app, _| {
+                if let Some(f) = app.fault_mut(axis.index()) {
+                    // The drift stops and what it drifted goes away (the gauge is re-tared).
+                    f.drift_per_s = 0.0;
+                    f.drift_since_s = now_s;
+                }
+            }),
+            Fault::TorqueSpike { axis, .. } => self.effects.spike_nm[axis.index()] = None,
+            Fault::Spastic { .. } => self.effects.spastic = None,
+            Fault::DelayPdo { node, .. } => {
+                if let Some(r) = self.names.get(node) {
+                    self.effects.delay.remove(r);
+                }
+            }
+            Fault::Babble { cob_id, per_cycle } => {
+                if let Some(i) = self
+                    .effects
+                    .babble
+                    .iter()
+                    .position(|b| *b == (*cob_id, *per_cycle))
+                {
+                    self.effects.babble.remove(i);
+                }
+            }
+            Fault::Estop { pressed } => {
+                let p = !*pressed;
+                self.sensor.with_app(now, |app, _| app.set_estop(p));
+            }
+            Fault::DriveFault { .. } | Fault::Garbage { .. } | Fault::Unknown { .. } => {}
+        }
+    }
+
+    fn tpdo_cob(&self, node: &str, tpdo: u8) -> Option<u16> {
+        let r = self.names.get(node)?;
+        self.tpdo_cobs
+            .get(r)?
+            .get(usize::from(tpdo).checked_sub(1)?)
+            .copied()
+    }
+
+    /// The node id of an emulated node by bus map name.
+    pub fn node_id(&self, name: &str) -> Option<NodeId> {
+        Some(match self.names.get(name)? {
+            NodeRef::DriveA => self.drive_a.id(),
+            NodeRef::DriveB => self.drive_b.id(),
+            NodeRef::Sensor => self.sensor.id(),
+            NodeRef::Instrument => self.instrument.as_ref()?.id(),
+        })
+    }
+}
+
+/// A drive's fixed properties, its scaling taken from the bus map (the rated torque from the
+/// scale of 0x6077, N m per mille; the increments per revolution from that of 0x6064, deg per
+/// increment), so that the drive and the map's engineering units agree.
+fn drive_config(
+    section: &firmware_bridge::busmap::NodeSection,
+    peak_torque_nm: f64,
+) -> DriveConfig {
+    let scale = |index: u16| {
+        section
+            .tpdo
+            .iter()
+            .chain(&section.rpdo)
+            .flat_map(|p| &p.entry)
+            .find(|e| e.index == index && e.scale.is_finite() && e.scale > 0.0)
+            .map(|e| e.scale)
+    };
+    let d = DriveConfig::default();
+    DriveConfig {
+        peak_torque_nm,
+        rated_torque_mnm: scale(0x6077).map_or(d.rated_torque_mnm, |s| (s * 1e6).round() as u32),
+        increments_per_rev: scale(0x6064)
+            .map_or(d.increments_per_rev, |s| (360.0 / s).round() as u32),
+        ..d
+    }
+}
+
+/// The muscle stimulation input of the physics. The physics has none yet (asked for in issue
+/// 4's note); until it has, the spastic ramp is logged and the subject stays passive.
+fn set_stimulation(_plant: &mut Plant, stimulation: f64) {
+    tracing::trace!(stimulation, "spastic subject: stimulation (not applied)");
+}

@@ -1,0 +1,818 @@
+//! [`CanopenNode`]: the CiA 301 slave side every emulated node shares, around an
+//! [`Application`] (the drive, the sensor node, the instrument).
+//!
+//! It owns NMT (boot-up, Pre-operational / Operational / Stopped, reset node and reset
+//! communication), the heartbeat producer (0x1017) and consumer (0x1016, with the
+//! communication-error behaviour 0x1029:1 and EMCY 0x8130 on a loss), the SDO server, the PDOs of
+//! the bus map (communication and mapping objects 0x1400/0x1600/0x1800/0x1A00, read-only), EMCY
+//! production, and the identity objects. RPDOs are latched when they arrive and applied on the
+//! next SYNC, the controlword (0x6040) after the other fields; TPDOs are sampled and sent on
+//! SYNC (transmission types 1..=240 every n-th SYNC; 0, 254 and 255 on a change, checked at each
+//! SYNC: no inhibit or event timer yet). PDOs flow only in Operational. Sans-IO: frames and
+//! `now` in, frames out.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use firmware_bridge::busmap::{Direction, NodeSection};
+use firmware_bridge::canopen::NodeId;
+use firmware_bridge::canopen::emcy::{Emergency, ErrorRegister};
+use firmware_bridge::canopen::heartbeat::{HeartbeatConsumer, HeartbeatEvent, HeartbeatProducer};
+use firmware_bridge::canopen::nmt::{
+    NmtCommand, NmtState, NmtTarget, decode_heartbeat, decode_nmt, encode_heartbeat,
+};
+use firmware_bridge::canopen::node_id::{COB_NMT, COB_SYNC, heartbeat_cob_id, sdo_request_cob_id};
+use firmware_bridge::canopen::pdo::{PdoBytes, PdoMapping};
+use firmware_bridge::canopen::sdo::AbortCode;
+use firmware_bridge::frame::{CanFrame, FrameKind};
+
+use super::od::{Access, DataType as T, Entry, Value, check_write, finish_table, lookup};
+use super::sdo_server::{SdoServer, SdoStep};
+
+/// EMCY: life guard or heartbeat error (CiA 301 table 21).
+pub const EMCY_HEARTBEAT: u16 = 0x8130;
+/// EMCY: PDO not processed due to length error.
+pub const EMCY_PDO_LENGTH: u16 = 0x8210;
+/// EMCY: PDO length exceeded.
+pub const EMCY_PDO_TOO_LONG: u16 = 0x8220;
+/// EMCY: unexpected SYNC data length.
+pub const EMCY_SYNC_LENGTH: u16 = 0x8240;
+/// Controlword (CiA 402-2 §8.4.1): applied after the other fields of its PDO.
+pub const CONTROLWORD: u16 = 0x6040;
+
+/// What an application gets when it is called: the time and a place for emergencies.
+#[derive(Debug, Default)]
+pub struct Ctx {
+    /// Now, as the caller's clock says.
+    pub now: Duration,
+    /// Emergency error codes to send, with the error register bits to raise.
+    pub emergencies: Vec<(u16, ErrorRegister)>,
+}
+
+impl Ctx {
+    /// A context at `now`.
+    pub fn at(now: Duration) -> Self {
+        Self {
+            now,
+            emergencies: Vec::new(),
+        }
+    }
+
+    /// Send an emergency with `code`.
+    pub fn emcy(&mut self, code: u16, register: ErrorRegister) {
+        self.emergencies.push((code, register));
+    }
+}
+
+/// The device behind a node: its application objects (0x2000..=0x9FFF) and behaviour.
+pub trait Application {
+    /// Device type, object 0x1000 (low 16 bits: the device profile, e.g. 402).
+    fn device_type(&self) -> u32;
+    /// Manufacturer device name, object 0x1008.
+    fn device_name(&self) -> &'static str;
+    /// Product code, object 0x1018:2.
+    fn product_code(&self) -> u32;
+    /// The application's entries (outside 0x1000..=0x1FFF).
+    fn entries(&self) -> Vec<Entry>;
+    /// The value of one of its entries (`None`: not one of them).
+    fn read(&self, index: u16, sub: u8) -> Option<Value>;
+    /// Write a value already checked against its entry's type, access and range.
+    fn write(&mut self, index: u16, sub: u8, value: i64, ctx: &mut Ctx) -> Result<(), AbortCode>;
+    /// The error register, object 0x1001.
+    fn error_register(&self) -> ErrorRegister;
+    /// Called on each SYNC in Operational, after the RPDOs are applied, before TPDOs are sampled.
+    fn on_sync(&mut self, ctx: &mut Ctx);
+    /// The master's heartbeat was lost (after the EMCY 0x8130 went out).
+    fn on_connection_lost(&mut self, ctx: &mut Ctx);
+    /// NMT reset node: back to the power-on values.
+    fn reset(&mut self);
+}
+
+#[derive(Debug, Clone)]
+struct Pdo {
+    number: u8,
+    cob_id: u16,
+    transmission: u8,
+    mapping: PdoMapping,
+    /// SYNCs counted towards the transmission type (TPDO).
+    syncs: u8,
+    /// Last bytes sent (TPDO, for the event-driven types).
+    last: Option<PdoBytes>,
+    /// Bytes latched since the last SYNC (RPDO).
+    latched: Option<[u8; 8]>,
+    /// A length error was reported and not yet cleared by a good PDO.
+    length_error: bool,
+}
+
+/// Names of PDO mapping entries 1..=8.
+const MAPPED: [&str; 8] = [
+    "Mapped object 1",
+    "Mapped object 2",
+    "Mapped object 3",
+    "Mapped object 4",
+    "Mapped object 5",
+    "Mapped object 6",
+    "Mapped object 7",
+    "Mapped object 8",
+];
+
+/// Power-on value of 0x1029:1: enter Pre-operational on a communication error (CiA 301 §7.5.2.32).
+const COMM_ERROR_PRE_OPERATIONAL: u8 = 0;
+
+/// Why a node could not be built from its bus map section.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("node {node}: {problem}")]
+pub struct NodeError {
+    /// The node's name.
+    pub node: String,
+    /// What is wrong.
+    pub problem: String,
+}
+
+/// One emulated CANopen slave.
+#[derive(Debug, Clone)]
+pub struct CanopenNode<A> {
+    id: NodeId,
+    name: String,
+    nmt: Option<NmtState>,
+    heartbeat_ms: u16,
+    producer: HeartbeatProducer,
+    consumer_word: u32,
+    consumer: Option<HeartbeatConsumer>,
+    comm_error: u8,
+    sdo: SdoServer,
+    tpdos: Vec<Pdo>,
+    rpdos: Vec<Pdo>,
+    entries: Vec<Entry>,
+    tx: VecDeque<CanFrame>,
+    app: A,
+}
+
+impl<A: Application> CanopenNode<A> {
+    /// The node of a bus map section around `app`; powered off until [`boot`](Self::boot).
+    pub fn new(section: &NodeSection, app: A) -> Result<Self, NodeError> {
+        let err = |problem: String| NodeError {
+            node: section.name.clone(),
+            problem,
+        };
+        let id = section
+            .node_id()
+            .ok_or_else(|| err(format!("id {} out of range", section.id)))?;
+        let pdos = |dir: Direction, list: &[firmware_bridge::busmap::PdoSection]| {
+            list.iter()
+                .map(|p| {
+                    Ok(Pdo {
+                        number: p.number,
+                        cob_id: p
+                            .resolved_cob_id(id, dir)
+                            .ok_or_else(|| err(format!("PDO {} has no COB-ID", p.number)))?,
+                        transmission: p.transmission,
+                        mapping: p.mapping().map_err(|e| err(e.to_string()))?,
+                        syncs: 0,
+                        last: None,
+                        latched: None,
+                        length_error: false,
+                    })
+                })
+                .collect::<Result<Vec<_>, NodeError>>()
+        };
+        let tpdos = pdos(Direction::Tpdo, &section.tpdo)?;
+        let rpdos = pdos(Direction::Rpdo, &section.rpdo)?;
+        for p in tpdos.iter().chain(&rpdos) {
+            if !(1..=4).contains(&p.number) {
+                return Err(err(format!("PDO number {} outside 1..=4", p.number)));
+            }
+        }
+        let mut entries = comm_entries(&tpdos, &rpdos);
+        let app_entries = app.entries();
+        for e in &app_entries {
+            if (0x1000..=0x1FFF).contains(&e.index) {
+                return Err(err(format!(
+                    "application entry {:#06x} is in the communication area",
+                    e.index
+                )));
+            }
+        }
+        entries.extend(app_entries);
+        let entries = finish_table(entries);
+        for p in tpdos.iter().chain(&rpdos) {
+            for m in p.mapping.entries() {
+                match lookup(&entries, m.index, m.sub) {
+                    Ok(e) if e.pdo => {}
+                    _ => {
+                        return Err(err(format!(
+                            "PDO {} maps {:#06x}:{} which is not a mappable object",
+                            p.number, m.index, m.sub
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(Self {
+            id,
+            name: section.name.clone(),
+            nmt: None,
+            heartbeat_ms: 0,
+            producer: HeartbeatProducer::new(id, Duration::ZERO, NmtState::PreOperational),
+            consumer_word: 0,
+            consumer: None,
+            comm_error: COMM_ERROR_PRE_OPERATIONAL,
+            sdo: SdoServer::new(),
+            tpdos,
+            rpdos,
+            entries,
+            tx: VecDeque::new(),
+            app,
+        })
+    }
+
+    /// The node id.
+    pub fn id(&self) -> NodeId {
+        self.id
+    }
+
+    /// The bus map name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The NMT state (`None` before boot).
+    pub fn nmt_state(&self) -> Option<NmtState> {
+        self.nmt
+    }
+
+    /// The object dictionary table.
+    pub fn entries(&self) -> &[Entry] {
+        &self.entries
+    }
+
+    /// The application.
+    pub fn app(&self) -> &A {
+        &self.app
+    }
+
+    /// Call the application (fault injection, physics coupling) with a context at `now`; its
+    /// emergencies are sent.
+    pub fn with_app<R>(&mut self, now: Duration, f: impl FnOnce(&mut A, &mut Ctx) -> R) -> R {
+        let mut ctx = Ctx::at(now);
+        let r = f(&mut self.app, &mut ctx);
+        self.flush(ctx);
+        r
+    }
+
+    /// Power on (or reset): send the boot-up message and enter Pre-operational.
+    pub fn boot(&mut self, now: Duration) {
+        self.reset_communication();
+        self.tx
+            .push_back(encode_heartbeat(self.id, NmtState::BootUp));
+        self.set_nmt(NmtState::PreOperational);
+        self.restart_producer(now);
+    }
+
+    fn reset_communication(&mut self) {
+        self.heartbeat_ms = 0;
+        self.consumer_word = 0;
+        self.consumer = None;
+        self.comm_error = COMM_ERROR_PRE_OPERATIONAL;
+        self.sdo.reset();
+        for p in self.tpdos.iter_mut().chain(self.rpdos.iter_mut()) {
+            p.syncs = 0;
+            p.last = None;
+            p.latched = None;
+            p.length_error = false;
+        }
+    }
+
+    fn set_nmt(&mut self, state: NmtState) {
+        self.nmt = Some(state);
+        self.producer.set_state(state);
+    }
+
+    fn restart_producer(&mut self, now: Duration) {
+        let period = Duration::from_millis(u64::from(self.heartbeat_ms));
+        let state = self.nmt.unwrap_or(NmtState::PreOperational);
+        self.producer = HeartbeatProducer::new(self.id, period, state);
+        self.producer.start(now + period);
+    }
+
+    /// Feed a frame seen on the bus at `now`. Never panics; what is not for this node is ignored.
+    pub fn handle_frame(&mut self, frame: &CanFrame, now: Duration) {
+        if self.nmt.is_none() {
+            return;
+        }
+        let (FrameKind::Data, Some(cob)) = (frame.kind(), frame.std_id()) else {
+            return;
+        };
+        let payload = frame.payload();
+        if cob == COB_NMT {
+            self.handle_nmt(payload, now);
+        } else if cob == COB_SYNC {
+            if payload.len() > 1 && self.nmt == Some(NmtState::Operational) {
+                let mut ctx = Ctx::at(now);
+                ctx.emcy(EMCY_SYNC_LENGTH, ErrorRegister::COMMUNICATION);
+                self.flush(ctx);
+            }
+            self.on_sync(now);
+        } else if cob == sdo_request_cob_id(self.id) {
+            if matches!(
+                self.nmt,
+                Some(NmtState::PreOperational | NmtState::Operational)
+            ) {
+                self.handle_sdo(payload, now);
+            }
+        } else if let Some(c) = &mut self.consumer
+            && cob == heartbeat_cob_id(c.node())
+        {
+            if let Ok(state) = decode_heartbeat(payload) {
+                c.handle_heartbeat(state, now);
+            }
+            self.consumer_events(now);
+        } else if let Some(i) = self.rpdos.iter().position(|p| p.cob_id == cob) {
+            self.latch_rpdo(i, payload, now);
+        }
+    }
+
+    fn handle_nmt(&mut self, payload: &[u8], now: Duration) {
+        let Ok((command, target)) = decode_nmt(payload) else {
+            return;
+        };
+        if let NmtTarget::Node(n) = target
+            && n != self.id
+        {
+            return;
+        }
+        match command {
+            NmtCommand::Start => self.set_nmt(NmtState::Operational),
+            NmtCommand::Stop => self.set_nmt(NmtState::Stopped),
+            NmtCommand::EnterPreOperational => self.set_nmt(NmtState::PreOperational),
+            NmtCommand::ResetNode => {
+                self.app.reset();
+                self.boot(now);
+            }
+            NmtCommand::ResetCommunication => self.boot(now),
+        }
+    }
+
+    fn latch_rpdo(&mut self, i: usize, payload: &[u8], now: Duration) {
+        if self.nmt != Some(NmtState::Operational) {
+            return;
+        }
+        let p = &mut self.rpdos[i];
+        let dlc = p.mapping.dlc();
+        let mut ctx = Ctx::at(now);
+        if payload.len() < dlc {
+            if !p.length_error {
+                p.length_error = true;
+                ctx.emcy(EMCY_PDO_LENGTH, ErrorRegister::COMMUNICATION);
+            }
+        } else {
+            if payload.len() > dlc && !p.length_error {
+                p.length_error = true;
+                ctx.emcy(EMCY_PDO_TOO_LONG, ErrorRegister::COMMUNICATION);
+            } else if payload.len() == dlc {
+                p.length_error = false;
+            }
+            let mut b = [0u8; 8];
+            b[..dlc].copy_from_slice(&payload[..dlc]);
+            p.latched = Some(b);
+            if matches!(p.transmission, 254 | 255) {
+                self.apply_rpdos(&mut ctx);
+            }
+        }
+        self.flush(ctx);
+    }
+
+    /// Apply the latched RPDOs: every field but the controlword first, then the controlwords.
+    fn apply_rpdos(&mut self, ctx: &mut Ctx) {
+        let mut writes: Vec<(u16, u8, i64)> = Vec::new();
+        for p in &mut self.rpdos {
+            let Some(bytes) = p.latched.take() else {
+                continue;
+            };
+            let Ok(raw) = p.mapping.unpack_raw(&bytes[..p.mapping.dlc()]) else {
+                continue;
+            };
+            for (e, r) in p.mapping.entries().iter().zip(raw.iter().copied()) {
+                writes.push((e.index, e.sub, e.raw_to_int(r) as i64));
+            }
+        }
+        writes.sort_by_key(|(index, _, _)| *index == CONTROLWORD);
+        for (index, sub, v) in writes {
+            // A PDO write of a bad value is dropped, as a drive drops it (no SDO to abort).
+            if let Ok(e) = lookup(&self.entries, index, sub)
+                && v >= e.min
+                && v <= e.max
+            {
+                let _ = self.app.write(index, sub, v, ctx);
+            }
+        }
+    }
+
+    /// A SYNC at `now`: in Operational, apply the RPDOs, run the application's cycle, send the
+    /// TPDOs due; in Pre-operational only the application's cycle runs (its values stay fresh
+    /// for SDO reads); in Stopped nothing.
+    pub fn on_sync(&mut self, now: Duration) {
+        let operational = self.nmt == Some(NmtState::Operational);
+        if !operational && self.nmt != Some(NmtState::PreOperational) {
+            return;
+        }
+        let mut ctx = Ctx::at(now);
+        if operational {
+            self.apply_rpdos(&mut ctx);
+        }
+        self.app.on_sync(&mut ctx);
+        self.flush(ctx);
+        if !operational {
+            return;
+        }
+        for i in 0..self.tpdos.len() {
+            let p = &self.tpdos[i];
+            let due = match p.transmission {
+                1..=240 => p.syncs.saturating_add(1) >= p.transmission,
+                _ => true,
+            };
+            let raw: Vec<u64> = p
+                .mapping
+                .entries()
+                .iter()
+                .map(|e| {
+                    let v = self.app.read(e.index, e.sub).map_or(0, |v| v.int());
+                    v as u64
+                })
+                .collect();
+            let Ok(bytes) = p.mapping.pack_raw(&raw) else {
+                continue;
+            };
+            let p = &mut self.tpdos[i];
+            let send = match p.transmission {
+                1..=240 => due,
+                _ => p.last != Some(bytes),
+            };
+            p.syncs = if due { 0 } else { p.syncs + 1 };
+            if send {
+                p.last = Some(bytes);
+                if let Ok(f) = CanFrame::std(p.cob_id, bytes.as_bytes()) {
+                    self.tx.push_back(f);
+                }
+            }
+        }
+    }
+
+    fn handle_sdo(&mut self, payload: &[u8], now: Duration) {
+        let response = match self.sdo.handle_request(payload) {
+            SdoStep::Nothing => return,
+            SdoStep::Respond(r) => r,
+            SdoStep::Read { index, sub } => {
+                let r = self.read_bytes(index, sub);
+                self.sdo.complete_read(index, sub, r)
+            }
+            SdoStep::Write { index, sub, data } => {
+                let r = self.write_bytes(index, sub, &data, now);
+                self.sdo.complete_write(index, sub, r)
+            }
+        };
+        self.tx.push_back(response.to_frame(self.id));
+    }
+
+    /// Read an object as the SDO server does (existence, access, bytes).
+    pub fn read_bytes(&self, index: u16, sub: u8) -> Result<Vec<u8>, AbortCode> {
+        let e = lookup(&self.entries, index, sub)?;
+        if !e.access.readable() {
+            return Err(AbortCode::WriteOnly);
+        }
+        Ok(self.value(index, sub).to_bytes(e.dtype))
+    }
+
+    /// Write an object as the SDO server does (existence, access, length, range, device state).
+    pub fn write_bytes(
+        &mut self,
+        index: u16,
+        sub: u8,
+        data: &[u8],
+        now: Duration,
+    ) -> Result<(), AbortCode> {
+        let e = lookup(&self.entries, index, sub)?;
+        let v = check_write(e, data)?;
+        match (index, sub) {
+            (0x1016, 1) => {
+                self.consumer_word = v as u32;
+                let node = ((v >> 16) & 0xFF) as u8;
+                let ms = (v & 0xFFFF) as u64;
+                self.consumer = match NodeId::new(node) {
+                    Ok(n) if ms > 0 => Some(HeartbeatConsumer::new(n, Duration::from_millis(ms))),
+                    _ => None,
+                };
+                Ok(())
+            }
+            (0x1017, 0) => {
+                self.heartbeat_ms = v as u16;
+                self.restart_producer(now);
+                Ok(())
+            }
+            (0x1029, 1) => {
+                self.comm_error = v as u8;
+                Ok(())
+            }
+            _ => {
+                let mut ctx = Ctx::at(now);
+                let r = self.app.write(index, sub, v, &mut ctx);
+                self.flush(ctx);
+                r
+            }
+        }
+    }
+
+    /// The value of any entry of the table.
+    pub fn value(&self, index: u16, sub: u8) -> Value {
+        let pdo = |list: &[Pdo], base: u16| {
+            list.iter()
+                .find(|p| base + u16::from(p.number) - 1 == index)
+                .cloned()
+        };
+        let int = Value::Int;
+        match index {
+            0x1000 => int(i64::from(self.app.device_type())),
+            0x1001 => int(i64::from(self.app.error_register().bits())),
+            0x1008 => Value::Str(self.app.device_name().into()),
+            0x1009 => Value::Str("1.0".into()),
+            0x100A => Value::Str(env!("CARGO_PKG_VERSION").into()),
+            0x1016 => int(if sub == 0 {
+                1
+            } else {
+                i64::from(self.consumer_word)
+            }),
+            0x1017 => int(i64::from(self.heartbeat_ms)),
+            0x1018 => int(match sub {
+                0 => 4,
+                2 => i64::from(self.app.product_code()),
+                3 => 0x0001_0000,
+                4 => i64::from(self.id.get()),
+                _ => 0,
+            }),
+            0x1029 => int(if sub == 0 {
+                1
+            } else {
+                i64::from(self.comm_error)
+            }),
+            0x1400..=0x1403 | 0x1800..=0x1803 => {
+                let (list, base) = if index < 0x1800 {
+                    (&self.rpdos, 0x1400)
+                } else {
+                    (&self.tpdos, 0x1800)
+                };
+                let p = pdo(list, base);
+                int(match (sub, p) {
+                    (0, _) => 5,
+                    (1, Some(p)) => i64::from(p.cob_id),
+                    (2, Some(p)) => i64::from(p.transmission),
+                    _ => 0,
+                })
+            }
+            0x1600..=0x1603 | 0x1A00..=0x1A03 => {
+                let (list, base) = if index < 0x1A00 {
+                    (&self.rpdos, 0x1600)
+                } else {
+                    (&self.tpdos, 0x1A00)
+                };
+                let Some(p) = pdo(list, base) else {
+                    return int(0);
+                };
+                let m = p.mapping.entries();
+                int(match sub {
+                    0 => m.len() as i64,
+                    s => m
+                        .get(usize::from(s) - 1)
+                        .map_or(0, |e| i64::from(e.mapping_word())),
+                })
+            }
+            _ => self.app.read(index, sub).unwrap_or(Value::Int(0)),
+        }
+    }
+
+    /// When [`handle_timeout`](Self::handle_timeout) is due next.
+    pub fn poll_timeout(&self) -> Option<Duration> {
+        self.nmt?;
+        let c = self.consumer.as_ref().and_then(|c| c.poll_timeout());
+        [self.producer.poll_timeout(), c]
+            .into_iter()
+            .flatten()
+            .min()
+    }
+
+    /// Run what is due at `now`: the own heartbeat, the master's heartbeat deadline.
+    pub fn handle_timeout(&mut self, now: Duration) {
+        if self.nmt.is_none() {
+            return;
+        }
+        if let Some(f) = self.producer.handle_timeout(now) {
+            self.tx.push_back(f);
+        }
+        if let Some(c) = &mut self.consumer {
+            c.handle_timeout(now);
+        }
+        self.consumer_events(now);
+    }
+
+    fn consumer_events(&mut self, now: Duration) {
+        let Some(c) = &mut self.consumer else {
+            return;
+        };
+        let mut lost = false;
+        while let Some(e) = c.poll_event() {
+            if let HeartbeatEvent::Lost { node, .. } = e {
+                tracing::warn!(
+                    node = %self.name,
+                    master = %node,
+                    "heartbeat of the master lost: EMCY 0x8130 and the abort connection reaction"
+                );
+                lost = true;
+            }
+        }
+        if !lost {
+            return;
+        }
+        let mut ctx = Ctx::at(now);
+        ctx.emcy(EMCY_HEARTBEAT, ErrorRegister::COMMUNICATION);
+        self.flush(ctx);
+        let mut ctx = Ctx::at(now);
+        self.app.on_connection_lost(&mut ctx);
+        self.flush(ctx);
+        if self.comm_error == 0 && self.nmt == Some(NmtState::Operational) {
+            self.set_nmt(NmtState::PreOperational);
+        } else if self.comm_error == 2 {
+            self.set_nmt(NmtState::Stopped);
+        }
+    }
+
+    fn flush(&mut self, ctx: Ctx) {
+        if !matches!(
+            self.nmt,
+            Some(NmtState::PreOperational | NmtState::Operational)
+        ) {
+            return;
+        }
+        for (code, register) in ctx.emergencies {
+            let register = self.app.error_register() | register | ErrorRegister::GENERIC;
+            let register = if code == 0 {
+                self.app.error_register()
+            } else {
+                register
+            };
+            let e = Emergency {
+                code,
+                register,
+                manufacturer: [0; 5],
+            };
+            self.tx.push_back(e.to_frame(self.id));
+        }
+    }
+
+    /// The next frame to send.
+    #[must_use]
+    pub fn poll_transmit(&mut self) -> Option<CanFrame> {
+        self.tx.pop_front()
+    }
+}
+
+/// The communication area of the dictionary (CiA 301 §7.5.2) for these PDOs.
+fn comm_entries(tpdos: &[Pdo], rpdos: &[Pdo]) -> Vec<Entry> {
+    use Access::{Const, Ro, Rw};
+    let mut e = vec![
+        Entry::new(0x1000, 0, "Device type", T::U32, Const),
+        Entry::new(0x1001, 0, "Error register", T::U8, Ro).mappable(),
+        Entry::new(0x1008, 0, "Manufacturer device name", T::Str, Const),
+        Entry::new(0x1009, 0, "Manufacturer hardware version", T::Str, Const),
+        Entry::new(0x100A, 0, "Manufacturer software version", T::Str, Const),
+        Entry::new(0x1016, 0, "Consumer heartbeat time", T::U8, Const),
+        Entry::new(0x1016, 1, "Consumer heartbeat time 1", T::U32, Rw),
+        Entry::new(0x1017, 0, "Producer heartbeat time", T::U16, Rw),
+        Entry::new(0x1018, 0, "Identity object", T::U8, Const),
+        Entry::new(0x1018, 1, "Vendor-ID", T::U32, Const),
+        Entry::new(0x1018, 2, "Product code", T::U32, Const),
+        Entry::new(0x1018, 3, "Revision number", T::U32, Const),
+        Entry::new(0x1018, 4, "Serial number", T::U32, Const),
+        Entry::new(0x1029, 0, "Error behaviour", T::U8, Const),
+        Entry::new(0x1029, 1, "Communication error", T::U8, Rw).range(0, 2),
+    ];
+    for (list, comm, map, comm_name, map_name) in [
+        (
+            rpdos,
+            0x1400u16,
+            0x1600u16,
+            "RPDO communication parameter",
+            "RPDO mapping parameter",
+        ),
+        (
+            tpdos,
+            0x1800,
+            0x1A00,
+            "TPDO communication parameter",
+            "TPDO mapping parameter",
+        ),
+    ] {
+        for p in list {
+            let c = comm + u16::from(p.number) - 1;
+            let m = map + u16::from(p.number) - 1;
+            e.push(Entry::new(c, 0, comm_name, T::U8, Const));
+            e.push(Entry::new(c, 1, "COB-ID used by PDO", T::U32, Ro));
+            e.push(Entry::new(c, 2, "Transmission type", T::U8, Ro));
+            e.push(Entry::new(c, 3, "Inhibit time", T::U16, Ro));
+            e.push(Entry::new(c, 5, "Event timer", T::U16, Ro));
+            e.push(Entry::new(m, 0, map_name, T::U8, Ro));
+            for (k, name) in MAPPED.iter().enumerate().take(p.mapping.entries().len()) {
+                e.push(Entry::new(m, k as u8 + 1, name, T::U32, Ro));
+            }
+        }
+    }
+    e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nodes::builtin_drive_a;
+    use firmware_bridge::canopen::nmt::encode_nmt;
+    use firmware_bridge::canopen::sdo::SdoRequest;
+
+    fn frames<A: Application>(n: &mut CanopenNode<A>) -> Vec<String> {
+        std::iter::from_fn(|| n.poll_transmit())
+            .map(|f| f.to_string())
+            .collect()
+    }
+
+    fn sync() -> CanFrame {
+        CanFrame::std(0x080, &[]).unwrap()
+    }
+
+    #[test]
+    fn pdos_only_in_operational_sdo_not_in_stopped() {
+        let mut n = builtin_drive_a().unwrap();
+        let t = Duration::ZERO;
+        assert_eq!(frames(&mut n), ["701#00"]);
+        n.handle_frame(&sync(), t);
+        assert!(frames(&mut n).is_empty(), "no TPDO in Pre-operational");
+        n.handle_frame(&encode_nmt(NmtCommand::Start, NmtTarget::All), t);
+        n.handle_frame(&sync(), t);
+        let f = frames(&mut n);
+        assert_eq!(f.len(), 2, "{f:?}");
+        assert!(f[0].starts_with("181#") && f[1].starts_with("281#"));
+        let read = SdoRequest::InitiateUpload {
+            index: 0x6041,
+            sub: 0,
+        }
+        .to_frame(n.id());
+        n.handle_frame(&read, t);
+        assert_eq!(frames(&mut n).len(), 1);
+        // An NMT command for another node changes nothing.
+        let other = NmtTarget::Node(NodeId::new(2).unwrap());
+        n.handle_frame(&encode_nmt(NmtCommand::Stop, other), t);
+        assert_eq!(n.nmt_state(), Some(NmtState::Operational));
+        n.handle_frame(&encode_nmt(NmtCommand::Stop, NmtTarget::All), t);
+        n.handle_frame(&sync(), t);
+        n.handle_frame(&read, t);
+        assert!(frames(&mut n).is_empty(), "stopped: no PDO, no SDO");
+        // Heartbeats go on in Stopped, with its state.
+        n.write_bytes(0x1017, 0, &[0, 0], t).unwrap_or(());
+        n.handle_frame(
+            &encode_nmt(NmtCommand::EnterPreOperational, NmtTarget::All),
+            t,
+        );
+        n.write_bytes(0x1017, 0, &100u16.to_le_bytes(), t).unwrap();
+        n.handle_frame(&encode_nmt(NmtCommand::Stop, NmtTarget::All), t);
+        n.handle_timeout(Duration::from_millis(100));
+        assert_eq!(frames(&mut n), ["701#04"]);
+    }
+
+    #[test]
+    fn bad_rpdo_and_sync_lengths_give_emcy() {
+        let mut n = builtin_drive_a().unwrap();
+        let t = Duration::ZERO;
+        n.handle_frame(&encode_nmt(NmtCommand::Start, NmtTarget::All), t);
+        let _ = frames(&mut n);
+        n.handle_frame(&CanFrame::std(0x201, &[1, 2, 3]).unwrap(), t);
+        n.handle_frame(&CanFrame::std(0x201, &[1, 2, 3]).unwrap(), t);
+        assert_eq!(frames(&mut n), ["081#1082110000000000"], "once, 0x8210");
+        n.handle_frame(&CanFrame::std(0x080, &[1, 2]).unwrap(), t);
+        let f = frames(&mut n);
+        assert_eq!(f[0], "081#4082110000000000", "0x8240");
+    }
+
+    #[test]
+    fn rpdo_applies_on_sync_with_the_controlword_last() {
+        let mut n = builtin_drive_a().unwrap();
+        let t = Duration::ZERO;
+        n.handle_frame(&encode_nmt(NmtCommand::Start, NmtTarget::All), t);
+        // Target 1000 inc, torque 0, controlword shutdown.
+        let mut p = 1000i32.to_le_bytes().to_vec();
+        p.extend(0i16.to_le_bytes());
+        p.extend(0x06u16.to_le_bytes());
+        n.handle_frame(&CanFrame::std(0x201, &p).unwrap(), t);
+        assert_eq!(n.value(0x607A, 0), Value::Int(0), "latched, not applied");
+        n.handle_frame(&sync(), t);
+        assert_eq!(n.value(0x607A, 0), Value::Int(1000));
+        assert_eq!(
+            n.app().state(),
+            firmware_bridge::cia402::PowerState::ReadyToSwitchOn
+        );
+    }
+}

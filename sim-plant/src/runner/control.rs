@@ -1,0 +1,158 @@
+//! The simulation-only control channel: a local Unix socket (file mode 0600) that takes one
+//! request per line and answers one line. Nothing listens on a network address.
+//!
+//! | request | answer |
+//! |---|---|
+//! | `KIND[:key=value,...]` (as `--fault`) | `ok <fault>` or `error <why>` |
+//! | `list` | `ok active: ...; pending: ...` |
+//! | `clear` | `ok cleared` |
+//! | `status` | `ok cycle=N drive_a=<state> drive_b=<state>` |
+
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::fs::PermissionsExt;
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::time::Duration;
+
+use crate::faults::parse_spec;
+use crate::nodes::SimMachine;
+
+/// One request line and where its answer goes.
+#[derive(Debug)]
+pub struct ControlRequest {
+    /// The line, trimmed.
+    pub line: String,
+    /// The answer's way back.
+    pub reply: Sender<String>,
+}
+
+/// Answer one request on `machine` at `now`.
+pub fn answer(machine: &mut SimMachine, line: &str, now: Duration) -> String {
+    match line.trim() {
+        "" => "error empty request".into(),
+        "list" => {
+            let active: Vec<String> = machine
+                .active_faults()
+                .iter()
+                .map(|f| serde_json::to_string(f).unwrap_or_default())
+                .collect();
+            let pending: Vec<String> = machine
+                .pending_faults()
+                .iter()
+                .map(ToString::to_string)
+                .collect();
+            format!(
+                "ok active: [{}]; pending: [{}]",
+                active.join(", "),
+                pending.join(", ")
+            )
+        }
+        "clear" => {
+            machine.clear_faults(now);
+            "ok cleared".into()
+        }
+        "status" => format!(
+            "ok cycle={} drive_a={} drive_b={}",
+            machine.cycle(),
+            machine.drive_a().app().state(),
+            machine.drive_b().app().state()
+        ),
+        spec => match parse_spec(spec).and_then(|f| {
+            let text = f.to_string();
+            machine.inject(f).map(|()| text)
+        }) {
+            Ok(text) => format!("ok {text}"),
+            Err(e) => format!("error {e}"),
+        },
+    }
+}
+
+/// Listen on `path` (an old socket file there is replaced) and forward requests; the receiver
+/// goes to [`super::Runner::with_control`]. The listener runs on its own thread.
+pub fn serve(path: &Path) -> std::io::Result<Receiver<ControlRequest>> {
+    if path.exists() {
+        std::fs::remove_file(path)?;
+    }
+    let listener = UnixListener::bind(path)?;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))?;
+    let (tx, rx) = mpsc::channel();
+    let shown: PathBuf = path.to_path_buf();
+    std::thread::Builder::new()
+        .name("tbm-sim-control".into())
+        .spawn(move || {
+            for stream in listener.incoming() {
+                match stream {
+                    Ok(s) => {
+                        let tx = tx.clone();
+                        let _ = std::thread::Builder::new()
+                            .name("tbm-sim-control-conn".into())
+                            .spawn(move || connection(s, &tx));
+                    }
+                    Err(e) => {
+                        tracing::warn!(error = %e, socket = %shown.display(), "control accept")
+                    }
+                }
+            }
+        })?;
+    tracing::info!(socket = %path.display(), "control channel listening");
+    Ok(rx)
+}
+
+fn connection(stream: UnixStream, tx: &Sender<ControlRequest>) {
+    let Ok(mut out) = stream.try_clone() else {
+        return;
+    };
+    for line in BufReader::new(stream).lines() {
+        let Ok(line) = line else { return };
+        let (reply, answer) = mpsc::channel();
+        if tx
+            .send(ControlRequest {
+                line: line.trim().to_string(),
+                reply,
+            })
+            .is_err()
+        {
+            return;
+        }
+        let text = answer
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap_or_else(|_| "error the plant did not answer".into());
+        if writeln!(out, "{text}").is_err() {
+            return;
+        }
+    }
+}
+
+/// Send one request to a running plant's socket and return its answer (`tbm-sim fault`).
+pub fn request(path: &Path, line: &str) -> std::io::Result<String> {
+    let mut s = UnixStream::connect(path)?;
+    s.set_read_timeout(Some(Duration::from_secs(10)))?;
+    writeln!(s, "{}", line.trim())?;
+    let mut answer = String::new();
+    BufReader::new(s).read_line(&mut answer)?;
+    Ok(answer.trim_end().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nodes::MachineConfig;
+    use crate::physics::PlantParams;
+
+    #[test]
+    fn requests_and_answers() {
+        let mut m = SimMachine::new(MachineConfig::new(PlantParams::default())).unwrap();
+        let t = Duration::ZERO;
+        assert_eq!(answer(&mut m, "", t), "error empty request");
+        let a = answer(&mut m, "gauge-offset:axis=b,nm=1.5,at=7", t);
+        assert!(a.starts_with("ok gauge-offset"), "{a}");
+        assert!(a.contains("at cycle 7"), "{a}");
+        assert!(answer(&mut m, "list", t).contains("pending: [gauge-offset"));
+        assert!(answer(&mut m, "silence:node=nobody", t).starts_with("error"));
+        assert!(answer(&mut m, "nonsense", t).starts_with("error"));
+        assert_eq!(answer(&mut m, "clear", t), "ok cleared");
+        assert_eq!(answer(&mut m, "list", t), "ok active: []; pending: []");
+        assert!(answer(&mut m, "status", t).starts_with("ok cycle=0 drive_a="));
+    }
+}
