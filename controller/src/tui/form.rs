@@ -1,0 +1,355 @@
+//! The protocol form: one protocol chosen, its parameters pre-filled from the paper's defaults
+//! ([`ProtocolSpec::all_defaults`]) and every typed value validated at once by
+//! [`ProtocolSpec::from_toml`], so a bad value is refused with the protocol crate's own reason.
+//!
+//! A field holds a TOML value as written (`10.0`, `20`, `{ mode = "hold" }`); an empty field
+//! removes the key (the protocol's default, or "absent" for optional keys).
+
+use protocols::protocol::ProtocolSpec;
+
+/// Keys that a protocol's defaults leave out but the operator may set: (protocol, key, hint).
+const OPTIONAL_KEYS: &[(&str, &str, &str)] = &[
+    ("idle", "duration_s", "empty: until stopped"),
+    (
+        "static_hold",
+        "angle_a_deg",
+        "empty: hold the angle at the start",
+    ),
+];
+
+/// Longest value the operator may type, bytes.
+const MAX_VALUE_LEN: usize = 400;
+
+/// One parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Field {
+    /// The top-level TOML key.
+    pub key: String,
+    /// Its value as TOML text (empty: absent).
+    pub value: String,
+    /// A hint shown beside an optional key.
+    pub hint: Option<&'static str>,
+}
+
+/// The value being typed into the selected field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Edit {
+    /// What has been typed.
+    pub buffer: String,
+    /// Why the typed value would be refused (`None`: valid).
+    pub refusal: Option<String>,
+}
+
+/// The protocol form.
+#[derive(Debug, Clone)]
+pub struct ProtocolForm {
+    choices: Vec<ProtocolSpec>,
+    choice: usize,
+    spec: ProtocolSpec,
+    fields: Vec<Field>,
+    selected: usize,
+    edit: Option<Edit>,
+    /// The last value refused on Enter: (key, reason).
+    last_refusal: Option<(String, String)>,
+}
+
+impl Default for ProtocolForm {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ProtocolForm {
+    /// The form on the cyclic flexion with the paper's defaults.
+    pub fn new() -> Self {
+        let choices = ProtocolSpec::all_defaults().to_vec();
+        let choice = choices
+            .iter()
+            .position(|s| s.name() == "cyclic_flexion")
+            .unwrap_or(0);
+        let mut form = Self {
+            spec: choices[choice].clone(),
+            choices,
+            choice,
+            fields: Vec::new(),
+            selected: 0,
+            edit: None,
+            last_refusal: None,
+        };
+        form.refill();
+        form
+    }
+
+    /// Names of the protocols offered, in order.
+    pub fn choice_names(&self) -> Vec<&'static str> {
+        self.choices.iter().map(ProtocolSpec::name).collect()
+    }
+
+    /// Index of the chosen protocol.
+    pub fn choice(&self) -> usize {
+        self.choice
+    }
+
+    /// The protocol as it stands (always valid).
+    pub fn spec(&self) -> &ProtocolSpec {
+        &self.spec
+    }
+
+    /// The protocol as the TOML body of a start command.
+    pub fn body_toml(&self) -> String {
+        self.spec
+            .to_toml()
+            .unwrap_or_else(|_| format!("protocol = \"{}\"\n", self.spec.name()))
+    }
+
+    /// The parameters, in the protocol's order.
+    pub fn fields(&self) -> &[Field] {
+        &self.fields
+    }
+
+    /// Index of the selected field.
+    pub fn selected(&self) -> usize {
+        self.selected
+    }
+
+    /// The value being typed, if any.
+    pub fn edit(&self) -> Option<&Edit> {
+        self.edit.as_ref()
+    }
+
+    /// Whether a value is being typed.
+    pub fn is_editing(&self) -> bool {
+        self.edit.is_some()
+    }
+
+    /// The last value refused on Enter: (key, reason).
+    pub fn last_refusal(&self) -> Option<(&str, &str)> {
+        self.last_refusal
+            .as_ref()
+            .map(|(k, r)| (k.as_str(), r.as_str()))
+    }
+
+    /// Choose the protocol `delta` places on (wrapping), with its defaults.
+    pub fn cycle_protocol(&mut self, delta: isize) {
+        if self.edit.is_some() || self.choices.is_empty() {
+            return;
+        }
+        let n = self.choices.len() as isize;
+        self.choice = (self.choice as isize + delta).rem_euclid(n) as usize;
+        self.spec = self.choices[self.choice].clone();
+        self.selected = 0;
+        self.last_refusal = None;
+        self.refill();
+    }
+
+    /// Choose a protocol by name with its defaults; false if there is none of that name.
+    pub fn choose(&mut self, name: &str) -> bool {
+        match self.choices.iter().position(|s| s.name() == name) {
+            Some(i) => {
+                self.edit = None;
+                self.choice = i;
+                self.spec = self.choices[i].clone();
+                self.selected = 0;
+                self.last_refusal = None;
+                self.refill();
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Back to the chosen protocol's defaults.
+    pub fn reset(&mut self) {
+        self.edit = None;
+        self.spec = self.choices[self.choice].clone();
+        self.last_refusal = None;
+        self.refill();
+    }
+
+    /// Select the field `delta` places on (clamped).
+    pub fn move_selection(&mut self, delta: isize) {
+        if self.edit.is_some() || self.fields.is_empty() {
+            return;
+        }
+        let last = self.fields.len() as isize - 1;
+        self.selected = (self.selected as isize + delta).clamp(0, last) as usize;
+    }
+
+    /// Start typing into the selected field with `c` as the first character (the old value
+    /// replaced).
+    pub fn begin_edit_with(&mut self, c: char) {
+        if self.fields.get(self.selected).is_some() {
+            self.edit = Some(Edit {
+                buffer: String::new(),
+                refusal: None,
+            });
+            self.type_char(c);
+        }
+    }
+
+    /// Start typing into the selected field, pre-filled with its value.
+    pub fn begin_edit(&mut self) {
+        if let Some(f) = self.fields.get(self.selected) {
+            let buffer = f.value.clone();
+            let refusal = self.check(&f.key.clone(), &buffer).err();
+            self.edit = Some(Edit { buffer, refusal });
+        }
+    }
+
+    /// Type one character; the value is validated at once.
+    pub fn type_char(&mut self, c: char) {
+        if c.is_control() {
+            return;
+        }
+        if let Some(e) = &mut self.edit
+            && e.buffer.len() + c.len_utf8() <= MAX_VALUE_LEN
+        {
+            e.buffer.push(c);
+        }
+        self.revalidate();
+    }
+
+    /// Delete the last typed character.
+    pub fn backspace(&mut self) {
+        if let Some(e) = &mut self.edit {
+            e.buffer.pop();
+        }
+        self.revalidate();
+    }
+
+    /// Take the typed value if valid (true); else keep typing and remember the refusal.
+    pub fn commit(&mut self) -> bool {
+        let Some(edit) = self.edit.clone() else {
+            return false;
+        };
+        let Some(key) = self.fields.get(self.selected).map(|f| f.key.clone()) else {
+            self.edit = None;
+            return false;
+        };
+        match self.check(&key, &edit.buffer) {
+            Ok(spec) => {
+                self.spec = spec;
+                self.edit = None;
+                self.last_refusal = None;
+                self.refill();
+                true
+            }
+            Err(reason) => {
+                self.last_refusal = Some((key, reason.clone()));
+                self.edit = Some(Edit {
+                    refusal: Some(reason),
+                    ..edit
+                });
+                false
+            }
+        }
+    }
+
+    /// Drop the typed value, keep the field as it was.
+    pub fn cancel_edit(&mut self) {
+        self.edit = None;
+    }
+
+    fn revalidate(&mut self) {
+        let Some(key) = self.fields.get(self.selected).map(|f| f.key.clone()) else {
+            return;
+        };
+        if let Some(buffer) = self.edit.as_ref().map(|e| e.buffer.clone()) {
+            let refusal = self.check(&key, &buffer).err();
+            if let Some(e) = &mut self.edit {
+                e.refusal = refusal;
+            }
+        }
+    }
+
+    /// The spec with `key` set to the TOML value `text` (empty: removed), or the reason why not.
+    fn check(&self, key: &str, text: &str) -> Result<ProtocolSpec, String> {
+        let mut table: toml::Table =
+            toml::from_str(&self.body_toml()).map_err(|e| e.to_string())?;
+        let text = text.trim();
+        if text.is_empty() {
+            table.remove(key);
+        } else {
+            let value: toml::Table = toml::from_str(&format!("v = {text}"))
+                .map_err(|_| format!("`{text}` is not a value (a number, \"text\" or {{ .. }})"))?;
+            let Some(v) = value.get("v") else {
+                return Err("no value".into());
+            };
+            table.insert(key.to_string(), v.clone());
+        }
+        let text = toml::to_string(&table).map_err(|e| e.to_string())?;
+        ProtocolSpec::from_toml(&text).map_err(|e| one_line(&e.to_string()))
+    }
+
+    /// Fields from the current spec, in the order its TOML writes them.
+    fn refill(&mut self) {
+        let body = self.body_toml();
+        let table: toml::Table = toml::from_str(&body).unwrap_or_default();
+        let mut fields = Vec::new();
+        for line in body.lines() {
+            let key = if let Some(rest) = line.strip_prefix('[') {
+                rest.trim_end_matches(']').split('.').next().unwrap_or("")
+            } else {
+                line.split('=').next().unwrap_or("").trim()
+            };
+            if key.is_empty()
+                || key == "protocol"
+                || key.starts_with('#')
+                || fields.iter().any(|f: &Field| f.key == key)
+            {
+                continue;
+            }
+            if let Some(v) = table.get(key) {
+                fields.push(Field {
+                    key: key.to_string(),
+                    value: v.to_string(),
+                    hint: None,
+                });
+            }
+        }
+        for (protocol, key, hint) in OPTIONAL_KEYS {
+            if *protocol == self.spec.name() && !fields.iter().any(|f| f.key == *key) {
+                fields.push(Field {
+                    key: (*key).to_string(),
+                    value: String::new(),
+                    hint: Some(hint),
+                });
+            }
+        }
+        for f in &mut fields {
+            if f.hint.is_none()
+                && let Some((_, _, hint)) = OPTIONAL_KEYS
+                    .iter()
+                    .find(|(p, k, _)| *p == self.spec.name() && *k == f.key)
+            {
+                f.hint = Some(hint);
+            }
+        }
+        self.fields = fields;
+        self.selected = self.selected.min(self.fields.len().saturating_sub(1));
+    }
+}
+
+/// An error message on one line: a TOML parse error's source excerpt (`2 | key = ..`, `|  ^^`)
+/// and position line are dropped, its message lines joined.
+pub fn one_line(s: &str) -> String {
+    let mut out = String::new();
+    for part in s.lines().map(str::trim) {
+        let excerpt = part.starts_with('|')
+            || part
+                .split_once(" |")
+                .is_some_and(|(n, _)| !n.is_empty() && n.chars().all(|c| c.is_ascii_digit()));
+        if part.is_empty() || excerpt || part.contains("TOML parse error at") {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push(' ');
+        }
+        out.push_str(part);
+    }
+    if out.is_empty() {
+        s.trim().to_string()
+    } else {
+        out
+    }
+}
