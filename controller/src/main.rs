@@ -25,6 +25,8 @@ enum Command {
         #[command(subcommand)]
         command: commands::bus::BusCommand,
     },
+    /// Run a protocol headless (default: the paper's torque ramp on the simulated plant).
+    Run(commands::run::RunArgs),
     /// Benchmarks that print their numbers.
     Bench {
         #[command(subcommand)]
@@ -38,6 +40,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Bus { command }) => commands::bus::run(command),
         Some(Command::Bench { command }) => commands::bench::run(command),
+        Some(Command::Run(args)) => commands::run::run(args),
         None => commands::status::overview(),
     };
     match result {

@@ -2,4 +2,6 @@
 
 pub mod bench;
 pub mod bus;
+pub mod run;
+mod signals;
 pub mod status;

@@ -88,6 +88,8 @@ pub struct Control {
     events: std::collections::VecDeque<ControlEvent>,
     rpdo: command::RpdoImage,
     started: bool,
+    /// The cycle's SYNC went out with the nodes operational, so its PDOs are due.
+    awaiting_pdos: bool,
 }
 
 impl Control {
@@ -115,6 +117,7 @@ impl Control {
             events: Default::default(),
             rpdo,
             started: false,
+            awaiting_pdos: false,
         })
     }
 
@@ -146,6 +149,7 @@ impl Control {
         self.process(now);
         self.assembler.begin(cycle, now.as_secs_f64());
         self.emcy = [None; 2];
+        self.awaiting_pdos = self.connection == Connection::Ready;
     }
 
     /// Whether the cycle can be closed: every expected TPDO arrived and no SDO access is in

@@ -63,6 +63,8 @@ pub struct Executor {
     commands: Option<CommandServer>,
     publisher: Option<StatePublisher>,
     live: LiveState,
+    last_refusal: Option<String>,
+    stop_flag: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     finished: bool,
     finish_at_cycle: Option<u64>,
     exit_when_done: bool,
@@ -109,6 +111,8 @@ impl Executor {
             commands: None,
             publisher: None,
             live,
+            last_refusal: None,
+            stop_flag: None,
             finished: false,
             finish_at_cycle: None,
             exit_when_done: false,
@@ -129,6 +133,12 @@ impl Executor {
         self.plan = plan;
         self.plan.reverse();
         self.exit_when_done = true;
+        self
+    }
+
+    /// Treat this flag (set by Ctrl-C) as the operator's stop.
+    pub fn with_stop_flag(mut self, flag: std::sync::Arc<std::sync::atomic::AtomicBool>) -> Self {
+        self.stop_flag = Some(flag);
         self
     }
 
@@ -188,14 +198,22 @@ impl Executor {
             return;
         }
         // A headless run is started by the operator on the command line: that is the
-        // acknowledge of the start interlock, taken once the first clean sample is in (it is
-        // refused, and retried next cycle, while any cause is present).
-        if self.presence == Presence::Headless && self.supervisor.is_tripped() {
-            let only_interlock = matches!(
-                self.supervisor.state(),
-                SafetyState::Tripped { primary: crate::safety::TripCause::StartInterlock, causes } if causes.len() == 1
-            );
-            if !only_interlock || self.supervisor.acknowledge(sample).is_err() {
+        // acknowledge of the start interlock and of what the bring-up latched (fields stale
+        // before the nodes were operational). The supervisor accepts it only once every cause
+        // is gone; until then it is retried each cycle. Only before the first trial: after
+        // one, a trip ends the run.
+        if self.presence == Presence::Headless
+            && self.supervisor.is_tripped()
+            && self.completed.is_empty()
+            && self.closing.is_empty()
+        {
+            if let Err(e) = self.supervisor.acknowledge(sample) {
+                // Said once per change, not every cycle.
+                let why = e.to_string();
+                if self.last_refusal.as_deref() != Some(why.as_str()) {
+                    tracing::info!("waiting to start: {why}");
+                    self.last_refusal = Some(why);
+                }
                 return;
             }
             self.note("start interlock acknowledged by the command line".into());
@@ -308,6 +326,17 @@ impl CycleHandler for Executor {
     fn on_cycle(&mut self, sample: &Sample, info: &CycleInfo) -> Decision {
         self.cycle = info.cycle;
         self.poll_commands(sample);
+        if let Some(f) = &self.stop_flag
+            && f.swap(false, std::sync::atomic::Ordering::Relaxed)
+        {
+            self.operator_stop = true;
+            if self.exit_when_done {
+                // Interrupted: stop safely, run nothing more, end once the drives have stopped.
+                self.plan.clear();
+                self.finish_at_cycle
+                    .get_or_insert(info.cycle + TRIP_EXIT_CYCLES);
+            }
+        }
         if info.connection == Connection::Ready {
             self.start_next_planned(sample);
         }

@@ -177,6 +177,8 @@ impl CycleLoop {
                         let t = if lockstep { now } else { clock.now() };
                         control.handle_frame(&f, t);
                         last_pdo = Some(Instant::now());
+                        // Answers (SDO segments, the next start-up step) go out at once.
+                        Self::flush(control, bus, handler)?;
                     }
                     Some(BusEvent::Overflow { dropped }) => {
                         tracing::warn!(dropped, "receive queue overflowed");

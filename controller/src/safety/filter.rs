@@ -258,7 +258,7 @@ mod tests {
         assert_eq!(
             cmd,
             DriveCommand::Follow(AxisSetpoint::Profile {
-                angle_deg: 90.0,
+                angle_deg: l.angle_max_deg,
                 velocity_deg_s: 10.0
             })
         );

@@ -141,8 +141,10 @@ impl Default for Limits {
                 torque_limit_nm: TORQUE_B_DEFAULT_NM,
                 max_velocity_deg_s: 10.0,
                 trip_velocity_deg_s: 15.0,
-                angle_min_deg: -90.0,
-                angle_max_deg: 90.0,
+                // Placeholder until the machine's end stops are measured: phi_B is the angle of
+                // B-S against A-B, about 104 deg in the plant's geometry (sim-plant/MODEL.md).
+                angle_min_deg: -170.0,
+                angle_max_deg: 170.0,
             },
             warning_fraction: WARNING_FRACTION_DEFAULT,
             rom: None,

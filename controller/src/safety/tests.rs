@@ -587,10 +587,11 @@ fn angle_past_the_machine_range() {
             s.drive_b.position_deg = Some(a);
         }
     };
+    let b_max = Limits::default().axis_b.angle_max_deg;
     assert_trips(
         Limits::default(),
-        b(89.9),
-        b(90.01),
+        b(b_max - 0.1),
+        b(b_max + 0.01),
         Flags::default(),
         &idle(),
         CauseKind::AngleBOutOfRange,
@@ -1122,7 +1123,7 @@ fn no_setpoint_beyond_the_limits_leaves() {
     assert_eq!(
         out.commands[1],
         DriveCommand::Follow(AxisSetpoint::Profile {
-            angle_deg: 90.0,
+            angle_deg: Limits::default().axis_b.angle_max_deg,
             velocity_deg_s: 10.0
         })
     );

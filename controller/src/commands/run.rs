@@ -1,0 +1,304 @@
+//! `tbm run`: one protocol, headless, with a progress line; and the default `tbm` job.
+
+use std::{
+    io::Write as _,
+    path::PathBuf,
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    },
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use controller::{
+    control::Control,
+    executor::{Executor, Presence, TrialPlan, TrialSettings},
+    ipc::{CommandServer, LiveState, SessionToken, StatePublisher, StateSubscriber},
+    plant::EmbeddedPlant,
+    probe::{ProbeResult, find_machine},
+    rt::{CycleLoop, Timing, spawn_rt},
+    safety::Limits,
+};
+use firmware_bridge::{
+    bus::{self, AttachOptions, BusUrl},
+    busmap::BusMap,
+};
+use protocols::protocol::{ProtocolSpec, SubjectSetup};
+
+use super::signals;
+
+/// Arguments of `tbm run`.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// The protocol (TOML). Without it: the paper's torque ramp (sect. 2.5.12).
+    pub protocol: Option<PathBuf>,
+    /// Subject id, written into the trial.
+    #[arg(long, default_value = "sim-demo")]
+    pub subject: String,
+    /// Bus URL. Without it, tbm looks for the machine on the SocketCAN interfaces and, when none
+    /// answers, starts the simulated plant on a private virtual bus.
+    #[arg(long)]
+    pub bus: Option<String>,
+    /// Folder for trial folders.
+    #[arg(long, default_value = "trials")]
+    pub out: PathBuf,
+    /// Lock-step with the simulated plant: deterministic, as fast as possible.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Safety limits (TOML); default: 80 N m and the built-in bounds.
+    #[arg(long)]
+    pub limits: Option<PathBuf>,
+    /// The subject's neutral angle A, deg (default: the angle at the start).
+    #[arg(long)]
+    pub neutral_deg: Option<f64>,
+    /// The flexion extreme of the subject's ROM on angle A, deg (needed by cyclic flexion).
+    #[arg(long)]
+    pub rom_flexion_deg: Option<f64>,
+    /// The extension extreme of the ROM, deg.
+    #[arg(long)]
+    pub rom_extension_deg: Option<f64>,
+    /// Virtual subject of the simulated plant (default, stiff, soft, long, ...).
+    #[arg(long, default_value = "default")]
+    pub plant_subject: String,
+    /// Name of this controller's IPC services (one per machine).
+    #[arg(long, default_value = "machine")]
+    pub instance: String,
+}
+
+fn say(line: &str) {
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
+/// Where the run goes: the bus, whether it is the simulation, and the embedded plant if any.
+struct Plant {
+    url: String,
+    simulated: bool,
+    embedded: Option<EmbeddedPlant>,
+    banner: String,
+}
+
+fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
+    if let Some(url) = &args.bus {
+        let parsed: BusUrl = url.parse()?;
+        let simulated = !matches!(parsed, BusUrl::SocketCan(_));
+        let banner = if simulated {
+            format!("SIMULATED PLANT on {url} (an external tbm-sim)")
+        } else {
+            format!("HARDWARE on {url}")
+        };
+        return Ok(Plant {
+            url: url.clone(),
+            simulated,
+            embedded: None,
+            banner,
+        });
+    }
+    let probe = if args.lockstep {
+        ProbeResult::NotFound { tried: vec![] }
+    } else {
+        find_machine(map, Duration::from_millis(350))
+    };
+    match probe {
+        ProbeResult::Hardware { url } => Ok(Plant {
+            banner: format!("HARDWARE on {url}"),
+            url,
+            simulated: false,
+            embedded: None,
+        }),
+        ProbeResult::NotFound { .. } => {
+            let url = format!("virtual:tbm{}", std::process::id() % 100_000);
+            let embedded = EmbeddedPlant::start(&url, args.lockstep, &args.plant_subject)
+                .map_err(anyhow::Error::msg)
+                .context("cannot start the simulated plant")?;
+            let mode = if args.lockstep {
+                "lock-step"
+            } else {
+                "real time"
+            };
+            Ok(Plant {
+                banner: format!(
+                    "SIMULATED PLANT (embedded, virtual subject {:?}, {mode}) on {url}: {}",
+                    args.plant_subject,
+                    probe.describe()
+                ),
+                url,
+                simulated: true,
+                embedded: Some(embedded),
+            })
+        }
+    }
+}
+
+fn progress_line(s: &LiveState) -> String {
+    let safety = match s.safety {
+        0 => "armed".to_string(),
+        1 => "WARNING".to_string(),
+        _ => format!("TRIPPED {}", s.trip_cause.as_str()),
+    };
+    let phase = match s.phase {
+        0 => "idle",
+        1 => "hold",
+        2 => "flexion",
+        3 => "extension",
+        4 => "ramp",
+        5 => "stop",
+        _ => "-",
+    };
+    let conn = match s.connection {
+        0 => "booting",
+        1 => "configuring",
+        2 => "ready",
+        _ => "FAILED",
+    };
+    format!(
+        "t {:7.2} s  {conn:<11} {} {phase:<9} rep {}/{}  M_A {:7.2} N m  phi_A {:7.2} deg  phi_B {:7.2} deg  lumbar {:7.2} deg  {safety}",
+        s.t_s,
+        s.protocol.as_str(),
+        s.repetition,
+        s.repetitions_total,
+        s.torque_a_nm,
+        s.angle_a_deg,
+        s.angle_b_deg,
+        s.lumbar_deg,
+    )
+}
+
+/// Run the protocol headless and print a summary of the trial.
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    let map = BusMap::builtin();
+    let limits = match &args.limits {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            Limits::from_toml(&text).with_context(|| format!("{}", p.display()))?
+        }
+        None => Limits::default(),
+    };
+    let spec = match &args.protocol {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            ProtocolSpec::from_toml(&text).with_context(|| format!("{}", p.display()))?
+        }
+        None => ProtocolSpec::from_toml("protocol = \"torque_ramp\"\n")?,
+    };
+    if args.lockstep
+        && args
+            .bus
+            .as_deref()
+            .is_some_and(|b| b.starts_with("socketcan:"))
+    {
+        bail!("--lockstep is for the simulated plant; the machine runs in real time");
+    }
+    let plant = choose_plant(&args, &map)?;
+    say(&format!("tbm: {}", plant.banner));
+    tracing::info!("{}", plant.banner);
+
+    let bus_iface = plant
+        .url
+        .parse::<BusUrl>()
+        .map(|u| u.name().to_string())
+        .unwrap_or_default();
+    let settings = TrialSettings {
+        out_dir: args.out.clone(),
+        simulated: plant.simulated,
+        bus_url: plant.url.clone(),
+        bus_iface,
+    };
+    let token = SessionToken::create(&args.instance)?;
+    let server = CommandServer::create(&args.instance, token)?;
+    let publisher = StatePublisher::create(&args.instance)?;
+    let subject = SubjectSetup {
+        neutral_angle_a_deg: args.neutral_deg,
+        rom_flexion_angle_a_deg: args.rom_flexion_deg,
+        rom_extension_angle_a_deg: args.rom_extension_deg,
+        length_b_deg: 0.0,
+    };
+    let operator_stop = signals::install_interrupt_flag();
+    let executor = Executor::new(limits, settings, Presence::Headless)
+        .map_err(anyhow::Error::msg)?
+        .with_ipc(server, publisher)
+        .with_subject(subject)
+        .with_stop_flag(operator_stop.clone())
+        .with_plan(vec![TrialPlan {
+            spec,
+            subject: args.subject.clone(),
+        }]);
+    let mut control = Control::new(&map, plant.simulated)?;
+    let mut bus = bus::open(
+        &plant.url,
+        &AttachOptions {
+            node_name: "tbm".into(),
+            queue_len: 4096,
+            ..Default::default()
+        },
+    )?;
+    let timing = if args.lockstep {
+        Timing::LockStep {
+            guard: Duration::from_secs(2),
+        }
+    } else {
+        Timing::RealTime {
+            collect: Duration::from_millis(10),
+        }
+    };
+    let loop_stop = Arc::new(AtomicBool::new(false));
+    let ls = loop_stop.clone();
+    let realtime = !args.lockstep;
+    let rt = spawn_rt("tbm-rt", realtime, 80, move |_setup| {
+        let mut executor = executor;
+        let l = CycleLoop {
+            period: Duration::from_millis(20),
+            timing,
+        };
+        let report = l.run(bus.as_mut(), &mut control, &mut executor, &ls);
+        executor.wait_for_trials();
+        (report, executor)
+    })?;
+
+    // The operator's view: a progress line from the published state, off the real-time thread.
+    let monitor = StateSubscriber::attach(&args.instance).ok();
+    let mut last_print = Instant::now();
+    let mut latest: Option<LiveState> = None;
+    while !rt.is_finished() {
+        std::thread::sleep(Duration::from_millis(50));
+        if let Some(m) = &monitor {
+            let _ = m.drain(|s| latest = Some(*s));
+        }
+        if last_print.elapsed() >= Duration::from_secs(1)
+            && let Some(s) = &latest
+        {
+            say(&progress_line(s));
+            last_print = Instant::now();
+        }
+        if signals::interrupted_twice() {
+            loop_stop.store(true, Ordering::Relaxed);
+        }
+    }
+    let (report, mut executor) = rt
+        .join()
+        .map_err(|_| anyhow::anyhow!("the real-time thread panicked"))?;
+    let report = report?;
+    if let Some(p) = plant.embedded {
+        let _ = p.stop();
+    }
+    say(&format!(
+        "tbm: {} cycles, {} incomplete, {} overruns ({} cycles missed)",
+        report.cycles, report.incomplete_cycles, report.overruns, report.missed_cycles
+    ));
+    let trials = executor.wait_for_trials().to_vec();
+    if trials.is_empty() {
+        bail!("no trial was run (see the log above)");
+    }
+    let mut failed = false;
+    for (dir, outcome) in &trials {
+        say(&format!("tbm: trial {} — {outcome}", dir.display()));
+        failed |= !outcome.starts_with("completed");
+    }
+    if failed {
+        bail!("the trial did not complete");
+    }
+    Ok(())
+}
