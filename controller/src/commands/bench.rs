@@ -31,6 +31,9 @@ pub enum BenchCommand {
         /// Bus to measure (default: a private virtual bus).
         #[arg(long)]
         bus: Option<String>,
+        /// Receiver polls this many microseconds before sleeping (0: sleeps at once).
+        #[arg(long, default_value_t = 0)]
+        spin_us: u64,
     },
     /// The receiving side of `tbm bench bus` (started by it).
     #[command(hide = true)]
@@ -38,18 +41,22 @@ pub enum BenchCommand {
         /// Bus to attach to.
         #[arg(long)]
         bus: String,
+        /// As for `bench bus`.
+        #[arg(long, default_value_t = 0)]
+        spin_us: u64,
     },
 }
 
 /// Run a benchmark.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
-        BenchCommand::BusPeer { bus } => {
+        BenchCommand::BusPeer { bus, spin_us } => {
             let mut b = bus::open(
                 &bus,
                 &AttachOptions {
                     queue_len: MAX_QUEUE_LEN,
                     node_name: "bench-rx".into(),
+                    spin: Duration::from_micros(spin_us),
                     ..Default::default()
                 },
             )?;
@@ -63,11 +70,19 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             rate_hz,
             flood,
             bus,
+            spin_us,
         } => {
             let url =
                 bus.unwrap_or_else(|| format!("virtual:bench{}", std::process::id() % 100_000));
             let mut child = Command::new(std::env::current_exe()?)
-                .args(["bench", "bus-peer", "--bus", &url])
+                .args([
+                    "bench",
+                    "bus-peer",
+                    "--bus",
+                    &url,
+                    "--spin-us",
+                    &spin_us.to_string(),
+                ])
                 .stdout(Stdio::piped())
                 .spawn()
                 .context("cannot start the receiving process")?;
@@ -99,16 +114,16 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             }
             child.wait()?;
             let r = report.context("receiver gave no report")?;
-            print_report(&url, rate_hz, &r);
+            print_report(&url, rate_hz, spin_us, &r);
             Ok(())
         }
     }
 }
 
-fn print_report(url: &str, rate_hz: f64, r: &ExchangeReport) {
+fn print_report(url: &str, rate_hz: f64, spin_us: u64, r: &ExchangeReport) {
     let q = |p| r.latency_quantile_us(p).unwrap_or(f64::NAN);
     println!(
-        "bus {url}: one-way latency between two processes at {rate_hz:.0} Hz ({} probes)",
+        "bus {url}: one-way latency between two processes at {rate_hz:.0} Hz ({} probes, receiver polls {spin_us} us before sleeping)",
         r.latencies_us.len()
     );
     println!("  p50 {:8.1} us", q(0.5));

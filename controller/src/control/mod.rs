@@ -156,13 +156,26 @@ impl Control {
     /// flight (so that, in lock-step, SDO traffic never races the SYNCs). Before the nodes are
     /// operational, never: the loop's guard time decides.
     pub fn cycle_complete(&self) -> bool {
+        let sdo_idle = !self.drives.iter().any(DriveLink::sdo_in_flight);
         match self.connection {
-            Connection::Ready => {
-                self.assembler.complete() && !self.drives.iter().any(DriveLink::sdo_in_flight)
-            }
+            // PDOs flow only after the NMT start: a cycle that began before it waits for none.
+            Connection::Ready if self.awaiting_pdos => self.assembler.complete() && sdo_idle,
+            Connection::Ready => sdo_idle,
             Connection::Failed => true,
             Connection::Booting | Connection::Configuring => false,
         }
+    }
+
+    /// Why the cycle is not complete (for the log when a collect window closes early).
+    pub fn pending(&self) -> String {
+        format!(
+            "connection {:?}, awaiting PDOs {}, sample complete {}, SDO in flight [{}, {}]",
+            self.connection,
+            self.awaiting_pdos,
+            self.assembler.complete(),
+            self.drives[0].sdo_in_flight(),
+            self.drives[1].sdo_in_flight()
+        )
     }
 
     /// Close the cycle's sample: what arrived, plus the drives' heartbeat health and EMCYs.
@@ -256,10 +269,12 @@ impl Control {
         if !self.started {
             return;
         }
+        if self.connection == Connection::Booting
+            && self.nodes.iter().all(|n| self.booted.contains(n))
+        {
+            self.set_connection(Connection::Configuring);
+        }
         match self.connection {
-            Connection::Booting if self.nodes.iter().all(|n| self.booted.contains(n)) => {
-                self.set_connection(Connection::Configuring);
-            }
             Connection::Configuring => {
                 for d in &mut self.drives {
                     d.pump(&mut self.master, now);

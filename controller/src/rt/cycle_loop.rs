@@ -187,6 +187,9 @@ impl CycleLoop {
                 }
             }
             let complete = control.cycle_complete();
+            if !complete {
+                tracing::debug!(cycle, "collect window closed: {}", control.pending());
+            }
             if !complete && control.connection() == Connection::Ready {
                 report.incomplete_cycles += 1;
             }

@@ -127,6 +127,9 @@ pub struct AttachOptions {
     pub queue_len: usize,
     /// A name for this node (logs, iceoryx2 node name).
     pub node_name: String,
+    /// Shared-memory bus: poll this long for a frame before sleeping (zero: sleep at once).
+    /// Trades CPU for wake-up latency; the real-time loop uses it for its collect window.
+    pub spin: Duration,
 }
 
 impl Default for AttachOptions {
@@ -135,6 +138,7 @@ impl Default for AttachOptions {
             recv_own: false,
             queue_len: 1024,
             node_name: "tbm".into(),
+            spin: Duration::ZERO,
         }
     }
 }

@@ -101,6 +101,7 @@ pub struct ShmBus {
     batch: Vec<ShmFrame>,
     queue: RecvQueue,
     stats: BusStats,
+    spin: Duration,
     // Dropped last: the ports above belong to this node.
     _node: Node<ipc_threadsafe::Service>,
 }
@@ -188,6 +189,7 @@ impl ShmBus {
             batch: Vec::with_capacity(queue_len),
             queue: RecvQueue::new(queue_len),
             stats: BusStats::default(),
+            spin: options.spin,
             _node: node,
         })
     }
@@ -290,6 +292,20 @@ impl Bus for ShmBus {
                 .unwrap_or(Duration::from_secs(3600));
             if left.is_zero() {
                 return Ok(None);
+            }
+            // Optionally poll for a while before sleeping: a sleeping receiver is woken by the
+            // scheduler, which on a virtual machine can take milliseconds now and then.
+            if !self.spin.is_zero() {
+                let until = Instant::now() + self.spin.min(left);
+                while Instant::now() < until {
+                    if self.subscriber.has_samples().unwrap_or(true) {
+                        break;
+                    }
+                    std::hint::spin_loop();
+                }
+                if self.subscriber.has_samples().unwrap_or(true) {
+                    continue;
+                }
             }
             self.listener
                 .timed_wait(|_| {}, left)
