@@ -71,3 +71,97 @@ impl Drop for KillOnDrop {
         let _ = self.0.wait();
     }
 }
+
+/// A simulated plant (`tbm-sim`, lock-step) on a private virtual bus, and runs of `tbm` on it.
+pub struct Rig {
+    /// The iceoryx2 root of this test.
+    pub root: IpcRoot,
+    /// `virtual:NAME`.
+    pub bus: String,
+    /// Where trials and logs go.
+    pub out: PathBuf,
+    sim: Option<KillOnDrop>,
+}
+
+/// What a `tbm run` left.
+#[derive(Debug)]
+pub struct RunResult {
+    /// Exit status success.
+    pub success: bool,
+    /// Everything it wrote to stderr.
+    pub stderr: String,
+    /// `(trial folder, outcome)` as reported.
+    pub trials: Vec<(PathBuf, String)>,
+}
+
+impl Rig {
+    /// Start `tbm-sim run --lockstep` with `sim_args` on a bus named after the test; the plant's
+    /// own bus log goes to `out/plant.log` (stamped with plant time).
+    pub fn start(test: &str, sim_args: &[&str]) -> Result<Self, String> {
+        let root = IpcRoot::new(test);
+        let out = root.path().join("out");
+        std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
+        let name: String = test
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric())
+            .take(12)
+            .collect();
+        let bus = format!("virtual:{name}");
+        let log = out.join("plant.log");
+        let sim = root
+            .command("tbm-sim")?
+            .args(["run", "--bus", &bus, "--lockstep", "--bus-log"])
+            .arg(&log)
+            .args(sim_args)
+            .stderr(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .map_err(|e| e.to_string())?;
+        // Let the plant attach before the controller's first frames.
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        Ok(Self {
+            root,
+            bus,
+            out,
+            sim: Some(KillOnDrop(sim)),
+        })
+    }
+
+    /// `tbm run --bus <rig> --lockstep --out <rig>/trials` with `args`; waits for it.
+    pub fn run_tbm(&self, args: &[&str]) -> Result<RunResult, String> {
+        let trials = self.out.join("trials");
+        let output = self
+            .root
+            .command("tbm")?
+            .args(["run", "--bus", &self.bus, "--lockstep", "--out"])
+            .arg(&trials)
+            .args(args)
+            .output()
+            .map_err(|e| e.to_string())?;
+        let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+        let trials = stderr
+            .lines()
+            .filter_map(|l| l.strip_prefix("tbm: trial "))
+            .filter_map(|l| l.split_once(" — "))
+            .map(|(d, o)| (PathBuf::from(d), o.to_string()))
+            .collect();
+        Ok(RunResult {
+            success: output.status.success(),
+            stderr,
+            trials,
+        })
+    }
+
+    /// Stop the plant and return its bus log (plant time).
+    pub fn stop_plant(&mut self) -> String {
+        self.sim = None;
+        std::fs::read_to_string(self.out.join("plant.log")).unwrap_or_default()
+    }
+}
+
+/// Write `text` to `name` in `dir`, returning the path as a string.
+pub fn write_file(dir: &std::path::Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write test file");
+    p.to_string_lossy().into_owned()
+}

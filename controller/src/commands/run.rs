@@ -51,13 +51,13 @@ pub struct RunArgs {
     #[arg(long)]
     pub limits: Option<PathBuf>,
     /// The subject's neutral angle A, deg (default: the angle at the start).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub neutral_deg: Option<f64>,
     /// The flexion extreme of the subject's ROM on angle A, deg (needed by cyclic flexion).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub rom_flexion_deg: Option<f64>,
     /// The extension extreme of the ROM, deg.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub rom_extension_deg: Option<f64>,
     /// Virtual subject of the simulated plant (default, stiff, soft, long, ...).
     #[arg(long, default_value = "default")]

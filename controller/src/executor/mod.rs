@@ -32,6 +32,9 @@ pub use trial::{TrialPlan, TrialSettings};
 /// Cycles a headless run goes on after a trip so the drives' quick stop completes (1 s at 50 Hz).
 const TRIP_EXIT_CYCLES: u64 = 50;
 
+/// Cycles a trial keeps recording after a trip, while the drives stop (0.5 s at 50 Hz).
+const TRIP_RECORD_CYCLES: u64 = 25;
+
 /// Who the operator is for the presence watchdog.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Presence {
@@ -65,6 +68,7 @@ pub struct Executor {
     live: LiveState,
     last_refusal: Option<String>,
     stop_flag: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    close_at: Option<(u64, String)>,
     finished: bool,
     finish_at_cycle: Option<u64>,
     exit_when_done: bool,
@@ -113,6 +117,7 @@ impl Executor {
             live,
             last_refusal: None,
             stop_flag: None,
+            close_at: None,
             finished: false,
             finish_at_cycle: None,
             exit_when_done: false,
@@ -244,6 +249,9 @@ impl Executor {
         if self.supervisor.is_tripped() {
             return Err("the supervisor is tripped: acknowledge first".into());
         }
+        if self.trial.is_some() {
+            return Err("the last trial is still being recorded: try again in a second".into());
+        }
         let mut subject = self.subject;
         if subject.neutral_angle_a_deg.is_none() {
             subject.neutral_angle_a_deg = sample.angle_a_deg;
@@ -374,7 +382,7 @@ impl CycleHandler for Executor {
         };
         // The row of this cycle, labelled as the protocol labelled it (stop when tripped).
         let phase = match out.state {
-            SafetyState::Tripped { .. } if self.protocol.is_some() => Phase::Stop,
+            SafetyState::Tripped { .. } if self.trial.is_some() => Phase::Stop,
             _ => proposed.phase,
         };
         if self.trial.is_some() {
@@ -416,8 +424,11 @@ impl CycleHandler for Executor {
                 t_s: trip.sample.t_s,
                 cause: cause.clone(),
             }));
-            if self.protocol.is_some() {
-                self.finish_trial(format!("tripped: {cause}"));
+            if self.protocol.take().is_some() {
+                // Keep recording while the drives stop: the rows after a trip are the proof
+                // that torque was removed.
+                self.close_at =
+                    Some((info.cycle + TRIP_RECORD_CYCLES, format!("tripped: {cause}")));
             }
             if self.exit_when_done {
                 // A headless run ends after a trip, once the drives had time to stop (1 s).
@@ -428,6 +439,12 @@ impl CycleHandler for Executor {
             && let Some(outcome) = p.outcome()
         {
             self.finish_trial(format!("{outcome:?}").to_lowercase());
+        }
+        if let Some((at, _)) = &self.close_at
+            && info.cycle >= *at
+            && let Some((_, outcome)) = self.close_at.take()
+        {
+            self.finish_trial(outcome);
         }
         self.last_sample = *sample;
         self.last_setpoint = proposed;

@@ -347,6 +347,7 @@ mod tests {
             recv_own: own,
             queue_len: 256,
             node_name: n.into(),
+            ..Default::default()
         };
         let mut a = ShmBus::attach("unit1", &opts("a", false)).unwrap();
         let mut b = ShmBus::attach("unit1", &opts("b", true)).unwrap();

@@ -1,0 +1,105 @@
+//! Every protocol runs to completion against the simulated plant (`tbm-sim` as its own process,
+//! lock-step over `virtual:`) and leaves a valid trial folder.
+
+use std::path::Path;
+
+use protocols::{Phase, analysis::trial::read_trial_dir};
+use system_tests::{Rig, write_file};
+
+fn check_folder(dir: &Path, protocol: &str) -> protocols::analysis::trial::Samples {
+    for f in ["samples.csv", "trial.json", "events.jsonl", "bus.log"] {
+        assert!(dir.join(f).is_file(), "{} lacks {f}", dir.display());
+    }
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("trial.json")).unwrap()).unwrap();
+    assert_eq!(meta["plant"], "simulated");
+    assert_eq!(meta["protocol"], protocol);
+    assert_eq!(meta["outcome"], "completed");
+    assert!(
+        meta["sync_pulse_wall_s"].is_number() || protocol == "idle",
+        "{meta}"
+    );
+    let log = std::fs::read(dir.join("bus.log")).unwrap();
+    let (frames, torn) = firmware_bridge::log::read_log(&log[..]).unwrap();
+    assert!(torn.is_none());
+    assert!(frames.len() > 100, "bus.log has {} frames", frames.len());
+    let s = read_trial_dir(dir).unwrap();
+    assert!(s.torn_last_line.is_none());
+    assert!(s.t_s.len() > 10);
+    // Torque never beyond the limit on a normal run.
+    assert!(s.torque_a_nm.iter().all(|m| m.abs() <= 80.0));
+    s
+}
+
+fn run(rig: &Rig, protocol_toml: &str, extra: &[&str]) -> std::path::PathBuf {
+    let file = write_file(&rig.out, "protocol.toml", protocol_toml);
+    let mut args = vec![file.as_str(), "--subject", "s01"];
+    args.extend_from_slice(extra);
+    let r = rig.run_tbm(&args).unwrap();
+    assert!(r.success, "tbm run failed:\n{}", r.stderr);
+    assert_eq!(r.trials.len(), 1, "{}", r.stderr);
+    assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
+    r.trials[0].0.clone()
+}
+
+#[test]
+fn torque_ramp_completes() {
+    let rig = Rig::start("ramp", &[]).unwrap();
+    let dir = run(&rig, "protocol = \"torque_ramp\"\n", &[]);
+    let s = check_folder(&dir, "torque_ramp");
+    assert!(s.phase.contains(&Phase::Ramp));
+    let peak = s.torque_a_nm.iter().cloned().fold(f64::MIN, f64::max);
+    assert!(peak > 15.0, "the ramp pushed: peak gauge torque {peak}");
+}
+
+#[test]
+fn cyclic_flexion_completes_with_labelled_branches() {
+    let rig = Rig::start("cyclic", &[]).unwrap();
+    let dir = run(
+        &rig,
+        "protocol = \"cyclic_flexion\"\nrepetitions = 2\n",
+        &["--rom-flexion-deg", "-25"],
+    );
+    let s = check_folder(&dir, "cyclic_flexion");
+    for rep in [1u32, 2] {
+        for phase in [Phase::Flexion, Phase::Extension] {
+            assert!(
+                s.cycle
+                    .iter()
+                    .zip(&s.phase)
+                    .any(|(c, p)| *c == rep && *p == phase),
+                "no {phase:?} rows in repetition {rep}"
+            );
+        }
+    }
+    let a = protocols::analysis::characteristic::analyze(&s, &Default::default());
+    assert_eq!(
+        a.branches.len(),
+        4,
+        "two flexion and two extension branches"
+    );
+}
+
+#[test]
+fn static_hold_completes() {
+    let rig = Rig::start("hold", &[]).unwrap();
+    let dir = run(
+        &rig,
+        "protocol = \"static_hold\"\nrepetitions = 1\nhold_s = 1.0\nrest_s = 0.5\n",
+        &[],
+    );
+    let s = check_folder(&dir, "static_hold");
+    assert!(s.phase.contains(&Phase::Hold));
+}
+
+#[test]
+fn idle_completes() {
+    let rig = Rig::start("idle", &[]).unwrap();
+    let dir = run(&rig, "protocol = \"idle\"\nduration_s = 1.0\n", &[]);
+    let s = check_folder(&dir, "idle");
+    assert!(
+        s.phase
+            .iter()
+            .all(|p| matches!(p, Phase::Idle | Phase::Stop))
+    );
+}
