@@ -69,6 +69,7 @@ pub struct Executor {
     last_refusal: Option<String>,
     stop_flag: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     close_at: Option<(u64, String)>,
+    started_any: bool,
     finished: bool,
     finish_at_cycle: Option<u64>,
     exit_when_done: bool,
@@ -118,6 +119,7 @@ impl Executor {
             last_refusal: None,
             stop_flag: None,
             close_at: None,
+            started_any: false,
             finished: false,
             finish_at_cycle: None,
             exit_when_done: false,
@@ -207,10 +209,7 @@ impl Executor {
         // before the nodes were operational). The supervisor accepts it only once every cause
         // is gone; until then it is retried each cycle. Only before the first trial: after
         // one, a trip ends the run.
-        if self.presence == Presence::Headless
-            && self.supervisor.is_tripped()
-            && self.completed.is_empty()
-            && self.closing.is_empty()
+        if self.presence == Presence::Headless && self.supervisor.is_tripped() && !self.started_any
         {
             if let Err(e) = self.supervisor.acknowledge(sample) {
                 // Said once per change, not every cycle.
@@ -227,7 +226,7 @@ impl Executor {
             return;
         }
         let Some(plan) = self.plan.pop() else {
-            if self.exit_when_done {
+            if self.exit_when_done && self.trial.is_none() {
                 self.finished = true;
             }
             return;
@@ -267,6 +266,7 @@ impl Executor {
         self.live.protocol = crate::ipc::Text::new(plan.spec_name());
         self.trial = Some(running);
         self.protocol = Some(protocol);
+        self.started_any = true;
         self.operator_stop = false;
         self.recorder_full = false;
         self.last_phase = None;
@@ -304,8 +304,16 @@ impl Executor {
         }
     }
 
-    /// Wait for every trial being closed; returns (folder, outcome) of every trial so far.
+    /// Wait for every trial being closed (a trial still open is closed now, as interrupted or
+    /// with its pending trip outcome); returns (folder, outcome) of every trial so far.
     pub fn wait_for_trials(&mut self) -> &[(std::path::PathBuf, String)] {
+        if self.trial.is_some() {
+            let outcome = match self.close_at.take() {
+                Some((_, o)) => o,
+                None => "interrupted: the loop ended".into(),
+            };
+            self.finish_trial(outcome);
+        }
         for h in self.closing.drain(..) {
             if let Ok(r) = h.join() {
                 self.completed.push(r);

@@ -24,6 +24,10 @@ use protocols::Sample;
 use super::{Clock, MonotonicClock, Pacer};
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 
+/// Lock-step guard once a cycle closed incomplete (a silent node): short, so a tripped run
+/// still ends promptly.
+const DEGRADED_GUARD: Duration = Duration::from_millis(50);
+
 /// How the loop keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Timing {
@@ -134,6 +138,7 @@ impl CycleLoop {
         let mut pacer = Pacer::new(self.period, clock.now());
         let mut report = LoopReport::default();
         let mut cycle: u64 = 0;
+        let mut degraded = false;
         let lockstep = matches!(self.timing, Timing::LockStep { .. });
         let virtual_now = |k: u64| self.period * (k as u32);
         control.start(if lockstep {
@@ -160,9 +165,12 @@ impl CycleLoop {
             control.begin_cycle(cycle, now);
             Self::flush(control, bus, handler)?;
             // 3. Collect the cycle's PDOs.
+            // Lock-step: a node that stopped answering is not waited for in full every cycle
+            // (the supervisor has tripped on the first incomplete cycle already).
             let window_end = Instant::now()
                 + match self.timing {
                     Timing::RealTime { collect } => collect,
+                    Timing::LockStep { guard } if degraded => guard.min(DEGRADED_GUARD),
                     Timing::LockStep { guard } => guard,
                 };
             let mut last_pdo: Option<Instant> = None;
@@ -187,6 +195,7 @@ impl CycleLoop {
                 }
             }
             let complete = control.cycle_complete();
+            degraded = !complete && control.connection() == Connection::Ready;
             if !complete {
                 tracing::debug!(cycle, "collect window closed: {}", control.pending());
             }

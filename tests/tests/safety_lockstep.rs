@@ -1,0 +1,231 @@
+//! Safety-limit tests against the simulated plant: faults injected in `tbm-sim` make `tbm` trip,
+//! on the right sample, with torque removed. Lock-step: counts are cycles, never wall time.
+
+use std::path::Path;
+
+use system_tests::{Rig, write_file};
+
+/// The rows of `samples.csv` as (torque_a, safety, loop_cycle), torque `None` when stale.
+fn rows(dir: &Path) -> Vec<(Option<f64>, String, u64)> {
+    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((
+                f.get(3)?.parse().ok(),
+                f.get(9)?.to_string(),
+                f.get(10)?.parse().ok()?,
+            ))
+        })
+        .collect()
+}
+
+fn trip_causes(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains("\"event\":\"trip\""))
+        .map(String::from)
+        .collect()
+}
+
+/// Run `protocol` with a fault in the plant; returns the trial folder (its outcome: tripped).
+fn tripped_run(test: &str, fault: &str, protocol: &str, extra: &[&str]) -> std::path::PathBuf {
+    let rig = Rig::start(test, &["--fault", fault]).unwrap();
+    let file = write_file(&rig.out, "p.toml", protocol);
+    let mut args = vec![file.as_str(), "--subject", "safety"];
+    args.extend_from_slice(extra);
+    let r = rig.run_tbm(&args).unwrap();
+    assert!(
+        !r.success,
+        "a tripped run must not report success:\n{}",
+        r.stderr
+    );
+    assert_eq!(r.trials.len(), 1, "{}", r.stderr);
+    assert!(
+        r.trials[0].1.starts_with("tripped"),
+        "{:?}\n{}",
+        r.trials,
+        r.stderr
+    );
+    let dir = r.trials[0].0.clone();
+    // Keep the folder beyond the rig's life for the assertions.
+    let keep = std::env::temp_dir().join(format!("tbm-sys-keep-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&keep);
+    copy_dir(&dir, &keep);
+    keep
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+const IDLE: &str = "protocol = \"idle\"\nduration_s = 6.0\n";
+
+/// A power-stage glitch of 95 N m for 2 cycles (the drive's own limit bypassed): the supervisor
+/// trips no later than the first sample over 80 N m (here the drive's velocity bound trips in
+/// the same cycle the glitch starts), and torque is removed. The glitch throws the table to
+/// ~46 deg/s, which the drive's quick stop (200 deg/s^2) needs ~12 cycles to brake, so the gauge
+/// falls under 5 N m within 15 cycles here; the 5-cycle figure is for a stiff subject
+/// pushed in position mode, which the plant cannot produce yet (no spastic stimulation input).
+#[test]
+fn torque_over_the_limit_trips_at_the_latest_on_the_first_sample_over_it() {
+    let dir = tripped_run(
+        "spike",
+        "torque-spike:axis=a,nm=95,at=150,cycles=2",
+        IDLE,
+        &[],
+    );
+    let r = rows(&dir);
+    let first_over = r
+        .iter()
+        .position(|(m, _, _)| m.is_some_and(|m| m.abs() > 80.0))
+        .expect("the spike shows on the gauge");
+    let trip = r.iter().position(|x| x.1 == "tripped").expect("a trip");
+    assert!(
+        trip <= first_over,
+        "trip at row {trip}, first sample over 80 N m at row {first_over}"
+    );
+    let after: Vec<f64> = r[first_over..(first_over + 16).min(r.len())]
+        .iter()
+        .filter_map(|x| x.0)
+        .collect();
+    assert!(
+        after.iter().any(|m| m.abs() < 5.0),
+        "gauge torque under 5 N m within 15 cycles of the limit: {after:?}"
+    );
+}
+
+#[test]
+fn a_silent_sensor_node_trips_within_2_cycles() {
+    let dir = tripped_run("silence", "silence:node=sensor,at=150", IDLE, &[]);
+    let r = rows(&dir);
+    let first_stale = r
+        .iter()
+        .position(|x| x.0.is_none())
+        .expect("torque goes stale");
+    let trip = r.iter().position(|x| x.1 == "tripped").expect("a trip");
+    assert!(
+        trip <= first_stale + 1,
+        "trip at row {trip}, first stale row {first_stale}"
+    );
+    assert!(
+        trip_causes(&dir)[0].contains("stale"),
+        "{:?}",
+        trip_causes(&dir)
+    );
+}
+
+#[test]
+fn a_lost_drive_trips() {
+    let dir = tripped_run("drivehb", "silence:node=drive_a,at=150", IDLE, &[]);
+    let causes = trip_causes(&dir);
+    assert!(
+        causes[0].contains("heartbeat") || causes[0].contains("drive_a_status"),
+        "{causes:?}"
+    );
+}
+
+#[test]
+fn an_emcy_trips() {
+    let dir = tripped_run("emcy", "drive-fault:node=drive_a,at=150", IDLE, &[]);
+    let causes = trip_causes(&dir);
+    assert!(
+        causes[0].contains("emcy") || causes[0].contains("fault"),
+        "{causes:?}"
+    );
+}
+
+#[test]
+fn the_estop_input_trips() {
+    let dir = tripped_run("estop", "estop:at=150", IDLE, &[]);
+    assert!(
+        trip_causes(&dir)[0].contains("estop"),
+        "{:?}",
+        trip_causes(&dir)
+    );
+}
+
+#[test]
+fn gauge_and_drive_disagreement_trips() {
+    let dir = tripped_run("disagree", "gauge-offset:axis=a,nm=15,at=150", IDLE, &[]);
+    assert!(
+        trip_causes(&dir)[0].contains("disagreement"),
+        "{:?}",
+        trip_causes(&dir)
+    );
+}
+
+/// The controller killed with SIGKILL mid-flexion: both drives notice the master's heartbeat is
+/// gone and perform their 0x6007 reaction (EMCY 0x8130 then quick stop), with no controller.
+#[test]
+fn killed_controller_makes_the_drives_quick_stop() {
+    let mut rig = Rig::start("sigkill", &["--idle-ms", "200"]).unwrap();
+    let file = write_file(
+        &rig.out,
+        "p.toml",
+        "protocol = \"cyclic_flexion\"\nrepetitions = 20\n",
+    );
+    let trials = rig.out.join("trials");
+    let tbm = rig
+        .root
+        .command("tbm")
+        .unwrap()
+        .args(["run", "--bus", &rig.bus, "--lockstep", "--out"])
+        .arg(&trials)
+        .args([file.as_str(), "--subject", "kill", "--rom-flexion-deg=-25"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut tbm = system_tests::KillOnDrop(tbm);
+    // Wait (bounded) until the flexion is under way: rows labelled flexion in samples.csv.
+    let mut flexing = false;
+    for _ in 0..400 {
+        std::thread::sleep(std::time::Duration::from_millis(25));
+        let Some(dir) = std::fs::read_dir(&trials)
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| e.ok())
+        else {
+            continue;
+        };
+        if std::fs::read_to_string(dir.path().join("samples.csv"))
+            .is_ok_and(|t| t.contains(",flexion,"))
+        {
+            flexing = true;
+            break;
+        }
+    }
+    assert!(flexing, "the flexion never started");
+    // Watch the bus from here (the plant's own log is buffered in a process we kill later).
+    // SAFETY: only this test sets the variable, before it attaches; children get theirs explicitly.
+    unsafe { std::env::set_var("TBM_IPC_ROOT", rig.root.path()) };
+    let name = rig.bus.trim_start_matches("virtual:").to_string();
+    let mut watch = firmware_bridge::bus::shm::ShmBus::attach(&name, &Default::default()).unwrap();
+    tbm.0.kill().unwrap(); // SIGKILL
+    tbm.0.wait().unwrap();
+    // Plant time runs on the wall clock 200 ms after the last SYNC; the consumer time is 300 ms.
+    let mut emcy_8130 = [false; 2];
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    while std::time::Instant::now() < end && !(emcy_8130[0] && emcy_8130[1]) {
+        use firmware_bridge::bus::{Bus, BusEvent};
+        if let Ok(Some(BusEvent::Frame(f))) = watch.recv(std::time::Duration::from_millis(100)) {
+            for (i, id) in [0x81u16, 0x82].iter().enumerate() {
+                if f.std_id() == Some(*id) && f.payload().starts_with(&[0x30, 0x81]) {
+                    emcy_8130[i] = true;
+                }
+            }
+        }
+    }
+    let _ = rig.stop_plant();
+    assert_eq!(
+        emcy_8130,
+        [true, true],
+        "EMCY 0x8130 (master heartbeat lost) from drive A and B"
+    );
+}
