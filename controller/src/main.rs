@@ -1,7 +1,9 @@
 //! `tbm`: the operator's program for the trunk-bending machine.
 //!
-//! Subcommands today: `bus` (gateway, dump, replay) and `bench bus`. The real-time loop, the
-//! protocols and the simulated plant follow (see README).
+//! Without arguments it runs the default protocol (the paper's torque ramp) on the machine, or
+//! on the embedded simulated plant when no machine answers. `tbm run` runs a protocol headless,
+//! `tbm run --serve` + `tbm ui` is the operator's set-up, `tbm bus ...` are bus tools,
+//! `tbm bench ...` print timing numbers.
 
 use std::process::ExitCode;
 
@@ -27,6 +29,12 @@ enum Command {
     },
     /// Run a protocol headless (default: the paper's torque ramp on the simulated plant).
     Run(commands::run::RunArgs),
+    /// The operator's terminal UI, attached to a running `tbm run --serve`.
+    Ui {
+        /// The controller instance to attach to.
+        #[arg(long, default_value = "machine")]
+        instance: String,
+    },
     /// Benchmarks that print their numbers.
     Bench {
         #[command(subcommand)]
@@ -41,7 +49,10 @@ fn main() -> ExitCode {
         Some(Command::Bus { command }) => commands::bus::run(command),
         Some(Command::Bench { command }) => commands::bench::run(command),
         Some(Command::Run(args)) => commands::run::run(args),
-        None => commands::status::overview(),
+        Some(Command::Ui { instance }) => controller::tui::run(&instance),
+        // The main job: the default protocol (the paper's torque ramp) on the machine, or on the
+        // embedded simulated plant when no machine answers.
+        None => commands::run::run(commands::run::default_args()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

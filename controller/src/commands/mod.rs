@@ -4,4 +4,3 @@ pub mod bench;
 pub mod bus;
 pub mod run;
 mod signals;
-pub mod status;

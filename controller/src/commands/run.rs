@@ -65,6 +65,27 @@ pub struct RunArgs {
     /// Name of this controller's IPC services (one per machine).
     #[arg(long, default_value = "machine")]
     pub instance: String,
+    /// Serve an operator UI (`tbm ui`) instead of running the protocol: no protocol starts by
+    /// itself, the UI's presence is watched, and tbm runs until interrupted.
+    #[arg(long)]
+    pub serve: bool,
+    /// Lock-step when no machine is found and the embedded plant is started (what `tbm` alone
+    /// does).
+    #[arg(skip)]
+    pub lockstep_if_simulated: bool,
+}
+
+/// What `tbm` alone runs: `tbm run` with every default, in lock-step when it ends up on the
+/// embedded simulated plant (deterministic and quick; real-time pacing is `tbm run`'s default).
+pub fn default_args() -> RunArgs {
+    #[derive(clap::Parser)]
+    struct Defaults {
+        #[command(flatten)]
+        args: RunArgs,
+    }
+    let mut args = <Defaults as clap::Parser>::parse_from(["tbm"]).args;
+    args.lockstep_if_simulated = true;
+    args
 }
 
 fn say(line: &str) {
@@ -100,6 +121,7 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
     } else {
         find_machine(map, Duration::from_millis(350))
     };
+    let lockstep = args.lockstep || args.lockstep_if_simulated;
     match probe {
         ProbeResult::Hardware { url } => Ok(Plant {
             banner: format!("HARDWARE on {url}"),
@@ -109,14 +131,10 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
         }),
         ProbeResult::NotFound { .. } => {
             let url = format!("virtual:tbm{}", std::process::id() % 100_000);
-            let embedded = EmbeddedPlant::start(&url, args.lockstep, &args.plant_subject)
+            let embedded = EmbeddedPlant::start(&url, lockstep, &args.plant_subject)
                 .map_err(anyhow::Error::msg)
                 .context("cannot start the simulated plant")?;
-            let mode = if args.lockstep {
-                "lock-step"
-            } else {
-                "real time"
-            };
+            let mode = if lockstep { "lock-step" } else { "real time" };
             Ok(Plant {
                 banner: format!(
                     "SIMULATED PLANT (embedded, virtual subject {:?}, {mode}) on {url}: {}",
@@ -193,6 +211,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         bail!("--lockstep is for the simulated plant; the machine runs in real time");
     }
     let plant = choose_plant(&args, &map)?;
+    let lockstep = args.lockstep || (args.lockstep_if_simulated && plant.embedded.is_some());
     say(&format!("tbm: {}", plant.banner));
     tracing::info!("{}", plant.banner);
 
@@ -217,15 +236,27 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         length_b_deg: 0.0,
     };
     let operator_stop = signals::install_interrupt_flag();
-    let executor = Executor::new(limits, settings, Presence::Headless)
+    let presence = if args.serve {
+        Presence::Ui
+    } else {
+        Presence::Headless
+    };
+    let mut executor = Executor::new(limits, settings, presence)
         .map_err(anyhow::Error::msg)?
         .with_ipc(server, publisher)
         .with_subject(subject)
-        .with_stop_flag(operator_stop.clone())
-        .with_plan(vec![TrialPlan {
+        .with_stop_flag(operator_stop.clone());
+    if args.serve {
+        say(&format!(
+            "tbm: serving the operator UI on instance {:?}: run `tbm ui` in another terminal; Ctrl-C twice ends",
+            args.instance
+        ));
+    } else {
+        executor = executor.with_plan(vec![TrialPlan {
             spec,
             subject: args.subject.clone(),
         }]);
+    }
     let mut control = Control::new(&map, plant.simulated)?;
     let mut bus = bus::open(
         &plant.url,
@@ -235,18 +266,18 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             ..Default::default()
         },
     )?;
-    let timing = if args.lockstep {
+    let timing = if lockstep {
         Timing::LockStep {
             guard: Duration::from_secs(2),
         }
     } else {
         Timing::RealTime {
-            collect: Duration::from_millis(10),
+            collect: Duration::from_millis(15),
         }
     };
     let loop_stop = Arc::new(AtomicBool::new(false));
     let ls = loop_stop.clone();
-    let realtime = !args.lockstep;
+    let realtime = !lockstep;
     let rt = spawn_rt("tbm-rt", realtime, 80, move |_setup| {
         let mut executor = executor;
         let l = CycleLoop {
@@ -289,6 +320,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         report.cycles, report.incomplete_cycles, report.overruns, report.missed_cycles
     ));
     let trials = executor.wait_for_trials().to_vec();
+    if args.serve {
+        for (dir, outcome) in &trials {
+            say(&format!("tbm: trial {} — {outcome}", dir.display()));
+        }
+        return Ok(());
+    }
     if trials.is_empty() {
         bail!("no trial was run (see the log above)");
     }

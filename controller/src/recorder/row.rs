@@ -62,17 +62,39 @@ pub(super) fn header(extra: &[String]) -> String {
     h
 }
 
+/// Decimals written: 0.1 mN m and 0.1 mdeg, finer than any sensor of the machine.
+const DECIMALS: usize = 4;
+
+/// `x` with at most [`DECIMALS`] decimals, trailing zeros dropped (`-53.23`, not
+/// `-53.230000000000004`).
+fn num(out: &mut String, x: f64) {
+    let start = out.len();
+    let _ = write!(out, "{x:.DECIMALS$}");
+    if out[start..].contains('.') {
+        while out.ends_with('0') {
+            out.pop();
+        }
+        if out.ends_with('.') {
+            out.pop();
+        }
+    }
+    if &out[start..] == "-0" {
+        out.truncate(start);
+        out.push('0');
+    }
+}
+
 fn opt(out: &mut String, v: Option<f64>) {
     out.push(',');
     if let Some(x) = v.filter(|x| x.is_finite()) {
-        let _ = write!(out, "{x}");
+        num(out, x);
     }
 }
 
 /// Append the row as a CSV line (with newline) to `out`.
 pub(super) fn format(out: &mut String, row: &Row, n_extra: usize) {
     let s = &row.sample;
-    let _ = write!(out, "{}", s.t_s);
+    num(out, s.t_s);
     let _ = write!(out, ",{},{}", row.repetition, row.phase.as_str());
     for v in [
         s.torque_a_nm,
@@ -94,6 +116,23 @@ pub(super) fn format(out: &mut String, row: &Row, n_extra: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn numbers_are_short() {
+        let mut s = String::new();
+        for x in [
+            -53.230000000000004,
+            0.1 + 0.2,
+            2.0,
+            -0.00001,
+            1e-9,
+            80.00004,
+        ] {
+            num(&mut s, x);
+            s.push(' ');
+        }
+        assert_eq!(s, "-53.23 0.3 2 0 0 80 ");
+    }
 
     #[test]
     fn row_matches_the_header_and_the_analysis_reader() {
