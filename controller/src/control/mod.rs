@@ -274,33 +274,30 @@ impl Control {
         {
             self.set_connection(Connection::Configuring);
         }
-        match self.connection {
-            Connection::Configuring => {
-                for d in &mut self.drives {
-                    d.pump(&mut self.master, now);
-                }
-                for i in 0..2 {
-                    if let StartupStatus::Failed(e) = self.drives[i].startup_status() {
-                        let reason = e.to_string();
-                        self.events
-                            .push_back(ControlEvent::StartupFailed { drive: i, reason });
-                        self.set_connection(Connection::Failed);
-                        return;
-                    }
-                }
-                if self
-                    .drives
-                    .iter()
-                    .all(|d| *d.startup_status() == StartupStatus::Done)
-                {
-                    self.master.nmt(NmtCommand::Start, NmtTarget::All);
-                    for d in &mut self.drives {
-                        d.client_mut().set_goal(Goal::Disabled, now);
-                    }
-                    self.set_connection(Connection::Ready);
+        if self.connection == Connection::Configuring {
+            for d in &mut self.drives {
+                d.pump(&mut self.master, now);
+            }
+            for i in 0..2 {
+                if let StartupStatus::Failed(e) = self.drives[i].startup_status() {
+                    let reason = e.to_string();
+                    self.events
+                        .push_back(ControlEvent::StartupFailed { drive: i, reason });
+                    self.set_connection(Connection::Failed);
+                    return;
                 }
             }
-            _ => {}
+            if self
+                .drives
+                .iter()
+                .all(|d| *d.startup_status() == StartupStatus::Done)
+            {
+                self.master.nmt(NmtCommand::Start, NmtTarget::All);
+                for d in &mut self.drives {
+                    d.client_mut().set_goal(Goal::Disabled, now);
+                }
+                self.set_connection(Connection::Ready);
+            }
         }
     }
 }
