@@ -96,3 +96,79 @@ fn python_can_client_talks_to_a_virtual_bus_through_the_gateway() {
     );
     drop(gw);
 }
+
+fn python_canopen_available() -> bool {
+    Command::new("python3")
+        .args(["-c", "import canopen"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// python-canopen reads emulated drive A's device type (expedited) and name (segmented) through
+/// the gateway, with the EDS file sim-plant ships for it.
+#[test]
+fn python_canopen_reads_the_emulated_drive_through_the_gateway() {
+    if !python_canopen_available() {
+        assert!(
+            std::env::var_os("TBM_REQUIRE_INTEROP").is_none(),
+            "python-canopen is required here (TBM_REQUIRE_INTEROP is set) but not importable"
+        );
+        eprintln!(
+            "SKIPPED python-canopen interop test: python3 with canopen is not installed (pip install canopen)"
+        );
+        return;
+    }
+    let root = IpcRoot::new("gw-canopen");
+    let _sim = KillOnDrop(
+        root.command("tbm-sim")
+            .unwrap()
+            .args([
+                "run",
+                "--bus",
+                "virtual:gwco",
+                "--lockstep",
+                "--idle-ms",
+                "0",
+            ])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut gw = root
+        .command("tbm")
+        .unwrap()
+        .args([
+            "bus",
+            "gateway",
+            "--bus",
+            "virtual:gwco",
+            "--listen",
+            "127.0.0.1:0",
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = gw.stderr.take().unwrap();
+    let _gw = KillOnDrop(gw);
+    let mut line = String::new();
+    BufReader::new(stderr).read_line(&mut line).unwrap();
+    let port: u16 = line
+        .split(" on 127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/interop/python_canopen_sdo.py");
+    let eds = concat!(env!("CARGO_MANIFEST_DIR"), "/../sim-plant/eds/drive_a.eds");
+    let out = Command::new("python3")
+        .args([script, "127.0.0.1", &port.to_string(), "gwco", eds])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("canopen ok"),
+        "python-canopen failed: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
