@@ -35,6 +35,12 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 0)]
         spin_us: u64,
     },
+    /// The real-time loop on the embedded plant: wake-up lateness and last PDO to RPDOs.
+    Loop {
+        /// Seconds to run.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
     /// The receiving side of `tbm bench bus` (started by it).
     #[command(hide = true)]
     BusPeer {
@@ -50,6 +56,7 @@ pub enum BenchCommand {
 /// Run a benchmark.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
+        BenchCommand::Loop { seconds } => super::bench_loop::run(seconds),
         BenchCommand::BusPeer { bus, spin_us } => {
             let mut b = bus::open(
                 &bus,

@@ -68,6 +68,8 @@ pub trait CycleHandler {
     fn on_frame(&mut self, _wall: Duration, _frame: &CanFrame) {}
     /// Events of the control core (connection, heartbeat loss, ...).
     fn on_event(&mut self, _event: &ControlEvent) {}
+    /// The cycle's RPDOs are on the bus: how long after the cycle's last received frame.
+    fn on_rpdos_sent(&mut self, _since_last_pdo: Option<Duration>, _info: &CycleInfo) {}
     /// Whether the loop should end after this cycle.
     fn finished(&self) -> bool {
         false
@@ -216,6 +218,7 @@ impl CycleLoop {
             // 5. RPDOs out.
             control.send_commands(now, &decision.commands, decision.sync_pulse);
             Self::flush(control, bus, handler)?;
+            handler.on_rpdos_sent(last_pdo.map(|t| t.elapsed()), &info);
             cycle += 1;
         }
         report.cycles = cycle;
