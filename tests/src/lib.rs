@@ -165,3 +165,44 @@ pub fn write_file(dir: &std::path::Path, name: &str, text: &str) -> String {
     std::fs::write(&p, text).expect("write test file");
     p.to_string_lossy().into_owned()
 }
+
+/// Start `tbm bus gateway` for `bus` on a free loopback port; returns the process and the port.
+/// The gateway's log pipe is closed after its first line: it must go on serving regardless.
+pub fn spawn_gateway(root: &IpcRoot, bus: &str) -> Result<(KillOnDrop, u16), String> {
+    use std::io::{BufRead, BufReader};
+    let mut gw = root
+        .command("tbm")?
+        .args(["bus", "gateway", "--bus", bus, "--listen", "127.0.0.1:0"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let stderr = gw.stderr.take().ok_or("no stderr")?;
+    let gw = KillOnDrop(gw);
+    // "tbm bus gateway: virtual:NAME on 127.0.0.1:PORT (...)"
+    let mut line = String::new();
+    BufReader::new(stderr)
+        .read_line(&mut line)
+        .map_err(|e| e.to_string())?;
+    let port = line
+        .split(" on 127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .ok_or_else(|| format!("no port in {line:?}"))?;
+    Ok((gw, port))
+}
+
+/// Whether `python3` can import `module`; in CI (`TBM_REQUIRE_INTEROP`) a missing module is an
+/// error, elsewhere the caller skips with one line.
+pub fn python_module(module: &str) -> bool {
+    let ok = std::process::Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok || std::env::var_os("TBM_REQUIRE_INTEROP").is_none(),
+        "python3 module {module} is required here (TBM_REQUIRE_INTEROP is set) but not importable"
+    );
+    ok
+}

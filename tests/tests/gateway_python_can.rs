@@ -1,9 +1,9 @@
-//! python-can (a tool the project did not write) joins a `virtual:` bus through `tbm bus gateway`
-//! and exchanges frames with a Rust node on it. Skips with one clear line where python-can is
-//! missing; `.ci/run` installs it.
+//! Tools the project did not write join a `virtual:` bus through `tbm bus gateway`: python-can
+//! exchanges frames with a Rust node, python-canopen reads the emulated drive's objects with the
+//! shipped EDS file. Each skips with one clear line where its module is missing; `.ci/run`
+//! installs them and makes a missing one an error.
 
 use std::{
-    io::{BufRead, BufReader},
     process::{Command, Stdio},
     time::Duration,
 };
@@ -12,58 +12,18 @@ use firmware_bridge::{
     bus::{AttachOptions, Bus, BusEvent, shm::ShmBus},
     frame::CanFrame,
 };
-use system_tests::{IpcRoot, KillOnDrop};
-
-fn python_can_available() -> bool {
-    Command::new("python3")
-        .args(["-c", "import can"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
-}
+use system_tests::{IpcRoot, KillOnDrop, python_module, spawn_gateway};
 
 #[test]
 fn python_can_client_talks_to_a_virtual_bus_through_the_gateway() {
-    if !python_can_available() {
-        assert!(
-            std::env::var_os("TBM_REQUIRE_INTEROP").is_none(),
-            "python-can is required here (TBM_REQUIRE_INTEROP is set) but not importable"
-        );
+    if !python_module("can") {
         eprintln!(
             "SKIPPED gateway interop test: python3 with python-can is not installed (pip install python-can)"
         );
         return;
     }
     let root = IpcRoot::new("gw-py");
-    let mut gw = root
-        .command("tbm")
-        .unwrap()
-        .args([
-            "bus",
-            "gateway",
-            "--bus",
-            "virtual:gwpy",
-            "--listen",
-            "127.0.0.1:0",
-        ])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stderr = gw.stderr.take().unwrap();
-    let gw = KillOnDrop(gw);
-    // "tbm bus gateway: virtual:gwpy on 127.0.0.1:PORT (...)"
-    let mut line = String::new();
-    let mut stderr = BufReader::new(stderr);
-    stderr.read_line(&mut line).unwrap();
-    // The gateway's log pipe is closed from here on: it must keep serving regardless.
-    drop(stderr);
-    let port: u16 = line
-        .split(" on 127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no port in {line:?}"));
-
+    let (_gw, port) = spawn_gateway(&root, "virtual:gwpy").unwrap();
     // SAFETY: set before this process attaches to the bus; no other thread reads it yet.
     unsafe { std::env::set_var("TBM_IPC_ROOT", root.path()) };
     let mut node = ShmBus::attach("gwpy", &AttachOptions::default()).unwrap();
@@ -94,26 +54,13 @@ fn python_can_client_talks_to_a_virtual_bus_through_the_gateway() {
         status.success() && out.contains("interop ok"),
         "python side failed: {out}"
     );
-    drop(gw);
-}
-
-fn python_canopen_available() -> bool {
-    Command::new("python3")
-        .args(["-c", "import canopen"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
 }
 
 /// python-canopen reads emulated drive A's device type (expedited) and name (segmented) through
 /// the gateway, with the EDS file sim-plant ships for it.
 #[test]
 fn python_canopen_reads_the_emulated_drive_through_the_gateway() {
-    if !python_canopen_available() {
-        assert!(
-            std::env::var_os("TBM_REQUIRE_INTEROP").is_none(),
-            "python-canopen is required here (TBM_REQUIRE_INTEROP is set) but not importable"
-        );
+    if !python_module("canopen") {
         eprintln!(
             "SKIPPED python-canopen interop test: python3 with canopen is not installed (pip install canopen)"
         );
@@ -135,30 +82,7 @@ fn python_canopen_reads_the_emulated_drive_through_the_gateway() {
             .spawn()
             .unwrap(),
     );
-    let mut gw = root
-        .command("tbm")
-        .unwrap()
-        .args([
-            "bus",
-            "gateway",
-            "--bus",
-            "virtual:gwco",
-            "--listen",
-            "127.0.0.1:0",
-        ])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stderr = gw.stderr.take().unwrap();
-    let _gw = KillOnDrop(gw);
-    let mut line = String::new();
-    BufReader::new(stderr).read_line(&mut line).unwrap();
-    let port: u16 = line
-        .split(" on 127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    let (_gw, port) = spawn_gateway(&root, "virtual:gwco").unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/interop/python_canopen_sdo.py");
     let eds = concat!(env!("CARGO_MANIFEST_DIR"), "/../sim-plant/eds/drive_a.eds");
     let out = Command::new("python3")

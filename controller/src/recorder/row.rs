@@ -4,21 +4,10 @@ use std::fmt::Write as _;
 
 use protocols::{Phase, Sample};
 
-/// The first columns of `samples.csv`, always in this order (DESIGN.md, "Recorded trial").
+/// The first columns of `samples.csv` (one list, shared with the reader in `protocols`).
 /// `cycle` is the protocol's repetition index (what the analysis splits branches by); the loop's
 /// SYNC count follows as `loop_cycle`.
-pub const COLUMNS: [&str; 10] = [
-    "t_s",
-    "cycle",
-    "phase",
-    "torque_a_nm",
-    "torque_b_nm",
-    "angle_a_deg",
-    "angle_b_deg",
-    "angle_s_deg",
-    "lumbar_deg",
-    "safety",
-];
+pub use protocols::analysis::trial::COLUMNS;
 
 /// Most `sim_` columns a trial can carry.
 pub const MAX_EXTRA: usize = 16;

@@ -110,7 +110,9 @@ impl Samples {
     }
 }
 
-const COLUMNS: [&str; 10] = [
+/// The first columns of `samples.csv`, always in this order (DESIGN.md, "Recorded trial"); the
+/// recorder writes them, this reader requires them. `cycle` is the protocol's repetition index.
+pub const COLUMNS: [&str; 10] = [
     "t_s",
     "cycle",
     "phase",
