@@ -38,7 +38,9 @@ fn make_realtime(priority: i32) -> RtSetup {
         libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0
     };
     // SAFETY: mlockall has no memory-safety preconditions.
-    let locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 };
+    // MCL_CURRENT only: with MCL_FUTURE every later mapping is populated and pinned at once,
+    // and the shared-memory bus maps large, sparse segments per peer (tens of MB each).
+    let locked = unsafe { libc::mlockall(libc::MCL_CURRENT) == 0 };
     RtSetup {
         fifo_priority: fifo.then_some(priority),
         memory_locked: locked,
