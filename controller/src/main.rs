@@ -29,6 +29,12 @@ enum Command {
     },
     /// Run a protocol headless (default: the paper's torque ramp on the simulated plant).
     Run(commands::run::RunArgs),
+    /// One look at a running controller: plant, safety state, values, protocol.
+    Status {
+        /// The controller instance.
+        #[arg(long, default_value = "machine")]
+        instance: String,
+    },
     /// The operator's terminal UI, attached to a running `tbm run --serve`.
     Ui {
         /// The controller instance to attach to.
@@ -50,6 +56,7 @@ fn main() -> ExitCode {
         Some(Command::Bench { command }) => commands::bench::run(command),
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Ui { instance }) => controller::tui::run(&instance),
+        Some(Command::Status { instance }) => commands::status::run(&instance),
         // The main job: the default protocol (the paper's torque ramp) on the machine, or on the
         // embedded simulated plant when no machine answers.
         None => commands::run::run(commands::run::default_args()),

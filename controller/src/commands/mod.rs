@@ -5,3 +5,4 @@ mod bench_loop;
 pub mod bus;
 pub mod run;
 mod signals;
+pub mod status;

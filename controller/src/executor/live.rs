@@ -73,6 +73,11 @@ pub(super) fn update(
     }
     if live.safety != 2 {
         live.trip_cause = Text::default();
+    } else if live.trip_cause.as_str().is_empty()
+        && let SafetyState::Tripped { primary, .. } = out.state
+    {
+        // Tripped before any trip event of this run was seen (the start interlock).
+        live.trip_cause = Text::new(&super::describe_cause(&primary));
     }
     match protocol {
         Some(p) => {
