@@ -15,7 +15,7 @@ static CONFIG: LazyLock<Option<MasterConfig>> =
     LazyLock::new(|| BusMap::builtin().master_config(true).ok());
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(config) = BusMap::builtin().master_config(true) else {
+    let Some(config) = CONFIG.clone() else {
         return;
     };
     let mut master = Master::new(config);
