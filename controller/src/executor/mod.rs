@@ -345,13 +345,12 @@ impl CycleHandler for Executor {
         if let Some(f) = &self.stop_flag
             && f.swap(false, std::sync::atomic::Ordering::Relaxed)
         {
+            // Interrupted (Ctrl-C, SIGTERM): stop safely, run nothing more, and end once the
+            // drives have stopped, headless or serving a UI alike.
             self.operator_stop = true;
-            if self.exit_when_done {
-                // Interrupted: stop safely, run nothing more, end once the drives have stopped.
-                self.plan.clear();
-                self.finish_at_cycle
-                    .get_or_insert(info.cycle + TRIP_EXIT_CYCLES);
-            }
+            self.plan.clear();
+            self.finish_at_cycle
+                .get_or_insert(info.cycle + TRIP_EXIT_CYCLES);
         }
         if info.connection == Connection::Ready {
             self.start_next_planned(sample);
