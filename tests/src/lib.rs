@@ -3,9 +3,34 @@
 #![deny(missing_docs)]
 
 use std::{
+    io::{BufRead, BufReader},
     path::PathBuf,
-    process::{Child, Command},
+    process::{Child, Command, Stdio},
+    sync::{Mutex, MutexGuard},
+    time::Duration,
 };
+
+/// The bus every rig uses instead of a private `virtual:` bus, e.g. `socketcan:vcan0` in the VM
+/// suite (`tests/vm/run`). A shared bus carries one rig at a time (see [`Rig`]).
+pub const TEST_BUS_VAR: &str = "TBM_TEST_BUS";
+
+/// How much slower than this machine the tests may run (`TBM_TEST_SLOWDOWN`, default 1; the VM
+/// suite under software emulation sets more). Scales the bounded waits, never an assertion.
+pub fn slowdown() -> u32 {
+    std::env::var("TBM_TEST_SLOWDOWN")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n >= 1)
+        .unwrap_or(1)
+}
+
+/// `base` scaled by [`slowdown`].
+pub fn patience(base: Duration) -> Duration {
+    base * slowdown()
+}
+
+/// Held by a rig on a shared bus ([`TEST_BUS_VAR`]), so the tests of one binary take turns.
+static SHARED_BUS: Mutex<()> = Mutex::new(());
 
 /// The path of a workspace binary built next to this test (e.g. `tbm`), or a clear error.
 ///
@@ -74,13 +99,15 @@ impl Drop for KillOnDrop {
 
 /// A simulated plant (`tbm-sim`, lock-step) on a private virtual bus, and runs of `tbm` on it.
 pub struct Rig {
+    // Dropped first: the plant is killed before its folder goes.
+    sim: Option<KillOnDrop>,
     /// The iceoryx2 root of this test.
     pub root: IpcRoot,
-    /// `virtual:NAME`.
+    /// The bus URL (`virtual:NAME`, or [`TEST_BUS_VAR`]'s).
     pub bus: String,
     /// Where trials and logs go.
     pub out: PathBuf,
-    sim: Option<KillOnDrop>,
+    _shared: Option<MutexGuard<'static, ()>>,
 }
 
 /// What a `tbm run` left.
@@ -95,35 +122,63 @@ pub struct RunResult {
 }
 
 impl Rig {
-    /// Start `tbm-sim run --lockstep` with `sim_args` on a bus named after the test; the plant's
-    /// own bus log goes to `out/plant.log` (stamped with plant time).
+    /// Start `tbm-sim run --lockstep` with `sim_args` on a bus named after the test (or on
+    /// [`TEST_BUS_VAR`]'s bus, taking turns); the plant's own bus log goes to `out/plant.log`
+    /// (stamped with plant time). Returns once the plant is on the bus.
     pub fn start(test: &str, sim_args: &[&str]) -> Result<Self, String> {
+        let (bus, shared) = match std::env::var(TEST_BUS_VAR) {
+            Ok(bus) if !bus.is_empty() => {
+                let guard = SHARED_BUS.lock().unwrap_or_else(|p| p.into_inner());
+                (bus, Some(guard))
+            }
+            _ => {
+                let name: String = test
+                    .chars()
+                    .filter(|c| c.is_ascii_alphanumeric())
+                    .take(12)
+                    .collect();
+                (format!("virtual:{name}"), None)
+            }
+        };
         let root = IpcRoot::new(test);
         let out = root.path().join("out");
         std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
-        let name: String = test
-            .chars()
-            .filter(|c| c.is_ascii_alphanumeric())
-            .take(12)
-            .collect();
-        let bus = format!("virtual:{name}");
         let log = out.join("plant.log");
-        let sim = root
+        let mut sim = root
             .command("tbm-sim")?
             .args(["run", "--bus", &bus, "--lockstep", "--bus-log"])
             .arg(&log)
             .args(sim_args)
-            .stderr(std::process::Stdio::null())
-            .stdout(std::process::Stdio::null())
+            .env("RUST_LOG", "info")
+            .stderr(Stdio::piped())
+            .stdout(Stdio::null())
             .spawn()
             .map_err(|e| e.to_string())?;
-        // Let the plant attach before the controller's first frames.
-        std::thread::sleep(std::time::Duration::from_millis(300));
+        let stderr = sim.stderr.take().ok_or("tbm-sim stderr not piped")?;
+        let sim = KillOnDrop(sim);
+        // Wait until the plant says it is on the bus, so the controller's first frames reach it;
+        // then keep draining its log so it never blocks on a full pipe.
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut ready = Some(ready_tx);
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                if line.contains("plant on the bus") {
+                    if let Some(tx) = ready.take() {
+                        let _ = tx.send(());
+                    }
+                }
+            }
+        });
+        ready_rx
+            .recv_timeout(patience(Duration::from_secs(30)))
+            .map_err(|_| format!("tbm-sim did not come up on {bus}"))?;
         Ok(Self {
             root,
             bus,
             out,
-            sim: Some(KillOnDrop(sim)),
+            sim: Some(sim),
+            _shared: shared,
         })
     }
 

@@ -185,7 +185,7 @@ fn killed_controller_makes_the_drives_quick_stop() {
     let mut tbm = system_tests::KillOnDrop(tbm);
     // Wait (bounded) until the flexion is under way: rows labelled flexion in samples.csv.
     let mut flexing = false;
-    for _ in 0..400 {
+    for _ in 0..400 * system_tests::slowdown() {
         std::thread::sleep(std::time::Duration::from_millis(25));
         let Some(dir) = std::fs::read_dir(&trials)
             .ok()
@@ -205,15 +205,14 @@ fn killed_controller_makes_the_drives_quick_stop() {
     // Watch the bus from here (the plant's own log is buffered in a process we kill later).
     // SAFETY: only this test sets the variable, before it attaches; children get theirs explicitly.
     unsafe { std::env::set_var("TBM_IPC_ROOT", rig.root.path()) };
-    let name = rig.bus.trim_start_matches("virtual:").to_string();
-    let mut watch = firmware_bridge::bus::shm::ShmBus::attach(&name, &Default::default()).unwrap();
+    let mut watch = firmware_bridge::bus::open(&rig.bus, &Default::default()).unwrap();
     tbm.0.kill().unwrap(); // SIGKILL
     tbm.0.wait().unwrap();
     // Plant time runs on the wall clock 200 ms after the last SYNC; the consumer time is 300 ms.
     let mut emcy_8130 = [false; 2];
-    let end = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    let end = std::time::Instant::now() + system_tests::patience(std::time::Duration::from_secs(5));
     while std::time::Instant::now() < end && !(emcy_8130[0] && emcy_8130[1]) {
-        use firmware_bridge::bus::{Bus, BusEvent};
+        use firmware_bridge::bus::BusEvent;
         if let Ok(Some(BusEvent::Frame(f))) = watch.recv(std::time::Duration::from_millis(100)) {
             for (i, id) in [0x81u16, 0x82].iter().enumerate() {
                 if f.std_id() == Some(*id) && f.payload().starts_with(&[0x30, 0x81]) {

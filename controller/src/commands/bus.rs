@@ -1,4 +1,5 @@
-//! `tbm bus ...`: the socketcand gateway, a candump-format dump, and replay of a `bus.log`.
+//! `tbm bus ...`: the socketcand gateway, a candump-format dump, replay of a `bus.log`, and the
+//! frame-for-frame comparison of a node's log with a log of the whole bus.
 
 use std::{
     fs::File,
@@ -14,7 +15,7 @@ use clap::Subcommand;
 use firmware_bridge::{
     bus::{self, AttachOptions, BusEvent, BusUrl},
     gateway::{Gateway, GatewayConfig},
-    log::{LogWriter, ReplayPace, read_log, replay},
+    log::{LogEntry, LogWriter, ReplayPace, compare, read_log, replay},
 };
 
 /// A line for the operator on stderr; a closed stderr is not an error worth dying for.
@@ -66,6 +67,18 @@ pub enum BusCommand {
         #[arg(long)]
         fast: bool,
     },
+    /// Check that each LOG (a trial's bus.log) agrees frame for frame with REFERENCE, a log of the
+    /// whole bus (e.g. `candump -L vcan0`); exit 1 when one does not.
+    Compare {
+        /// The log of the whole bus (candump -l / -L format).
+        reference: PathBuf,
+        /// Node logs to find in it.
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// How far two frames of different senders may be interleaved differently.
+        #[arg(long, default_value_t = 8)]
+        window: usize,
+    },
 }
 
 /// Run a bus subcommand.
@@ -101,6 +114,11 @@ pub fn run(cmd: BusCommand) -> anyhow::Result<()> {
             count,
             seconds,
         } => dump(&bus, count, seconds),
+        BusCommand::Compare {
+            reference,
+            logs,
+            window,
+        } => compare_logs(&reference, &logs, window),
         BusCommand::Replay { bus, log, fast } => {
             let file =
                 File::open(&log).with_context(|| format!("cannot open {}", log.display()))?;
@@ -169,4 +187,70 @@ fn dump(url: &str, count: Option<u64>, seconds: Option<f64>) -> anyhow::Result<(
     }
     std::io::stdout().flush()?;
     Ok(())
+}
+
+fn read_entries(path: &std::path::Path) -> anyhow::Result<Vec<LogEntry>> {
+    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let (entries, torn) =
+        read_log(BufReader::new(file)).with_context(|| format!("{}", path.display()))?;
+    if let Some(t) = torn {
+        say!("tbm bus compare: {}: {t}", path.display());
+    }
+    Ok(entries)
+}
+
+fn compare_logs(
+    reference: &std::path::Path,
+    logs: &[PathBuf],
+    window: usize,
+) -> anyhow::Result<()> {
+    let bus = read_entries(reference)?;
+    let mut failed = 0;
+    for path in logs {
+        let log = read_entries(path)?;
+        let c = compare(&bus, &log, window);
+        let verdict = if c.agrees() { "agrees" } else { "DISAGREES" };
+        say!(
+            "tbm bus compare: {} {verdict} with {}: {}/{} frames matched in reference lines {}..{}, \
+             {} not on the bus, {} missed, max displacement {}",
+            path.display(),
+            reference.display(),
+            c.matched,
+            c.log_frames,
+            c.span.start + 1,
+            c.span.end,
+            c.not_on_bus.len(),
+            c.missed_by_log.len(),
+            c.max_displacement
+        );
+        for &i in c.not_on_bus.iter().take(5) {
+            say!(
+                "  not on the bus: log line {} {}",
+                i + 1,
+                frame_text(&log[i])
+            );
+        }
+        for &j in c.missed_by_log.iter().take(5) {
+            say!(
+                "  missed by the log: reference line {} {}",
+                j + 1,
+                frame_text(&bus[j])
+            );
+        }
+        if !c.agrees() {
+            failed += 1;
+        }
+    }
+    if failed > 0 {
+        bail!(
+            "{failed} of {} logs disagree with {}",
+            logs.len(),
+            reference.display()
+        );
+    }
+    Ok(())
+}
+
+fn frame_text(e: &LogEntry) -> String {
+    firmware_bridge::log::format_line(e.timestamp, &e.iface, &e.frame)
 }

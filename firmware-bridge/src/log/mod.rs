@@ -11,6 +11,10 @@ use std::{
     time::Duration,
 };
 
+mod compare;
+
+pub use compare::{Comparison, compare};
+
 use crate::{
     bus::{Bus, BusError},
     frame::{CanFrame, EFF_MASK, ERR_FLAG, ext_id, std_id},
