@@ -44,3 +44,64 @@ fn the_gateway_refuses_a_non_loopback_address() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("loopback only"));
 }
+
+#[test]
+fn lockstep_is_refused_on_an_interface_that_is_not_virtual() {
+    // No such interface: it cannot be shown to be a vcan, so it counts as the machine.
+    let out = tbm()
+        .args([
+            "run",
+            "--bus",
+            "socketcan:nosuchcan9",
+            "--lockstep",
+            "--subject",
+            "x",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--lockstep is for the simulated plant"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_bus_log_that_is_not_on_the_reference_bus_disagrees() {
+    let dir = std::env::temp_dir().join(format!("tbm-cli-compare-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let reference = dir.join("candump.log");
+    let good = dir.join("good.log");
+    let bad = dir.join("bad.log");
+    std::fs::write(
+        &reference,
+        "(1.000000) vcan0 080#\n(1.000100) vcan0 181#0102\n(1.000200) vcan0 201#03\n",
+    )
+    .unwrap();
+    std::fs::write(
+        &good,
+        "(1.000100) vcan0 181#0102\n(1.000200) vcan0 201#03\n",
+    )
+    .unwrap();
+    std::fs::write(&bad, "(1.000100) vcan0 181#0102\n(1.000200) vcan0 201#04\n").unwrap();
+    let run = |log: &std::path::Path| {
+        tbm()
+            .args(["bus", "compare"])
+            .arg(&reference)
+            .arg(log)
+            .output()
+            .unwrap()
+    };
+    let ok = run(&good);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let out = run(&bad);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("DISAGREES") && err.contains("201#04"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -81,9 +81,15 @@ impl IpcRoot {
     }
 }
 
+/// Set (to anything) to keep every test's folder, trials and logs included: the VM suite
+/// compares their `bus.log`s with candump's log of the interface.
+pub const KEEP_VAR: &str = "TBM_TEST_KEEP";
+
 impl Drop for IpcRoot {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
+        if std::env::var_os(KEEP_VAR).is_none() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
     }
 }
 

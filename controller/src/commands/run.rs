@@ -22,7 +22,7 @@ use controller::{
     safety::Limits,
 };
 use firmware_bridge::{
-    bus::{self, AttachOptions, BusUrl},
+    bus::{self, AttachOptions, BusUrl, socketcan},
     busmap::BusMap,
 };
 use protocols::protocol::{ProtocolSpec, SubjectSetup};
@@ -103,12 +103,31 @@ struct Plant {
 fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
     if let Some(url) = &args.bus {
         let parsed: BusUrl = url.parse()?;
-        let simulated = !matches!(parsed, BusUrl::SocketCan(_));
-        let banner = if simulated {
-            format!("SIMULATED PLANT on {url} (an external tbm-sim)")
-        } else {
-            format!("HARDWARE on {url}")
+        let banner;
+        let simulated = match &parsed {
+            BusUrl::SocketCan(iface) => match socketcan::interface_is_virtual(iface) {
+                Some(true) => {
+                    banner = format!(
+                        "SIMULATED PLANT on {url} (a virtual CAN interface: an external tbm-sim)"
+                    );
+                    true
+                }
+                _ => {
+                    banner = format!("HARDWARE on {url}");
+                    false
+                }
+            },
+            _ => {
+                banner = format!("SIMULATED PLANT on {url} (an external tbm-sim)");
+                true
+            }
         };
+        if args.lockstep && !simulated {
+            bail!(
+                "--lockstep is for the simulated plant (virtual: buses, vcan interfaces); \
+                 the machine on {url} runs in real time"
+            );
+        }
         return Ok(Plant {
             url: url.clone(),
             simulated,
@@ -202,14 +221,6 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         }
         None => ProtocolSpec::from_toml("protocol = \"torque_ramp\"\n")?,
     };
-    if args.lockstep
-        && args
-            .bus
-            .as_deref()
-            .is_some_and(|b| b.starts_with("socketcan:"))
-    {
-        bail!("--lockstep is for the simulated plant; the machine runs in real time");
-    }
     let plant = choose_plant(&args, &map)?;
     let lockstep = args.lockstep || (args.lockstep_if_simulated && plant.embedded.is_some());
     say(&format!("tbm: {}", plant.banner));

@@ -105,6 +105,18 @@ impl SocketCanBus {
     }
 }
 
+/// Whether `iface` is a virtual network device (vcan, vxcan: it lives under
+/// `/sys/devices/virtual/net/`), i.e. no machine is wired to it directly; `None` when there is no
+/// such interface. A virtual interface may still be bridged to hardware with `cangw`, which this
+/// cannot see.
+pub fn interface_is_virtual(iface: &str) -> Option<bool> {
+    if iface.is_empty() || iface.contains('/') || iface.starts_with('.') {
+        return None;
+    }
+    let path = std::fs::canonicalize(std::path::Path::new("/sys/class/net").join(iface)).ok()?;
+    Some(path.starts_with("/sys/devices/virtual/net"))
+}
+
 /// Convert a frame read from the kernel into ours.
 fn from_socketcan(frame: &socketcan::CanFrame) -> Option<CanFrame> {
     match frame {
@@ -182,13 +194,113 @@ impl Bus for SocketCanBus {
 mod tests {
     use super::*;
 
-    /// The interface the SocketCAN tests use, or why they skip.
+    /// The interface the SocketCAN tests use, or why they skip. Where `TBM_REQUIRE_SOCKETCAN` is
+    /// set (the VM suite, `tests/vm/run`), a missing interface fails the test instead.
     fn test_iface() -> Result<String, String> {
         let iface = std::env::var("TBM_TEST_CAN_IFACE").unwrap_or_else(|_| "vcan0".into());
         match CanSocket::open(&iface) {
             Ok(_) => Ok(iface),
-            Err(e) => Err(format!("SKIPPED socketcan tests: cannot open {iface}: {e}")),
+            Err(e) => {
+                let why = format!(
+                    "SKIPPED socketcan tests: cannot open {iface}: {e} (run them for real: bash tests/vm/run)"
+                );
+                assert!(
+                    std::env::var_os("TBM_REQUIRE_SOCKETCAN").is_none(),
+                    "TBM_REQUIRE_SOCKETCAN is set: {why}"
+                );
+                Err(why)
+            }
         }
+    }
+
+    /// Say why a test skips where `cargo test` shows it: the harness captures `eprintln!` of a
+    /// passing test, not writes to the stderr handle.
+    fn skip(why: &str) {
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr().lock(), "{why}");
+    }
+
+    /// Run `ip` (busybox or iproute2) on the test interface; only where the suite owns it.
+    fn ip_link(iface: &str, state: &str) {
+        let status = std::process::Command::new("ip")
+            .args(["link", "set", state, "dev", iface])
+            .status()
+            .expect("run ip");
+        assert!(status.success(), "ip link set {state} dev {iface}");
+    }
+
+    #[test]
+    fn error_frames_on_the_wire_are_reported_decoded() {
+        let iface = match test_iface() {
+            Ok(i) => i,
+            Err(why) => return skip(&why),
+        };
+        let mut bus = SocketCanBus::open(&iface, &AttachOptions::default()).unwrap();
+        // A vcan has no controller to raise error frames; a raw socket may inject one, and the
+        // kernel delivers it only to sockets that asked for error frames (as ours did).
+        let injector = CanSocket::open(&iface).unwrap();
+        let bus_off = socketcan::CanErrorFrame::new_error(0x40, &[0; 8]).unwrap();
+        injector
+            .write_frame(&socketcan::CanFrame::Error(bus_off))
+            .unwrap();
+        let passive =
+            socketcan::CanErrorFrame::new_error(0x04, &[0, 0x20, 0, 0, 0, 0, 0, 0]).unwrap();
+        injector
+            .write_frame(&socketcan::CanFrame::Error(passive))
+            .unwrap();
+        let mut seen = vec![];
+        while let Some(ev) = bus.recv(Duration::from_secs(2)).unwrap() {
+            if let BusEvent::Error(e, _) = ev {
+                seen.push(e);
+            }
+            if seen.len() == 2 {
+                break;
+            }
+        }
+        assert_eq!(
+            seen,
+            [
+                super::super::ControllerError::BusOff,
+                super::super::ControllerError::ErrorPassive
+            ]
+        );
+        // Sending an error frame ourselves is refused with a reason, not passed to the kernel.
+        let ours = CanFrame::error(0x40, [0; 8]).unwrap();
+        assert!(bus.send(&ours).is_err());
+    }
+
+    #[test]
+    fn an_interface_going_down_is_reported_as_bus_off() {
+        let iface = match test_iface() {
+            Ok(i) => i,
+            Err(why) => return skip(&why),
+        };
+        if std::env::var_os("TBM_REQUIRE_SOCKETCAN").is_none() {
+            return skip(&format!(
+                "SKIPPED interface-down test: it takes {iface} down; only the VM suite runs it"
+            ));
+        }
+        let mut bus = SocketCanBus::open(&iface, &AttachOptions::default()).unwrap();
+        ip_link(&iface, "down");
+        let result = bus.send(&CanFrame::std(0x123, &[1]).unwrap());
+        ip_link(&iface, "up");
+        let err = result.expect_err("send on a downed interface must fail");
+        assert_eq!(err.kind, BusErrorKind::BusOff, "{err}");
+        // Once up again, the same socket carries frames.
+        let mut peer = SocketCanBus::open(&iface, &AttachOptions::default()).unwrap();
+        let f = CanFrame::std(0x124, &[2]).unwrap();
+        bus.send(&f).unwrap();
+        assert_eq!(
+            peer.recv(Duration::from_secs(1)).unwrap(),
+            Some(BusEvent::Frame(f))
+        );
+    }
+
+    #[test]
+    fn loopback_is_virtual_and_a_missing_interface_is_unknown() {
+        assert_eq!(interface_is_virtual("lo"), Some(true));
+        assert_eq!(interface_is_virtual("nosuchcan9"), None);
+        assert_eq!(interface_is_virtual("../lo"), None);
     }
 
     #[test]
@@ -209,10 +321,7 @@ mod tests {
     fn vcan_round_trip_timeout_and_own_messages() {
         let iface = match test_iface() {
             Ok(i) => i,
-            Err(why) => {
-                eprintln!("{why}");
-                return;
-            }
+            Err(why) => return skip(&why),
         };
         let opts = AttachOptions::default();
         let mut a = SocketCanBus::open(&iface, &opts).unwrap();

@@ -48,14 +48,16 @@ pub fn compare(reference: &[LogEntry], log: &[LogEntry], window: usize) -> Compa
         return Comparison::default();
     };
     let mut best: Option<Comparison> = None;
-    // A start is any reference frame equal to the log's first frame.
-    let starts = reference
+    // A start is any reference frame equal to the log's first frame, nearest in time first (both
+    // logs are stamped by one wall clock when they come from one machine).
+    let mut starts: Vec<(std::time::Duration, usize)> = reference
         .iter()
         .enumerate()
         .filter(|(_, e)| e.frame == first.frame)
-        .map(|(i, _)| i)
-        .take(MAX_STARTS);
-    for start in starts {
+        .map(|(i, e)| (e.timestamp.abs_diff(first.timestamp), i))
+        .collect();
+    starts.sort_unstable();
+    for &(_, start) in starts.iter().take(MAX_STARTS) {
         let c = align(reference, log, start, window);
         if c.agrees() {
             return c;

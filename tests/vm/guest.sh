@@ -1,0 +1,60 @@
+#!/bin/sh
+# The VM suite inside the guest (started by /init, busybox sh): vcan0 up, candump recording it,
+# then every step below; one marker line per step on the serial console (/dev/console), each
+# step's output in /out/STEP.log, and TBM-VM-SUITE PASS or FAIL at the end.
+console() { echo "$*" >/dev/console; }
+FAILED=0
+step() { # NAME COMMAND...
+  name=$1; shift
+  t0=$(date +%s)
+  if "$@" >"/out/$name.log" 2>&1; then
+    console "TBM-VM-STEP $name PASS ($(( $(date +%s) - t0 )) s)"
+  else
+    console "TBM-VM-STEP $name FAIL (exit $?, $(( $(date +%s) - t0 )) s)"
+    FAILED=1
+  fi
+}
+
+vcan_up() {
+  ip link add dev vcan0 type vcan && ip link set up dev vcan0 && ip link show dev vcan0
+}
+step vcan vcan_up || true
+if ! ip link show dev vcan0 >/dev/null 2>&1; then
+  console "TBM-VM-SUITE FAIL (no vcan0)"
+  exit 1
+fi
+
+# candump (can-utils) records the interface from here on, in the -l format with timestamps.
+candump -L vcan0 >/out/candump.log 2>/out/candump.err &
+CANDUMP=$!
+sleep 1
+
+export TBM_TEST_CAN_IFACE=vcan0 TBM_REQUIRE_SOCKETCAN=1
+# The transport's own tests: round trip, receive timeout, recv_own_msgs, error frames, bus-off.
+step socketcan_transport /t/deps/firmware_bridge bus::socketcan --test-threads=1
+
+# The plant and the controller as an operator would run them.
+plant_and_controller() {
+  tbm-sim run --bus socketcan:vcan0 --lockstep --idle-ms 20000 >/out/plant.log 2>&1 &
+  sim=$!
+  for _ in $(seq 1 100); do grep -q "plant on the bus" /out/plant.log && break; sleep 0.2; done
+  rc=0
+  tbm run /t/protocols/ramp.toml --bus socketcan:vcan0 --lockstep --out /out/trials --subject vm01 || rc=1
+  tbm run /t/protocols/cyclic.toml --bus socketcan:vcan0 --lockstep --out /out/trials --subject vm02 \
+    --rom-flexion-deg=-25 || rc=1
+  kill "$sim"; wait "$sim"
+  ls /out/trials/*/samples.csv /out/trials/*/bus.log || rc=1
+  return $rc
+}
+step plant_and_controller plant_and_controller
+
+# The controller's system tests, the same as over virtual:, now over socketcan:vcan0.
+export TBM_TEST_BUS=socketcan:vcan0 TBM_TEST_SLOWDOWN=20 TBM_TEST_KEEP=1 TMPDIR=/out/system
+mkdir -p /out/system
+step protocols_lockstep /t/deps/protocols_lockstep --test-threads=1
+step safety_lockstep /t/deps/safety_lockstep --test-threads=1
+step command_bounds /t/deps/command_bounds --test-threads=1
+
+kill -INT "$CANDUMP"; wait "$CANDUMP"
+console "TBM-VM-STEP candump $(wc -l </out/candump.log) frames recorded"
+if [ "$FAILED" = 0 ]; then console "TBM-VM-SUITE PASS"; else console "TBM-VM-SUITE FAIL"; fi
