@@ -24,14 +24,17 @@ if ! ip link show dev vcan0 >/dev/null 2>&1; then
   exit 1
 fi
 
-# candump (can-utils) records the interface from here on, in the -l format with timestamps.
-candump -L vcan0 >/out/candump.log 2>/out/candump.err &
+export TBM_TEST_CAN_IFACE=vcan0 TBM_REQUIRE_SOCKETCAN=1
+# The transport's own tests: round trip, receive timeout, recv_own_msgs, error frames, bus-off
+# (one of them takes vcan0 down and up again, so candump starts after them).
+step socketcan_transport /t/deps/firmware_bridge bus::socketcan --test-threads=1
+
+# candump (can-utils) records the interface from here on, in the -l format with timestamps, into
+# RAM (a write per frame to the shared folder is too slow under emulation) with a large socket
+# buffer (-r), so that it keeps every frame while the guest is busy.
+candump -L -r 16777216 vcan0 >/tmp/candump.log 2>/out/candump.err &
 CANDUMP=$!
 sleep 1
-
-export TBM_TEST_CAN_IFACE=vcan0 TBM_REQUIRE_SOCKETCAN=1
-# The transport's own tests: round trip, receive timeout, recv_own_msgs, error frames, bus-off.
-step socketcan_transport /t/deps/firmware_bridge bus::socketcan --test-threads=1
 
 # The plant and the controller as an operator would run them.
 plant_and_controller() {
@@ -55,6 +58,12 @@ step protocols_lockstep /t/deps/protocols_lockstep --test-threads=1
 step safety_lockstep /t/deps/safety_lockstep --test-threads=1
 step command_bounds /t/deps/command_bounds --test-threads=1
 
-kill -INT "$CANDUMP"; wait "$CANDUMP"
-console "TBM-VM-STEP candump $(wc -l </out/candump.log) frames recorded"
+if kill -INT "$CANDUMP" 2>/dev/null; then
+  wait "$CANDUMP"
+  cp /tmp/candump.log /out/candump.log
+  console "TBM-VM-STEP candump PASS ($(wc -l </tmp/candump.log) frames recorded)"
+else
+  console "TBM-VM-STEP candump FAIL (it stopped early: $(cat /out/candump.err))"
+  FAILED=1
+fi
 if [ "$FAILED" = 0 ]; then console "TBM-VM-SUITE PASS"; else console "TBM-VM-SUITE FAIL"; fi

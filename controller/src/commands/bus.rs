@@ -75,8 +75,9 @@ pub enum BusCommand {
         /// Node logs to find in it.
         #[arg(required = true)]
         logs: Vec<PathBuf>,
-        /// How far two frames of different senders may be interleaved differently.
-        #[arg(long, default_value_t = 8)]
+        /// How far (in frames) two frames of different senders may be interleaved differently; a
+        /// node logs a received frame when it reads it, which can be after frames it sent since.
+        #[arg(long, default_value_t = 64)]
         window: usize,
     },
 }
