@@ -41,6 +41,13 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+    /// This machine's own scheduling gaps: a thread spinning on the clock, at real-time priority
+    /// where granted; the floor under every latency the other benches measure.
+    Machine {
+        /// Seconds to spin.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
     /// The receiving side of `tbm bench bus` (started by it).
     #[command(hide = true)]
     BusPeer {
@@ -57,6 +64,7 @@ pub enum BenchCommand {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Loop { seconds } => super::bench_loop::run(seconds),
+        BenchCommand::Machine { seconds } => super::bench_machine::run(seconds),
         BenchCommand::BusPeer { bus, spin_us } => {
             let mut b = bus::open(
                 &bus,

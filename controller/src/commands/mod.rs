@@ -2,6 +2,7 @@
 
 pub mod bench;
 mod bench_loop;
+mod bench_machine;
 pub mod bus;
 pub mod run;
 mod signals;
