@@ -41,6 +41,8 @@ enum Command {
         #[arg(long, default_value = "machine")]
         instance: String,
     },
+    /// Fit the passive torque-angle characteristic (eq. 2) of recorded trials and report it.
+    Analyze(commands::analyze::AnalyzeArgs),
     /// Benchmarks that print their numbers.
     Bench {
         #[command(subcommand)]
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
         Some(Command::Bus { command }) => commands::bus::run(command),
         Some(Command::Bench { command }) => commands::bench::run(command),
         Some(Command::Run(args)) => commands::run::run(args),
+        Some(Command::Analyze(args)) => commands::analyze::run(args),
         Some(Command::Ui { instance }) => controller::tui::run(&instance),
         Some(Command::Status { instance }) => commands::status::run(&instance),
         // The main job: the default protocol (the paper's torque ramp) on the machine, or on the

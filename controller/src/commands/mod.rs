@@ -1,5 +1,6 @@
 //! One module per `tbm` subcommand; each parses nothing itself and calls into the libraries.
 
+pub mod analyze;
 pub mod bench;
 mod bench_loop;
 pub mod bus;

@@ -16,9 +16,11 @@ pub mod figures;
 pub mod fit;
 pub mod lm;
 pub mod regression;
+pub mod report;
 pub mod savgol;
 pub mod stats;
 pub mod summary;
+pub mod synthetic;
 pub mod trial;
 
 pub use eq2::Eq2Params;

@@ -33,7 +33,7 @@ pub struct TestResult {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum StatsError {
     /// A sample is empty (or all paired differences are zero).
-    #[error("a sample is empty")]
+    #[error("a sample is empty (or every paired difference is zero)")]
     Empty,
     /// A value is NaN or infinite.
     #[error("non-finite value at index {0}")]

@@ -1,0 +1,183 @@
+//! `tbm analyze TRIAL_DIR...`: the paper's passive torque-angle characteristic of recorded trials.
+//!
+//! Reads each folder's `samples.csv` (and the subject from `trial.json`), runs
+//! [`protocols::analysis::characteristic::analyze`] and prints
+//! [`protocols::analysis::report`]'s table, or JSON (`--json`); writes the branch rows as CSV
+//! (`--csv`) and the plots (`--plots`). A trial that cannot be analysed gets its reason in the
+//! report; only input that cannot be read at all (no folder, no `samples.csv`, malformed rows)
+//! makes the exit code non-zero, after the readable trials were reported.
+
+mod plots;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use protocols::analysis::{
+    characteristic::{AnalysisOptions, TrialAnalysis, analyze},
+    fit::{FitOptions, Starts},
+    report::{self, Group, TrialInput},
+    trial::{Samples, read_trial_dir},
+};
+
+/// Arguments of `tbm analyze`.
+#[derive(Debug, Args)]
+pub struct AnalyzeArgs {
+    /// Trial folders (each with `samples.csv`, and `trial.json` for the subject).
+    #[arg(required = true)]
+    pub trials: Vec<PathBuf>,
+    /// Print the report as JSON on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every branch (fit, figures, status, reason) as CSV to this file.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Write plots (SVG and PNG) per trial into this folder: M against phi with both branches and
+    /// their fitted eq. (2) curves, and torque and angle over time.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// A group of subjects for the Mann-Whitney U comparison, `NAME=S1,S2,...` (give two).
+    #[arg(long = "group", value_name = "NAME=S1,S2")]
+    pub groups: Vec<String>,
+    /// Fit from the paper's single initial guess only (sect. 2.4.1 to the letter; default also
+    /// tries a small grid of starts and keeps the best).
+    #[arg(long)]
+    pub paper_starts: bool,
+}
+
+/// One trial that could be read.
+struct Loaded {
+    name: String,
+    subject: String,
+    samples: Samples,
+    analysis: TrialAnalysis,
+}
+
+fn parse_group(text: &str) -> anyhow::Result<Group> {
+    let Some((name, list)) = text.split_once('=') else {
+        bail!("--group {text:?}: expected NAME=S1,S2,...");
+    };
+    let subjects: Vec<String> = list
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .collect();
+    if name.trim().is_empty() || subjects.is_empty() {
+        bail!("--group {text:?}: expected NAME=S1,S2,...");
+    }
+    Ok(Group {
+        name: name.trim().to_string(),
+        subjects,
+    })
+}
+
+/// The subject in `trial.json`, or why it is not known.
+fn subject_of(dir: &Path) -> Result<String, String> {
+    let path = dir.join("trial.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    v.get("subject")
+        .and_then(|s| s.as_str())
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .ok_or_else(|| format!("{} names no subject", path.display()))
+}
+
+fn trial_name(dir: &Path) -> String {
+    dir.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string())
+}
+
+/// Run `tbm analyze`.
+pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
+    let groups = args
+        .groups
+        .iter()
+        .map(|g| parse_group(g))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let options = AnalysisOptions {
+        fit: FitOptions {
+            starts: if args.paper_starts {
+                Starts::Paper
+            } else {
+                Starts::PaperAndGrid
+            },
+        },
+        ..AnalysisOptions::default()
+    };
+    let mut loaded = Vec::new();
+    let mut unreadable = Vec::new();
+    let mut subject_notes = Vec::new();
+    for dir in &args.trials {
+        let samples = match read_trial_dir(dir) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("tbm analyze: {}: {e}", dir.display());
+                unreadable.push(dir.display().to_string());
+                continue;
+            }
+        };
+        let name = trial_name(dir);
+        let subject = subject_of(dir).unwrap_or_else(|why| {
+            subject_notes.push((
+                name.clone(),
+                format!("subject unknown ({why}); named after the folder"),
+            ));
+            name.clone()
+        });
+        let analysis = analyze(&samples, &options);
+        loaded.push(Loaded {
+            name,
+            subject,
+            samples,
+            analysis,
+        });
+    }
+    let inputs: Vec<TrialInput<'_>> = loaded
+        .iter()
+        .map(|l| TrialInput {
+            name: &l.name,
+            subject: &l.subject,
+            samples: &l.samples,
+            analysis: &l.analysis,
+        })
+        .collect();
+    let mut rep = report::build(&inputs, &groups);
+    for (trial, note) in subject_notes {
+        if let Some(t) = rep.trials.iter_mut().find(|t| t.trial == trial) {
+            t.notes.push(note);
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rep)?);
+    } else {
+        print!("{}", report::render_text(&rep));
+    }
+    if let Some(path) = &args.csv {
+        std::fs::write(path, report::branches_csv(&rep))
+            .with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("tbm analyze: branches written to {}", path.display());
+    }
+    if let Some(dir) = &args.plots {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for l in &loaded {
+            let written = plots::write_trial(dir, &l.name, &l.samples, &l.analysis, &options)
+                .with_context(|| format!("plotting {}", l.name))?;
+            for w in written {
+                eprintln!("tbm analyze: plot {}", w.display());
+            }
+        }
+    }
+    if !unreadable.is_empty() {
+        bail!(
+            "{} of {} trial folder(s) could not be read: {}",
+            unreadable.len(),
+            args.trials.len(),
+            unreadable.join(", ")
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,785 @@
+//! What `tbm analyze` reports, as data ([`Report`], serialisable for JSON) and as text: the table of
+//! branches per trial, the per-subject medians and quartiles with the paired flexion-extension test,
+//! and the comparison of subjects or groups (Mann-Whitney U, sect. 2.4.2).
+//!
+//! Every branch row carries a `status` (`accepted`, `rejected`, `failed`) and, unless accepted, the
+//! reason in words: a branch never shows as a silent zero. Values that do not exist are `None`
+//! (`-` in the table, empty in the CSV, `null` in JSON). Pure: the caller reads and writes files.
+//! [`summary_lines`] is the short form a UI shows after a trial.
+
+use serde::Serialize;
+
+use super::branches::BranchKind;
+use super::characteristic::{AngleSource, BranchAnalysis, TorqueSource, TrialAnalysis};
+use super::fit::{ACCEPT_R_NM, FitError};
+use super::stats::mann_whitney::mann_whitney_u;
+use super::stats::quantiles::{Quartiles, median};
+use super::stats::{PMethod, StatsError, TestResult};
+use super::summary::{BranchCounts, Quantity, summarize};
+use super::trial::Samples;
+
+/// Label of the torque a characteristic is of.
+pub fn torque_label(t: TorqueSource) -> &'static str {
+    match t {
+        TorqueSource::MachineA => {
+            "M_A: machine torque on axis A (not M_L4/5: eq. (1) needs the L4/5 joint centre, no marker data)"
+        }
+    }
+}
+
+/// Label of the angle a characteristic is plotted against.
+pub fn angle_label(a: AngleSource) -> &'static str {
+    match a {
+        AngleSource::Lumbar => "phi: lumbar angle",
+        AngleSource::MachineA => "phi_A: machine angle of axis A (no lumbar angle recorded)",
+    }
+}
+
+/// Word for a branch kind (as in `samples.csv`).
+pub fn kind_word(k: BranchKind) -> &'static str {
+    match k {
+        BranchKind::Flexion => "flexion",
+        BranchKind::Extension => "extension",
+    }
+}
+
+/// One branch: its fit, figures and status.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BranchRow {
+    /// Cycle number.
+    pub cycle: u32,
+    /// `flexion` or `extension`.
+    pub branch: &'static str,
+    /// First row of the branch in `samples.csv` (0 = first data row).
+    pub first_row: usize,
+    /// Samples in the branch.
+    pub n_samples: usize,
+    /// `accepted` (R < 0.6 N m), `rejected` (fitted, R too large) or `failed` (no fit).
+    pub status: &'static str,
+    /// Why the branch is not accepted.
+    pub reason: Option<String>,
+    /// `C`, N m deg^-nu.
+    pub c: Option<f64>,
+    /// `phi_TP`, deg.
+    pub phi_tp_deg: Option<f64>,
+    /// `nu`.
+    pub nu: Option<f64>,
+    /// `k_TP`, N m / deg.
+    pub k_tp: Option<f64>,
+    /// `M_TP`, N m.
+    pub m_tp_nm: Option<f64>,
+    /// `R`, median absolute residual, N m.
+    pub r_nm: Option<f64>,
+    /// Summed squared residuals, N² m².
+    pub sum_sq_nm2: Option<f64>,
+    /// Whether the widened second run was made.
+    pub second_run: Option<bool>,
+    /// `k_lin`, N m / deg.
+    pub k_lin: Option<f64>,
+    /// `k_TP+5`, N m / deg.
+    pub k_tp_plus5: Option<f64>,
+    /// `k_TP+15`, N m / deg.
+    pub k_tp_plus15: Option<f64>,
+    /// `k_M0`, N m / deg.
+    pub k_m0: Option<f64>,
+    /// `phi_M0`, deg.
+    pub phi_m0_deg: Option<f64>,
+    /// Why there is no `phi_M0` for a fitted branch.
+    pub phi_m0_note: Option<String>,
+}
+
+impl BranchRow {
+    /// The row of one analysed branch.
+    pub fn of(b: &BranchAnalysis) -> Self {
+        let mut row = BranchRow {
+            cycle: b.branch.cycle,
+            branch: kind_word(b.branch.kind),
+            first_row: b.branch.rows.start,
+            n_samples: b.branch.rows.len(),
+            status: "failed",
+            reason: None,
+            c: None,
+            phi_tp_deg: None,
+            nu: None,
+            k_tp: None,
+            m_tp_nm: None,
+            r_nm: None,
+            sum_sq_nm2: None,
+            second_run: None,
+            k_lin: None,
+            k_tp_plus5: None,
+            k_tp_plus15: None,
+            k_m0: None,
+            phi_m0_deg: None,
+            phi_m0_note: None,
+        };
+        match &b.outcome {
+            Err(e) => {
+                row.reason = Some(e.to_string());
+                // An unconverged fit keeps its last residual for the reader; not its parameters.
+                if let super::characteristic::BranchFailure::Fit(FitError::NoConvergence {
+                    fit,
+                    ..
+                }) = e
+                {
+                    row.r_nm = Some(fit.residual_median_nm);
+                }
+            }
+            Ok(f) => {
+                let fit = &f.fit;
+                row.status = if fit.accepted { "accepted" } else { "rejected" };
+                if !fit.accepted {
+                    row.reason = Some(format!(
+                        "R = {:.3} N m is not below {ACCEPT_R_NM} N m",
+                        fit.residual_median_nm
+                    ));
+                }
+                row.c = Some(fit.c);
+                row.phi_tp_deg = Some(fit.phi_tp_deg);
+                row.nu = Some(fit.nu);
+                row.k_tp = Some(fit.k_tp);
+                row.m_tp_nm = Some(fit.m_tp_nm);
+                row.r_nm = Some(fit.residual_median_nm);
+                row.sum_sq_nm2 = Some(fit.sum_sq_nm2);
+                row.second_run = Some(fit.second_run);
+                let g = &f.figures;
+                row.k_lin = Some(g.k_lin);
+                row.k_tp_plus5 = Some(g.k_tp_plus5);
+                row.k_tp_plus15 = Some(g.k_tp_plus15);
+                row.k_m0 = g.k_m0.ok();
+                row.phi_m0_deg = g.phi_m0_deg.ok();
+                row.phi_m0_note = g.phi_m0_deg.err().map(|e| e.to_string());
+            }
+        }
+        row
+    }
+}
+
+/// One analysed trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrialReport {
+    /// The trial folder as given.
+    pub trial: String,
+    /// Subject id (from `trial.json`).
+    pub subject: String,
+    /// What the torque is ([`torque_label`]).
+    pub torque: &'static str,
+    /// What the angle is ([`angle_label`]).
+    pub angle: &'static str,
+    /// Samples read.
+    pub samples: usize,
+    /// Remarks on the input: torn last line, missing values, no branches.
+    pub notes: Vec<String>,
+    /// Every branch in time order.
+    pub branches: Vec<BranchRow>,
+}
+
+/// Median and quartiles of one quantity over accepted branches of one kind.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    /// Accepted branches with a finite value.
+    pub n: usize,
+    /// 25 % quantile.
+    pub q1: f64,
+    /// Median.
+    pub median: f64,
+    /// 75 % quantile.
+    pub q3: f64,
+}
+
+/// A two-sided rank test, flattened.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Test {
+    /// `V` (signed-rank) or `U` (Mann-Whitney) of the first sample.
+    pub statistic: f64,
+    /// Two-sided p-value.
+    pub p: f64,
+    /// `exact` or `normal`.
+    pub method: &'static str,
+    /// Observations (pairs) used.
+    pub n: usize,
+}
+
+fn test_of(r: Result<TestResult, StatsError>) -> Result<Test, String> {
+    r.map(|t| Test {
+        statistic: t.statistic,
+        p: t.p_two_sided,
+        method: match t.method {
+            PMethod::Exact => "exact",
+            PMethod::Normal => "normal",
+        },
+        n: t.n_used,
+    })
+    .map_err(|e| e.to_string())
+}
+
+/// One quantity of a subject: flexion, extension and their paired comparison.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QuantityRow {
+    /// Name (`k_TP`, ...).
+    pub quantity: &'static str,
+    /// Unit.
+    pub unit: &'static str,
+    /// Over accepted flexion branches.
+    pub flexion: Option<Spread>,
+    /// Over accepted extension branches.
+    pub extension: Option<Spread>,
+    /// Wilcoxon signed-rank, flexion against extension of the same cycle; or why not.
+    pub paired: Result<Test, String>,
+}
+
+/// The summary of one subject over all its trials.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SubjectReport {
+    /// Subject id.
+    pub subject: String,
+    /// Trials included.
+    pub trials: Vec<String>,
+    /// Branches and accepted branches.
+    pub flexion_branches: usize,
+    /// Accepted flexion branches.
+    pub flexion_accepted: usize,
+    /// Extension branches.
+    pub extension_branches: usize,
+    /// Accepted extension branches.
+    pub extension_accepted: usize,
+    /// Quantities in the order of table 9.
+    pub quantities: Vec<QuantityRow>,
+}
+
+/// Mann-Whitney U of one quantity on one branch kind between two sets.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ComparisonRow {
+    /// Quantity name.
+    pub quantity: &'static str,
+    /// `flexion` or `extension`.
+    pub branch: &'static str,
+    /// The test, or why there is none.
+    pub test: Result<Test, String>,
+}
+
+/// A comparison between two subjects (their branches) or two groups (their subjects' medians).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// The first set's name.
+    pub a: String,
+    /// The second set's name.
+    pub b: String,
+    /// What is compared: `accepted branches` or `per-subject medians`.
+    pub basis: &'static str,
+    /// One row per quantity and branch kind.
+    pub rows: Vec<ComparisonRow>,
+}
+
+/// Everything `tbm analyze` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Per trial.
+    pub trials: Vec<TrialReport>,
+    /// Per subject.
+    pub subjects: Vec<SubjectReport>,
+    /// Between subjects or groups.
+    pub comparisons: Vec<Comparison>,
+    /// Why no comparison was made, when there is more than one subject.
+    pub comparison_note: Option<String>,
+}
+
+/// One trial given to [`build`].
+#[derive(Debug, Clone, Copy)]
+pub struct TrialInput<'a> {
+    /// Trial name (folder).
+    pub name: &'a str,
+    /// Subject id.
+    pub subject: &'a str,
+    /// The samples read.
+    pub samples: &'a Samples,
+    /// Their analysis.
+    pub analysis: &'a TrialAnalysis,
+}
+
+/// Name of a quantity as the paper writes it.
+pub fn quantity_name(q: Quantity) -> &'static str {
+    match q {
+        Quantity::C => "C",
+        Quantity::PhiTp => "phi_TP",
+        Quantity::Nu => "nu",
+        Quantity::MTp => "M_TP",
+        Quantity::KTp => "k_TP",
+        Quantity::KLin => "k_lin",
+        Quantity::KTpPlus5 => "k_TP+5",
+        Quantity::KTpPlus15 => "k_TP+15",
+        Quantity::KM0 => "k_M0",
+        Quantity::PhiM0 => "phi_M0",
+    }
+}
+
+/// Unit of a quantity.
+pub fn quantity_unit(q: Quantity) -> &'static str {
+    match q {
+        Quantity::C => "N m deg^-nu",
+        Quantity::PhiTp | Quantity::PhiM0 => "deg",
+        Quantity::Nu => "1",
+        Quantity::MTp => "N m",
+        _ => "N m/deg",
+    }
+}
+
+fn spread(q: Option<Quartiles>, n: usize) -> Option<Spread> {
+    q.map(|q| Spread {
+        n,
+        q1: q.q1,
+        median: q.median,
+        q3: q.q3,
+    })
+}
+
+fn accepted_values(branches: &[BranchAnalysis], q: Quantity, kind: BranchKind) -> Vec<f64> {
+    branches
+        .iter()
+        .filter(|b| b.branch.kind == kind)
+        .filter_map(|b| b.accepted().map(|f| q.of(f)))
+        .filter(|v| v.is_finite())
+        .collect()
+}
+
+/// The trial part of the report.
+pub fn trial_report(input: &TrialInput<'_>) -> TrialReport {
+    let s = input.samples;
+    let mut notes = Vec::new();
+    if let Some(line) = s.torn_last_line {
+        notes.push(format!(
+            "line {line} of samples.csv is torn (no newline) and was dropped"
+        ));
+    }
+    if !s.issues.is_empty() {
+        let first = &s.issues[0];
+        notes.push(format!(
+            "{} missing or non-finite values (first: line {}, {})",
+            s.issues.len(),
+            first.line,
+            first.column
+        ));
+    }
+    if s.is_empty() {
+        notes.push("no samples".into());
+    } else if input.analysis.branches.is_empty() {
+        notes.push(
+            "no flexion or extension branches: not a cyclic trial, or stopped before its first cycle"
+                .into(),
+        );
+    }
+    TrialReport {
+        trial: input.name.to_string(),
+        subject: input.subject.to_string(),
+        torque: torque_label(input.analysis.torque),
+        angle: angle_label(input.analysis.angle),
+        samples: s.len(),
+        notes,
+        branches: input.analysis.branches.iter().map(BranchRow::of).collect(),
+    }
+}
+
+fn subject_report(
+    subject: &str,
+    trials: Vec<String>,
+    branches: &[BranchAnalysis],
+) -> SubjectReport {
+    let (counts, table): (BranchCounts, _) = summarize(branches);
+    let quantities = table
+        .into_iter()
+        .map(|s| QuantityRow {
+            quantity: quantity_name(s.quantity),
+            unit: quantity_unit(s.quantity),
+            flexion: spread(
+                s.flexion,
+                accepted_values(branches, s.quantity, BranchKind::Flexion).len(),
+            ),
+            extension: spread(
+                s.extension,
+                accepted_values(branches, s.quantity, BranchKind::Extension).len(),
+            ),
+            paired: test_of(s.paired),
+        })
+        .collect();
+    SubjectReport {
+        subject: subject.to_string(),
+        trials,
+        flexion_branches: counts.flexion,
+        flexion_accepted: counts.flexion_accepted,
+        extension_branches: counts.extension,
+        extension_accepted: counts.extension_accepted,
+        quantities,
+    }
+}
+
+/// A named set of subjects, for the comparison between groups.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Group {
+    /// Group name.
+    pub name: String,
+    /// Its subjects.
+    pub subjects: Vec<String>,
+}
+
+/// Build the whole report. With exactly two `groups`, the groups are compared on their subjects'
+/// medians (as the paper compares the sexes); with no groups and exactly two subjects, the two
+/// subjects are compared on their accepted branches.
+pub fn build(inputs: &[TrialInput<'_>], groups: &[Group]) -> Report {
+    let trials: Vec<TrialReport> = inputs.iter().map(trial_report).collect();
+    let mut subjects_in_order: Vec<&str> = Vec::new();
+    for t in inputs {
+        if !subjects_in_order.contains(&t.subject) {
+            subjects_in_order.push(t.subject);
+        }
+    }
+    // Branches of a subject over its trials, with cycle numbers made unique per trial so that the
+    // paired test pairs flexion and extension of the same cycle of the same trial.
+    let branches_of = |subject: &str| -> Vec<BranchAnalysis> {
+        let mut out = Vec::new();
+        let mut offset = 0u32;
+        for t in inputs.iter().filter(|t| t.subject == subject) {
+            let max = t.analysis.branches.iter().map(|b| b.branch.cycle).max();
+            for b in &t.analysis.branches {
+                let mut b = b.clone();
+                b.branch.cycle = b.branch.cycle.saturating_add(offset);
+                out.push(b);
+            }
+            offset = offset.saturating_add(max.map_or(0, |m| m.saturating_add(1)));
+        }
+        out
+    };
+    let per_subject: Vec<(String, Vec<BranchAnalysis>)> = subjects_in_order
+        .iter()
+        .map(|s| (s.to_string(), branches_of(s)))
+        .collect();
+    let subjects: Vec<SubjectReport> = per_subject
+        .iter()
+        .map(|(s, b)| {
+            let trials = inputs
+                .iter()
+                .filter(|t| t.subject == s)
+                .map(|t| t.name.to_string())
+                .collect();
+            subject_report(s, trials, b)
+        })
+        .collect();
+
+    let mut comparisons = Vec::new();
+    let mut comparison_note = None;
+    let kinds = [BranchKind::Flexion, BranchKind::Extension];
+    if groups.len() == 2 {
+        let medians = |g: &Group, q: Quantity, kind: BranchKind| -> Vec<f64> {
+            per_subject
+                .iter()
+                .filter(|(s, _)| g.subjects.contains(s))
+                .filter_map(|(_, b)| median(&accepted_values(b, q, kind)))
+                .collect()
+        };
+        let rows = Quantity::ALL
+            .into_iter()
+            .flat_map(|q| kinds.into_iter().map(move |k| (q, k)))
+            .map(|(q, k)| ComparisonRow {
+                quantity: quantity_name(q),
+                branch: kind_word(k),
+                test: test_of(mann_whitney_u(
+                    &medians(&groups[0], q, k),
+                    &medians(&groups[1], q, k),
+                )),
+            })
+            .collect();
+        comparisons.push(Comparison {
+            a: groups[0].name.clone(),
+            b: groups[1].name.clone(),
+            basis: "per-subject medians",
+            rows,
+        });
+    } else if !groups.is_empty() {
+        comparison_note = Some(format!(
+            "{} groups given; the Mann-Whitney U comparison needs exactly two",
+            groups.len()
+        ));
+    } else if per_subject.len() == 2 {
+        let (a, b) = (&per_subject[0], &per_subject[1]);
+        let rows = Quantity::ALL
+            .into_iter()
+            .flat_map(|q| kinds.into_iter().map(move |k| (q, k)))
+            .map(|(q, k)| ComparisonRow {
+                quantity: quantity_name(q),
+                branch: kind_word(k),
+                test: test_of(mann_whitney_u(
+                    &accepted_values(&a.1, q, k),
+                    &accepted_values(&b.1, q, k),
+                )),
+            })
+            .collect();
+        comparisons.push(Comparison {
+            a: a.0.clone(),
+            b: b.0.clone(),
+            basis: "accepted branches",
+            rows,
+        });
+    } else if per_subject.len() > 2 {
+        comparison_note = Some(format!(
+            "{} subjects: name two groups (--group NAME=S1,S2,...) to compare them",
+            per_subject.len()
+        ));
+    }
+    Report {
+        trials,
+        subjects,
+        comparisons,
+        comparison_note,
+    }
+}
+
+fn num(v: Option<f64>, width: usize, prec: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:>width$.prec$}"),
+        _ => format!("{:>width$}", "-"),
+    }
+}
+
+/// The report as a readable text table.
+pub fn render_text(report: &Report) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    for t in &report.trials {
+        let _ = writeln!(
+            o,
+            "trial {}  subject {}  {} samples",
+            t.trial, t.subject, t.samples
+        );
+        let _ = writeln!(o, "  torque: {}", t.torque);
+        let _ = writeln!(o, "  angle:  {}", t.angle);
+        for n in &t.notes {
+            let _ = writeln!(o, "  note: {n}");
+        }
+        if t.branches.is_empty() {
+            let _ = writeln!(o);
+            continue;
+        }
+        let _ = writeln!(
+            o,
+            "  {:>5} {:<9} {:>4} {:>9} {:>8} {:>6} {:>7} {:>7} {:>6}  {:<8} {:>7} {:>7} {:>7} {:>7} {:>8}",
+            "cycle",
+            "branch",
+            "n",
+            "C",
+            "phi_TP",
+            "nu",
+            "k_TP",
+            "M_TP",
+            "R",
+            "status",
+            "k_lin",
+            "k_TP+5",
+            "k_TP+15",
+            "k_M0",
+            "phi_M0"
+        );
+        for b in &t.branches {
+            let _ = writeln!(
+                o,
+                "  {:>5} {:<9} {:>4} {} {} {} {} {} {}  {:<8} {} {} {} {} {}",
+                b.cycle,
+                b.branch,
+                b.n_samples,
+                num(b.c, 9, 5),
+                num(b.phi_tp_deg, 8, 2),
+                num(b.nu, 6, 3),
+                num(b.k_tp, 7, 4),
+                num(b.m_tp_nm, 7, 3),
+                num(b.r_nm, 6, 3),
+                b.status,
+                num(b.k_lin, 7, 4),
+                num(b.k_tp_plus5, 7, 4),
+                num(b.k_tp_plus15, 7, 4),
+                num(b.k_m0, 7, 4),
+                num(b.phi_m0_deg, 8, 2),
+            );
+            if let Some(r) = &b.reason {
+                let _ = writeln!(o, "        {:<9} cycle {}: {r}", b.branch, b.cycle);
+            }
+        }
+        let _ = writeln!(o);
+    }
+    for s in &report.subjects {
+        let _ = writeln!(
+            o,
+            "subject {}  ({} trial(s)): flexion {}/{} accepted, extension {}/{} accepted",
+            s.subject,
+            s.trials.len(),
+            s.flexion_accepted,
+            s.flexion_branches,
+            s.extension_accepted,
+            s.extension_branches
+        );
+        let _ = writeln!(
+            o,
+            "  {:<8} {:<12} {:>36}  {:>36}  {}",
+            "",
+            "unit",
+            "flexion median [q1, q3] (n)",
+            "extension median [q1, q3] (n)",
+            "flexion vs extension (signed-rank)"
+        );
+        for q in &s.quantities {
+            let sp = |v: &Option<Spread>| match v {
+                Some(x) => format!("{:.4} [{:.4}, {:.4}] ({})", x.median, x.q1, x.q3, x.n),
+                None => "-".to_string(),
+            };
+            let paired = match &q.paired {
+                Ok(t) => format!(
+                    "p = {:.4} (V = {}, n = {}, {})",
+                    t.p, t.statistic, t.n, t.method
+                ),
+                Err(e) => format!("- ({e})"),
+            };
+            let _ = writeln!(
+                o,
+                "  {:<8} {:<12} {:>36}  {:>36}  {paired}",
+                q.quantity,
+                q.unit,
+                sp(&q.flexion),
+                sp(&q.extension)
+            );
+        }
+        let _ = writeln!(o);
+    }
+    for c in &report.comparisons {
+        let _ = writeln!(o, "{} vs {} (Mann-Whitney U on {}):", c.a, c.b, c.basis);
+        for r in &c.rows {
+            let t = match &r.test {
+                Ok(t) => format!(
+                    "U = {}, p = {:.4} ({}, n = {})",
+                    t.statistic, t.p, t.method, t.n
+                ),
+                Err(e) => format!("- ({e})"),
+            };
+            let _ = writeln!(o, "  {:<8} {:<9} {t}", r.quantity, r.branch);
+        }
+    }
+    if let Some(n) = &report.comparison_note {
+        let _ = writeln!(o, "no comparison: {n}");
+    }
+    o
+}
+
+/// All branch rows of all trials as CSV (one header line; trial and subject in the first columns).
+pub fn branches_csv(report: &Report) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = [
+        "trial",
+        "subject",
+        "torque",
+        "angle",
+        "cycle",
+        "branch",
+        "first_row",
+        "n_samples",
+        "status",
+        "reason",
+        "c",
+        "phi_tp_deg",
+        "nu",
+        "k_tp",
+        "m_tp_nm",
+        "r_nm",
+        "sum_sq_nm2",
+        "second_run",
+        "k_lin",
+        "k_tp_plus5",
+        "k_tp_plus15",
+        "k_m0",
+        "phi_m0_deg",
+        "phi_m0_note",
+    ];
+    let _ = w.write_record(header);
+    let f = |v: Option<f64>| {
+        v.filter(|x| x.is_finite())
+            .map_or(String::new(), |x| format!("{x}"))
+    };
+    for t in &report.trials {
+        for b in &t.branches {
+            let _ = w.write_record([
+                t.trial.clone(),
+                t.subject.clone(),
+                t.torque.to_string(),
+                t.angle.to_string(),
+                b.cycle.to_string(),
+                b.branch.to_string(),
+                b.first_row.to_string(),
+                b.n_samples.to_string(),
+                b.status.to_string(),
+                b.reason.clone().unwrap_or_default(),
+                f(b.c),
+                f(b.phi_tp_deg),
+                f(b.nu),
+                f(b.k_tp),
+                f(b.m_tp_nm),
+                f(b.r_nm),
+                f(b.sum_sq_nm2),
+                b.second_run.map_or(String::new(), |v| v.to_string()),
+                f(b.k_lin),
+                f(b.k_tp_plus5),
+                f(b.k_tp_plus15),
+                f(b.k_m0),
+                f(b.phi_m0_deg),
+                b.phi_m0_note.clone().unwrap_or_default(),
+            ]);
+        }
+    }
+    String::from_utf8(w.into_inner().unwrap_or_default()).unwrap_or_default()
+}
+
+/// A few lines summing up one trial's analysis, for a UI after the trial: what was fitted, how
+/// many branches were accepted, and the median `k_TP`, `k_TP+15` and `phi_M0` per branch kind.
+pub fn summary_lines(analysis: &TrialAnalysis) -> Vec<String> {
+    let mut out = vec![format!(
+        "{} against {}",
+        torque_label(analysis.torque),
+        angle_label(analysis.angle)
+    )];
+    if analysis.branches.is_empty() {
+        out.push("no flexion or extension branches to fit".into());
+        return out;
+    }
+    let (counts, table) = summarize(&analysis.branches);
+    out.push(format!(
+        "accepted (R < {ACCEPT_R_NM} N m): flexion {}/{}, extension {}/{}",
+        counts.flexion_accepted, counts.flexion, counts.extension_accepted, counts.extension
+    ));
+    for q in [Quantity::KTp, Quantity::KTpPlus15, Quantity::PhiM0] {
+        if let Some(s) = table.iter().find(|s| s.quantity == q) {
+            let m =
+                |v: Option<Quartiles>| v.map_or("-".to_string(), |x| format!("{:.3}", x.median));
+            out.push(format!(
+                "{} ({}): flexion {}, extension {} (medians)",
+                quantity_name(q),
+                quantity_unit(q),
+                m(s.flexion),
+                m(s.extension)
+            ));
+        }
+    }
+    let failed: Vec<String> = analysis
+        .branches
+        .iter()
+        .filter(|b| b.accepted().is_none())
+        .take(3)
+        .map(|b| {
+            let row = BranchRow::of(b);
+            format!(
+                "{} {}: {}",
+                row.branch,
+                row.cycle,
+                row.reason.unwrap_or_else(|| row.status.to_string())
+            )
+        })
+        .collect();
+    out.extend(failed);
+    out
+}
+
+#[cfg(test)]
+mod tests;
