@@ -97,21 +97,20 @@ impl Eq2Params {
         let x = phi_deg - self.phi_tp_deg;
         let ax = x.abs();
         let s = sign0(x);
-        let (power, d_nu) = if ax == 0.0 {
-            (0.0, 0.0)
+        let (abs_power, power, d_nu) = if ax == 0.0 {
+            (0.0, 0.0, 0.0)
         } else {
             let p = ax.powf(self.nu);
-            (s * p, self.c * s * p * ax.ln())
+            (p, s * p, self.c * s * p * ax.ln())
         };
-        let ax_floor = if self.nu < 1.0 {
-            ax.max(JACOBIAN_X_FLOOR_DEG)
-        } else {
-            ax
-        };
-        let power_slope = if self.nu == 0.0 || ax_floor == 0.0 {
+        let floored = self.nu < 1.0 && ax < JACOBIAN_X_FLOOR_DEG;
+        let power_slope = if self.nu == 0.0 || (ax == 0.0 && !floored) {
             0.0
+        } else if floored {
+            self.c * self.nu * JACOBIAN_X_FLOOR_DEG.powf(self.nu - 1.0)
         } else {
-            self.c * self.nu * ax_floor.powf(self.nu - 1.0)
+            // |x|^(nu - 1) = |x|^nu / |x|: one power per sample instead of two.
+            self.c * self.nu * abs_power / ax
         };
         let m = self.c * power + self.k_tp * x + self.m_tp_nm;
         (m, [power, -(power_slope + self.k_tp), d_nu, x, 1.0])
