@@ -316,12 +316,12 @@ fn our_fit_matches_octave_lsqcurvefit() {
             continue;
         }
         let b = bounds_of(phi, m);
-        for i in 0..5 {
+        for (i, (ours_i, oct_i)) in q.iter().zip(&oct.p).enumerate() {
             let floor = PARAM_ABS_OF_BOUNDS * (b.upper[i] - b.lower[i]);
-            if !close(q[i], oct.p[i], floor) {
+            if !close(*ours_i, *oct_i, floor) {
                 failures.push(format!(
-                    "{}: parameter {i}: ours {} octave {} (S {} and {})",
-                    case.name, q[i], oct.p[i], ours.sum_sq_nm2, oct.sum_sq
+                    "{}: parameter {i}: ours {ours_i} octave {oct_i} (S {} and {})",
+                    case.name, ours.sum_sq_nm2, oct.sum_sq
                 ));
             }
         }

@@ -616,12 +616,8 @@ pub fn render_text(report: &Report) -> String {
         );
         let _ = writeln!(
             o,
-            "  {:<8} {:<12} {:>36}  {:>36}  {}",
-            "",
-            "unit",
-            "flexion median [q1, q3] (n)",
-            "extension median [q1, q3] (n)",
-            "flexion vs extension (signed-rank)"
+            "  {:<8} {:<12} {:>36}  {:>36}  flexion vs extension (signed-rank)",
+            "quantity", "unit", "flexion median [q1, q3] (n)", "extension median [q1, q3] (n)"
         );
         for q in &s.quantities {
             let sp = |v: &Option<Spread>| match v {
