@@ -240,3 +240,110 @@ fn unreadable_input_is_a_clear_error_and_the_rest_is_still_reported() {
         "no trial.json: {stdout}"
     );
 }
+
+/// A marker file on its own clock (starting at `clock0_s`), with the sync edge at the trial's
+/// sync-pulse time, the L4/5 centre fixed at `l45`, covering the trial from `from_s` on.
+fn marker_csv(trial: &Path, clock0_s: f64, from_s: f64, l45: [f64; 2]) -> String {
+    let events = std::fs::read_to_string(trial.join("events.jsonl")).unwrap();
+    let sync_t = events
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v["event"] == "sync_pulse")
+        .and_then(|v| v["t_s"].as_f64())
+        .expect("the trial records its sync pulse");
+    // Marker clock = trial clock + offset; the pulse is high for 0.1 s.
+    let offset = clock0_s + 1.0 - sync_t;
+    let mut out = String::from("t_s,sync,l45_x_m,l45_y_m\n");
+    let mut t = clock0_s;
+    while t < clock0_s + 60.0 {
+        let trial_t = t - offset;
+        let sync = (trial_t >= sync_t && trial_t < sync_t + 0.1) as u8;
+        // Before `from_s` only the pulse is recorded, no marker positions.
+        let (x, y) = if trial_t >= from_s {
+            (l45[0].to_string(), l45[1].to_string())
+        } else {
+            (String::new(), String::new())
+        };
+        out.push_str(&format!("{t:.3},{sync},{x},{y}\n"));
+        t += 0.01;
+    }
+    out
+}
+
+#[test]
+fn markers_aligned_by_the_sync_pulse_give_the_joint_torque_by_eq_1() {
+    let rig = Rig::start("analyzemk", &[]).unwrap();
+    let trial = record_cyclic(&rig);
+    let geometry = write_file(
+        &rig.out,
+        "machine.toml",
+        "ab_m = 0.30\nbs_m = 0.55\nk_in_table_m = [-0.17, -0.06]\n",
+    );
+    let run = |markers: &str| {
+        let file = write_file(&rig.out, "markers.csv", markers);
+        json_of(&analyze(
+            &rig.root,
+            &[
+                trial.as_os_str(),
+                "--json".as_ref(),
+                "--markers".as_ref(),
+                file.as_ref(),
+                "--geometry".as_ref(),
+                geometry.as_ref(),
+            ],
+        ))
+    };
+    let plain = json_of(&analyze(&rig.root, &[trial.as_os_str(), "--json".as_ref()]));
+    let k_lin = |j: &serde_json::Value, i: usize| j["trials"][0]["branches"][i]["k_lin"].as_f64();
+
+    // L4/5 on axis A: eq. (1) gives M_A back, so the fits agree with the plain analysis.
+    let at_a = run(&marker_csv(&trial, 5000.0, f64::NEG_INFINITY, [0.0, 0.0]));
+    assert!(
+        at_a["trials"][0]["torque"]
+            .as_str()
+            .unwrap()
+            .starts_with("M_L4/5")
+    );
+    for i in 0..4 {
+        let (a, b) = (k_lin(&plain, i), k_lin(&at_a, i));
+        if let (Some(a), Some(b)) = (a, b) {
+            assert!((a - b).abs() <= 1e-6 * a.abs(), "branch {i}: {a} vs {b}");
+        } else {
+            assert_eq!(a, b, "branch {i}");
+        }
+    }
+
+    // L4/5 elsewhere: another lever arm, another characteristic.
+    let off = run(&marker_csv(&trial, 5000.0, f64::NEG_INFINITY, [0.05, 0.0]));
+    let (a, b) = (k_lin(&plain, 0).unwrap(), k_lin(&off, 0).unwrap());
+    assert!((b / a - 1.0).abs() > 0.1, "{a} vs {b}");
+
+    // Marker positions only from t = 5 s: the first branch lacks them and says so.
+    let late = run(&marker_csv(&trial, 5000.0, 5.0, [0.0, 0.0]));
+    let b0 = &late["trials"][0]["branches"][0];
+    assert_eq!(b0["status"], "failed", "{b0}");
+    assert!(b0["reason"].as_str().unwrap().contains("missing"), "{b0}");
+
+    // A marker file without a sync edge is an error, not a silent misalignment.
+    let file = write_file(
+        &rig.out,
+        "nosync.csv",
+        "t_s,sync,l45_x_m,l45_y_m\n0,0,0,0\n1,0,0,0\n",
+    );
+    let out = analyze(
+        &rig.root,
+        &[
+            trial.as_os_str(),
+            "--markers".as_ref(),
+            file.as_ref(),
+            "--geometry".as_ref(),
+            geometry.as_ref(),
+        ],
+    );
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("no rising edge of the sync pulse"),
+        "{stderr}"
+    );
+}

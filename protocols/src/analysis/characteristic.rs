@@ -5,9 +5,10 @@
 //! branches ([`split_branches`]) and fitted ([`fit_branch_with`]). Every branch gets either a fit or
 //! a reason, never a silent zero.
 //!
-//! The torque is the machine torque `M_A` (`torque_a_nm`): the inverse statics of eq. (1), which
-//! turns it into `M_L4/5`, needs the machine geometry and the L4/5 joint centre and is not done
-//! here, so results are labelled [`TorqueSource::MachineA`]. The angle is the lumbar angle when the
+//! The torque is the machine torque `M_A` (`torque_a_nm`, [`analyze`], labelled
+//! [`TorqueSource::MachineA`]) unless the caller has `M_L4/5` from the inverse statics of eq. (1),
+//! which needs the machine geometry and the L4/5 joint centre from marker data ([`analyze_torque`]
+//! with [`TorqueSource::JointL45`]). The angle is the lumbar angle when the
 //! trial has one, else the machine angle `phi_A` ([`AngleSource`]).
 
 use super::branches::{Branch, split_branches};
@@ -30,6 +31,9 @@ pub enum AngleSource {
 pub enum TorqueSource {
     /// `torque_a_nm`, the strain gauge on axis A; not yet `M_L4/5` (eq. 1 not applied).
     MachineA,
+    /// `M_L4/5` by eq. (1) ([`statics`](super::statics)) from `M_A`, the machine geometry and the
+    /// L4/5 joint centre of the marker data.
+    JointL45,
 }
 
 /// Analysis settings.
@@ -110,8 +114,24 @@ pub struct TrialAnalysis {
     pub branches: Vec<BranchAnalysis>,
 }
 
-/// Smooth, split and fit a trial.
+/// Smooth, split and fit a trial's machine torque `M_A`.
 pub fn analyze(samples: &Samples, options: &AnalysisOptions) -> TrialAnalysis {
+    analyze_torque(
+        samples,
+        &samples.torque_a_nm,
+        TorqueSource::MachineA,
+        options,
+    )
+}
+
+/// Smooth, split and fit `torque_nm` (one value per sample, e.g. `M_L4/5` from
+/// [`statics::joint_torque_series`](super::statics::joint_torque_series)), labelled `source`.
+pub fn analyze_torque(
+    samples: &Samples,
+    torque_nm: &[f64],
+    source: TorqueSource,
+    options: &AnalysisOptions,
+) -> TrialAnalysis {
     let angle = options.angle.unwrap_or(if samples.has_lumbar() {
         AngleSource::Lumbar
     } else {
@@ -122,7 +142,7 @@ pub fn analyze(samples: &Samples, options: &AnalysisOptions) -> TrialAnalysis {
         AngleSource::MachineA => &samples.angle_a_deg,
     };
     let phi = savgol::smooth_finite_runs(raw_angle, options.angle_window);
-    let torque = savgol::smooth_finite_runs(&samples.torque_a_nm, options.torque_window);
+    let torque = savgol::smooth_finite_runs(torque_nm, options.torque_window);
     let n = phi.len().min(torque.len());
     let branches = split_branches(&samples.cycle, &samples.phase)
         .into_iter()
@@ -150,7 +170,7 @@ pub fn analyze(samples: &Samples, options: &AnalysisOptions) -> TrialAnalysis {
         .collect();
     TrialAnalysis {
         angle,
-        torque: TorqueSource::MachineA,
+        torque: source,
         branches,
     }
 }

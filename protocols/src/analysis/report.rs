@@ -24,6 +24,9 @@ pub fn torque_label(t: TorqueSource) -> &'static str {
         TorqueSource::MachineA => {
             "M_A: machine torque on axis A (not M_L4/5: eq. (1) needs the L4/5 joint centre, no marker data)"
         }
+        TorqueSource::JointL45 => {
+            "M_L4/5: joint torque by eq. (1) from M_A, the machine geometry and the marker L4/5 joint centre"
+        }
     }
 }
 

@@ -14,9 +14,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::Args;
 use protocols::analysis::{
-    characteristic::{AnalysisOptions, TrialAnalysis, analyze},
+    characteristic::{AnalysisOptions, TorqueSource, TrialAnalysis, analyze, analyze_torque},
     fit::{FitOptions, Starts},
+    markers::read_markers,
     report::{self, Group, TrialInput},
+    statics::{MachineGeometry, joint_torque_series},
     trial::{Samples, read_trial_dir},
 };
 
@@ -36,6 +38,13 @@ pub struct AnalyzeArgs {
     /// their fitted eq. (2) curves, and torque and angle over time.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
+    /// Marker data of the (single) trial: CSV with `t_s,sync,l45_x_m,l45_y_m` on the motion-capture
+    /// clock, aligned by the sync pulse; the characteristic is then of `M_L4/5` by eq. (1).
+    #[arg(long, value_name = "FILE", requires = "geometry")]
+    pub markers: Option<PathBuf>,
+    /// The machine's dimensions for eq. (1), TOML: `ab_m`, `bs_m`, `k_in_table_m = [x, y]`.
+    #[arg(long, value_name = "FILE")]
+    pub geometry: Option<PathBuf>,
     /// A group of subjects for the Mann-Whitney U comparison, `NAME=S1,S2,...` (give two).
     #[arg(long = "group", value_name = "NAME=S1,S2")]
     pub groups: Vec<String>,
@@ -50,6 +59,8 @@ struct Loaded {
     name: String,
     subject: String,
     samples: Samples,
+    /// The torque analysed: `M_A`, or `M_L4/5` by eq. (1).
+    torque_nm: Vec<f64>,
     analysis: TrialAnalysis,
 }
 
@@ -85,6 +96,45 @@ fn subject_of(dir: &Path) -> Result<String, String> {
         .ok_or_else(|| format!("{} names no subject", path.display()))
 }
 
+/// The sync-pulse time of a trial (`events.jsonl`, the clock of `samples.csv`).
+fn sync_pulse_t_s(dir: &Path) -> anyhow::Result<f64> {
+    let path = dir.join("events.jsonl");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    for line in text.lines() {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue; // a torn last line
+        };
+        if v.get("event").and_then(|e| e.as_str()) == Some("sync_pulse")
+            && let Some(t) = v.get("t_s").and_then(|t| t.as_f64())
+        {
+            return Ok(t);
+        }
+    }
+    bail!("{} records no sync pulse", path.display())
+}
+
+/// `M_L4/5` of a trial by eq. (1), from its marker file aligned by the sync pulse.
+fn joint_torque(
+    dir: &Path,
+    samples: &Samples,
+    markers: &Path,
+    geometry: &Path,
+) -> anyhow::Result<Vec<f64>> {
+    let text = std::fs::read_to_string(geometry)
+        .with_context(|| format!("reading {}", geometry.display()))?;
+    let g: MachineGeometry =
+        toml::from_str(&text).with_context(|| format!("{}", geometry.display()))?;
+    let file =
+        std::fs::File::open(markers).with_context(|| format!("reading {}", markers.display()))?;
+    let m = read_markers(std::io::BufReader::new(file))
+        .with_context(|| format!("{}", markers.display()))?;
+    let l45 = m
+        .l45_at(&samples.t_s, sync_pulse_t_s(dir)?)
+        .with_context(|| format!("{}", markers.display()))?;
+    Ok(joint_torque_series(&g, samples, &l45))
+}
+
 fn trial_name(dir: &Path) -> String {
     dir.file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -108,6 +158,12 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         },
         ..AnalysisOptions::default()
     };
+    if args.markers.is_some() && args.trials.len() != 1 {
+        bail!("--markers belongs to one trial; give exactly one trial folder with it");
+    }
+    if args.geometry.is_some() && args.markers.is_none() {
+        bail!("--geometry is for eq. (1), which also needs --markers");
+    }
     let mut loaded = Vec::new();
     let mut unreadable = Vec::new();
     let mut subject_notes = Vec::new();
@@ -128,11 +184,19 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
             ));
             name.clone()
         });
-        let analysis = analyze(&samples, &options);
+        let (torque_nm, analysis) = match (&args.markers, &args.geometry) {
+            (Some(markers), Some(geometry)) => {
+                let torque = joint_torque(dir, &samples, markers, geometry)?;
+                let a = analyze_torque(&samples, &torque, TorqueSource::JointL45, &options);
+                (torque, a)
+            }
+            _ => (samples.torque_a_nm.clone(), analyze(&samples, &options)),
+        };
         loaded.push(Loaded {
             name,
             subject,
             samples,
+            torque_nm,
             analysis,
         });
     }
@@ -164,8 +228,15 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
     if let Some(dir) = &args.plots {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         for l in &loaded {
-            let written = plots::write_trial(dir, &l.name, &l.samples, &l.analysis, &options)
-                .with_context(|| format!("plotting {}", l.name))?;
+            let written = plots::write_trial(
+                dir,
+                &l.name,
+                &l.samples,
+                &l.torque_nm,
+                &l.analysis,
+                &options,
+            )
+            .with_context(|| format!("plotting {}", l.name))?;
             for w in written {
                 eprintln!("tbm analyze: plot {}", w.display());
             }

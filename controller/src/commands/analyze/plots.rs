@@ -13,7 +13,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use protocols::analysis::{
     branches::BranchKind,
-    characteristic::{AnalysisOptions, AngleSource, TrialAnalysis},
+    characteristic::{AnalysisOptions, AngleSource, TorqueSource, TrialAnalysis},
     report::{angle_label, kind_word},
     savgol,
     trial::Samples,
@@ -41,6 +41,7 @@ fn colour(k: BranchKind) -> RGBColor {
 struct PlotData<'a> {
     title: String,
     angle_axis: &'static str,
+    torque_axis: &'static str,
     t_s: &'a [f64],
     phi_raw: &'a [f64],
     torque_raw: &'a [f64],
@@ -93,7 +94,7 @@ where
     chart
         .configure_mesh()
         .x_desc(format!("{} [deg]", d.angle_axis))
-        .y_desc("M_A [N m]")
+        .y_desc(format!("{} [N m]", d.torque_axis))
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .draw()
@@ -167,7 +168,7 @@ where
     let (upper, lower) = root.split_vertically(SIZE.1 / 2 - 20);
     let (t0, t1) = range(d.t_s.iter().copied()).unwrap_or((0.0, 1.0));
     for (area, values, desc, c) in [
-        (upper, d.torque_raw, "M_A [N m]", FLEXION),
+        (upper, d.torque_raw, d.torque_axis, FLEXION),
         (lower, d.phi_raw, d.angle_axis, EXTENSION),
     ] {
         let (y0, y1) = range(values.iter().copied()).unwrap_or((-1.0, 1.0));
@@ -177,11 +178,8 @@ where
             .y_label_area_size(70)
             .build_cartesian_2d(t0..t1, y0..y1)
             .map_err(err)?;
-        let y_desc = if desc == d.angle_axis {
-            format!("{desc} [deg]")
-        } else {
-            desc.to_string()
-        };
+        let unit = if desc == d.angle_axis { "deg" } else { "N m" };
+        let y_desc = format!("{desc} [{unit}]");
         chart
             .configure_mesh()
             .x_desc("t [s]")
@@ -213,6 +211,7 @@ pub fn write_trial(
     dir: &Path,
     name: &str,
     samples: &Samples,
+    torque_nm: &[f64],
     analysis: &TrialAnalysis,
     options: &AnalysisOptions,
 ) -> anyhow::Result<Vec<PathBuf>> {
@@ -235,11 +234,15 @@ pub fn write_trial(
             AngleSource::Lumbar => "phi (lumbar)",
             AngleSource::MachineA => "phi_A",
         },
+        torque_axis: match analysis.torque {
+            TorqueSource::MachineA => "M_A",
+            TorqueSource::JointL45 => "M_L4/5",
+        },
         t_s: &samples.t_s,
         phi_raw,
-        torque_raw: &samples.torque_a_nm,
+        torque_raw: torque_nm,
         phi: savgol::smooth_finite_runs(phi_raw, options.angle_window),
-        torque: savgol::smooth_finite_runs(&samples.torque_a_nm, options.torque_window),
+        torque: savgol::smooth_finite_runs(torque_nm, options.torque_window),
         analysis,
     };
     let safe: String = name
