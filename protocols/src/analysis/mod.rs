@@ -5,7 +5,11 @@
 //! after Savitzky-Golay smoothing ([`savgol`]); *figures* are the stiffness values derived from a fit
 //! ([`figures`]); [`stats`] compares figures over branches, subjects and groups.
 //! [`characteristic::analyze`] runs the chain on a trial, [`summary::summarize`] makes the
-//! median-and-quartiles table of a subject.
+//! median-and-quartiles table of a subject, [`report`] is what `tbm analyze` prints (table, CSV,
+//! JSON; [`report::summary_lines`] is the short form for a UI after a trial). The torque is the
+//! machine's `M_A` unless marker data ([`markers`], aligned by the sync pulse) give the L4/5 joint
+//! centre for the inverse statics of eq. (1) ([`statics`]). [`synthetic`] makes eq. (2) data with
+//! known parameters for tests and benchmarks.
 //!
 //! Everything here is pure computation except [`trial::read_trial_dir`], the file edge.
 
