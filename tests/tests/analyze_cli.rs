@@ -108,6 +108,13 @@ fn a_recorded_cyclic_trial_is_analysed_through_the_cli() {
         "the simulated spine fits eq. (2): {branches:?}"
     );
     assert_eq!(j["subjects"][0]["subject"], "s07");
+    for q in j["subjects"][0]["quantities"].as_array().unwrap() {
+        let paired = &q["paired"];
+        assert!(
+            paired["p"].is_number() || paired["reason"].is_string(),
+            "a test or the reason there is none: {q}"
+        );
+    }
     assert!(
         j["trials"][0]["torque"]
             .as_str()

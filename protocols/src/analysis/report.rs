@@ -203,6 +203,20 @@ pub struct Test {
     pub n: usize,
 }
 
+fn test_or_reason<S: serde::Serializer>(
+    value: &Result<Test, String>,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
+    #[derive(Serialize)]
+    struct Reason<'a> {
+        reason: &'a str,
+    }
+    match value {
+        Ok(t) => t.serialize(serializer),
+        Err(reason) => Reason { reason }.serialize(serializer),
+    }
+}
+
 fn test_of(r: Result<TestResult, StatsError>) -> Result<Test, String> {
     r.map(|t| Test {
         statistic: t.statistic,
@@ -227,7 +241,9 @@ pub struct QuantityRow {
     pub flexion: Option<Spread>,
     /// Over accepted extension branches.
     pub extension: Option<Spread>,
-    /// Wilcoxon signed-rank, flexion against extension of the same cycle; or why not.
+    /// Wilcoxon signed-rank, flexion against extension of the same cycle; or why not (JSON: the
+    /// test's fields, or `{"reason": ...}`).
+    #[serde(serialize_with = "test_or_reason")]
     pub paired: Result<Test, String>,
 }
 
@@ -257,7 +273,8 @@ pub struct ComparisonRow {
     pub quantity: &'static str,
     /// `flexion` or `extension`.
     pub branch: &'static str,
-    /// The test, or why there is none.
+    /// The test, or why there is none (JSON as [`QuantityRow::paired`]).
+    #[serde(serialize_with = "test_or_reason")]
     pub test: Result<Test, String>,
 }
 
