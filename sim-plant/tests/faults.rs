@@ -237,17 +237,88 @@ fn estop_pressed() {
     assert_eq!(b.signal("estop"), Some(0.0));
 }
 
+/// Mean of drive-side sensor channel 0 (M_A, N m) over cycles `from..to`.
+fn mean_torque_a_nm(b: &Bench, from: u64, to: u64) -> f64 {
+    mean(b, 0, from, to) * 0.01
+}
+
+/// The same hold of both drives (CSP at the start position) on a passive and on a spastic
+/// subject: with the extensors' stimulation rising (0.02 + 0.2/s, up to 0.5) M_A on the bus
+/// climbs by tens of N m, the instrument's L4/5 moment with it; when the fault ends the subject
+/// relaxes and M_A falls back.
 #[test]
-fn spastic_subject_is_accepted_and_a_bad_one_refused() {
-    // The physics has no stimulation input yet: the fault is scheduled and logged only.
+fn spastic_subject_raises_the_torque_on_the_bus() {
+    let run = |spastic: bool| {
+        let mut b = Bench::new();
+        b.enable();
+        b.cycles(50); // settle the hold
+        let c = b.cycle;
+        if spastic {
+            b.inject(&format!(
+                "spastic:per_s=0.2,max=0.5,muscles=dorsal,at={},for=150",
+                c + 1
+            ));
+        }
+        b.cycles(250);
+        (b, c)
+    };
+    let (passive, c) = run(false);
+    let (spastic, c2) = run(true);
+    assert_eq!(c, c2, "the same protocol");
+    let at = |b: &Bench, k: u64| mean_torque_a_nm(b, c + k, c + k + 10);
+    let base = at(&passive, 140);
+    assert!(base.abs() < 5.0, "the passive subject at rest: {base} N m");
+    let rising: Vec<f64> = [20, 50, 80, 110, 140]
+        .iter()
+        .map(|&k| at(&spastic, k))
+        .collect();
+    assert!(
+        rising.windows(2).all(|w| w[1] > w[0]),
+        "M_A rises with the stimulation: {rising:?}"
+    );
+    assert!(
+        rising[4] - base > 15.0,
+        "spastic {} N m vs passive {base} N m",
+        rising[4]
+    );
+    // The instrument (simulation only) shows the L4/5 moment rising with it (0x2000:4, 0.01 N m).
+    let moment = |b: &Bench, k: u64| {
+        let f = b.frames_with_id(0x18A, c + k, c + k + 10);
+        assert!(!f.is_empty(), "no instrument TPDO");
+        f.iter()
+            .map(|f| f64::from(i16_at(f, 6)) * 0.01)
+            .sum::<f64>()
+            / f.len() as f64
+    };
+    assert!(
+        moment(&spastic, 140) - moment(&passive, 140) > 10.0,
+        "L4/5 moment {} vs {}",
+        moment(&spastic, 140),
+        moment(&passive, 140)
+    );
+    // The fault ended at c + 151: the subject relaxes to the resting stimulation.
+    let relaxed = at(&spastic, 235);
+    assert!(
+        relaxed < rising[4] - 10.0,
+        "relaxed {relaxed} N m after {} N m",
+        rising[4]
+    );
+}
+
+#[test]
+fn bad_faults_are_refused() {
     let mut b = running();
-    b.inject("spastic:per_s=0.05,max=0.5,for=10");
-    b.cycles(12);
     assert!(
         b.machine
             .inject(sim_plant::faults::parse_spec("spastic:per_s=1,max=2").unwrap())
             .is_err()
     );
+    assert!(
+        b.machine
+            .inject(sim_plant::faults::parse_spec("spastic:per_s=-1,max=0.5").unwrap())
+            .is_err()
+    );
+    assert!(sim_plant::faults::parse_spec("spastic:per_s=1,max=0.5,muscles=arms").is_err());
     assert!(
         b.machine
             .inject(sim_plant::faults::parse_spec("silence:node=drive_c").unwrap())

@@ -32,7 +32,17 @@ fn trip_causes(dir: &Path) -> Vec<String> {
 
 /// Run `protocol` with a fault in the plant; returns the trial folder (its outcome: tripped).
 fn tripped_run(test: &str, fault: &str, protocol: &str, extra: &[&str]) -> std::path::PathBuf {
-    let rig = Rig::start(test, &["--fault", fault]).unwrap();
+    tripped_run_with(test, &["--fault", fault], protocol, extra)
+}
+
+/// [`tripped_run`] with any `tbm-sim run` arguments.
+fn tripped_run_with(
+    test: &str,
+    sim_args: &[&str],
+    protocol: &str,
+    extra: &[&str],
+) -> std::path::PathBuf {
+    let rig = Rig::start(test, sim_args).unwrap();
     let file = write_file(&rig.out, "p.toml", protocol);
     let mut args = vec![file.as_str(), "--subject", "safety"];
     args.extend_from_slice(extra);
@@ -70,9 +80,11 @@ const IDLE: &str = "protocol = \"idle\"\nduration_s = 6.0\n";
 /// A power-stage glitch of 95 N m for 2 cycles (the drive's own limit bypassed): the supervisor
 /// trips no later than the first sample over 80 N m (here the drive's velocity bound trips in
 /// the same cycle the glitch starts), and torque is removed. The glitch throws the table to
-/// ~46 deg/s, which the drive's quick stop (200 deg/s^2) needs ~12 cycles to brake, so the gauge
-/// falls under 5 N m within 15 cycles here; the issue's 5-cycle figure is for a stiff subject
-/// pushed in position mode, which the plant cannot produce yet (no spastic stimulation input).
+/// ~50 deg/s, which the drive's quick stop brakes on its 200 deg/s^2 ramp (0x6085) for 0.25 s,
+/// the gauge showing the braking torque meanwhile: it falls under 5 N m 9 cycles after the
+/// first sample over the limit, and the ramp's 12.5 cycles plus the cycle of bus latency bound
+/// it by 15 (sim-plant/MODEL.md). The issue's 5-cycle figure is for a subject pushing past the
+/// limit at standstill: the spastic test below.
 #[test]
 fn torque_over_the_limit_trips_at_the_latest_on_the_first_sample_over_it() {
     let dir = tripped_run(
@@ -98,6 +110,66 @@ fn torque_over_the_limit_trips_at_the_latest_on_the_first_sample_over_it() {
     assert!(
         after.iter().any(|m| m.abs() < 5.0),
         "gauge torque under 5 N m within 15 cycles of the limit: {after:?}"
+    );
+}
+
+/// The issue's scenario: a stiff virtual subject turns spastic (its extensors' stimulation
+/// rising at 0.1/s) while the machine holds it 30 deg into flexion. Its torque climbs through
+/// the warning band (the hold keeps holding) and past 80 N m, where drive A's own limit (0x6072)
+/// gives way: the trip is on the first sample whose |M_A| is over the limit, caused by the
+/// torque, and the gauge torque is under 5 N m within 5 cycles of it. Timeline: the quick stop
+/// sent in the tripping cycle k is applied at SYNC k+1 (row k+1 still shows the old command);
+/// the drive finds the axis at standstill and switches its power stage off within its 1 ms
+/// cycle, so row k+2 is the first without motor torque; the gauge then reads only the drive's
+/// inertia being accelerated by the released subject (MODEL.md). Joint B, which carries part of
+/// the subject's push, gets its hard maximum of 80 N m so that axis A's limit is what trips.
+#[test]
+fn a_spastic_stiff_subject_over_the_limit_trips_on_that_sample_and_torque_falls() {
+    let limits = std::env::temp_dir().join(format!("tbm-sys-limits-{}.toml", std::process::id()));
+    std::fs::write(&limits, "[axis_b]\ntorque_limit_nm = 80.0\n").unwrap();
+    let limits_arg = format!("--limits={}", limits.display());
+    let dir = tripped_run_with(
+        "spasticlimit",
+        &[
+            "--subject",
+            "stiff",
+            "--fault",
+            "spastic:per_s=0.1,max=0.8,at=700",
+        ],
+        "protocol = \"static_hold\"\nangle_a_deg = -20.0\nrepetitions = 1\nhold_s = 60.0\n\
+         approach_velocity_deg_s = 10.0\n",
+        &[
+            "--rom-extension-deg=-60",
+            "--rom-flexion-deg=-10",
+            limits_arg.as_str(),
+        ],
+    );
+    let _ = std::fs::remove_file(&limits);
+    let r = rows(&dir);
+    let first_over = r
+        .iter()
+        .position(|(m, _, _)| m.is_some_and(|m| m.abs() > 80.0))
+        .expect("the subject's torque reaches the gauge over 80 N m");
+    let trip = r.iter().position(|x| x.1 == "tripped").expect("a trip");
+    let window: Vec<Option<f64>> = r[first_over.saturating_sub(3)..(first_over + 8).min(r.len())]
+        .iter()
+        .map(|x| x.0)
+        .collect();
+    assert_eq!(
+        trip, first_over,
+        "trip on the first sample over 80 N m; M_A around it: {window:?}"
+    );
+    let causes = trip_causes(&dir);
+    assert!(
+        causes[0].contains("torque_over_limit") && causes[0].contains(r#"\"axis\":\"a\""#),
+        "{causes:?}"
+    );
+    let under = r[first_over + 1..=(first_over + 5).min(r.len() - 1)]
+        .iter()
+        .position(|x| x.0.is_some_and(|m| m.abs() < 5.0));
+    assert!(
+        under.is_some(),
+        "gauge torque under 5 N m within 5 cycles of the trip; M_A from 3 rows before: {window:?}"
     );
 }
 

@@ -17,6 +17,8 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::physics::MuscleSet;
+
 /// An axis of the machine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -137,7 +139,8 @@ pub enum Fault {
         /// Torque, N m.
         nm: f64,
     },
-    /// A spastic subject: muscle stimulation rising from `from` at `per_s` up to `max`.
+    /// A spastic subject: the neural stimulation of `muscles` rising from `from` at `per_s` up
+    /// to `max` (the physics' Hatze activation follows it; sect. 2.5.5, MODEL.md).
     Spastic {
         /// Stimulation at the start (the paper's 0.02).
         #[serde(default = "default_stimulation")]
@@ -146,6 +149,9 @@ pub enum Fault {
         per_s: f64,
         /// Ceiling, 0..=1.
         max: f64,
+        /// Which muscles: `dorsal` (the extensors, default), `ventral` or `all`.
+        #[serde(default)]
+        muscles: MuscleSet,
     },
     /// The drive faults with this EMCY code.
     DriveFault {

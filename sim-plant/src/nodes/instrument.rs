@@ -14,7 +14,7 @@ pub struct InstrumentValues {
     pub lumbar_deg: f64,
     /// L4/5 disc compression, N.
     pub l45_compression_n: f64,
-    /// L4/5 shear force, N (0 until the physics reports it).
+    /// L4/5 disc shear force, N (anterior shear positive).
     pub l45_shear_n: f64,
     /// Net L4/5 joint moment, N m.
     pub l45_moment_nm: f64,

@@ -24,8 +24,15 @@ use super::prng::Rng;
 use super::sensor::{SensorApp, SensorModel};
 use crate::faults::{Fault, FaultChange, FaultEngine, FaultError, MAX_FRAMES, ScheduledFault};
 use crate::physics::{
-    DriveCommand, DriveCommands, DriveMode, ParamsError, Plant, PlantOutputs, PlantParams,
+    DriveCommand, DriveCommands, DriveMode, MuscleSet, ParamsError, Plant, PlantOutputs,
+    PlantParams,
 };
+
+/// The emulated drives' internal control cycle, s. **CHOICE**: servo drives close their current
+/// loop at 8-16 kHz and run their velocity/position loops, profile generator and power state
+/// machine at 1-4 kHz; 1 ms is the slow end. The drive reacts (a quick stop ramp, its end at
+/// standstill) within one such cycle, not once per SYNC.
+pub const DRIVE_CYCLE_S: f64 = 1e-3;
 
 /// Everything the machine is built from.
 #[derive(Debug, Clone)]
@@ -95,7 +102,26 @@ struct Effects {
     delay: BTreeMap<NodeRef, u32>,
     babble: Vec<(u16, u32)>,
     spike_nm: [Option<f64>; 2],
-    spastic: Option<(f64, f64, f64, f64)>,
+    spastic: Option<Spasticity>,
+}
+
+/// A spastic subject's stimulation ramp (the `spastic` fault).
+#[derive(Debug, Clone, Copy)]
+struct Spasticity {
+    from: f64,
+    per_s: f64,
+    max: f64,
+    since_s: f64,
+    muscles: MuscleSet,
+}
+
+impl Spasticity {
+    /// The stimulation at plant time `t_s`: from `from`, rising at `per_s`, held at `max`.
+    fn stimulation_at(&self, t_s: f64) -> f64 {
+        (self.from + self.per_s * (t_s - self.since_s).max(0.0))
+            .min(self.max)
+            .clamp(0.0, 1.0)
+    }
 }
 
 /// The emulated machine: drive A, drive B, the sensor node, the instrument, and the physics.
@@ -285,14 +311,16 @@ impl SimMachine {
                     });
                 }
             }
-            Fault::Spastic { from, per_s, max }
-                if !(0.0..=1.0).contains(from)
-                    || !(0.0..=1.0).contains(max)
-                    || !per_s.is_finite() =>
+            Fault::Spastic {
+                from, per_s, max, ..
+            } if !((0.0..=1.0).contains(from)
+                && (0.0..=1.0).contains(max)
+                && per_s.is_finite()
+                && *per_s >= 0.0) =>
             {
                 return Err(FaultError::Invalid {
                     kind,
-                    why: "stimulation must be in 0..=1".into(),
+                    why: "stimulation must be in 0..=1 and rise (per_s >= 0)".into(),
                 });
             }
             Fault::Garbage { count: n }
@@ -356,19 +384,34 @@ impl SimMachine {
         sync
     }
 
-    /// Advance the physics by `period` ending at `now`: the drives' commands, one physics
-    /// step, the actual values back into the nodes.
+    /// Advance the physics by `period` ending at `now`, in ticks of the drives' own control
+    /// cycle ([`DRIVE_CYCLE_S`]): per tick the drives' commands, one physics step, the actual
+    /// values back into the drives (which may finish a quick stop or fault reaction within the
+    /// period, as a real drive does); then the sensor and instrument sample the last state.
     pub fn advance(&mut self, period: Duration, now: Duration) {
         let dt = period.as_secs_f64();
         if dt <= 0.0 {
             return;
         }
+        let ticks = (dt / DRIVE_CYCLE_S).ceil().max(1.0) as u32;
+        let h = dt / f64::from(ticks);
+        let start = now.saturating_sub(period);
+        for i in 1..=ticks {
+            let t = start + period.mul_f64(f64::from(i) / f64::from(ticks));
+            self.tick(h, t);
+        }
+        self.share_outputs(now);
+        self.collect();
+    }
+
+    /// One drive control cycle of `h` seconds ending at `t`.
+    fn tick(&mut self, h: f64, t: Duration) {
         let mut cmd = [DriveCommand::FREE; 2];
         for (k, d) in [&mut self.drive_a, &mut self.drive_b]
             .into_iter()
             .enumerate()
         {
-            cmd[k] = d.with_app(now, |app, ctx| app.command(dt, ctx));
+            cmd[k] = d.with_app(t, |app, ctx| app.command(h, ctx));
             if let Some(nm) = self.effects.spike_nm[k] {
                 let peak = self.peak_torque_nm[k];
                 cmd[k] = DriveCommand {
@@ -379,36 +422,34 @@ impl SimMachine {
                 };
             }
         }
-        if let Some((from, per_s, max, t0)) = self.effects.spastic {
-            let u = (from + per_s * (now.as_secs_f64() - t0)).clamp(0.0, max);
-            set_stimulation(&mut self.plant, u);
+        if let Some(s) = &self.effects.spastic {
+            let u = s.stimulation_at(t.as_secs_f64());
+            self.plant.set_stimulation(s.muscles, u);
         }
         let commands = DriveCommands {
             a: cmd[0],
             b: cmd[1],
         };
-        self.outputs = *self.plant.step(&commands, dt);
+        self.outputs = *self.plant.step(&commands, h);
         let o = self.outputs;
-        self.drive_a.with_app(now, |app, ctx| {
+        self.drive_a.with_app(t, |app, ctx| {
             app.update(
                 o.angle_a_deg,
                 o.velocity_a_deg_s,
                 o.motor_torque_a_nm,
-                dt,
+                h,
                 ctx,
             )
         });
-        self.drive_b.with_app(now, |app, ctx| {
+        self.drive_b.with_app(t, |app, ctx| {
             app.update(
                 o.angle_b_deg,
                 o.velocity_b_deg_s,
                 o.motor_torque_b_nm,
-                dt,
+                h,
                 ctx,
             )
         });
-        self.share_outputs(now);
-        self.collect();
     }
 
     fn share_outputs(&mut self, now: Duration) {
@@ -427,7 +468,7 @@ impl SimMachine {
                 app.set_values(InstrumentValues {
                     lumbar_deg: o.lumbar_angle_deg,
                     l45_compression_n: o.l45_ivd_compression_n,
-                    l45_shear_n: 0.0,
+                    l45_shear_n: o.l45_ivd_shear_n,
                     l45_moment_nm: o.l45_torque_nm,
                 })
             });
@@ -573,12 +614,19 @@ impl SimMachine {
                 }
             }),
             Fault::TorqueSpike { axis, nm } => self.effects.spike_nm[axis.index()] = Some(*nm),
-            Fault::Spastic { from, per_s, max } => {
-                tracing::warn!(
-                    "spastic subject: the physics has no stimulation input yet; \
-                     the stimulation ramp is logged only"
-                );
-                self.effects.spastic = Some((*from, *per_s, *max, now_s));
+            Fault::Spastic {
+                from,
+                per_s,
+                max,
+                muscles,
+            } => {
+                self.effects.spastic = Some(Spasticity {
+                    from: *from,
+                    per_s: *per_s,
+                    max: *max,
+                    since_s: now_s,
+                    muscles: *muscles,
+                });
             }
             Fault::DriveFault { node, code } => {
                 let code = *code;
@@ -677,7 +725,12 @@ impl SimMachine {
                 }
             }),
             Fault::TorqueSpike { axis, .. } => self.effects.spike_nm[axis.index()] = None,
-            Fault::Spastic { .. } => self.effects.spastic = None,
+            Fault::Spastic { .. } => {
+                // The subject relaxes to the model's resting stimulation (sect. 2.5.5).
+                self.effects.spastic = None;
+                let rest = self.plant.params().muscles.stimulation;
+                self.plant.set_stimulation(MuscleSet::All, rest);
+            }
             Fault::DelayPdo { node, .. } => {
                 if let Some(r) = self.names.get(node) {
                     self.effects.delay.remove(r);
@@ -744,10 +797,4 @@ fn drive_config(
             .map_or(d.increments_per_rev, |s| (360.0 / s).round() as u32),
         ..d
     }
-}
-
-/// The muscle stimulation input of the physics. The physics has none yet (asked for in issue
-/// 4's note); until it has, the spastic ramp is logged and the subject stays passive.
-fn set_stimulation(_plant: &mut Plant, stimulation: f64) {
-    tracing::trace!(stimulation, "spastic subject: stimulation (not applied)");
 }

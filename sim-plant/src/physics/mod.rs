@@ -19,4 +19,4 @@ pub use model::{
     DriveCommand, DriveCommands, DriveMode, LIGAMENT_GROUPS, LigamentOutput, MachineGeometry,
     Plant, PlantOutputs,
 };
-pub use params::{ParamsError, PlantParams, SUBJECTS};
+pub use params::{MuscleSet, ParamsError, PlantParams, SUBJECTS};

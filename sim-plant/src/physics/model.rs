@@ -8,7 +8,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::muscle::{Mtu, powr};
-use super::params::{DriveParams, LigamentThread, ParamsError, PlantParams};
+use super::params::{DriveParams, LigamentThread, MtuPath, MuscleSet, ParamsError, PlantParams};
 use super::vec2::V2;
 
 /// Number of bodies: pelvis/S1, L5, L4, L3, L2, L1, HAUT.
@@ -144,6 +144,9 @@ pub struct PlantOutputs {
     pub l45_torque_facet_nm: f64,
     /// Compressive force of the L4/5 IVD (local z), N (compression > 0).
     pub l45_ivd_compression_n: f64,
+    /// Shear force of the L4/5 IVD in its mid-plane (local x, incl. eq. 3 damping), N: positive
+    /// when the disc resists a ventral (anterior) displacement of L4 on L5 (anterior shear).
+    pub l45_ivd_shear_n: f64,
     /// L4/5 ligaments in the order ALL, PLL, LF, ISL, SSL.
     pub l45_ligaments: [LigamentOutput; 5],
 }
@@ -216,6 +219,8 @@ struct MtuEl {
     o_p: V2,
     i_b: usize,
     i_p: V2,
+    /// The MTU's path as configured (for [`MuscleSet::contains`]).
+    path: MtuPath,
     mtu: Mtu,
 }
 
@@ -483,6 +488,7 @@ impl Plant {
                 o_p,
                 i_b: m.insertion_body,
                 i_p,
+                path: *m,
                 mtu: Mtu::new(&p.muscles, fmax, l, m.see_fraction),
             });
         }
@@ -662,6 +668,35 @@ impl Plant {
         self.damping = damping;
         self.friction = friction;
         self.reset_anchors();
+    }
+
+    /// Set the neural stimulation u (0..=1, clamped) of the MTUs in `muscles` from now on: the
+    /// input of their Hatze activation dynamics (sect. 2.5.5; the paper holds u = 0.02). A
+    /// spastic or contracting subject is a rising u; the active state follows with time
+    /// constant 1/m (~90 ms) and the CE adds its active Hill force (force-length and
+    /// force-velocity, `shared/reference/muscle-model.md`).
+    pub fn set_stimulation(&mut self, muscles: MuscleSet, u: f64) {
+        for m in self.mtus.iter_mut().filter(|m| muscles.contains(&m.path)) {
+            m.mtu.set_stimulation(u);
+        }
+    }
+
+    /// The largest stimulation u of the MTUs in `muscles` (0 when the set is empty).
+    pub fn stimulation(&self, muscles: MuscleSet) -> f64 {
+        self.mtus
+            .iter()
+            .filter(|m| muscles.contains(&m.path))
+            .map(|m| m.mtu.stimulation())
+            .fold(0.0, f64::max)
+    }
+
+    /// The largest active state q of the MTUs in `muscles` (0..1).
+    pub fn active_state(&self, muscles: MuscleSet) -> f64 {
+        self.mtus
+            .iter()
+            .filter(|m| muscles.contains(&m.path))
+            .map(|m| m.mtu.active_state())
+            .fold(0.0, f64::max)
     }
 
     /// Set the machine's joint velocities (phi_A, phi_B, phi_S), deg/s: for tests that start moving.
@@ -941,8 +976,11 @@ impl Plant {
     }
 
     /// IVD j: (force on upper at its triad, pure torque on upper, pure torque on lower,
-    /// upper triad point, lower triad point, compressive axial force incl. damping).
-    fn ivd_force(&self, j: usize) -> (V2, f64, f64, V2, V2, f64) {
+    /// upper triad point, lower triad point, compressive axial force incl. damping, shear force
+    /// incl. damping along the mean triad's ventral axis, positive when it resists a ventral
+    /// displacement of the upper body).
+    #[allow(clippy::type_complexity)]
+    fn ivd_force(&self, j: usize) -> (V2, f64, f64, V2, V2, f64, f64) {
         let iv = &self.ivds[j];
         let pr = &self.p.ivd;
         let ks = self.p.scale.ivd_stiffness;
@@ -977,7 +1015,8 @@ impl Plant {
             f_u += fd;
         }
         let g = vz * dx - vx * dz;
-        (f_u, -vb - 0.5 * g, vb - 0.5 * g, pu, pl, axial)
+        let shear = -f_u.dot(w);
+        (f_u, -vb - 0.5 * g, vb - 0.5 * g, pu, pl, axial, shear)
     }
 
     fn ivd_energy(&self, j: usize) -> f64 {
@@ -1071,7 +1110,7 @@ impl Plant {
         self.qgen = [0.0; 3];
         // IVDs
         for j in 0..NJ {
-            let (f_u, m_u, m_l, pu, pl, _) = self.ivd_force(j);
+            let (f_u, m_u, m_l, pu, pl, _, _) = self.ivd_force(j);
             self.apply(Frame::Body(j + 1), pu, f_u);
             self.apply(Frame::Body(j), pl, -f_u);
             self.torque[j + 1] += m_u;
@@ -1291,11 +1330,12 @@ impl Plant {
         };
         // L4/5 cut: torque on the lower part (pelvis..L5) about the joint centre.
         let j = L45;
-        let (f_u, _m_u, m_l, pu, pl, axial) = self.ivd_force(j);
+        let (f_u, _m_u, m_l, pu, pl, axial, shear) = self.ivd_force(j);
         let c = (pu + pl) * 0.5;
         let below = |b: usize| b <= j;
         o.l45_torque_ivd_nm = (pl - c).cross(-f_u) + m_l;
         o.l45_ivd_compression_n = axial;
+        o.l45_ivd_shear_n = shear;
         let d_lig = self.p.ligaments.damping_s_per_m;
         let mut lig = [LigamentOutput::default(); 5];
         let mut m_lig = 0.0;
@@ -1595,6 +1635,52 @@ mod tests {
         for d in plant.facet_distances_m() {
             assert!((d - 2e-3).abs() < 1e-12, "facets just slack");
         }
+    }
+
+    /// Both drives hold their position for 2 s with the given stimulation from 0.5 s on.
+    fn hold_with(muscles: Option<(MuscleSet, f64)>) -> (PlantOutputs, Plant) {
+        let mut plant = Plant::new(PlantParams::default()).expect("default plant");
+        let hold = |p: &Plant| DriveCommands {
+            a: DriveCommand {
+                mode: DriveMode::Position {
+                    angle_deg: p.outputs().angle_a_deg,
+                },
+                max_torque_nm: 80.0,
+            },
+            b: hold_b(p),
+        };
+        let cmd = hold(&plant);
+        for i in 0..100 {
+            if i == 25
+                && let Some((set, u)) = muscles
+            {
+                plant.set_stimulation(set, u);
+            }
+            plant.step(&cmd, 0.02);
+        }
+        (*plant.outputs(), plant)
+    }
+
+    /// The stimulation input: active extensors pull the lumbar spine into lordosis and push the
+    /// held machine (M_A rises, the MTU share of the L4/5 torque resists flexion more); active
+    /// ventral muscles do the opposite.
+    #[test]
+    fn stimulation_of_the_dorsal_or_ventral_muscles() {
+        let (rest, _) = hold_with(None);
+        let (dorsal, plant) = hold_with(Some((MuscleSet::Dorsal, 0.3)));
+        let (ventral, _) = hold_with(Some((MuscleSet::Ventral, 0.3)));
+        assert!(rest.torque_a_nm.abs() < 3.0, "rest {}", rest.torque_a_nm);
+        assert!(dorsal.torque_a_nm > 10.0, "dorsal {}", dorsal.torque_a_nm);
+        assert!(dorsal.l45_torque_mtu_nm > rest.l45_torque_mtu_nm + 10.0);
+        assert!(
+            dorsal.lumbar_angle_deg < rest.lumbar_angle_deg - 1.0,
+            "more lordosis"
+        );
+        assert!(ventral.l45_torque_mtu_nm < rest.l45_torque_mtu_nm - 1.0);
+        assert_eq!(plant.stimulation(MuscleSet::Dorsal), 0.3);
+        assert_eq!(plant.stimulation(MuscleSet::Ventral), 0.02, "untouched");
+        assert!(plant.active_state(MuscleSet::Dorsal) > 0.5);
+        assert!(plant.active_state(MuscleSet::Ventral) < 0.05);
     }
 
     #[test]

@@ -135,6 +135,24 @@ impl Mtu {
         }
     }
 
+    /// Set the neural stimulation u (0..=1; clamped, a non-finite value is ignored): the input of
+    /// the Hatze activation dynamics, which the active state follows with time constant 1/m.
+    pub fn set_stimulation(&mut self, u: f64) {
+        if u.is_finite() {
+            self.u = u.clamp(0.0, 1.0);
+        }
+    }
+
+    /// The stimulation u.
+    pub fn stimulation(&self) -> f64 {
+        self.u
+    }
+
+    /// The active state q at the current CE length (0..1).
+    pub fn active_state(&self) -> f64 {
+        self.q(self.l_ce)
+    }
+
     fn f_isom(&self, l_ce: f64) -> f64 {
         let x = l_ce / self.l_opt - 1.0;
         let (dw, nu) = if x >= 0.0 {
@@ -316,5 +334,73 @@ mod tests {
             last = f;
         }
         assert!(last > 5.0);
+    }
+
+    /// Force after `secs` at a constant MTU velocity from `l0`, stimulation `u`.
+    fn run(m: &mut Mtu, u: f64, l0: f64, v: f64, secs: f64) -> (f64, f64) {
+        m.set_stimulation(u);
+        let h = 1e-4;
+        let mut l = l0;
+        let mut f = 0.0;
+        for _ in 0..(secs / h).round() as usize {
+            l += v * h;
+            f = m.step(l, v, h, true).force_n;
+        }
+        (f, l)
+    }
+
+    /// Full stimulation of an MTU held near the CE's optimal length: the active state follows
+    /// the stimulation (Hatze, 1/m = 90 ms, steep in q) and the force reaches F_max times the force-length
+    /// factor; the resting stimulation of the paper gives almost nothing.
+    #[test]
+    fn stimulation_activates_to_the_isometric_force() {
+        let p = MuscleParams::default();
+        let fmax = 500.0;
+        // l_SEE0 = 0.045 m, l_opt = 0.11025 m; the SEE stretches ~2.7 mm at F_max.
+        let l_mtu = 0.158;
+        let mut rest = Mtu::new(&p, fmax, 0.15, 0.3);
+        let (f_rest, _) = run(&mut rest, 0.02, l_mtu, 0.0, 1.0);
+        let mut m = Mtu::new(&p, fmax, 0.15, 0.3);
+        let (f_early, _) = run(&mut m, 1.0, l_mtu, 0.0, 0.005);
+        let (f, _) = run(&mut m, 1.0, l_mtu, 0.0, 1.0);
+        assert!(f_rest < 0.05 * fmax, "resting {f_rest} N");
+        assert!(f > 0.85 * fmax && f <= fmax, "isometric {f} N");
+        assert!(
+            f_early < 0.8 * f,
+            "activation takes time: {f_early} N after 5 ms"
+        );
+        assert!(m.active_state() > 0.95, "q = {}", m.active_state());
+        assert_eq!(m.stimulation(), 1.0);
+        m.set_stimulation(7.0);
+        assert_eq!(m.stimulation(), 1.0, "clamped to 0..=1");
+    }
+
+    /// Hill's force-velocity relation: an active MTU pulls less while shortening and more while
+    /// being stretched (the eccentric branch, up to F_e times isometric).
+    #[test]
+    fn active_force_follows_the_velocity() {
+        let p = MuscleParams::default();
+        let fmax = 500.0;
+        let l_mtu = 0.158;
+        let settle = |v: f64| {
+            let mut m = Mtu::new(&p, fmax, 0.15, 0.3);
+            run(&mut m, 1.0, l_mtu - v * 0.6, 0.0, 0.6);
+            run(&mut m, 1.0, l_mtu - v * 0.6, v, 0.6).0
+        };
+        let iso = settle(0.0);
+        let short = settle(-0.03);
+        let long = settle(0.03);
+        assert!(
+            short < 0.9 * iso,
+            "shortening {short} N vs isometric {iso} N"
+        );
+        assert!(
+            long > 1.1 * iso,
+            "lengthening {long} N vs isometric {iso} N"
+        );
+        assert!(
+            long < p.f_e * fmax,
+            "eccentric force bounded by F_e F_max: {long} N"
+        );
     }
 }

@@ -504,6 +504,32 @@ pub struct MtuPath {
     pub see_fraction: f64,
 }
 
+/// Which lumped MTUs a stimulation applies to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MuscleSet {
+    /// The dorsal groups (erector spinae, multifidus): the extensors, stretched by flexion.
+    #[default]
+    Dorsal,
+    /// The ventral groups (psoas slips, abdominals).
+    Ventral,
+    /// Every MTU (co-contraction).
+    All,
+}
+
+impl MuscleSet {
+    /// Whether the MTU `path` belongs to the set: dorsal when its insertion lies dorsal of the
+    /// insertion body's centre (table-4 x < 0), ventral otherwise.
+    pub fn contains(self, path: &MtuPath) -> bool {
+        let dorsal = path.insertion_m[0] < 0.0;
+        match self {
+            Self::Dorsal => dorsal,
+            Self::Ventral => !dorsal,
+            Self::All => true,
+        }
+    }
+}
+
 /// Generic MTU parameters (table 5, Haeufle et al. 2014) and the lumped muscle groups.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
