@@ -164,6 +164,13 @@ fn a_spastic_stiff_subject_over_the_limit_trips_on_that_sample_and_torque_falls(
         causes[0].contains("torque_over_limit") && causes[0].contains(r#"\"axis\":\"a\""#),
         "{causes:?}"
     );
+    // Row k+2 is the first the quick stop can act on (RPDO applied at SYNC k+1): the motor
+    // torque is gone in it, what is left is inertia (a fifth of the limit at most).
+    let k2 = r.get(first_over + 2).and_then(|x| x.0);
+    assert!(
+        k2.is_some_and(|m| m.abs() < 16.0),
+        "torque removed in the first cycle the drive can act on: {window:?}"
+    );
     let under = r[first_over + 1..=(first_over + 5).min(r.len() - 1)]
         .iter()
         .position(|x| x.0.is_some_and(|m| m.abs() < 5.0));
