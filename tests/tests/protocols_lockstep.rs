@@ -50,6 +50,51 @@ fn torque_ramp_completes() {
     assert!(s.phase.contains(&Phase::Ramp));
     let peak = s.torque_a_nm.iter().cloned().fold(f64::MIN, f64::max);
     assert!(peak > 15.0, "the ramp pushed: peak gauge torque {peak}");
+    // The simulated instrument's L4/5 loads are recorded in sim_ columns, filled on every row.
+    let sim = sim_columns(&dir);
+    let names: Vec<&str> = sim.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "sim_l45_compression_n",
+            "sim_l45_shear_n",
+            "sim_l45_moment_nm"
+        ]
+    );
+    for (name, values) in &sim {
+        assert_eq!(values.len(), s.t_s.len(), "{name}: a cell per row");
+        assert!(
+            values.iter().all(Option::is_some),
+            "{name} filled: {values:?}"
+        );
+    }
+    let max = |k: usize| sim[k].1.iter().flatten().cloned().fold(f64::MIN, f64::max);
+    assert!(
+        max(0) > 200.0,
+        "disc compression during the ramp: {}",
+        max(0)
+    );
+    assert!(max(2) > 10.0, "L4/5 moment during the ramp: {}", max(2));
+}
+
+/// The `sim_` columns of `samples.csv`: name and the value of each row (`None`: empty cell).
+fn sim_columns(dir: &Path) -> Vec<(String, Vec<Option<f64>>)> {
+    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| h.starts_with("sim_"))
+        .map(|(k, h)| {
+            let values = rows
+                .iter()
+                .map(|r| r.get(k).and_then(|v| v.parse().ok()))
+                .collect();
+            (h.to_string(), values)
+        })
+        .collect()
 }
 
 #[test]

@@ -5,12 +5,19 @@ use firmware_bridge::cia402::{PowerState, Statusword};
 use protocols::{DriveFeedback, DriveStatus, Sample};
 
 use super::signals::{DriveSlots, Signals, Slot};
+use crate::recorder::MAX_EXTRA;
+
+/// The cycle's simulation-only values, in the order of [`Signals::sim_names`] (`None`: not
+/// received this cycle, or on hardware).
+pub type SimValues = [Option<f64>; MAX_EXTRA];
 
 /// Builds the cycle's sample from PDO values.
 #[derive(Debug, Clone)]
 pub struct SampleAssembler {
     signals: Signals,
     sample: Sample,
+    /// Simulation-only values, kept apart from the sample (never control or safety inputs).
+    sim: SimValues,
     /// Bit i: `signals.expected_tpdos[i]` arrived this cycle.
     arrived: u64,
     all: u64,
@@ -57,6 +64,7 @@ impl SampleAssembler {
         Self {
             signals,
             sample: Sample::default(),
+            sim: [None; MAX_EXTRA],
             arrived: 0,
             all,
         }
@@ -74,6 +82,7 @@ impl SampleAssembler {
             t_s,
             ..Sample::default()
         };
+        self.sim = [None; MAX_EXTRA];
         self.arrived = 0;
     }
 
@@ -99,6 +108,11 @@ impl SampleAssembler {
         if let Some(slot) = s.lumbar_deg {
             set!(lumbar_deg, slot);
         }
+        for (v, slot) in self.sim.iter_mut().zip(&s.sim_slots) {
+            if let Some(x) = slot.and_then(|slot| take(slot, cob_id, values)) {
+                *v = Some(x);
+            }
+        }
         if let Some(v) = take(s.estop, cob_id, values) {
             x.estop_pressed = Some(v != 0.0);
         }
@@ -122,6 +136,11 @@ impl SampleAssembler {
     /// The sample so far.
     pub fn sample(&self) -> &Sample {
         &self.sample
+    }
+
+    /// The simulation-only values so far (for `samples.csv` only).
+    pub fn sim_values(&self) -> &SimValues {
+        &self.sim
     }
 }
 
@@ -176,6 +195,45 @@ mod tests {
         a.on_pdo(s.torque_a_nm.cob_id, &[f64::NAN, 0.0, f64::INFINITY, 0.0]);
         assert_eq!(a.sample().torque_a_nm, None);
         assert_eq!(a.sample().angle_a_deg, None);
+    }
+
+    /// The instrument's `sim_` values go to [`SampleAssembler::sim_values`] only: the sample (what
+    /// the protocol and the supervisor see) is the same with or without them; on hardware (no
+    /// simulation-only nodes) they stay empty; they are stale in the next cycle.
+    #[test]
+    fn sim_values_are_recorded_apart_from_the_sample() {
+        let map = BusMap::builtin();
+        let r = map.signal("sim_l45_shear_n").unwrap();
+        let instrument = [-25.0, 250.0, 33.0, 15.0];
+        let mut a = assembler();
+        let mut without = assembler();
+        a.begin(1, 0.02);
+        without.begin(1, 0.02);
+        a.on_pdo(r.cob_id, &instrument);
+        without.on_pdo(r.cob_id, &[-25.0, f64::NAN, f64::NAN, f64::NAN]);
+        assert_eq!(
+            a.sample(),
+            without.sample(),
+            "sim_ values never enter the sample"
+        );
+        assert_eq!(a.sample().lumbar_deg, Some(-25.0));
+        assert_eq!(
+            &a.sim_values()[..4],
+            &[Some(250.0), Some(33.0), Some(15.0), None]
+        );
+        a.begin(2, 0.04);
+        assert!(
+            a.sim_values().iter().all(Option::is_none),
+            "stale next cycle"
+        );
+        let mut hw = SampleAssembler::new(Signals::resolve(&map, false).unwrap());
+        hw.begin(1, 0.02);
+        hw.on_pdo(r.cob_id, &instrument);
+        assert!(
+            hw.sim_values().iter().all(Option::is_none),
+            "empty on hardware"
+        );
+        assert_eq!(hw.sample().lumbar_deg, None);
     }
 
     #[test]

@@ -6,5 +6,5 @@
 mod assembler;
 mod signals;
 
-pub use assembler::SampleAssembler;
-pub use signals::{DriveSlots, DriveTargets, Signals, SignalsError, Slot};
+pub use assembler::{SampleAssembler, SimValues};
+pub use signals::{DriveSlots, DriveTargets, SIM_PREFIX, Signals, SignalsError, Slot, sim_columns};

@@ -2,6 +2,11 @@
 
 use firmware_bridge::busmap::{BusMap, Direction};
 
+use crate::recorder::MAX_EXTRA;
+
+/// Prefix of the simulation-only values recorded as extra `samples.csv` columns.
+pub const SIM_PREFIX: &str = "sim_";
+
 /// Where a value sits: a PDO's COB-ID and the position in its mapping.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Slot {
@@ -64,6 +69,11 @@ pub struct Signals {
     pub estop: Slot,
     /// Lumbar angle of the simulated instrument, where the map has it.
     pub lumbar_deg: Option<Slot>,
+    /// Names of the `sim_` TPDO signals of simulation-only nodes (at most [`MAX_EXTRA`], map
+    /// order): recorded as `samples.csv` columns, never given to the protocol or the supervisor.
+    pub sim_names: Vec<String>,
+    /// Their slots, read only when the simulation-only nodes are taken (`None`: empty cells).
+    pub sim_slots: Vec<Option<Slot>>,
     /// Drive A feedback.
     pub drive_a: DriveSlots,
     /// Drive B feedback.
@@ -122,6 +132,17 @@ impl Signals {
         } else {
             None
         };
+        let sim_names = sim_columns(map);
+        let sim_slots = sim_names
+            .iter()
+            .map(|n| {
+                if with_simulation_only {
+                    get(map, n, Tpdo)
+                } else {
+                    None
+                }
+            })
+            .collect();
         let mut s = Signals {
             torque_a_nm: need(map, "torque_a_nm", Tpdo)?,
             torque_b_nm: need(map, "torque_b_nm", Tpdo)?,
@@ -130,6 +151,8 @@ impl Signals {
             angle_s_deg: need(map, "angle_s_deg", Tpdo)?,
             estop: need(map, "estop", Tpdo)?,
             lumbar_deg,
+            sim_names,
+            sim_slots,
             drive_a: drive("drive_a")?,
             drive_b: drive("drive_b")?,
             drive_a_targets: targets("drive_a")?,
@@ -164,6 +187,29 @@ impl Signals {
     }
 }
 
+/// The `sim_` TPDO signals of the map's simulation-only nodes, in map order, at most
+/// [`MAX_EXTRA`] (the rest are left out with a log line): the `samples.csv` columns of the
+/// simulated plant's internal values, present on hardware too (empty there).
+pub fn sim_columns(map: &BusMap) -> Vec<String> {
+    let mut names: Vec<String> = map
+        .nodes
+        .iter()
+        .filter(|n| n.simulation_only)
+        .flat_map(|n| n.tpdo.iter())
+        .flat_map(|p| p.entry.iter())
+        .filter(|e| e.signal.starts_with(SIM_PREFIX))
+        .map(|e| e.signal.clone())
+        .collect();
+    if names.len() > MAX_EXTRA {
+        tracing::warn!(
+            left_out = ?&names[MAX_EXTRA..],
+            "more sim_ signals than samples.csv columns; the rest are not recorded"
+        );
+        names.truncate(MAX_EXTRA);
+    }
+    names
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,6 +224,16 @@ mod tests {
         let hw = Signals::resolve(&map, false).unwrap();
         assert!(hw.lumbar_deg.is_none());
         assert_eq!(hw.expected_tpdos.len(), 6);
+        // The instrument's L4/5 loads: named in both cases, read only in simulation.
+        let names = [
+            "sim_l45_compression_n",
+            "sim_l45_shear_n",
+            "sim_l45_moment_nm",
+        ];
+        assert_eq!(s.sim_names, names);
+        assert_eq!(hw.sim_names, names);
+        assert!(s.sim_slots.iter().all(|x| x.is_some()));
+        assert!(hw.sim_slots.iter().all(|x| x.is_none()));
     }
 
     #[test]

@@ -68,6 +68,7 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
         simulated: true,
         bus_url: url.clone(),
         bus_iface: "bench".into(),
+        sim_columns: controller::bridge::sim_columns(&map),
     };
     let executor = Executor::new(Limits::default(), settings, Presence::Headless)
         .map_err(anyhow::Error::msg)?;

@@ -225,6 +225,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         simulated: plant.simulated,
         bus_url: plant.url.clone(),
         bus_iface,
+        sim_columns: controller::bridge::sim_columns(&map),
     };
     let token = SessionToken::create(&args.instance)?;
     let server = CommandServer::create(&args.instance, token)?;

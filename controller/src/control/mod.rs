@@ -23,7 +23,7 @@ use firmware_bridge::{
 };
 use protocols::Sample;
 
-use crate::bridge::{SampleAssembler, Signals, SignalsError};
+use crate::bridge::{SampleAssembler, Signals, SignalsError, SimValues};
 pub use command::AxisCommand;
 
 /// Where the connection to the machine's nodes stands.
@@ -183,6 +183,17 @@ impl Control {
         let hb = [0, 1].map(|i| self.master.liveness(self.drive_nodes[i]) == Some(Liveness::Alive));
         self.assembler.set_drive_health(hb, self.emcy);
         *self.assembler.sample()
+    }
+
+    /// The cycle's simulation-only values (recorded, never a control or safety input), in the
+    /// order of [`Self::sim_columns`].
+    pub fn sim_values(&self) -> SimValues {
+        *self.assembler.sim_values()
+    }
+
+    /// The `sim_` column names of the bus map (present on hardware too, empty there).
+    pub fn sim_columns(&self) -> &[String] {
+        &self.assembler.signals().sim_names
     }
 
     /// Pack the cycle's decision into RPDOs (once the nodes are operational) and let the drive

@@ -393,12 +393,9 @@ impl CycleHandler for Executor {
             _ => proposed.phase,
         };
         if self.trial.is_some() {
-            self.record(Record::Row(Row::new(
-                *sample,
-                phase,
-                proposed.cycle_index,
-                out.state.as_str(),
-            )));
+            let mut row = Row::new(*sample, phase, proposed.cycle_index, out.state.as_str());
+            row.extra = info.sim_values;
+            self.record(Record::Row(row));
             if self.last_phase != Some(phase) {
                 self.last_phase = Some(phase);
                 self.record(Record::Event(Event::Phase {

@@ -36,6 +36,9 @@ pub struct TrialSettings {
     pub bus_url: String,
     /// Interface name for `bus.log`.
     pub bus_iface: String,
+    /// The `sim_` columns of `samples.csv` (the bus map's simulation-only values; empty cells
+    /// on hardware).
+    pub sim_columns: Vec<String>,
 }
 
 /// A trial being recorded.
@@ -103,6 +106,7 @@ impl RunningTrial {
             &meta,
             RecorderOptions {
                 bus_iface: settings.bus_iface.clone(),
+                extra_columns: settings.sim_columns.clone(),
                 ..RecorderOptions::default()
             },
         )

@@ -24,6 +24,6 @@ mod writer;
 
 pub use event::Event;
 pub use health::{RecorderFault, RecorderHealth};
-pub use row::{COLUMNS, Row};
+pub use row::{COLUMNS, MAX_EXTRA, Row};
 pub use trial_meta::TrialMeta;
 pub use writer::{QueueFull, Record, Recorder, RecorderOptions, TrialDirError};

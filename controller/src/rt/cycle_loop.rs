@@ -22,6 +22,7 @@ use firmware_bridge::{
 use protocols::Sample;
 
 use super::{Clock, MonotonicClock, Pacer};
+use crate::bridge::SimValues;
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 
 /// Lock-step guard once a cycle closed incomplete (a silent node): short, so a tripped run
@@ -58,6 +59,8 @@ pub struct CycleInfo {
     pub lateness: Duration,
     /// From the last PDO of the cycle to the decision (for `tbm bench loop`).
     pub last_pdo_to_decision: Option<Duration>,
+    /// The simulation-only values of the cycle, for `samples.csv`'s `sim_` columns only.
+    pub sim_values: SimValues,
 }
 
 /// The cycle's decision: the safety supervisor and the protocol live behind this.
@@ -212,6 +215,7 @@ impl CycleLoop {
                 missed_cycles: missed,
                 lateness,
                 last_pdo_to_decision: last_pdo.map(|t| t.elapsed()),
+                sim_values: control.sim_values(),
             };
             let sample = control.close_cycle();
             let decision = handler.on_cycle(&sample, &info);
