@@ -148,3 +148,38 @@ fn idle_completes() {
             .all(|p| matches!(p, Phase::Idle | Phase::Stop))
     );
 }
+
+/// Faults that must not stop a run: a babbling node (50 frames per cycle at COB-ID 0x001 for
+/// 1 s), a burst of well-formed unknown frames, and the simulation-only instrument's TPDO
+/// missing for 5 cycles. The idle trial completes untripped; the instrument's missing cycles are
+/// empty cells (lumbar and sim_), never the last value reused, and the others are filled.
+#[test]
+fn bus_noise_and_a_silent_instrument_do_not_stop_a_run() {
+    let rig = Rig::start(
+        "noise",
+        &[
+            "--fault",
+            "babble:per_cycle=50,at=60,for=50",
+            "--fault",
+            "unknown:count=50,at=70",
+            "--fault",
+            "stale:node=instrument,at=80,for=5",
+        ],
+    )
+    .unwrap();
+    let dir = run(&rig, "protocol = \"idle\"\nduration_s = 3.0\n", &[]);
+    let s = check_folder(&dir, "idle");
+    assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    let sim = sim_columns(&dir);
+    assert_eq!(sim.len(), 3);
+    let empty: Vec<usize> = (0..s.t_s.len())
+        .filter(|&k| s.lumbar_deg[k].is_nan())
+        .collect();
+    assert_eq!(empty.len(), 5, "5 cycles without the instrument: {empty:?}");
+    assert!(empty.windows(2).all(|w| w[1] == w[0] + 1), "{empty:?}");
+    for (name, values) in &sim {
+        for (k, v) in values.iter().enumerate() {
+            assert_eq!(v.is_none(), empty.contains(&k), "{name} row {k}: {v:?}");
+        }
+    }
+}

@@ -200,6 +200,30 @@ fn a_silent_sensor_node_trips_within_2_cycles() {
     );
 }
 
+/// The sensor node's TPDO1 (both gauges, angles A and B) not sent, or delayed by 3 cycles: the
+/// fields go stale and the supervisor trips within 2 cycles of the first stale row.
+#[test]
+fn a_stale_or_delayed_sensor_tpdo_trips_within_2_cycles() {
+    for (test, fault) in [
+        ("stale", "stale:node=sensor,tpdo=1,at=150"),
+        ("delayed", "delay-pdo:node=sensor,delay=3,at=150"),
+    ] {
+        let dir = tripped_run(test, fault, IDLE, &[]);
+        let r = rows(&dir);
+        let first_stale = r
+            .iter()
+            .position(|x| x.0.is_none())
+            .unwrap_or_else(|| panic!("{fault}: torque goes stale"));
+        let trip = r.iter().position(|x| x.1 == "tripped").expect("a trip");
+        assert!(
+            trip <= first_stale + 1,
+            "{fault}: trip at row {trip}, first stale row {first_stale}"
+        );
+        let causes = trip_causes(&dir);
+        assert!(causes[0].contains("stale"), "{fault}: {causes:?}");
+    }
+}
+
 #[test]
 fn a_lost_drive_trips() {
     let dir = tripped_run("drivehb", "silence:node=drive_a,at=150", IDLE, &[]);
@@ -237,6 +261,39 @@ fn gauge_and_drive_disagreement_trips() {
         trip_causes(&dir)[0].contains("disagreement"),
         "{:?}",
         trip_causes(&dir)
+    );
+}
+
+const RAMP: &str = "protocol = \"torque_ramp\"\n";
+
+/// The cycle of the first trip in events.jsonl.
+fn trip_cycle(dir: &Path) -> u64 {
+    let line = trip_causes(dir).into_iter().next().expect("a trip");
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    v["cycle"].as_u64().unwrap()
+}
+
+/// A strain gauge stuck at its last value while the torque ramp changes the drive's torque:
+/// the gauge/drive disagreement trips (once they differ by 10 N m for 5 cycles).
+#[test]
+fn a_frozen_gauge_trips_on_disagreement() {
+    let dir = tripped_run("freeze", "freeze:channel=torque_a,at=250", RAMP, &[]);
+    let causes = trip_causes(&dir);
+    assert!(causes[0].contains("torque_disagreement"), "{causes:?}");
+    assert!(trip_cycle(&dir) > 250);
+}
+
+/// A gauge drifting at 4 N m/s during the ramp: the disagreement with the drive's torque
+/// reaches 10 N m after 2.5 s (125 cycles), plus the 5 cycles it must last.
+#[test]
+fn a_drifting_gauge_trips_on_disagreement() {
+    let dir = tripped_run("drift", "gauge-drift:axis=a,nm_per_s=4,at=150", RAMP, &[]);
+    let causes = trip_causes(&dir);
+    assert!(causes[0].contains("torque_disagreement"), "{causes:?}");
+    let after = trip_cycle(&dir).saturating_sub(150);
+    assert!(
+        (110..=150).contains(&after),
+        "trip {after} cycles after the drift began"
     );
 }
 
