@@ -50,6 +50,51 @@ fn torque_ramp_completes() {
     assert!(s.phase.contains(&Phase::Ramp));
     let peak = s.torque_a_nm.iter().cloned().fold(f64::MIN, f64::max);
     assert!(peak > 15.0, "the ramp pushed: peak gauge torque {peak}");
+    // The simulated instrument's L4/5 loads are recorded in sim_ columns, filled on every row.
+    let sim = sim_columns(&dir);
+    let names: Vec<&str> = sim.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "sim_l45_compression_n",
+            "sim_l45_shear_n",
+            "sim_l45_moment_nm"
+        ]
+    );
+    for (name, values) in &sim {
+        assert_eq!(values.len(), s.t_s.len(), "{name}: a cell per row");
+        assert!(
+            values.iter().all(Option::is_some),
+            "{name} filled: {values:?}"
+        );
+    }
+    let max = |k: usize| sim[k].1.iter().flatten().cloned().fold(f64::MIN, f64::max);
+    assert!(
+        max(0) > 200.0,
+        "disc compression during the ramp: {}",
+        max(0)
+    );
+    assert!(max(2) > 10.0, "L4/5 moment during the ramp: {}", max(2));
+}
+
+/// The `sim_` columns of `samples.csv`: name and the value of each row (`None`: empty cell).
+fn sim_columns(dir: &Path) -> Vec<(String, Vec<Option<f64>>)> {
+    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| h.starts_with("sim_"))
+        .map(|(k, h)| {
+            let values = rows
+                .iter()
+                .map(|r| r.get(k).and_then(|v| v.parse().ok()))
+                .collect();
+            (h.to_string(), values)
+        })
+        .collect()
 }
 
 #[test]
@@ -102,4 +147,39 @@ fn idle_completes() {
             .iter()
             .all(|p| matches!(p, Phase::Idle | Phase::Stop))
     );
+}
+
+/// Faults that must not stop a run: a babbling node (50 frames per cycle at COB-ID 0x001 for
+/// 1 s), a burst of well-formed unknown frames, and the simulation-only instrument's TPDO
+/// missing for 5 cycles. The idle trial completes untripped; the instrument's missing cycles are
+/// empty cells (lumbar and sim_), never the last value reused, and the others are filled.
+#[test]
+fn bus_noise_and_a_silent_instrument_do_not_stop_a_run() {
+    let rig = Rig::start(
+        "noise",
+        &[
+            "--fault",
+            "babble:per_cycle=50,at=60,for=50",
+            "--fault",
+            "unknown:count=50,at=70",
+            "--fault",
+            "stale:node=instrument,at=80,for=5",
+        ],
+    )
+    .unwrap();
+    let dir = run(&rig, "protocol = \"idle\"\nduration_s = 3.0\n", &[]);
+    let s = check_folder(&dir, "idle");
+    assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    let sim = sim_columns(&dir);
+    assert_eq!(sim.len(), 3);
+    let empty: Vec<usize> = (0..s.t_s.len())
+        .filter(|&k| s.lumbar_deg[k].is_nan())
+        .collect();
+    assert_eq!(empty.len(), 5, "5 cycles without the instrument: {empty:?}");
+    assert!(empty.windows(2).all(|w| w[1] == w[0] + 1), "{empty:?}");
+    for (name, values) in &sim {
+        for (k, v) in values.iter().enumerate() {
+            assert_eq!(v.is_none(), empty.contains(&k), "{name} row {k}: {v:?}");
+        }
+    }
 }
