@@ -77,7 +77,7 @@ pub enum BusCommand {
         logs: Vec<PathBuf>,
         /// How far (in frames) two frames of different senders may be interleaved differently; a
         /// node logs a received frame when it reads it, which can be after frames it sent since.
-        #[arg(long, default_value_t = 64)]
+        #[arg(long, default_value_t = 256)]
         window: usize,
     },
 }
