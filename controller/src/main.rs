@@ -1,7 +1,9 @@
 //! `tbm`: the operator's program for the trunk-bending machine.
 //!
-//! Without arguments it runs the default protocol (the paper's torque ramp) on the machine, or
-//! on the embedded simulated plant when no machine answers. `tbm run` runs a protocol headless,
+//! Without arguments and with a terminal attached it opens the operator UI with the controller
+//! beside it (`commands::operator`); without a terminal (CI, pipes) it runs the default protocol
+//! (the paper's torque ramp) on the machine, or on the embedded simulated plant when no machine
+//! answers. `tbm run` runs a protocol headless,
 //! `tbm run --serve` + `tbm ui` is the operator's set-up, `tbm bus ...` are bus tools,
 //! `tbm bench ...` print timing numbers.
 
@@ -57,6 +59,8 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Ui { instance }) => controller::tui::run(&instance),
         Some(Command::Status { instance }) => commands::status::run(&instance),
+        // With a terminal: the operator UI, the controller beside it as its own process.
+        None if commands::operator::terminal_attached() => commands::operator::run(),
         // The main job: the default protocol (the paper's torque ramp) on the machine, or on the
         // embedded simulated plant when no machine answers.
         None => commands::run::run(commands::run::default_args()),

@@ -3,6 +3,7 @@
 pub mod bench;
 mod bench_loop;
 pub mod bus;
+pub mod operator;
 pub mod run;
 mod signals;
 pub mod status;
