@@ -68,11 +68,24 @@ impl Executor {
                     Err(e) => OperatorReply::refused(&e),
                 }
             }
-            // A paused cyclic protocol would resume from its last velocity with a jump; until the
-            // protocols brake and resume along their own S-curve, pausing is refused.
-            RequestKind::Pause | RequestKind::Resume => OperatorReply::refused(
-                "pause is not available yet: Stop ends the trial safely (torque removed)",
-            ),
+            RequestKind::Pause => match &self.protocol {
+                None => OperatorReply::refused("no protocol runs: nothing to pause"),
+                Some(_) if self.paused => OperatorReply::refused("already paused: Resume goes on"),
+                Some(p) if !p.pausable() => OperatorReply::refused(
+                    "this protocol has nothing to hold (no force or a set-up move): Stop ends it",
+                ),
+                Some(_) => {
+                    self.paused = true;
+                    OperatorReply::ok("paused: the protocol brakes and holds; Resume goes on")
+                }
+            },
+            RequestKind::Resume if !self.paused || self.protocol.is_none() => {
+                OperatorReply::refused("not paused: nothing to resume")
+            }
+            RequestKind::Resume => {
+                self.paused = false;
+                OperatorReply::ok("resumed where it stopped")
+            }
             RequestKind::Acknowledge => match self.supervisor.acknowledge(sample) {
                 Ok(()) => OperatorReply::ok("acknowledged: armed"),
                 Err(e) => OperatorReply::refused(&e.to_string()),

@@ -38,7 +38,9 @@ pub(super) fn update(
     out: &CycleOutput,
     commands: &[AxisCommand; 2],
     protocol: Option<&dyn Protocol>,
+    paused: bool,
 ) {
+    live.paused = u8::from(paused && protocol.is_some());
     live.cycle = s.cycle;
     live.t_s = s.t_s;
     live.torque_a_nm = nan(s.torque_a_nm);

@@ -55,6 +55,8 @@ pub struct Executor {
     /// Protocols queued to start once the machine is ready (headless runs).
     plan: Vec<TrialPlan>,
     operator_stop: bool,
+    /// The operator paused the running protocol (it holds until resumed).
+    paused: bool,
     recorder_full: bool,
     warning: bool,
     presence: Presence,
@@ -105,6 +107,7 @@ impl Executor {
             trial: None,
             plan: Vec::new(),
             operator_stop: false,
+            paused: false,
             recorder_full: false,
             warning: false,
             presence,
@@ -195,6 +198,7 @@ impl Executor {
                 sample,
                 warning: self.warning,
                 stop_requested,
+                paused: self.paused,
             }),
             None => Setpoint::default(),
         }
@@ -251,6 +255,13 @@ impl Executor {
         if self.trial.is_some() {
             return Err("the last trial is still being recorded: try again in a second".into());
         }
+        if self.presence == Presence::Ui
+            && self
+                .ui_alive_cycles_ago()
+                .is_none_or(|n| n > self.supervisor.limits().operator_watchdog_cycles)
+        {
+            return Err("no operator present: the UI's presence is not seen".into());
+        }
         let mut subject = self.subject;
         if subject.neutral_angle_a_deg.is_none() {
             subject.neutral_angle_a_deg = sample.angle_a_deg;
@@ -268,6 +279,7 @@ impl Executor {
         self.protocol = Some(protocol);
         self.started_any = true;
         self.operator_stop = false;
+        self.paused = false;
         self.recorder_full = false;
         self.last_phase = None;
         let (cycle, t_s) = (sample.cycle, sample.t_s);
@@ -284,6 +296,7 @@ impl Executor {
     fn finish_trial(&mut self, outcome: String) {
         self.protocol = None;
         self.operator_stop = false;
+        self.paused = false;
         if let Some(t) = self.trial.take() {
             let dir = t.recorder.dir().to_path_buf();
             tracing::info!(dir = %dir.display(), "trial ended: {outcome}");
@@ -431,6 +444,7 @@ impl CycleHandler for Executor {
                 t_s: trip.sample.t_s,
                 cause: cause.clone(),
             }));
+            self.paused = false;
             if self.protocol.take().is_some() {
                 // Keep recording while the drives stop: the rows after a trip are the proof
                 // that torque was removed.
@@ -462,6 +476,7 @@ impl CycleHandler for Executor {
             &out,
             &commands,
             self.protocol.as_deref(),
+            self.paused,
         );
         if let Some(p) = &self.publisher {
             p.publish(&self.live);

@@ -64,8 +64,8 @@ pub struct LiveState {
     pub phase: u8,
     /// 1 while a protocol runs.
     pub protocol_running: u8,
-    /// Padding.
-    pub _pad: [u8; 1],
+    /// 1 while the operator has the running protocol paused.
+    pub paused: u8,
     /// The primary trip cause, when tripped.
     pub trip_cause: Text,
     /// Name of the running protocol, or the last one.
@@ -103,7 +103,7 @@ impl Default for LiveState {
             drive_status: [255; 2],
             phase: 255,
             protocol_running: 0,
-            _pad: [0],
+            paused: 0,
             trip_cause: Text::default(),
             protocol: Text::default(),
             bus: Text::default(),

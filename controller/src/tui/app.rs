@@ -503,6 +503,18 @@ impl App {
         } else if !was_running && s.protocol_running == 1 {
             self.push_log_at(s.t_s, format!("protocol {} running", s.protocol.as_str()));
         }
+        let paused = s.paused == 1 && s.protocol_running == 1;
+        if paused != self.paused && s.protocol_running == 1 {
+            self.push_log_at(
+                s.t_s,
+                if paused {
+                    "protocol PAUSED: holding".to_string()
+                } else {
+                    "protocol resumed".to_string()
+                },
+            );
+        }
+        self.paused = paused;
         if self.subject.rom_running {
             self.subject.rom.observe(&Sample {
                 cycle: s.cycle,
@@ -538,8 +550,6 @@ impl App {
                 self.paused = false;
                 self.screen = Screen::Live;
             }
-            RequestKind::Pause => self.paused = true,
-            RequestKind::Resume => self.paused = false,
             RequestKind::MarkNeutral => {
                 self.subject.neutral_deg = self.subject.pending_neutral_deg.take();
             }

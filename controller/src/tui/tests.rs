@@ -937,9 +937,18 @@ fn pause_and_resume_only_while_running() {
     let actions = press(&mut a, &[Key::Char('p')]);
     assert!(matches!(&actions[..], [UiAction::Send(c)] if c.kind == RequestKind::Pause));
     a.handle_reply(RequestKind::Pause, Reply::Accepted(String::new()));
+    // PAUSED is what the controller says, not what the reply said.
+    assert!(!render(&a, 80, 24).contains("PAUSED"));
+    let mut paused = running(12);
+    paused.paused = 1;
+    a.handle_state(&paused, 0.24);
     assert!(render(&a, 80, 24).contains("PAUSED"));
+    assert!(a.log().any(|e| e.text.contains("PAUSED")));
     let actions = press(&mut a, &[Key::Char('r')]);
     assert!(matches!(&actions[..], [UiAction::Send(c)] if c.kind == RequestKind::Resume));
+    a.handle_state(&running(13), 0.26);
+    assert!(!render(&a, 80, 24).contains("PAUSED"));
+    assert!(a.log().any(|e| e.text.contains("resumed")));
 }
 
 #[test]

@@ -11,6 +11,11 @@
 //! (phase `hold`, the same cycle) until the warning clears, then flexes; warnings during the approach and extension moves (both towards
 //! neutral, away from the load) change nothing. A stop request brakes to rest (phase `stop`) and
 //! holds there.
+//!
+//! The operator's pause ([`StepInput::paused`]) brakes with the bounded acceleration and jerk
+//! (or lets the current move end, when its end comes before a brake's) and holds there (phase
+//! `hold`, the same cycle); on resume the interrupted move goes on from where the table stands
+//! to its own goal, so the cycle continues where it stopped.
 
 use serde::{Deserialize, Serialize};
 
@@ -122,6 +127,8 @@ enum Stage {
     Braking(u32),
     /// A warning as a flexion move began: braked (if at all), waiting for it to clear.
     Paused(u32),
+    /// The operator's pause: braking or holding; [`CyclicFlexion::resume`] is what goes on.
+    Held(u32),
     Extension(u32),
     Stopping,
     Done,
@@ -139,6 +146,8 @@ pub struct CyclicFlexion {
     clock: StepClock,
     b: AxisB,
     stage: Stage,
+    /// The stage an operator pause interrupted (while [`Stage::Held`]).
+    resume: Option<Stage>,
     mv: Move,
     mv_t0_s: f64,
     last: Option<MotionState>,
@@ -168,6 +177,7 @@ impl CyclicFlexion {
             clock: StepClock::default(),
             b: AxisB::new(curve, subject.length_b_deg()?, neutral_deg),
             stage: Stage::Waiting,
+            resume: None,
             mv: Move::rest(neutral_deg),
             mv_t0_s: 0.0,
             last: None,
@@ -223,7 +233,7 @@ impl CyclicFlexion {
                     self.finish(Outcome::Stopped);
                     return;
                 }
-                Stage::Waiting | Stage::Paused(_) | Stage::Done => return,
+                Stage::Waiting | Stage::Paused(_) | Stage::Held(_) | Stage::Done => return,
             }
         }
     }
@@ -249,6 +259,50 @@ impl CyclicFlexion {
         }
     }
 
+    /// The operator's pause at `t_s`: brake (or let the current move end when that comes
+    /// first) and hold; remember what to resume.
+    fn pause(&mut self, t_s: f64) {
+        let c = match self.stage {
+            Stage::Approach => 0,
+            Stage::Flexion(c) | Stage::Braking(c) | Stage::Paused(c) | Stage::Extension(c) => c,
+            Stage::Waiting | Stage::Held(_) | Stage::Stopping | Stage::Done => return,
+        };
+        let now = self.mv.at(t_s - self.mv_t0_s);
+        let brake = Move::stop(now, &self.lim);
+        let goal = self.mv.end().angle_deg;
+        let towards = (goal - now.angle_deg).signum();
+        // A brake that would end beyond the move's own goal: the move itself stops sooner.
+        let overshoots = (brake.end().angle_deg - goal) * towards > 0.0;
+        let braking_already = matches!(self.stage, Stage::Braking(_) | Stage::Paused(_));
+        self.resume = Some(self.stage);
+        if overshoots || braking_already {
+            self.stage = Stage::Held(c);
+        } else {
+            self.start_move(Stage::Held(c), brake, t_s);
+        }
+    }
+
+    /// Resume after the operator's pause, once the table is at rest.
+    fn resume(&mut self, t_s: f64) {
+        if !matches!(self.stage, Stage::Held(_)) || t_s < self.mv_t0_s + self.mv.duration_s() {
+            return;
+        }
+        let Some(was) = self.resume.take() else {
+            return;
+        };
+        let at = self.mv.end().angle_deg;
+        let back = Move::rest_to_rest(at, self.neutral_deg, &self.lim);
+        match was {
+            Stage::Approach => self.start_move(Stage::Approach, back, t_s),
+            Stage::Flexion(c) => self.start_move(Stage::Flexion(c), self.flexion_move(at), t_s),
+            Stage::Braking(c) | Stage::Extension(c) => {
+                self.start_move(Stage::Extension(c), back, t_s)
+            }
+            Stage::Paused(c) => self.start_move(Stage::Paused(c), Move::rest(at), t_s),
+            Stage::Waiting | Stage::Held(_) | Stage::Stopping | Stage::Done => {}
+        }
+    }
+
     fn remaining_s(&self) -> f64 {
         let left = (self.mv_t0_s + self.mv.duration_s() - self.clock.target_s()).max(0.0);
         let cycle_s = 2.0 * self.branch_s;
@@ -259,6 +313,10 @@ impl CyclicFlexion {
             Stage::Flexion(c) | Stage::Braking(c) | Stage::Paused(c) => {
                 left + self.branch_s + after(c)
             }
+            Stage::Held(c) => match self.resume {
+                Some(Stage::Extension(_) | Stage::Braking(_)) => left + self.branch_s + after(c),
+                _ => left + 2.0 * self.branch_s + after(c),
+            },
             Stage::Extension(c) => left + after(c),
             Stage::Stopping => left,
             Stage::Done => 0.0,
@@ -278,6 +336,11 @@ impl Protocol for CyclicFlexion {
             }
         }
         self.advance(t);
+        if input.paused {
+            self.pause(t);
+        } else {
+            self.resume(t);
+        }
         let moving = !matches!(self.stage, Stage::Waiting | Stage::Done);
         if moving && self.stage != Stage::Stopping {
             let now = self.mv.at(t - self.mv_t0_s);
@@ -308,7 +371,7 @@ impl Protocol for CyclicFlexion {
             Stage::Waiting => (Phase::Idle, 0),
             Stage::Approach => (Phase::Hold, 0),
             Stage::Flexion(c) | Stage::Braking(c) => (Phase::Flexion, c),
-            Stage::Paused(c) => (Phase::Hold, c),
+            Stage::Paused(c) | Stage::Held(c) => (Phase::Hold, c),
             Stage::Extension(c) => (Phase::Extension, c),
             Stage::Stopping | Stage::Done => (Phase::Stop, self.cycle),
         };
@@ -361,6 +424,10 @@ impl Protocol for CyclicFlexion {
 
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
+    }
+
+    fn pausable(&self) -> bool {
+        true
     }
 }
 
@@ -556,8 +623,128 @@ mod tests {
             sample: &s,
             warning: true,
             stop_requested: false,
+            paused: false,
         });
         assert_eq!(again.a, last.a);
+    }
+
+    /// The cycle's (phase, cycle index) sequence, Hold and Stop left out.
+    fn branches(rows: &[Row]) -> Vec<(Phase, u32)> {
+        let mut seen = Vec::new();
+        for r in rows {
+            let k = (r.setpoint.phase, r.setpoint.cycle_index);
+            if matches!(k.0, Phase::Flexion | Phase::Extension) && seen.last() != Some(&k) {
+                seen.push(k);
+            }
+        }
+        seen
+    }
+
+    #[test]
+    fn pause_brakes_holds_and_resumes_where_it_stopped() {
+        let params = CyclicFlexionParams {
+            repetitions: 2,
+            ..Default::default()
+        };
+        let (_, plain) = run(&params, -50.0, None);
+        let mut p = CyclicFlexion::new(&params, &subject()).unwrap();
+        // Pause mid-flexion of cycle 1 (1 s in: on the plateau) for 150 steps (3 s).
+        let (from, to) = (50, 200);
+        let rows = Lockstep::new(-50.0, 3.0).run_paused(
+            &mut p,
+            100_000,
+            |_| false,
+            |_| false,
+            |i| (from..to).contains(&i),
+        );
+        assert_eq!(p.outcome(), Some(Outcome::Completed));
+        // The pause is phase hold of the same cycle; velocity falls to zero and the angle holds.
+        let paused = &rows[from..to];
+        assert!(
+            paused
+                .iter()
+                .all(|r| r.setpoint.phase == Phase::Hold && r.setpoint.cycle_index == 1)
+        );
+        let brake_end = paused
+            .iter()
+            .position(|r| velocity_a(&r.setpoint) == Some(0.0))
+            .expect("the brake ends");
+        // braking from 10 deg/s at 20 deg/s^2 and 100 deg/s^3 takes 0.7 s
+        assert!(
+            brake_end as f64 * SAMPLE_PERIOD_S <= 0.7 + 0.03,
+            "{brake_end}"
+        );
+        let held = angle_a(&paused[brake_end].setpoint).unwrap();
+        assert!(paused[brake_end..]
+            .iter()
+            .all(|r| angle_a(&r.setpoint) == Some(held) && velocity_a(&r.setpoint) == Some(0.0)));
+        // held short of the amplitude, beyond where the pause came (the brake: 3.5 deg, plus one
+        // step of travel: the setpoint before the pause is a step behind)
+        let at_pause = angle_a(&rows[from - 1].setpoint).unwrap();
+        assert!(
+            held > at_pause && held - at_pause < 3.5 + 0.25,
+            "{at_pause} -> {held}"
+        );
+        // On resume the flexion goes on to the amplitude; the cycles are those of a plain run.
+        assert_eq!(rows[to].setpoint.phase, Phase::Flexion);
+        assert_eq!(branches(&rows), branches(&plain));
+        let max = rows
+            .iter()
+            .filter_map(|r| angle_a(&r.setpoint))
+            .fold(f64::MIN, f64::max);
+        assert!((max - -18.0).abs() < 1e-9, "{max}");
+        // Acceleration and jerk stay bounded through the brake and the restart.
+        assert_smooth(&rows, &params.validate().unwrap().0);
+        // It takes the pause longer: the brake (0.7 s for the 3.5 deg that take 0.35 s at speed)
+        // is inside the pause, and the restart's 0.35 s of lost time makes up the rest.
+        let extra = (rows.len() - plain.len()) as f64 * SAMPLE_PERIOD_S;
+        assert!((extra - 3.0).abs() < 0.1, "{extra}");
+        assert_eq!(rows.iter().filter(|r| r.setpoint.sync_pulse).count(), 1);
+    }
+
+    #[test]
+    fn pause_near_a_reversal_lets_the_move_end_instead_of_overshooting() {
+        let params = CyclicFlexionParams {
+            repetitions: 1,
+            ..Default::default()
+        };
+        let mut p = CyclicFlexion::new(&params, &subject()).unwrap();
+        // The flexion to -18 deg takes 3.9 s: pause 0.2 s before its end, for 1 s.
+        let from = (3.7 / SAMPLE_PERIOD_S) as usize;
+        let rows = Lockstep::new(-50.0, 3.0).run_paused(
+            &mut p,
+            100_000,
+            |_| false,
+            |_| false,
+            |i| (from..from + 50).contains(&i),
+        );
+        assert_eq!(p.outcome(), Some(Outcome::Completed));
+        let max = rows
+            .iter()
+            .filter_map(|r| angle_a(&r.setpoint))
+            .fold(f64::MIN, f64::max);
+        assert!(
+            (max - -18.0).abs() < 1e-9,
+            "never beyond the amplitude: {max}"
+        );
+        assert!(rows[from + 49].setpoint.phase == Phase::Hold);
+        assert_eq!(angle_a(&rows[from + 49].setpoint), Some(-18.0));
+        assert_smooth(&rows, &params.validate().unwrap().0);
+    }
+
+    #[test]
+    fn stop_during_a_pause_ends_it() {
+        let mut p = CyclicFlexion::new(&CyclicFlexionParams::default(), &subject()).unwrap();
+        let rows = Lockstep::new(-50.0, 3.0).run_paused(
+            &mut p,
+            10_000,
+            |_| false,
+            |i| i >= 120,
+            |i| i >= 60,
+        );
+        assert_eq!(p.outcome(), Some(Outcome::Stopped));
+        assert_eq!(rows.last().unwrap().setpoint.phase, Phase::Stop);
+        assert_eq!(velocity_a(&rows.last().unwrap().setpoint), Some(0.0));
     }
 
     #[test]
@@ -568,6 +755,7 @@ mod tests {
             sample: &stale,
             warning: false,
             stop_requested: false,
+            paused: false,
         });
         assert_eq!(sp.a, AxisSetpoint::Torque { torque_nm: 0.0 });
         assert_eq!(sp.phase, Phase::Idle);
@@ -576,6 +764,7 @@ mod tests {
             sample: &stale,
             warning: false,
             stop_requested: true,
+            paused: false,
         });
         assert_eq!(sp.phase, Phase::Stop);
         assert_eq!(p.outcome(), Some(Outcome::Stopped));

@@ -78,8 +78,20 @@ impl Lockstep {
         &mut self,
         p: &mut dyn Protocol,
         max_steps: usize,
+        warning: impl FnMut(&Sample) -> bool,
+        stop: impl FnMut(usize) -> bool,
+    ) -> Vec<Row> {
+        self.run_paused(p, max_steps, warning, stop, |_| false)
+    }
+
+    /// [`Lockstep::run`] with the operator's pause held on the steps where `paused` says so.
+    pub(crate) fn run_paused(
+        &mut self,
+        p: &mut dyn Protocol,
+        max_steps: usize,
         mut warning: impl FnMut(&Sample) -> bool,
         mut stop: impl FnMut(usize) -> bool,
+        mut paused: impl FnMut(usize) -> bool,
     ) -> Vec<Row> {
         let mut rows = Vec::new();
         for i in 0..max_steps {
@@ -88,6 +100,7 @@ impl Lockstep {
                 sample: &sample,
                 warning: warning(&sample),
                 stop_requested: stop(i),
+                paused: paused(i),
             };
             let setpoint = p.step(&input);
             rows.push(Row { sample, setpoint });

@@ -9,6 +9,11 @@
 //! raises the sync pulse. The warning band never makes the machine push: while holding it keeps
 //! holding; during the approach it brakes and holds where it stopped. A stop request brakes (if
 //! moving) and holds.
+//!
+//! The operator's pause ([`StepInput::paused`]): during the approach the table brakes with the
+//! bounded acceleration and jerk (or the approach ends, when that comes first) and holds; on
+//! resume the approach goes on to its angle. While holding or resting, the stage's clock stops:
+//! the machine holds its angle, and the hold or rest goes on with the time it had left.
 
 use serde::{Deserialize, Serialize};
 
@@ -99,6 +104,8 @@ enum Stage {
     Braking,
     Holding(u32),
     Rest(u32),
+    /// The operator's pause of an approach: braking or holding; resumes into `resume`.
+    Held,
     Stopping,
     Done,
 }
@@ -114,6 +121,8 @@ pub struct StaticHold {
     clock: StepClock,
     b: AxisB,
     stage: Stage,
+    /// The stage an operator pause of a move interrupted, and that move's goal, deg.
+    resume: Option<(Stage, f64)>,
     /// The current move (the approach, a brake, or rest at the held angle).
     mv: Move,
     /// When the current stage started, s.
@@ -151,6 +160,7 @@ impl StaticHold {
             clock: StepClock::default(),
             b: AxisB::new(curve, subject.length_b_deg()?, neutral),
             stage: Stage::Waiting,
+            resume: None,
             mv: Move::rest(0.0),
             t0_s: 0.0,
             last: None,
@@ -185,7 +195,7 @@ impl StaticHold {
 
     fn advance(&mut self, t_s: f64) {
         for _ in 0..2 * MAX_REPETITIONS + 4 {
-            if matches!(self.stage, Stage::Waiting | Stage::Done) {
+            if matches!(self.stage, Stage::Waiting | Stage::Done | Stage::Held) {
                 return;
             }
             let end_s = self.stage_end_s();
@@ -201,8 +211,50 @@ impl StaticHold {
                 Stage::Rest(n) => self.enter(Stage::Holding(n + 1), rest, end_s),
                 Stage::Holding(_) => self.finish(Outcome::Completed),
                 Stage::Stopping => self.finish(Outcome::Stopped),
-                Stage::Waiting | Stage::Done => {}
+                Stage::Waiting | Stage::Done | Stage::Held => {}
             }
+        }
+    }
+
+    /// The operator's pause at `t_s` (`dt_s`: this step): a move brakes (or ends, when that
+    /// comes first) and holds; a hold or rest stops its clock.
+    fn pause(&mut self, t_s: f64, dt_s: f64) {
+        match self.stage {
+            Stage::Holding(_) | Stage::Rest(_) => self.t0_s += dt_s,
+            Stage::Approach | Stage::Braking => {
+                let now = self.mv.at(t_s - self.t0_s);
+                let goal = self.mv.end().angle_deg;
+                let brake = Move::stop(now, &self.lim);
+                let overshoots =
+                    (brake.end().angle_deg - goal) * (goal - now.angle_deg).signum() > 0.0;
+                self.resume = Some((self.stage, goal));
+                if overshoots || self.stage == Stage::Braking {
+                    self.stage = Stage::Held;
+                } else {
+                    self.enter(Stage::Held, brake, t_s);
+                }
+            }
+            Stage::Waiting | Stage::Held | Stage::Stopping | Stage::Done => {}
+        }
+    }
+
+    /// Resume a paused move once the table is at rest.
+    fn resume(&mut self, t_s: f64) {
+        if self.stage != Stage::Held || t_s < self.t0_s + self.mv.duration_s() {
+            return;
+        }
+        let Some((was, goal)) = self.resume.take() else {
+            return;
+        };
+        let at = self.held_deg();
+        match was {
+            Stage::Approach => self.enter(
+                Stage::Approach,
+                Move::rest_to_rest(at, goal, &self.lim),
+                t_s,
+            ),
+            // A braked approach holds where it stopped.
+            _ => self.enter(Stage::Holding(1), Move::rest(at), t_s),
         }
     }
 
@@ -234,7 +286,7 @@ impl StaticHold {
         let after = |k: u32| f64::from(self.repetitions.saturating_sub(k)) * (hold + rest);
         match self.stage {
             Stage::Waiting => n * hold + (n - 1.0) * rest,
-            Stage::Approach | Stage::Braking => left + n * hold + (n - 1.0) * rest,
+            Stage::Approach | Stage::Braking | Stage::Held => left + n * hold + (n - 1.0) * rest,
             Stage::Holding(k) => left + after(k),
             Stage::Rest(k) => left + hold + after(k + 1),
             Stage::Stopping => left,
@@ -255,7 +307,13 @@ impl Protocol for StaticHold {
                 self.try_start(input.sample.angle_a_deg, t);
             }
         }
+        if input.paused {
+            self.pause(t, dt);
+        }
         self.advance(t);
+        if !input.paused {
+            self.resume(t);
+        }
         let rising = input.warning && !self.was_warning;
         self.was_warning = input.warning;
         let active = !matches!(self.stage, Stage::Waiting | Stage::Done | Stage::Stopping);
@@ -275,7 +333,7 @@ impl Protocol for StaticHold {
         }
         let (phase, cycle) = match self.stage {
             Stage::Waiting => (Phase::Idle, 0),
-            Stage::Approach | Stage::Braking | Stage::Rest(_) => (Phase::Hold, 0),
+            Stage::Approach | Stage::Braking | Stage::Held | Stage::Rest(_) => (Phase::Hold, 0),
             Stage::Holding(n) => (Phase::Hold, n),
             Stage::Stopping | Stage::Done => (Phase::Stop, 0),
         };
@@ -334,6 +392,10 @@ impl Protocol for StaticHold {
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
     }
+
+    fn pausable(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]
@@ -378,6 +440,75 @@ mod tests {
         assert_eq!(rows.iter().filter(|r| r.setpoint.sync_pulse).count(), 1);
         let total = rows.len() as f64 * SAMPLE_PERIOD_S;
         assert!((total - 8.0).abs() < 0.05, "{total}");
+    }
+
+    #[test]
+    fn pause_while_holding_stops_the_hold_clock() {
+        let params = StaticHoldParams {
+            hold_s: 2.0,
+            rest_s: 1.0,
+            repetitions: 2,
+            ..Default::default()
+        };
+        let mut p = StaticHold::new(&params, &subject()).unwrap();
+        // 1 s into the first hold, pause for 100 steps (2 s).
+        let rows = Lockstep::new(-40.0, 3.0).run_paused(
+            &mut p,
+            10_000,
+            |_| false,
+            |_| false,
+            |i| (50..150).contains(&i),
+        );
+        assert_eq!(p.outcome(), Some(Outcome::Completed));
+        assert!(rows.iter().all(|r| r.setpoint.a
+            == AxisSetpoint::Position {
+                angle_deg: -40.0,
+                velocity_deg_s: 0.0
+            }));
+        // Each hold still lasts 2 s of unpaused time; the whole run 2 s longer.
+        let first =
+            rows.iter().filter(|r| r.setpoint.cycle_index == 1).count() as f64 * SAMPLE_PERIOD_S;
+        assert!((first - 4.0).abs() < 0.05, "{first}");
+        let total = rows.len() as f64 * SAMPLE_PERIOD_S;
+        assert!((total - (2.0 + 1.0 + 2.0 + 2.0)).abs() < 0.05, "{total}");
+    }
+
+    #[test]
+    fn pause_during_the_approach_brakes_and_resumes_to_the_angle() {
+        let params = StaticHoldParams {
+            angle_a_deg: Some(-30.0),
+            hold_s: 1.0,
+            repetitions: 1,
+            ..Default::default()
+        };
+        let mut p = StaticHold::new(&params, &subject()).unwrap();
+        let rows = Lockstep::new(-50.0, 3.0).run_paused(
+            &mut p,
+            10_000,
+            |_| false,
+            |_| false,
+            |i| (100..200).contains(&i),
+        );
+        assert_eq!(p.outcome(), Some(Outcome::Completed));
+        let v: Vec<f64> = rows[100..200]
+            .iter()
+            .map(|r| velocity_a(&r.setpoint).unwrap())
+            .collect();
+        let stopped = v.iter().position(|x| *x == 0.0).expect("brakes to rest");
+        assert!(v[stopped..].iter().all(|x| *x == 0.0));
+        let held = angle_a(&rows[150].setpoint).unwrap();
+        assert!(held > -50.0 && held < -30.0, "{held}");
+        assert!(rows[100..200].iter().all(|r| r.setpoint.cycle_index == 0));
+        // Acceleration within the bound through the brake and the restart.
+        let p_: Vec<f64> = rows.iter().filter_map(|r| angle_a(&r.setpoint)).collect();
+        let dt = SAMPLE_PERIOD_S;
+        let acc = p_
+            .windows(3)
+            .map(|w| ((w[2] - 2.0 * w[1] + w[0]) / (dt * dt)).abs())
+            .fold(0.0, f64::max);
+        assert!(acc <= params.accel_max_deg_s2 * 1.001, "{acc}");
+        let last = angle_a(&rows.last().unwrap().setpoint).unwrap();
+        assert!((last - -30.0).abs() < 1e-9, "{last}");
     }
 
     #[test]

@@ -220,6 +220,7 @@ mod tests {
                 sample: &s,
                 warning: false,
                 stop_requested: false,
+                paused: false,
             });
         }
         assert_eq!(p.outcome(), Some(Outcome::TimedOut));
@@ -233,6 +234,7 @@ mod tests {
             sample: &s,
             warning: false,
             stop_requested: true,
+            paused: false,
         });
         assert_eq!(p.outcome(), Some(Outcome::Stopped));
         assert_eq!(

@@ -29,7 +29,7 @@
 //! };
 //! let mut protocol = spec.build(&subject)?;
 //! let sample = Sample { angle_a_deg: Some(-50.0), ..Sample::default() };
-//! let setpoint = protocol.step(&StepInput { sample: &sample, warning: false, stop_requested: false });
+//! let setpoint = protocol.step(&StepInput { sample: &sample, warning: false, stop_requested: false, paused: false });
 //! assert_eq!(protocol.progress().cycles_total, 2);
 //! # let _ = setpoint;
 //! # Ok::<(), protocols::protocol::ProtocolError>(())
@@ -79,6 +79,11 @@ pub struct StepInput<'a> {
     pub warning: bool,
     /// The operator asked to stop: the protocol goes to its safe end and finishes.
     pub stop_requested: bool,
+    /// The operator's pause, held for as long as it lasts: a pausable protocol
+    /// ([`Protocol::pausable`]) holds (a moving table brakes with its bounded acceleration and
+    /// jerk, then holds its angle; a torque ramp holds its torque) and, once it is false again,
+    /// goes on where it stopped. Others ignore it.
+    pub paused: bool,
 }
 
 /// How far a protocol has come.
@@ -122,6 +127,12 @@ pub trait Protocol: Send + std::fmt::Debug {
 
     /// How the protocol ended (`None` while it runs).
     fn outcome(&self) -> Option<Outcome>;
+
+    /// Whether [`StepInput::paused`] holds it (cyclic flexion, static hold, torque ramp); the
+    /// others (idle, the B set-up move) have nothing to hold and ignore it.
+    fn pausable(&self) -> bool {
+        false
+    }
 
     /// The protocol has ended (completed, stopped or timed out).
     fn is_finished(&self) -> bool {

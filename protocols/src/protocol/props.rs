@@ -214,7 +214,7 @@ proptest! {
                 ..Sample::default()
             };
             s.drive_b.position_deg = noise.value(b);
-            let input = StepInput { sample: &s, warning: noise.next().is_multiple_of(20), stop_requested: noise.next().is_multiple_of(1000) };
+            let input = StepInput { sample: &s, warning: noise.next().is_multiple_of(20), stop_requested: noise.next().is_multiple_of(1000), paused: noise.next().is_multiple_of(3) };
             let sp = p.step(&input);
             check(&sp, peak, v)?;
             if let AxisSetpoint::Position { angle_deg, .. } = sp.a { a = angle_deg; }
@@ -244,7 +244,7 @@ proptest! {
                 ..Sample::default()
             };
             s.drive_b.position_deg = Some(b);
-            let sp = p.step(&StepInput { sample: &s, warning: noise.next().is_multiple_of(100), stop_requested: false });
+            let sp = p.step(&StepInput { sample: &s, warning: noise.next().is_multiple_of(100), stop_requested: false, paused: false });
             check(&sp, peak, v)?;
             if let AxisSetpoint::Position { angle_deg, .. } = sp.a {
                 if let Some(prev) = prev_a {
@@ -293,6 +293,7 @@ fn stale_and_nan_samples_are_safe() {
                     sample: &s,
                     warning: cycle % 7 == 0,
                     stop_requested: false,
+                    paused: false,
                 });
                 check(&sp, peak, v).unwrap();
                 if matches!(
@@ -315,6 +316,7 @@ fn stale_and_nan_samples_are_safe() {
                 sample: &s,
                 warning: false,
                 stop_requested: true,
+                paused: false,
             });
             check(&sp, peak, v).unwrap();
             assert!(p.is_finished(), "{}", spec.name());
@@ -358,7 +360,7 @@ proptest! {
             }
             let s = Sample { cycle, t_s: cycle as f64 * SAMPLE_PERIOD_S, angle_a_deg: Some(a), ..Sample::default() };
             let warning = noise.next().is_multiple_of(warn_every);
-            let sp = p.step(&StepInput { sample: &s, warning, stop_requested: false });
+            let sp = p.step(&StepInput { sample: &s, warning, stop_requested: false, paused: false });
             if let AxisSetpoint::Position { angle_deg, .. } = sp.a {
                 a = angle_deg;
                 angles.push(a);

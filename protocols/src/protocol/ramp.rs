@@ -7,6 +7,9 @@
 //! the paper's 7 s). On the supervisor's warning during the rise the torque stops increasing
 //! (it holds for that step) and the release starts from there. A stop request removes the torque
 //! at once (phase `stop`, as every step after the end). Positive torque drives flexion ([`FLEXION_SIGN`]).
+//!
+//! The operator's pause ([`StepInput::paused`]) stops the ramp's clock: the torque of the moment
+//! is held (settling, rising or releasing alike) and, on resume, the ramp goes on from there.
 
 use serde::{Deserialize, Serialize};
 
@@ -94,6 +97,8 @@ pub struct TorqueRamp {
     clock: StepClock,
     b: AxisB,
     stage: Stage,
+    /// Time spent paused, s: the ramp's own time is the protocol's time less this.
+    paused_s: f64,
     last_nm: f64,
     sync_sent: bool,
     warning_events: u32,
@@ -119,12 +124,18 @@ impl TorqueRamp {
             clock: StepClock::default(),
             b: AxisB::new(curve, subject.length_b_deg()?, neutral),
             stage: Stage::Settle,
+            paused_s: 0.0,
             last_nm: 0.0,
             sync_sent: false,
             warning_events: 0,
             outcome: None,
             phase: Phase::Ramp,
         })
+    }
+
+    /// The ramp's own time at the current step's target, s (paused time left out).
+    fn ramp_s(&self) -> f64 {
+        self.clock.target_s() - self.paused_s
     }
 
     fn peak_s(&self) -> f64 {
@@ -160,7 +171,10 @@ impl TorqueRamp {
 impl Protocol for TorqueRamp {
     fn step(&mut self, input: &StepInput<'_>) -> Setpoint {
         let dt = self.clock.tick(input.sample);
-        let t = self.clock.target_s();
+        if input.paused && self.outcome.is_none() {
+            self.paused_s += dt;
+        }
+        let t = self.ramp_s();
         if input.stop_requested && self.outcome.is_none() {
             self.stage = Stage::Done;
             self.outcome = Some(Outcome::Stopped);
@@ -202,7 +216,7 @@ impl Protocol for TorqueRamp {
     }
 
     fn progress(&self) -> Progress {
-        let t = self.clock.target_s();
+        let t = self.ramp_s();
         let release_s = |from_nm: f64| from_nm / self.release_rate_nm_s;
         let remaining_s = match self.stage {
             Stage::Settle | Stage::Rise => (self.peak_s() - t).max(0.0) + release_s(self.peak_nm),
@@ -221,6 +235,10 @@ impl Protocol for TorqueRamp {
 
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
+    }
+
+    fn pausable(&self) -> bool {
+        true
     }
 }
 
@@ -275,6 +293,36 @@ mod tests {
                 && rows.iter().filter(|r| r.setpoint.sync_pulse).count() == 1
         );
         assert!(m.iter().all(|x| (0.0..=30.0).contains(x)));
+    }
+
+    #[test]
+    fn pause_holds_the_torque_and_the_ramp_goes_on() {
+        let mut p = TorqueRamp::new(&TorqueRampParams::default(), &subject()).unwrap();
+        // 4 s in (2 s into the rise: 12 N m), pause for 100 steps (2 s).
+        let (from, to) = (200, 300);
+        let rows = Lockstep::new(-50.0, 3.0).run_paused(
+            &mut p,
+            10_000,
+            |_| false,
+            |_| false,
+            |i| (from..to).contains(&i),
+        );
+        assert_eq!(p.outcome(), Some(Outcome::Completed));
+        let m: Vec<f64> = rows
+            .iter()
+            .map(|r| torque_a(&r.setpoint).unwrap())
+            .collect();
+        let held = m[from];
+        assert!((held - 12.0).abs() < 0.13, "{held}");
+        assert!(m[from..to].iter().all(|x| *x == held), "torque held");
+        assert!(
+            (m[to] - held - 6.0 * SAMPLE_PERIOD_S).abs() < 1e-6,
+            "rise goes on"
+        );
+        let peak = m.iter().cloned().fold(0.0, f64::max);
+        assert!((peak - 30.0).abs() < 1e-9);
+        // 12 s plus the pause
+        assert!((rows.last().unwrap().sample.t_s - 14.0).abs() < 0.03);
     }
 
     #[test]

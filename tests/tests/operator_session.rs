@@ -1,0 +1,350 @@
+//! The operator's session against the simulated plant in lock-step: `tbm run --serve` as its own
+//! process, a UI-like client over the controller's IPC (the controller library's
+//! `CommandClient` and `StateSubscriber`), and a separate *presence process* standing for the UI.
+//!
+//! One cyclic flexion: pause (the table brakes and holds, phase `hold` of the same cycle),
+//! resume (the same cycle goes on), then the presence process is SIGKILLed: the operator-presence
+//! watchdog trips once the UI has been silent for more than `operator_watchdog_cycles`, and
+//! torque is removed. Counts are cycles (the live state's and the trial's), never wall time; the
+//! wall-clock timeouts below only bound how long the test waits for them.
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use controller::ipc::{CommandClient, LiveState, RequestKind, SessionToken, StateSubscriber};
+use system_tests::{KillOnDrop, Rig, write_file};
+
+/// Set for the presence process: the controller instance it keeps present.
+const PRESENCE_ENV: &str = "TBM_TEST_PRESENCE_INSTANCE";
+
+/// The watchdog of this test, cycles: long enough that a busy machine does not starve the
+/// presence process in lock-step, short enough to end quickly.
+const WATCHDOG_CYCLES: u64 = 150;
+
+/// How long any one wait may take (wall time bounds the waiting only).
+const WAIT: Duration = Duration::from_secs(120);
+
+/// The presence process (this test binary started again by the session test): presence as
+/// often as the controller answers, until it is killed.
+#[test]
+#[ignore = "the presence process of operator_session_pause_resume_and_the_presence_watchdog"]
+fn presence_process() {
+    let Ok(instance) = std::env::var(PRESENCE_ENV) else {
+        return;
+    };
+    let token = SessionToken::read(&instance).expect("token");
+    let client = CommandClient::attach(&instance, token).expect("command client");
+    loop {
+        let _ = client.call(RequestKind::Presence, "", "", Duration::from_secs(2));
+        std::thread::sleep(Duration::from_micros(500));
+    }
+}
+
+/// The UI-like side of the test: commands and the live state.
+struct Operator {
+    client: CommandClient,
+    state: StateSubscriber,
+    latest: LiveState,
+}
+
+impl Operator {
+    fn attach(instance: &str) -> Self {
+        let end = Instant::now() + WAIT;
+        loop {
+            let attached = SessionToken::read(instance)
+                .map_err(|e| e.to_string())
+                .and_then(|t| CommandClient::attach(instance, t).map_err(|e| e.to_string()))
+                .and_then(|c| {
+                    StateSubscriber::attach(instance)
+                        .map(|s| (c, s))
+                        .map_err(|e| e.to_string())
+                });
+            match attached {
+                Ok((client, state)) => {
+                    return Self {
+                        client,
+                        state,
+                        latest: LiveState::default(),
+                    };
+                }
+                Err(e) if Instant::now() > end => panic!("cannot attach: {e}"),
+                Err(_) => std::thread::sleep(Duration::from_millis(50)),
+            }
+        }
+    }
+
+    /// Drain the live states; true when `pred` held for one of them (the latest is kept).
+    fn poll(&mut self, mut pred: impl FnMut(&LiveState) -> bool) -> bool {
+        let mut hit = false;
+        let _ = self.state.drain(|s| {
+            hit |= pred(s);
+            self.latest = *s;
+        });
+        hit
+    }
+
+    /// Wait for a live state where `pred` holds; returns it.
+    fn wait_for(&mut self, what: &str, mut pred: impl FnMut(&LiveState) -> bool) -> LiveState {
+        let end = Instant::now() + WAIT;
+        let mut found = None;
+        while Instant::now() < end {
+            let _ = self.state.drain(|s| {
+                if found.is_none() && pred(s) {
+                    found = Some(*s);
+                }
+                self.latest = *s;
+            });
+            if let Some(s) = found {
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        panic!("no live state with {what}; the latest: {:?}", self.latest);
+    }
+
+    /// Send a command; `Ok(note)` when accepted, `Err(reason)` when refused.
+    fn call(&self, kind: RequestKind, text: &str, body: &str) -> Result<String, String> {
+        let r = self
+            .client
+            .call(kind, text, body, Duration::from_secs(10))
+            .map_err(|e| e.to_string())?;
+        let reason = r.reason.as_str().to_string();
+        if r.accepted == 1 {
+            Ok(reason)
+        } else {
+            Err(reason)
+        }
+    }
+}
+
+fn events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// `samples.csv` as (loop cycle, phase, torque_a, angle_a).
+fn rows(dir: &Path) -> Vec<(u64, String, Option<f64>, Option<f64>)> {
+    std::fs::read_to_string(dir.join("samples.csv"))
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((
+                f.get(10)?.parse().ok()?,
+                f.get(2)?.to_string(),
+                f.get(3)?.parse().ok(),
+                f.get(5)?.parse().ok(),
+            ))
+        })
+        .collect()
+}
+
+fn the_trial(trials: &Path) -> PathBuf {
+    let dirs: Vec<PathBuf> = std::fs::read_dir(trials)
+        .map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    let dirs: Vec<PathBuf> = dirs.into_iter().filter(|p| p.is_dir()).collect();
+    assert_eq!(dirs.len(), 1, "one trial folder: {dirs:?}");
+    dirs[0].clone()
+}
+
+#[test]
+fn operator_session_pause_resume_and_the_presence_watchdog() {
+    let rig = Rig::start("opsession", &[]).unwrap();
+    // SAFETY: the only test of this binary that runs by default; set before any IPC here.
+    unsafe { std::env::set_var("TBM_IPC_ROOT", rig.root.path()) };
+    let instance = format!("opsession{}", std::process::id());
+    let trials = rig.out.join("trials");
+    let limits = write_file(
+        &rig.out,
+        "limits.toml",
+        &format!("operator_watchdog_cycles = {WATCHDOG_CYCLES}\n"),
+    );
+    let log = std::fs::File::create(rig.out.join("controller.log")).unwrap();
+    let controller = rig
+        .root
+        .command("tbm")
+        .unwrap()
+        .args(["run", "--serve", "--lockstep", "--bus", &rig.bus])
+        .args(["--instance", &instance, "--limits", &limits])
+        .args(["--rom-flexion-deg=-30", "--out"])
+        .arg(&trials)
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .unwrap();
+    let controller = KillOnDrop(controller);
+    let mut op = Operator::attach(&instance);
+    let presence = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "presence_process", "--ignored", "--nocapture"])
+        .env(PRESENCE_ENV, &instance)
+        .env("TBM_IPC_ROOT", rig.root.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut presence = KillOnDrop(presence);
+
+    // Bring-up, then the start interlock is acknowledged (as an operator would).
+    op.wait_for("the nodes ready", |s| s.connection == 2);
+    let end = Instant::now() + WAIT;
+    while let Err(why) = op.call(RequestKind::Acknowledge, "", "") {
+        assert!(Instant::now() < end, "acknowledge refused: {why}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Nothing to pause yet.
+    let why = op.call(RequestKind::Pause, "", "").unwrap_err();
+    assert!(why.contains("no protocol"), "{why}");
+    // A start is refused until the presence process is seen.
+    let end = Instant::now() + WAIT;
+    let body = "protocol = \"cyclic_flexion\"\nrepetitions = 2\n";
+    while let Err(why) = op.call(RequestKind::Start, "s01", body) {
+        assert!(
+            why.contains("no operator present") && Instant::now() < end,
+            "start refused: {why}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+
+    // Pause a second into the first flexion.
+    let flexing = op.wait_for("flexion of cycle 1, 1 s in", |s| {
+        s.phase == 2 && s.repetition == 1 && s.protocol_running == 1 && s.elapsed_s > 1.0
+    });
+    op.call(RequestKind::Pause, "", "").expect("pause");
+    assert!(
+        op.call(RequestKind::Pause, "", "")
+            .unwrap_err()
+            .contains("already")
+    );
+    let paused = op.wait_for("paused", |s| s.paused == 1);
+    assert!(paused.cycle >= flexing.cycle);
+    // Hold for 150 cycles: phase hold of cycle 1 throughout, the table at rest once braked.
+    let held_from = op.wait_for("braked (50 cycles into the pause)", |s| {
+        s.cycle >= paused.cycle + 50
+    });
+    let mut moved = 0.0f64;
+    let mut not_hold = false;
+    op.wait_for("150 cycles into the pause", |s| {
+        moved = moved.max((s.angle_a_deg - held_from.angle_a_deg).abs());
+        not_hold |= s.phase != 1 || s.repetition != 1 || s.paused != 1;
+        s.cycle >= paused.cycle + 150
+    });
+    assert!(!not_hold, "paused: phase hold of cycle 1 throughout");
+    assert!(
+        moved < 0.3,
+        "the table holds while paused: moved {moved} deg"
+    );
+
+    // Resume: the same cycle's flexion goes on.
+    op.call(RequestKind::Resume, "", "").expect("resume");
+    let resumed = op.wait_for("flexion again", |s| s.phase == 2 && s.paused == 0);
+    assert_eq!(resumed.repetition, 1, "resumed where it stopped");
+    op.wait_for("well into the flexion", |s| s.cycle >= resumed.cycle + 25);
+
+    // The UI vanishes.
+    presence.0.kill().unwrap();
+    let _ = presence.0.wait();
+    let killed_at = op.latest.cycle;
+    let tripped = op.wait_for("the watchdog's trip", |s| s.safety == 2);
+    assert!(
+        tripped.trip_cause.as_str().contains("operator_absent"),
+        "{}",
+        tripped.trip_cause.as_str()
+    );
+    op.wait_for("the protocol ended", |s| s.protocol_running == 0);
+    // The trial closes 25 cycles after the trip; then the controller is stopped (SIGTERM).
+    op.wait_for("the trial closed", |s| s.cycle >= tripped.cycle + 60);
+    let _ = op.poll(|_| false);
+    let status = Command::new("kill")
+        .args(["-TERM", &controller.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mut controller = controller;
+    let exit = controller.0.wait().unwrap();
+    let log = std::fs::read_to_string(rig.out.join("controller.log")).unwrap_or_default();
+    assert!(exit.success(), "controller: {exit}\n{log}");
+
+    let dir = the_trial(&trials);
+    let ev = events(&dir);
+    let operator = |action: &str| {
+        ev.iter().any(|e| {
+            e["event"] == "operator"
+                && e["action"] == action
+                && e["outcome"]
+                    .as_str()
+                    .is_some_and(|o| o.starts_with("accepted"))
+        })
+    };
+    assert!(operator("Pause") && operator("Resume"), "{ev:#?}");
+    let phases: Vec<(String, u64)> = ev
+        .iter()
+        .filter(|e| e["event"] == "phase")
+        .map(|e| {
+            (
+                e["phase"].as_str().unwrap_or("").to_string(),
+                e["repetition"].as_u64().unwrap_or(0),
+            )
+        })
+        .collect();
+    let i = phases
+        .iter()
+        .position(|p| p == &("flexion".to_string(), 1))
+        .expect("flexion 1");
+    assert_eq!(
+        phases[i..i + 3],
+        [
+            ("flexion".to_string(), 1),
+            ("hold".to_string(), 1),
+            ("flexion".to_string(), 1)
+        ],
+        "pause = hold of the same cycle, then the flexion goes on: {phases:?}"
+    );
+    // The trip: the watchdog's cause, exactly one cycle past the watchdog since the last presence.
+    let trip = ev
+        .iter()
+        .find(|e| e["event"] == "trip")
+        .expect("a trip event");
+    let cause: serde_json::Value = serde_json::from_str(trip["cause"].as_str().unwrap()).unwrap();
+    assert_eq!(cause["cause"], "operator_absent", "{trip}");
+    assert_eq!(cause["cycles_ago"], WATCHDOG_CYCLES + 1, "{trip}");
+    let trip_cycle = trip["cycle"].as_u64().unwrap();
+    assert!(
+        trip_cycle >= killed_at,
+        "tripped at {trip_cycle}, after the kill (seen at {killed_at})"
+    );
+    assert!(
+        trip_cycle <= killed_at + WATCHDOG_CYCLES + 10,
+        "tripped at {trip_cycle}, within the watchdog of the kill (seen at {killed_at})"
+    );
+    // Torque is removed: the rows after the trip are phase stop, and the gauge falls under
+    // 1 N m within 10 cycles.
+    let r = rows(&dir);
+    let at = r
+        .iter()
+        .position(|x| x.0 >= trip_cycle)
+        .unwrap_or_else(|| panic!("no row at the trip cycle {trip_cycle}: {:?}", r.last()));
+    assert!(r[at..].iter().all(|x| x.1 == "stop"), "stop after the trip");
+    let torque: Vec<f64> = r[at..].iter().filter_map(|x| x.2).collect();
+    assert!(
+        torque.iter().take(10).any(|m| m.abs() < 1.0),
+        "torque falls after the trip: {torque:?}"
+    );
+    // The recorded rows while paused (after braking): the angle held.
+    let pause_rows: Vec<f64> = r
+        .iter()
+        .filter(|x| x.0 >= held_from.cycle && x.0 < held_from.cycle + 100)
+        .filter_map(|x| x.3)
+        .collect();
+    let (lo, hi) = pause_rows
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
+    assert!(!pause_rows.is_empty() && hi - lo < 0.3, "{lo} .. {hi}");
+}
