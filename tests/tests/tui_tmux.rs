@@ -1,0 +1,279 @@
+//! End to end through the operator's terminal: `tbm ui` in a tmux pane (keys by `send-keys`,
+//! the screen by `capture-pane`) against `tbm run --serve` and `tbm-sim`, all in real time on a
+//! private virtual bus. Set up a subject, run a cyclic flexion, see its progress move, press
+//! Space, see the trip banner, acknowledge, quit.
+//!
+//! Skips with one `SKIPPED` line where tmux is missing; fails instead when `TBM_REQUIRE_TMUX` is
+//! set (CI installs tmux). A private tmux server (`tmux -L`) is killed at the end, also on
+//! failure. The screen is polled for text under a generous overall timeout; nothing asserts on
+//! wall time.
+
+use std::{
+    path::Path,
+    process::{Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use system_tests::{IpcRoot, KillOnDrop, bin_path, write_file};
+
+/// The longest wait for one screen.
+const WAIT: Duration = Duration::from_secs(60);
+
+/// A private tmux server, killed when dropped.
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn cmd(&self) -> Command {
+        let mut c = Command::new("tmux");
+        c.args(["-L", &self.socket, "-f", "/dev/null"]);
+        c
+    }
+
+    fn start(socket: String, width: u16, height: u16, shell_command: &str) -> Self {
+        let t = Self { socket };
+        let ok = t
+            .cmd()
+            .args(["new-session", "-d", "-s", "e2e", "-x", &width.to_string()])
+            .args(["-y", &height.to_string(), shell_command])
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        assert!(ok, "tmux new-session failed");
+        t
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let ok = self
+            .cmd()
+            .args(["send-keys", "-t", "e2e"])
+            .args(keys)
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        assert!(ok, "tmux send-keys {keys:?} failed");
+    }
+
+    /// Typed literally (no key names).
+    fn type_text(&self, text: &str) {
+        let ok = self
+            .cmd()
+            .args(["send-keys", "-t", "e2e", "-l", text])
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        assert!(ok, "tmux send-keys -l {text:?} failed");
+    }
+
+    fn capture(&self) -> String {
+        self.cmd()
+            .args(["capture-pane", "-p", "-t", "e2e"])
+            .output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = self.cmd().arg("kill-server").stderr(Stdio::null()).status();
+    }
+}
+
+/// Whether tmux runs here; in CI (`TBM_REQUIRE_TMUX`) a missing tmux is a failure.
+fn tmux_available() -> bool {
+    let ok = Command::new("tmux")
+        .arg("-V")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok || std::env::var_os("TBM_REQUIRE_TMUX").is_none(),
+        "tmux is required here (TBM_REQUIRE_TMUX is set) but does not run"
+    );
+    ok
+}
+
+/// The session under test, with what is needed to explain a failure.
+struct Session {
+    tmux: Tmux,
+    log: std::path::PathBuf,
+}
+
+impl Session {
+    /// Poll the screen until `pred` holds (then return the screen); `every` is sent meanwhile,
+    /// once a second, for states that need a retry (an acknowledge refused while a cause lasts).
+    fn wait(&self, what: &str, every: Option<&str>, pred: impl Fn(&str) -> bool) -> String {
+        let end = Instant::now() + WAIT;
+        let mut next_key = Instant::now();
+        let mut screen = String::new();
+        while Instant::now() < end {
+            screen = self.tmux.capture();
+            if pred(&screen) {
+                return screen;
+            }
+            if let Some(k) = every
+                && Instant::now() >= next_key
+            {
+                self.tmux.keys(&[k]);
+                next_key = Instant::now() + Duration::from_secs(1);
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let log = std::fs::read_to_string(&self.log).unwrap_or_default();
+        let tail: Vec<&str> = log.lines().rev().take(15).collect();
+        panic!(
+            "waited for {what}; the screen:\n{screen}\ncontroller log (last lines, newest first):\n{}",
+            tail.join("\n")
+        );
+    }
+
+    fn wait_text(&self, text: &str) -> String {
+        self.wait(&format!("{text:?}"), None, |s| s.contains(text))
+    }
+}
+
+/// `elapsed 12.3 s` on the live screen.
+fn elapsed_s(screen: &str) -> Option<f64> {
+    let rest = screen.split("elapsed ").nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+/// The status bar's safety word is ARMED (not tripped, not warning).
+fn armed(screen: &str) -> bool {
+    screen.contains("SAFETY  ARMED")
+}
+
+#[test]
+fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
+    if !tmux_available() {
+        println!("SKIPPED tmux end-to-end test of the UI: tmux is not installed");
+        return;
+    }
+    let root = IpcRoot::new("tuitmux");
+    let out = root.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let trials = out.join("trials");
+    let bus = format!("virtual:e2e{}", std::process::id() % 100_000);
+    let instance = format!("e2e{}", std::process::id());
+    // Real time on a shared machine: the loop's tolerances at their largest, so that a late
+    // wake-up does not trip before the operator's Space does (this test is about the UI).
+    let limits = write_file(
+        &out,
+        "limits.toml",
+        "overrun_tolerance_cycles = 5\noperator_watchdog_cycles = 250\n\
+         [stale]\ntorque_a = 5\ntorque_b = 5\nangle_a = 5\nangle_b = 5\nangle_s = 5\n\
+         estop = 5\ndrive_status = 5\n",
+    );
+    let _sim = KillOnDrop(
+        root.command("tbm-sim")
+            .unwrap()
+            .args(["run", "--bus", &bus])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let log = out.join("controller.log");
+    let mut controller = KillOnDrop(
+        root.command("tbm")
+            .unwrap()
+            .args(["run", "--serve", "--bus", &bus, "--instance", &instance])
+            .args(["--limits", &limits, "--rom-flexion-deg=-30", "--out"])
+            .arg(&trials)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    let tbm = bin_path("tbm").unwrap();
+    let shell = format!(
+        "env TBM_IPC_ROOT='{}' TBM_TRIALS_DIR='{}' '{}' ui --instance {instance}; echo UI-EXITED $?; sleep 60",
+        root.path().display(),
+        trials.display(),
+        tbm.display()
+    );
+    let socket = format!("tbm-e2e-{}", std::process::id());
+    let s = Session {
+        tmux: Tmux::start(socket, 80, 24, &shell),
+        log,
+    };
+
+    // Attached; the start interlock acknowledged once the nodes are up.
+    s.wait_text("SIMULATED PLANT");
+    s.wait("the nodes ready", None, |x| x.contains(" ready "));
+    s.wait("ARMED after acknowledge", Some("a"), armed);
+
+    // Subject set-up (idle): id, neutral.
+    s.tmux.keys(&["F3"]);
+    s.wait_text("Subject set-up");
+    s.tmux.keys(&["Enter"]);
+    s.tmux.type_text("e2e01");
+    s.tmux.keys(&["Enter"]);
+    s.wait_text("Subject id: e2e01");
+    s.tmux.keys(&["n"]);
+    s.wait_text("neutral at");
+
+    // The protocol: cyclic flexion with the paper's defaults, confirmed with its limits.
+    s.tmux.keys(&["F4"]);
+    let form = s.wait_text("Protocol and parameters");
+    assert!(form.contains("<cyclic_flexion>"), "{form}");
+    s.tmux.keys(&["s"]);
+    let confirm = s.wait_text("Confirm start");
+    assert!(confirm.contains("torque A limit 80.0 N m"), "{confirm}");
+    s.tmux.keys(&["y"]);
+    let running = s.wait("the protocol running in cycle 1", None, |x| {
+        x.contains("RUNNING") && x.contains("cycle 1 of 20")
+    });
+    assert!(running.contains("cyclic_flexion"), "{running}");
+
+    // The progress moves.
+    let first = s.wait("elapsed past 0.5 s", None, |x| {
+        elapsed_s(x).is_some_and(|e| e > 0.5)
+    });
+    let e1 = elapsed_s(&first).unwrap();
+    s.wait("elapsed 1 s further", None, |x| {
+        elapsed_s(x).is_some_and(|e| e >= e1 + 1.0)
+    });
+
+    // Space: the trip banner with the operator's stop as the cause.
+    s.tmux.keys(&["Space"]);
+    let banner = s.wait_text("[!] TRIPPED");
+    assert!(banner.contains("operator_stop"), "{banner}");
+    assert!(!banner.contains("RUNNING"), "{banner}");
+
+    // Acknowledge: armed again, the banner gone.
+    let cleared = s.wait("ARMED after the trip", Some("a"), armed);
+    assert!(!cleared.contains("[!] TRIPPED"), "{cleared}");
+
+    // Quit: the UI ends cleanly.
+    s.tmux.keys(&["q"]);
+    s.wait_text("quit?");
+    s.tmux.keys(&["y"]);
+    s.wait_text("UI-EXITED 0");
+
+    // The controller stops safely on SIGTERM (the trial's files closed); the trial folder tells
+    // the same story.
+    let term = Command::new("kill")
+        .args(["-TERM", &controller.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(term.success());
+    let exit = controller.0.wait().unwrap();
+    assert!(exit.success(), "controller: {exit}");
+    let dirs: Vec<_> = std::fs::read_dir(&trials)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .collect();
+    assert_eq!(dirs.len(), 1, "{dirs:?}");
+    let events = read(&dirs[0].join("events.jsonl"));
+    assert!(events.contains("operator_stop"), "{events}");
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_default()
+}
