@@ -199,6 +199,14 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         assert!(Instant::now() < end, "acknowledge refused: {why}");
         std::thread::sleep(Duration::from_millis(20));
     }
+    // The status bar's node liveness: drive A, drive B and the sensor node heard recently
+    // (plant time; their heartbeat period is 100 ms).
+    let live = op.wait_for("a state after the acknowledge", |_| true);
+    assert!(
+        live.heartbeat_age_ms[..3].iter().all(|&ms| ms <= 500),
+        "heartbeat ages {:?}",
+        live.heartbeat_age_ms
+    );
     // Nothing to pause yet.
     let why = op.call(RequestKind::Pause, "", "").unwrap_err();
     assert!(why.contains("no protocol"), "{why}");

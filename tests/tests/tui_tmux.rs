@@ -203,7 +203,10 @@ fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
 
     // Attached; the start interlock acknowledged once the nodes are up.
     s.wait_text("SIMULATED PLANT");
-    s.wait("the nodes ready", None, |x| x.contains(" ready "));
+    // Each node's heartbeat age in the status bar (none is `never[!]`).
+    s.wait("the nodes ready, heartbeats shown", None, |x| {
+        x.contains(" ready ") && x.contains("drive A ") && !x.contains("never")
+    });
     s.wait("ARMED after acknowledge", Some("a"), armed);
 
     // Subject set-up (idle): id, neutral.

@@ -75,11 +75,16 @@ pub enum ControlEvent {
 
 const DRIVES: [&str; 2] = ["drive_a", "drive_b"];
 
+/// The nodes whose heartbeat ages are reported, in [`Control::heartbeat_ages`]'s order.
+pub const HEARTBEAT_NODES: [&str; 4] = ["drive_a", "drive_b", "sensor", "instrument"];
+
 /// The control core.
 pub struct Control {
     master: Master,
     drives: [DriveLink; 2],
     drive_nodes: [NodeId; 2],
+    /// The watched nodes of [`HEARTBEAT_NODES`] (`None`: not on this bus).
+    heartbeat_nodes: [Option<NodeId>; 4],
     nodes: Vec<NodeId>,
     assembler: SampleAssembler,
     connection: Connection,
@@ -97,7 +102,12 @@ impl Control {
     /// instrument node.
     pub fn new(map: &BusMap, simulated: bool) -> Result<Self, ControlError> {
         let config = map.master_config(simulated)?;
-        let nodes = config.nodes.iter().map(|n| n.id).collect();
+        let nodes: Vec<NodeId> = config.nodes.iter().map(|n| n.id).collect();
+        let heartbeat_nodes = HEARTBEAT_NODES.map(|name| {
+            map.node(name)
+                .and_then(|n| n.node_id())
+                .filter(|id| nodes.contains(id))
+        });
         let signals = Signals::resolve(map, simulated)?;
         let link = |i: usize| {
             DriveLink::from_busmap(map, DRIVES[i]).ok_or(ControlError::NoDrive(DRIVES[i]))
@@ -109,6 +119,7 @@ impl Control {
             master: Master::new(config),
             drives,
             drive_nodes,
+            heartbeat_nodes,
             nodes,
             assembler: SampleAssembler::new(signals),
             connection: Connection::Booting,
@@ -118,6 +129,15 @@ impl Control {
             rpdo,
             started: false,
             awaiting_pdos: false,
+        })
+    }
+
+    /// How long ago each node of [`HEARTBEAT_NODES`] was last heard at `now` (heartbeat or
+    /// boot-up); `None` when never heard or not on this bus.
+    pub fn heartbeat_ages(&self, now: Duration) -> [Option<Duration>; 4] {
+        self.heartbeat_nodes.map(|n| {
+            n.and_then(|n| self.master.heartbeat_heard_at(n))
+                .map(|t| now.saturating_sub(t))
         })
     }
 

@@ -52,6 +52,11 @@ pub(super) fn update(
     live.command_torque_a_nm = commands[0].torque_nm;
     live.command_angle_a_deg = commands[0].position_deg;
     live.drive_status = [status(s.drive_a.status), status(s.drive_b.status)];
+    live.heartbeat_age_ms = info.heartbeat_age.map(|a| {
+        a.map_or(u32::MAX, |d| {
+            u32::try_from(d.as_millis()).unwrap_or(u32::MAX - 1)
+        })
+    });
     live.connection = match info.connection {
         Connection::Booting => 0,
         Connection::Configuring => 1,

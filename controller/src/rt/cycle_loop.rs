@@ -58,6 +58,9 @@ pub struct CycleInfo {
     pub lateness: Duration,
     /// From the last PDO of the cycle to the decision (for `tbm bench loop`).
     pub last_pdo_to_decision: Option<Duration>,
+    /// How long ago each node (drive A, drive B, sensor, instrument) was last heard, at the
+    /// cycle's deadline; `None`: never, or not on this bus.
+    pub heartbeat_age: [Option<Duration>; 4],
 }
 
 /// The cycle's decision: the safety supervisor and the protocol live behind this.
@@ -212,6 +215,7 @@ impl CycleLoop {
                 missed_cycles: missed,
                 lateness,
                 last_pdo_to_decision: last_pdo.map(|t| t.elapsed()),
+                heartbeat_age: control.heartbeat_ages(now),
             };
             let sample = control.close_cycle();
             let decision = handler.on_cycle(&sample, &info);

@@ -128,6 +128,8 @@ pub struct HeartbeatConsumer {
     liveness: Liveness,
     state: Option<NmtState>,
     last_seen: Duration,
+    /// When any message of the node (heartbeat or boot-up) last arrived.
+    heard_at: Option<Duration>,
     events: VecDeque<HeartbeatEvent>,
 }
 
@@ -140,6 +142,7 @@ impl HeartbeatConsumer {
             liveness: Liveness::Waiting,
             state: None,
             last_seen: Duration::ZERO,
+            heard_at: None,
             events: VecDeque::new(),
         }
     }
@@ -164,11 +167,17 @@ impl HeartbeatConsumer {
         self.liveness
     }
 
+    /// When the node's last heartbeat or boot-up arrived; `None` before the first.
+    pub fn heard_at(&self) -> Option<Duration> {
+        self.heard_at
+    }
+
     /// Feed a heartbeat or boot-up of this node, received at `now`.
     pub fn handle_heartbeat(&mut self, state: NmtState, now: Duration) {
         let node = self.node;
         let before = self.state;
         self.state = Some(state);
+        self.heard_at = Some(now);
         if state == NmtState::BootUp {
             let event = match self.liveness {
                 Liveness::Waiting => HeartbeatEvent::BootUp { node },
@@ -334,6 +343,21 @@ mod tests {
         assert_eq!(drain(&mut c), [HeartbeatEvent::Rebooted { node }]);
         assert_eq!(c.state(), Some(NmtState::BootUp));
         assert_eq!(c.poll_timeout(), None);
+    }
+
+    #[test]
+    fn heard_at_follows_every_message_and_survives_a_loss() {
+        let node = NodeId::new(3).unwrap();
+        let mut c = HeartbeatConsumer::new(node, 100 * MS);
+        assert_eq!(c.heard_at(), None);
+        c.handle_heartbeat(NmtState::BootUp, 10 * MS);
+        assert_eq!(c.heard_at(), Some(10 * MS));
+        c.handle_heartbeat(NmtState::Operational, 40 * MS);
+        assert_eq!(c.heard_at(), Some(40 * MS));
+        c.handle_timeout(500 * MS);
+        assert_eq!(c.liveness(), Liveness::Lost);
+        // The age of a lost node keeps growing from its last message.
+        assert_eq!(c.heard_at(), Some(40 * MS));
     }
 
     #[test]

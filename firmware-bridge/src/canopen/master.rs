@@ -299,6 +299,14 @@ impl Master {
         self.consumers.get(&node).and_then(HeartbeatConsumer::state)
     }
 
+    /// When `node`'s last heartbeat or boot-up arrived; `None` before the first or if it is not
+    /// watched.
+    pub fn heartbeat_heard_at(&self, node: NodeId) -> Option<Duration> {
+        self.consumers
+            .get(&node)
+            .and_then(HeartbeatConsumer::heard_at)
+    }
+
     /// Whether `node`'s heartbeat is awaited, alive or lost; `None` if it is not watched.
     pub fn liveness(&self, node: NodeId) -> Option<Liveness> {
         self.consumers.get(&node).map(HeartbeatConsumer::liveness)
