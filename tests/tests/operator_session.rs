@@ -1,6 +1,12 @@
-//! The operator's session against the simulated plant in lock-step: `tbm run --serve` as its own
-//! process, a UI-like client over the controller's IPC (the controller library's
+//! The operator's session against the simulated plant: `tbm run --serve` and `tbm-sim` as their
+//! own processes, a UI-like client over the controller's IPC (the controller library's
 //! `CommandClient` and `StateSubscriber`), and a separate *presence process* standing for the UI.
+//!
+//! The controller paces the loop in real time (tbm-sim steps its plant per SYNC), not in
+//! lock-step: in lock-step the loop runs some 3000 cycles a second, so a presence
+//! process descheduled for 50 ms on a busy machine would trip the watchdog before the kill; at
+//! 50 Hz the watchdog's 150 cycles are 3 s of slack. The loop's tolerances are at their largest
+//! so that a late wake-up does not trip first (this test is about the operator's commands).
 //!
 //! One cyclic flexion: pause (the table brakes and holds, phase `hold` of the same cycle),
 //! resume (the same cycle goes on), then the presence process is SIGKILLed: the operator-presence
@@ -15,13 +21,12 @@ use std::{
 };
 
 use controller::ipc::{CommandClient, LiveState, RequestKind, SessionToken, StateSubscriber};
-use system_tests::{KillOnDrop, Rig, write_file};
+use system_tests::{IpcRoot, KillOnDrop, write_file};
 
 /// Set for the presence process: the controller instance it keeps present.
 const PRESENCE_ENV: &str = "TBM_TEST_PRESENCE_INSTANCE";
 
-/// The watchdog of this test, cycles: long enough that a busy machine does not starve the
-/// presence process in lock-step, short enough to end quickly.
+/// The watchdog of this test, cycles (3 s at 50 Hz).
 const WATCHDOG_CYCLES: u64 = 150;
 
 /// How long any one wait may take (wall time bounds the waiting only).
@@ -157,22 +162,38 @@ fn the_trial(trials: &Path) -> PathBuf {
 
 #[test]
 fn operator_session_pause_resume_and_the_presence_watchdog() {
-    let rig = Rig::start("opsession", &[]).unwrap();
+    let root = IpcRoot::new("opsession");
+    let out = root.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
     // SAFETY: the only test of this binary that runs by default; set before any IPC here.
-    unsafe { std::env::set_var("TBM_IPC_ROOT", rig.root.path()) };
+    unsafe { std::env::set_var("TBM_IPC_ROOT", root.path()) };
+    let bus = format!("virtual:ops{}", std::process::id() % 100_000);
     let instance = format!("opsession{}", std::process::id());
-    let trials = rig.out.join("trials");
+    let trials = out.join("trials");
     let limits = write_file(
-        &rig.out,
+        &out,
         "limits.toml",
-        &format!("operator_watchdog_cycles = {WATCHDOG_CYCLES}\n"),
+        &format!(
+            "operator_watchdog_cycles = {WATCHDOG_CYCLES}\noverrun_tolerance_cycles = 5\n\
+             [stale]\ntorque_a = 5\ntorque_b = 5\nangle_a = 5\nangle_b = 5\nangle_s = 5\n\
+             estop = 5\ndrive_status = 5\n"
+        ),
     );
-    let log = std::fs::File::create(rig.out.join("controller.log")).unwrap();
-    let controller = rig
-        .root
+    let _sim = KillOnDrop(
+        root.command("tbm-sim")
+            .unwrap()
+            .args(["run", "--bus", &bus])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let log = std::fs::File::create(out.join("controller.log")).unwrap();
+    let controller = root
         .command("tbm")
         .unwrap()
-        .args(["run", "--serve", "--lockstep", "--bus", &rig.bus])
+        .args(["run", "--serve", "--bus", &bus])
         .args(["--instance", &instance, "--limits", &limits])
         .args(["--rom-flexion-deg=-30", "--out"])
         .arg(&trials)
@@ -185,7 +206,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let presence = Command::new(std::env::current_exe().unwrap())
         .args(["--exact", "presence_process", "--ignored", "--nocapture"])
         .env(PRESENCE_ENV, &instance)
-        .env("TBM_IPC_ROOT", rig.root.path())
+        .env("TBM_IPC_ROOT", root.path())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -199,14 +220,37 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         assert!(Instant::now() < end, "acknowledge refused: {why}");
         std::thread::sleep(Duration::from_millis(20));
     }
-    // The status bar's node liveness: drive A, drive B and the sensor node heard recently
-    // (plant time; their heartbeat period is 100 ms).
+    // The status bar's node liveness: both drives heard recently (their heartbeat
+    // period is 100 ms, set at start-up); the sensor and instrument nodes have been heard (their
+    // boot-up: the bus map gives them no producer heartbeat, so their age grows).
     let live = op.wait_for("a state after the acknowledge", |_| true);
+    let ages = live.heartbeat_age_ms;
     assert!(
-        live.heartbeat_age_ms[..3].iter().all(|&ms| ms <= 500),
-        "heartbeat ages {:?}",
-        live.heartbeat_age_ms
+        ages[..2].iter().all(|&ms| ms <= 500),
+        "heartbeat ages {ages:?}"
     );
+    assert!(
+        ages[2..].iter().all(|&ms| ms < u32::MAX),
+        "heartbeat ages {ages:?}"
+    );
+    // Limits set while idle: the keys given over the current ones (the watchdog stays).
+    op.call(
+        RequestKind::SetLimits,
+        "",
+        "[axis_b]\ntorque_limit_nm = 30.0\n",
+    )
+    .expect("set limits while idle");
+    let set = op.wait_for("the new limits published", |s| s.limit_torque_b_nm == 30.0);
+    assert_eq!(u64::from(set.operator_watchdog_cycles), WATCHDOG_CYCLES);
+    assert_eq!(set.limit_torque_a_nm, 80.0);
+    let why = op
+        .call(
+            RequestKind::SetLimits,
+            "",
+            "[axis_a]\ntorque_limit_nm = 95.0\n",
+        )
+        .unwrap_err();
+    assert!(why.contains("axis_a.torque_limit_nm"), "{why}");
     // Nothing to pause yet.
     let why = op.call(RequestKind::Pause, "", "").unwrap_err();
     assert!(why.contains("no protocol"), "{why}");
@@ -225,6 +269,10 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let flexing = op.wait_for("flexion of cycle 1, 1 s in", |s| {
         s.phase == 2 && s.repetition == 1 && s.protocol_running == 1 && s.elapsed_s > 1.0
     });
+    let why = op
+        .call(RequestKind::SetLimits, "", "warning_fraction = 0.8\n")
+        .unwrap_err();
+    assert!(why.contains("while a protocol runs"), "{why}");
     op.call(RequestKind::Pause, "", "").expect("pause");
     assert!(
         op.call(RequestKind::Pause, "", "")
@@ -238,13 +286,18 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         s.cycle >= paused.cycle + 50
     });
     let mut moved = 0.0f64;
-    let mut not_hold = false;
+    let mut not_hold = None;
     op.wait_for("150 cycles into the pause", |s| {
         moved = moved.max((s.angle_a_deg - held_from.angle_a_deg).abs());
-        not_hold |= s.phase != 1 || s.repetition != 1 || s.paused != 1;
+        if s.phase != 1 || s.repetition != 1 || s.paused != 1 {
+            not_hold.get_or_insert(*s);
+        }
         s.cycle >= paused.cycle + 150
     });
-    assert!(!not_hold, "paused: phase hold of cycle 1 throughout");
+    assert!(
+        not_hold.is_none(),
+        "paused: phase hold of cycle 1 throughout: {not_hold:?}"
+    );
     assert!(
         moved < 0.3,
         "the table holds while paused: moved {moved} deg"
@@ -277,7 +330,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     assert!(status.success());
     let mut controller = controller;
     let exit = controller.0.wait().unwrap();
-    let log = std::fs::read_to_string(rig.out.join("controller.log")).unwrap_or_default();
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
     assert!(exit.success(), "controller: {exit}\n{log}");
 
     let dir = the_trial(&trials);
@@ -333,7 +386,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         "tripped at {trip_cycle}, within the watchdog of the kill (seen at {killed_at})"
     );
     // Torque is removed: the rows after the trip are phase stop, and the gauge falls under
-    // 1 N m within 10 cycles.
+    // 1 N m.
     let r = rows(&dir);
     let at = r
         .iter()
@@ -341,8 +394,11 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         .unwrap_or_else(|| panic!("no row at the trip cycle {trip_cycle}: {:?}", r.last()));
     assert!(r[at..].iter().all(|x| x.1 == "stop"), "stop after the trip");
     let torque: Vec<f64> = r[at..].iter().filter_map(|x| x.2).collect();
+    // The quick stop brakes the table against the subject (a few N m for some cycles); by the
+    // end of the 25 cycles recorded after the trip the drives hold no torque.
+    assert!(torque.len() >= 20, "rows after the trip: {torque:?}");
     assert!(
-        torque.iter().take(10).any(|m| m.abs() < 1.0),
+        torque[torque.len() - 5..].iter().all(|m| m.abs() < 1.0),
         "torque falls after the trip: {torque:?}"
     );
     // The recorded rows while paused (after braking): the angle held.

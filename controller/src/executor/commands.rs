@@ -9,7 +9,7 @@ use super::{Executor, TrialPlan, live};
 use crate::{
     ipc::{OperatorCommand, OperatorReply, RequestKind},
     recorder::{Event, Record},
-    safety::{Limits, RomBounds},
+    safety::RomBounds,
 };
 
 /// Margin around the captured ROM before the measured angle trips, deg.
@@ -91,7 +91,8 @@ impl Executor {
                 Err(e) => OperatorReply::refused(&e.to_string()),
             },
             RequestKind::SetLimits => {
-                let limits = match Limits::from_toml(cmd.body) {
+                // The keys given over the current limits: the others (and the ROM) stay.
+                let limits = match self.supervisor.limits().with_toml(cmd.body) {
                     Ok(l) => l,
                     Err(e) => return OperatorReply::refused(&e.to_string()),
                 };

@@ -28,6 +28,11 @@ pub(super) fn limits_into(live: &mut LiveState, limits: &Limits) {
     live.limit_torque_a_nm = limits.axis_a.torque_limit_nm;
     live.limit_torque_b_nm = limits.axis_b.torque_limit_nm;
     live.warning_torque_a_nm = limits.axis_a.torque_limit_nm * limits.warning_fraction;
+    live.warning_fraction = limits.warning_fraction;
+    live.max_velocity_a_deg_s = limits.axis_a.max_velocity_deg_s;
+    live.angle_min_a_deg = limits.axis_a.angle_min_deg;
+    live.angle_max_a_deg = limits.axis_a.angle_max_deg;
+    live.operator_watchdog_cycles = limits.operator_watchdog_cycles;
 }
 
 /// One cycle into the live state (no allocation: fixed-size text).

@@ -38,6 +38,14 @@ pub struct LiveState {
     pub limit_torque_b_nm: f64,
     /// Warning level of A, N m.
     pub warning_torque_a_nm: f64,
+    /// Warning band as a fraction of the torque limit.
+    pub warning_fraction: f64,
+    /// Highest commanded velocity of A, deg/s.
+    pub max_velocity_a_deg_s: f64,
+    /// Machine range of A: lowest angle, deg.
+    pub angle_min_a_deg: f64,
+    /// Machine range of A: highest angle, deg.
+    pub angle_max_a_deg: f64,
     /// Protocol elapsed time, s.
     pub elapsed_s: f64,
     /// Protocol remaining time, s (NaN: unknown).
@@ -52,6 +60,8 @@ pub struct LiveState {
     pub repetition: u32,
     /// Repetitions in total.
     pub repetitions_total: u32,
+    /// The operator-presence watchdog, cycles.
+    pub operator_watchdog_cycles: u32,
     /// 1 = simulated plant, 0 = hardware.
     pub simulated: u8,
     /// 0 armed, 1 warning, 2 tripped.
@@ -90,6 +100,10 @@ impl Default for LiveState {
             limit_torque_a_nm: f64::NAN,
             limit_torque_b_nm: f64::NAN,
             warning_torque_a_nm: f64::NAN,
+            warning_fraction: f64::NAN,
+            max_velocity_a_deg_s: f64::NAN,
+            angle_min_a_deg: f64::NAN,
+            angle_max_a_deg: f64::NAN,
             elapsed_s: 0.0,
             remaining_s: f64::NAN,
             overruns: 0,
@@ -97,6 +111,7 @@ impl Default for LiveState {
             heartbeat_age_ms: [u32::MAX; 4],
             repetition: 0,
             repetitions_total: 0,
+            operator_watchdog_cycles: 0,
             simulated: 0,
             safety: 0,
             connection: 0,

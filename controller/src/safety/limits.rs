@@ -305,9 +305,15 @@ impl RomBounds {
 impl Limits {
     /// Parse and validate a limits file.
     pub fn from_toml(text: &str) -> Result<Limits, LimitsError> {
+        Limits::default().with_toml(text)
+    }
+
+    /// The keys of `text` over these limits (what the operator changes while the controller
+    /// runs: the keys not given, a captured ROM included, stay as they are); validated.
+    pub fn with_toml(&self, text: &str) -> Result<Limits, LimitsError> {
         let file: LimitsFile =
             toml::from_str(text).map_err(|e| LimitsError::Parse(e.to_string()))?;
-        let limits = file.into_limits();
+        let limits = file.over(self);
         limits.validate()?;
         Ok(limits)
     }
@@ -469,14 +475,13 @@ impl AxisFile {
 }
 
 impl LimitsFile {
-    /// The keys given, over [`Limits::default`].
-    fn into_limits(self) -> Limits {
-        let d = Limits::default();
+    /// The keys given, over `d`.
+    fn over(self, d: &Limits) -> Limits {
         Limits {
             axis_a: self.axis_a.unwrap_or_default().over(d.axis_a),
             axis_b: self.axis_b.unwrap_or_default().over(d.axis_b),
             warning_fraction: self.warning_fraction.unwrap_or(d.warning_fraction),
-            rom: self.rom,
+            rom: self.rom.or(d.rom),
             stale: self.stale.unwrap_or(d.stale),
             heartbeat_loss_cycles: self
                 .heartbeat_loss_cycles
@@ -527,6 +532,29 @@ mod tests {
         assert_eq!(d.stale, StaleTolerance::default());
         assert_eq!(d.overrun_tolerance_cycles, 1);
         assert_eq!(Limits::from_toml("").unwrap(), d);
+    }
+
+    #[test]
+    fn keys_over_current_limits_keep_the_others_and_the_rom() {
+        let base =
+            Limits::from_toml("overrun_tolerance_cycles = 3\n[axis_a]\ntorque_limit_nm = 60.0\n")
+                .unwrap()
+                .with_rom(RomBounds {
+                    min_deg: -60.0,
+                    max_deg: -20.0,
+                    margin_deg: 3.0,
+                });
+        let l = base
+            .with_toml("[axis_b]\ntorque_limit_nm = 30.0\n")
+            .unwrap();
+        assert_eq!(l.axis_b.torque_limit_nm, 30.0);
+        assert_eq!(l.axis_a.torque_limit_nm, 60.0);
+        assert_eq!(l.overrun_tolerance_cycles, 3);
+        assert_eq!(l.rom, base.rom);
+        let e = base
+            .with_toml("[axis_a]\ntorque_limit_nm = 81.0\n")
+            .unwrap_err();
+        assert_eq!(key_of(&e), "axis_a.torque_limit_nm");
     }
 
     #[test]

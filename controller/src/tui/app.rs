@@ -14,6 +14,7 @@ use protocols::protocol::{RomCapture, SubjectSetup};
 
 use super::form::ProtocolForm;
 use super::history::{History, phase};
+use super::limits::LimitsForm;
 use super::trials::TrialEntry;
 use crate::ipc::{LiveState, RequestKind};
 
@@ -70,6 +71,8 @@ pub enum Screen {
     Protocol,
     /// Limits and protocol shown, confirmation to start.
     Confirm,
+    /// The controller's limits, shown and set while no protocol runs (belongs to Setup).
+    Limits,
     /// Recorded trials with their analysis summary.
     Trials,
     /// The event log.
@@ -90,7 +93,7 @@ impl Screen {
     pub fn title(self) -> &'static str {
         match self {
             Screen::Live => "Live",
-            Screen::Setup => "Setup",
+            Screen::Setup | Screen::Limits => "Setup",
             Screen::Protocol | Screen::Confirm => "Protocol",
             Screen::Trials => "Trials",
             Screen::Log => "Log",
@@ -100,7 +103,7 @@ impl Screen {
     fn tab_index(self) -> usize {
         match self {
             Screen::Live => 0,
-            Screen::Setup => 1,
+            Screen::Setup | Screen::Limits => 1,
             Screen::Protocol | Screen::Confirm => 2,
             Screen::Trials => 3,
             Screen::Log => 4,
@@ -257,6 +260,7 @@ pub struct App {
     pub(super) log_scroll: usize,
     pub(super) subject: SubjectSteps,
     pub(super) form: ProtocolForm,
+    pub(super) limits: LimitsForm,
     pub(super) trials: TrialList,
     pub(super) link: Link,
     pub(super) message: Option<Message>,
@@ -281,6 +285,7 @@ impl App {
             log_scroll: 0,
             subject: SubjectSteps::default(),
             form: ProtocolForm::new(),
+            limits: LimitsForm::new(),
             trials: TrialList {
                 dir: trials_dir,
                 ..TrialList::default()
@@ -363,6 +368,11 @@ impl App {
         &self.form
     }
 
+    /// The limits form.
+    pub fn limits(&self) -> &LimitsForm {
+        &self.limits
+    }
+
     /// The subject steps.
     pub fn subject(&self) -> &SubjectSteps {
         &self.subject
@@ -375,7 +385,7 @@ impl App {
 
     /// A value or a form is being typed into.
     pub fn typing(&self) -> bool {
-        self.subject.editing_id || self.form.is_editing()
+        self.subject.editing_id || self.form.is_editing() || self.limits.is_editing()
     }
 
     /// The UI's clock moved on (call at every loop turn).
@@ -614,6 +624,10 @@ impl App {
             self.key_form_edit(key);
             return;
         }
+        if self.limits.is_editing() {
+            self.key_limits_edit(key);
+            return;
+        }
         if self.key_global(key) {
             return;
         }
@@ -622,6 +636,7 @@ impl App {
             Screen::Setup => self.key_setup(key),
             Screen::Protocol => self.key_protocol(key),
             Screen::Confirm => self.key_confirm(key),
+            Screen::Limits => self.key_limits(key),
             Screen::Trials => self.key_trials(key),
             Screen::Log => self.key_log(key),
         }
@@ -743,6 +758,7 @@ impl App {
                 self.push_log("operator: ROM test begins".into());
                 self.send(RequestKind::RomBegin, "", "");
             }
+            Key::Char('l') => self.open_limits(),
             Key::Char('e') => {
                 if self.subject.rom_running {
                     self.push_log("operator: ROM test ends".into());
@@ -771,6 +787,68 @@ impl App {
             Key::Char('d') => {
                 self.form.reset();
                 self.note("defaults of the paper restored");
+            }
+            _ => {}
+        }
+    }
+
+    fn open_limits(&mut self) {
+        match self.latest {
+            Some(s) if !self.state_stale() => {
+                self.limits.load(&s);
+                self.screen = Screen::Limits;
+            }
+            _ => self.refuse("limits unknown: no live data from the controller"),
+        }
+    }
+
+    fn key_limits(&mut self, key: Key) {
+        match key {
+            Key::Up => self.limits.move_selection(-1),
+            Key::Down => self.limits.move_selection(1),
+            Key::Enter => self.limits.begin_edit(),
+            Key::Char(c) if c.is_ascii_digit() || matches!(c, '-' | '+' | '.') => {
+                self.limits.begin_edit_with(c)
+            }
+            Key::Char('d') => self.open_limits(),
+            Key::Char('y') | Key::Char('Y') => {
+                if self.protocol_running() {
+                    self.refuse("limits cannot change while a protocol runs: Space stops it");
+                } else if let Err(why) = self.limits.check_all() {
+                    self.refuse(&format!("limits not sent: {why}"));
+                } else {
+                    let body = self.limits.body_toml();
+                    self.push_log("operator: set limits".into());
+                    self.send(RequestKind::SetLimits, "", &body);
+                }
+            }
+            Key::Char('n') | Key::Backspace => {
+                self.screen = Screen::Setup;
+                self.note("limits unchanged");
+            }
+            _ => {}
+        }
+    }
+
+    fn key_limits_edit(&mut self, key: Key) {
+        match key {
+            Key::Enter => {
+                if self.limits.commit() {
+                    self.note("value taken: Y sends the limits");
+                } else if let Some((_, why)) = self.limits.last_refusal() {
+                    let text = format!("refused: {why}");
+                    self.refuse(&text);
+                }
+            }
+            Key::Tab => {
+                self.limits.cancel_edit();
+                self.note("typed value dropped");
+            }
+            Key::Backspace => self.limits.backspace(),
+            Key::Char(c) => self.limits.type_char(c),
+            Key::F(n @ 2..=6) => {
+                self.limits.cancel_edit();
+                self.screen = Screen::TABS[usize::from(n - 2)];
             }
             _ => {}
         }

@@ -12,6 +12,7 @@
 pub mod app;
 pub mod form;
 pub mod history;
+pub mod limits;
 pub mod plot;
 pub mod shell;
 pub mod trials;

@@ -61,6 +61,11 @@ fn running(cycle: u64) -> LiveState {
         limit_torque_a_nm: 80.0,
         limit_torque_b_nm: 40.0,
         warning_torque_a_nm: 72.0,
+        warning_fraction: 0.9,
+        max_velocity_a_deg_s: 20.0,
+        angle_min_a_deg: -120.0,
+        angle_max_a_deg: 0.0,
+        operator_watchdog_cycles: 50,
         elapsed_s: 52.0,
         remaining_s: 348.0,
         overruns: 0,
@@ -469,7 +474,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │lumbar│P / R         pause / resume the running protocol               │     *│
 │      │F2..F6        Live, Setup, Protocol, Trials, Log                │   now│
 │protoc│Tab / S-Tab   next / previous screen                            │──────┘
-│phase │Setup         Enter id, N neutral, B/E ROM, I idle              │old───┐
+│phase │Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │old───┐
 │elapse│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │   +++│
 │comman│typing        Enter take, Tab drop, Backspace                   │++++o │
 │      │F1 / ? / h    this help (F1, ?, Enter close)                    │o     │
@@ -507,14 +512,14 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │       phi_A now -50.0 deg, neutral -50.0 deg                                 │
 │[x] 3. ROM: press B, move to full flexion and extension, press E              │
 │       ROM -55.0 .. -10.0 deg                                                 │
-│[ ] 4. Choose the protocol (F4), check limits and start (S)                   │
+│[ ] 4. Choose the protocol (F4), check limits (L) and start (S)               │
 │                                                                              │
 │                                                                              │
 │                                                                              │
 │                                                                              │
 └──────────────────────────────────────────────────────────────────────────────┘
 ROM end: accepted: ROM -55.0 .. -10.0 deg
-Enter id | N neutral | B/E ROM | I idle | S start | Q quit
+Enter id | N neutral | B/E ROM | I idle | L limits | S start | Q quit
 "#,
     );
 }
@@ -777,6 +782,7 @@ fn every_mode() -> Vec<(String, App)> {
         Screen::Setup,
         Screen::Protocol,
         Screen::Confirm,
+        Screen::Limits,
         Screen::Trials,
         Screen::Log,
     ] {
@@ -816,6 +822,11 @@ fn every_mode() -> Vec<(String, App)> {
     press(&mut a, &[Key::Enter, Key::Char('x'), Key::Enter]);
     assert!(a.form().edit().is_some_and(|e| e.refusal.is_some()));
     out.push(("a refused parameter".into(), a));
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(&mut a, &[Key::Char('l'), Key::Char('7')]);
+    assert!(a.typing() && a.screen() == Screen::Limits);
+    out.push(("typing a limit".into(), a));
     let mut a = app();
     a.show(Screen::Protocol);
     press(&mut a, &[Key::Enter, Key::Char('1'), Key::F(1)]);
@@ -1440,3 +1451,126 @@ fn optional_keys_are_offered_empty_and_taken_when_typed() {
     press(&mut a, &[Key::Enter]);
     assert!(!a.form().body_toml().contains("duration_s"));
 }
+
+// ---- limits ----
+
+/// An app with the default limits published and no protocol running.
+fn idle_app() -> App {
+    let mut a = app();
+    let mut idle = running(5001);
+    idle.protocol_running = 0;
+    idle.phase = phase::NONE;
+    a.handle_state(&idle, 100.1);
+    drain(&mut a);
+    a
+}
+
+#[test]
+fn snapshot_limits_80x24() {
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(&mut a, &[Key::Char('l')]);
+    assert_eq!(a.screen(), Screen::Limits);
+    assert_screen("limits_80x24", &render(&a, 80, 24), SNAP_LIMITS);
+}
+
+#[test]
+fn snapshot_limits_refused_value() {
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(&mut a, &[Key::Char('l'), Key::Char('9'), Key::Char('5')]);
+    assert_screen("limits_refused", &render(&a, 80, 24), SNAP_LIMITS_REFUSED);
+}
+
+#[test]
+fn limits_are_sent_when_idle_and_refused_while_a_protocol_runs() {
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(
+        &mut a,
+        &[Key::Char('l'), Key::Char('6'), Key::Char('0'), Key::Enter],
+    );
+    let actions = press(&mut a, &[Key::Char('y')]);
+    let [UiAction::Send(c)] = &actions[..] else {
+        panic!("{actions:?}")
+    };
+    assert_eq!(c.kind, RequestKind::SetLimits);
+    let l = crate::safety::Limits::from_toml(&c.body).unwrap();
+    assert_eq!(l.axis_a.torque_limit_nm, 60.0);
+    assert_eq!(l.axis_b.torque_limit_nm, 40.0);
+    // The controller's refusal is shown with its reason.
+    a.handle_reply(
+        RequestKind::SetLimits,
+        Reply::Refused("limits cannot change while a protocol runs".into()),
+    );
+    assert!(
+        a.message()
+            .unwrap()
+            .text
+            .contains("REFUSED: limits cannot change")
+    );
+    // While a protocol runs the UI refuses before sending.
+    a.handle_state(&running(5002), 100.12);
+    assert_eq!(press(&mut a, &[Key::Char('y')]), vec![]);
+    assert!(a.message().unwrap().text.contains("while a protocol runs"));
+    assert!(render(&a, 80, 24).contains("limits are fixed until it ends"));
+    // Without live data there is nothing to show.
+    let mut b = App::new("tbm0", PathBuf::from("/x"));
+    b.show(Screen::Setup);
+    press(&mut b, &[Key::Char('l')]);
+    assert_eq!(b.screen(), Screen::Setup);
+    assert!(b.message().unwrap().text.contains("limits unknown"));
+}
+
+const SNAP_LIMITS: &str = r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Limits (set only while no protocol runs)──────────────────────────────────────┐
+│> torque limit A 80.0       N m      axis_a.torque_limit_nm                   │
+│  torque limit B 40.0       N m      axis_b.torque_limit_nm                   │
+│  warning band   0.9        of limit warning_fraction                         │
+│  max velocity A 20.0       deg/s    axis_a.max_velocity_deg_s                │
+│  angle A min    -120.0     deg      axis_a.angle_min_deg                     │
+│  angle A max    0.0        deg      axis_a.angle_max_deg                     │
+│  UI watchdog    50         cycles   operator_watchdog_cycles                 │
+│                                                                              │
+│hard max torque A 80 N m; other limits and the ROM stay as they are           │
+│Y = SET LIMITS    N = back                                                    │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+
+Up/Dn field | Enter edit | Y set | D reload | N back | Q quit
+"#;
+const SNAP_LIMITS_REFUSED: &str = r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Limits (set only while no protocol runs)──────────────────────────────────────┐
+│> torque limit A [95_] [!] refused N m      axis_a.torque_limit_nm            │
+│  torque limit B 40.0       N m      axis_b.torque_limit_nm                   │
+│  warning band   0.9        of limit warning_fraction                         │
+│  max velocity A 20.0       deg/s    axis_a.max_velocity_deg_s                │
+│  angle A min    -120.0     deg      axis_a.angle_min_deg                     │
+│  angle A max    0.0        deg      axis_a.angle_max_deg                     │
+│  UI watchdog    50         cycles   operator_watchdog_cycles                 │
+│                                                                              │
+│[!] REFUSED: limits: `axis_a.torque_limit_nm` = 95: above the hard maximum of │
+│80 N m (paper sect. 3.1.1)                                                    │
+│Y = SET LIMITS    N = back                                                    │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+
+typing: Enter take | Tab drop | Backspace | Space/Esc STOP
+"#;

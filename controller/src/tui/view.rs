@@ -104,6 +104,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
         Screen::Setup => draw_setup(frame, body, app),
         Screen::Protocol => draw_protocol(frame, body, app),
         Screen::Confirm => draw_confirm(frame, body, app),
+        Screen::Limits => draw_limits(frame, body, app),
         Screen::Trials => draw_trials(frame, body, app),
         Screen::Log => draw_log(frame, body, app),
     }
@@ -274,12 +275,13 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
         "help: F1/?/Enter closes | Space/Esc STOP".to_string()
     } else if app.subject.editing_id {
         "typing subject id: Enter/Tab done | Backspace | Space/Esc STOP".to_string()
-    } else if app.form.is_editing() {
+    } else if app.form.is_editing() || app.limits.is_editing() {
         "typing: Enter take | Tab drop | Backspace | Space/Esc STOP".to_string()
     } else {
         let mut k = match app.screen {
             Screen::Live => String::new(),
-            Screen::Setup => "Enter id | N neutral | B/E ROM | I idle | ".into(),
+            Screen::Setup => "Enter id | N neutral | B/E ROM | I idle | L limits | ".into(),
+            Screen::Limits => "Up/Dn field | Enter edit | Y set | D reload | N back | ".into(),
             Screen::Protocol => "Up/Dn field | Lt/Rt protocol | Enter edit | D defaults | ".into(),
             Screen::Confirm => "Y start | N back | ".into(),
             Screen::Trials => "Up/Dn | L reload | ".into(),
@@ -290,7 +292,7 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
         }
         if app.protocol_running() {
             k.push_str("P pause | R resume | ");
-        } else if app.screen != Screen::Confirm {
+        } else if !matches!(app.screen, Screen::Confirm | Screen::Limits) {
             k.push_str("S start | ");
         }
         k.push_str("Q quit");
@@ -613,7 +615,7 @@ fn draw_setup(frame: &mut Frame, area: Rect, app: &App) {
     };
     lines.push(Line::raw(rom));
     lines.push(Line::raw(
-        "[ ] 4. Choose the protocol (F4), check limits and start (S)",
+        "[ ] 4. Choose the protocol (F4), check limits (L) and start (S)",
     ));
     frame.render_widget(
         Paragraph::new(lines)
@@ -690,6 +692,59 @@ fn draw_protocol(frame: &mut Frame, area: Rect, app: &App) {
         Paragraph::new(lines)
             .wrap(Wrap { trim: false })
             .block(Block::bordered().title("Protocol and parameters")),
+        area,
+    );
+}
+
+fn draw_limits(frame: &mut Frame, area: Rect, app: &App) {
+    let form = &app.limits;
+    let mut lines = Vec::new();
+    for (i, f) in form.fields().iter().enumerate() {
+        let sel = i == form.selected();
+        let marker = if sel { ">" } else { " " };
+        let (text, style) = match form.edit() {
+            Some(e) if sel => {
+                let verdict = if e.refusal.is_some() {
+                    " [!] refused"
+                } else {
+                    " ok"
+                };
+                (format!("[{}_]{verdict}", e.buffer), bold())
+            }
+            _ => (
+                if f.value.is_empty() {
+                    "?".to_string()
+                } else {
+                    f.value.clone()
+                },
+                if sel { bold() } else { Style::new() },
+            ),
+        };
+        lines.push(Line::from(vec![
+            Span::raw(format!("{marker} {:<15}", f.label)),
+            Span::styled(format!("{text:<10}"), style),
+            Span::raw(format!(" {:<9}", f.unit)),
+            Span::styled(f.key, dim()),
+        ]));
+    }
+    lines.push(Line::raw(""));
+    if let Some(why) = form.edit().and_then(|e| e.refusal.as_deref()) {
+        lines.push(Line::styled(format!("[!] REFUSED: {why}"), bold()));
+    } else if app.protocol_running() {
+        lines.push(Line::styled(
+            "[!] a protocol runs: limits are fixed until it ends",
+            bold(),
+        ));
+    } else {
+        lines.push(Line::raw(format!(
+            "hard max torque A {TORQUE_A_HARD_MAX_NM:.0} N m; other limits and the ROM stay as they are"
+        )));
+    }
+    lines.push(Line::styled("Y = SET LIMITS    N = back", bold()));
+    frame.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(Block::bordered().title("Limits (set only while no protocol runs)")),
         area,
     );
 }
@@ -905,7 +960,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("P / R", "pause / resume the running protocol"),
     ("F2..F6", "Live, Setup, Protocol, Trials, Log"),
     ("Tab / S-Tab", "next / previous screen"),
-    ("Setup", "Enter id, N neutral, B/E ROM, I idle"),
+    ("Setup", "Enter id, N neutral, B/E ROM, I idle, L limits"),
     ("Protocol", "Up/Dn field, Lt/Rt protocol, Enter edit"),
     ("typing", "Enter take, Tab drop, Backspace"),
     ("F1 / ? / h", "this help (F1, ?, Enter close)"),
