@@ -280,3 +280,76 @@ fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_default()
 }
+
+/// `tbm` alone with a terminal: the UI in front, the controller as its own process (embedded
+/// simulated plant here) with its log in the trials folder; quitting the UI stops it.
+#[test]
+fn tbm_alone_in_a_terminal_opens_the_ui_and_stops_its_controller_on_quit() {
+    if !tmux_available() {
+        println!("SKIPPED tmux test of `tbm` in a terminal: tmux is not installed");
+        return;
+    }
+    let root = IpcRoot::new("tbmalone");
+    let cwd = root.path().join("cwd");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let tbm = bin_path("tbm").unwrap();
+    let shell = format!(
+        "cd '{}' && env TBM_IPC_ROOT='{}' '{}'; echo TBM-EXITED $?; sleep 60",
+        cwd.display(),
+        root.path().display(),
+        tbm.display()
+    );
+    let socket = format!("tbm-alone-{}", std::process::id());
+    let trials = cwd.join("trials");
+    let s = Session {
+        tmux: Tmux::start(socket, 80, 24, &shell),
+        log: trials.join("controller.log"),
+    };
+    let screen = s.wait("the UI attached to its controller", None, |x| {
+        x.contains("SIMULATED PLANT") && x.contains("controller: answering")
+    });
+    assert!(screen.contains("F2 Live"), "{screen}");
+    let logs: Vec<_> = std::fs::read_dir(&trials)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("controller-"))
+        })
+        .collect();
+    assert_eq!(logs.len(), 1, "one controller log in {}", trials.display());
+    s.tmux.keys(&["q"]);
+    s.wait_text("quit?");
+    s.tmux.keys(&["y"]);
+    let end = s.wait_text("TBM-EXITED 0");
+    assert!(end.contains("controller stopped"), "{end}");
+    // The controller's log ends with its summary: it ran and ended by itself (SIGTERM).
+    let log = read(&logs[0]);
+    assert!(log.contains("SIMULATED PLANT"), "{log}");
+    assert!(log.lines().any(|l| l.contains(" cycles, ")), "{log}");
+}
+
+/// `tbm` alone without a terminal (as in CI): the headless default job, no UI.
+#[test]
+fn tbm_alone_without_a_terminal_runs_the_default_job_headless() {
+    let root = IpcRoot::new("tbmheadless");
+    let cwd = root.path().join("cwd");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let out = root
+        .command("tbm")
+        .unwrap()
+        .current_dir(&cwd)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("SIMULATED PLANT"), "{stderr}");
+    assert!(
+        stderr
+            .lines()
+            .any(|l| l.starts_with("tbm: trial ") && l.contains("completed")),
+        "{stderr}"
+    );
+}

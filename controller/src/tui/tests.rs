@@ -1574,3 +1574,41 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 typing: Enter take | Tab drop | Backspace | Space/Esc STOP
 "#;
+
+#[test]
+fn snapshot_paused_80x24() {
+    let mut a = app_with_cycle(5000);
+    let mut s = running(5001);
+    s.paused = 1;
+    s.phase = phase::HOLD;
+    a.handle_state(&s, 100.1);
+    drain(&mut a);
+    assert_screen("paused_80x24", &render(&a, 80, 24), SNAP_PAUSED);
+}
+
+const SNAP_PAUSED: &str = r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+[=] PAUSED: R resumes, Space stops
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A       12.3 N m [##.......|] 80.0    ││31.4 |                          *   │
+│M_B        1.5 N m [..........] 40.0    ││     |                         **   │
+│phi_A    -42.0 deg [ ROM not captured ] ││     |                         * *  │
+│phi_B      3.0 deg (no limit published) ││     |                        ** * *│
+│phi_S     10.5 deg (no limit published) ││     |-----------------------**--**-│
+│lumbar   -20.1 deg                      ││-5.0 |                             *│
+│                                        ││      -10s                       now│
+│protocol cyclic_flexion PAUSED          │└────────────────────────────────────┘
+│phase HOLD  cycle 3 of 20               │┌M_A/lumbar [deg] +flex o ext .old───┐
+│elapsed 52.0 s  remaining 348.0 s       ││31.4 |                           +++│
+│command M_A 12.0 N m  phi_A -41.9 deg   ││     |                      ++++++o │
+│                                        ││     |       .        +++++++oo     │
+│                                        ││     |  ++++++++++++++ooo           │
+│                                        ││-2.0 |+++ooooooooo------------------│
+│                                        ││      -25.0                     -5.2│
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+P pause | R resume | Q quit
+"#;
