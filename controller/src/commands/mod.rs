@@ -5,6 +5,7 @@ pub mod bench;
 mod bench_loop;
 mod bench_machine;
 pub mod bus;
+pub mod operator;
 pub mod run;
 mod signals;
 pub mod status;

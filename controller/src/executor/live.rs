@@ -28,6 +28,11 @@ pub(super) fn limits_into(live: &mut LiveState, limits: &Limits) {
     live.limit_torque_a_nm = limits.axis_a.torque_limit_nm;
     live.limit_torque_b_nm = limits.axis_b.torque_limit_nm;
     live.warning_torque_a_nm = limits.axis_a.torque_limit_nm * limits.warning_fraction;
+    live.warning_fraction = limits.warning_fraction;
+    live.max_velocity_a_deg_s = limits.axis_a.max_velocity_deg_s;
+    live.angle_min_a_deg = limits.axis_a.angle_min_deg;
+    live.angle_max_a_deg = limits.axis_a.angle_max_deg;
+    live.operator_watchdog_cycles = limits.operator_watchdog_cycles;
 }
 
 /// One cycle into the live state (no allocation: fixed-size text).
@@ -38,7 +43,9 @@ pub(super) fn update(
     out: &CycleOutput,
     commands: &[AxisCommand; 2],
     protocol: Option<&dyn Protocol>,
+    paused: bool,
 ) {
+    live.paused = u8::from(paused && protocol.is_some());
     live.cycle = s.cycle;
     live.t_s = s.t_s;
     live.torque_a_nm = nan(s.torque_a_nm);
@@ -50,6 +57,11 @@ pub(super) fn update(
     live.command_torque_a_nm = commands[0].torque_nm;
     live.command_angle_a_deg = commands[0].position_deg;
     live.drive_status = [status(s.drive_a.status), status(s.drive_b.status)];
+    live.heartbeat_age_ms = info.heartbeat_age.map(|a| {
+        a.map_or(u32::MAX, |d| {
+            u32::try_from(d.as_millis()).unwrap_or(u32::MAX - 1)
+        })
+    });
     live.connection = match info.connection {
         Connection::Booting => 0,
         Connection::Configuring => 1,

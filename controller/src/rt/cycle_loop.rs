@@ -61,6 +61,9 @@ pub struct CycleInfo {
     pub last_pdo_to_decision: Option<Duration>,
     /// The simulation-only values of the cycle, for `samples.csv`'s `sim_` columns only.
     pub sim_values: SimValues,
+    /// How long ago each node (drive A, drive B, sensor, instrument) was last heard, at the
+    /// cycle's deadline; `None`: never, or not on this bus.
+    pub heartbeat_age: [Option<Duration>; 4],
 }
 
 /// The cycle's decision: the safety supervisor and the protocol live behind this.
@@ -216,6 +219,7 @@ impl CycleLoop {
                 lateness,
                 last_pdo_to_decision: last_pdo.map(|t| t.elapsed()),
                 sim_values: control.sim_values(),
+                heartbeat_age: control.heartbeat_ages(now),
             };
             let sample = control.close_cycle();
             let decision = handler.on_cycle(&sample, &info);

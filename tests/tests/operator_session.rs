@@ -1,0 +1,414 @@
+//! The operator's session against the simulated plant: `tbm run --serve` and `tbm-sim` as their
+//! own processes, a UI-like client over the controller's IPC (the controller library's
+//! `CommandClient` and `StateSubscriber`), and a separate *presence process* standing for the UI.
+//!
+//! The controller paces the loop in real time (tbm-sim steps its plant per SYNC), not in
+//! lock-step: in lock-step the loop runs some 3000 cycles a second, so a presence
+//! process descheduled for 50 ms on a busy machine would trip the watchdog before the kill; at
+//! 50 Hz the watchdog's 150 cycles are 3 s of slack. The loop's tolerances are at their largest
+//! so that a late wake-up does not trip first (this test is about the operator's commands).
+//!
+//! One cyclic flexion: pause (the table brakes and holds, phase `hold` of the same cycle),
+//! resume (the same cycle goes on), then the presence process is SIGKILLed: the operator-presence
+//! watchdog trips once the UI has been silent for more than `operator_watchdog_cycles`, and
+//! torque is removed. Counts are cycles (the live state's and the trial's), never wall time; the
+//! wall-clock timeouts below only bound how long the test waits for them.
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use controller::ipc::{CommandClient, LiveState, RequestKind, SessionToken, StateSubscriber};
+use system_tests::{IpcRoot, KillOnDrop, write_file};
+
+/// Set for the presence process: the controller instance it keeps present.
+const PRESENCE_ENV: &str = "TBM_TEST_PRESENCE_INSTANCE";
+
+/// The watchdog of this test, cycles (3 s at 50 Hz).
+const WATCHDOG_CYCLES: u64 = 150;
+
+/// How long any one wait may take (wall time bounds the waiting only).
+const WAIT: Duration = Duration::from_secs(120);
+
+/// The presence process (this test binary started again by the session test): presence as
+/// often as the controller answers, until it is killed.
+#[test]
+#[ignore = "the presence process of operator_session_pause_resume_and_the_presence_watchdog"]
+fn presence_process() {
+    let Ok(instance) = std::env::var(PRESENCE_ENV) else {
+        return;
+    };
+    let token = SessionToken::read(&instance).expect("token");
+    let client = CommandClient::attach(&instance, token).expect("command client");
+    loop {
+        let _ = client.call(RequestKind::Presence, "", "", Duration::from_secs(2));
+        std::thread::sleep(Duration::from_micros(500));
+    }
+}
+
+/// The UI-like side of the test: commands and the live state.
+struct Operator {
+    client: CommandClient,
+    state: StateSubscriber,
+    latest: LiveState,
+}
+
+impl Operator {
+    fn attach(instance: &str) -> Self {
+        let end = Instant::now() + WAIT;
+        loop {
+            let attached = SessionToken::read(instance)
+                .map_err(|e| e.to_string())
+                .and_then(|t| CommandClient::attach(instance, t).map_err(|e| e.to_string()))
+                .and_then(|c| {
+                    StateSubscriber::attach(instance)
+                        .map(|s| (c, s))
+                        .map_err(|e| e.to_string())
+                });
+            match attached {
+                Ok((client, state)) => {
+                    return Self {
+                        client,
+                        state,
+                        latest: LiveState::default(),
+                    };
+                }
+                Err(e) if Instant::now() > end => panic!("cannot attach: {e}"),
+                Err(_) => std::thread::sleep(Duration::from_millis(50)),
+            }
+        }
+    }
+
+    /// Drain the live states; true when `pred` held for one of them (the latest is kept).
+    fn poll(&mut self, mut pred: impl FnMut(&LiveState) -> bool) -> bool {
+        let mut hit = false;
+        let _ = self.state.drain(|s| {
+            hit |= pred(s);
+            self.latest = *s;
+        });
+        hit
+    }
+
+    /// Wait for a live state where `pred` holds; returns it.
+    fn wait_for(&mut self, what: &str, mut pred: impl FnMut(&LiveState) -> bool) -> LiveState {
+        let end = Instant::now() + WAIT;
+        let mut found = None;
+        while Instant::now() < end {
+            let _ = self.state.drain(|s| {
+                if found.is_none() && pred(s) {
+                    found = Some(*s);
+                }
+                self.latest = *s;
+            });
+            if let Some(s) = found {
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        panic!("no live state with {what}; the latest: {:?}", self.latest);
+    }
+
+    /// Send a command; `Ok(note)` when accepted, `Err(reason)` when refused.
+    fn call(&self, kind: RequestKind, text: &str, body: &str) -> Result<String, String> {
+        let r = self
+            .client
+            .call(kind, text, body, Duration::from_secs(10))
+            .map_err(|e| e.to_string())?;
+        let reason = r.reason.as_str().to_string();
+        if r.accepted == 1 {
+            Ok(reason)
+        } else {
+            Err(reason)
+        }
+    }
+}
+
+fn events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// `samples.csv` as (loop cycle, phase, torque_a, angle_a).
+fn rows(dir: &Path) -> Vec<(u64, String, Option<f64>, Option<f64>)> {
+    std::fs::read_to_string(dir.join("samples.csv"))
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((
+                f.get(10)?.parse().ok()?,
+                f.get(2)?.to_string(),
+                f.get(3)?.parse().ok(),
+                f.get(5)?.parse().ok(),
+            ))
+        })
+        .collect()
+}
+
+fn the_trial(trials: &Path) -> PathBuf {
+    let dirs: Vec<PathBuf> = std::fs::read_dir(trials)
+        .map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    let dirs: Vec<PathBuf> = dirs.into_iter().filter(|p| p.is_dir()).collect();
+    assert_eq!(dirs.len(), 1, "one trial folder: {dirs:?}");
+    dirs[0].clone()
+}
+
+#[test]
+fn operator_session_pause_resume_and_the_presence_watchdog() {
+    let root = IpcRoot::new("opsession");
+    let out = root.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    // SAFETY: the only test of this binary that runs by default; set before any IPC here.
+    unsafe { std::env::set_var("TBM_IPC_ROOT", root.path()) };
+    let bus = format!("virtual:ops{}", std::process::id() % 100_000);
+    let instance = format!("opsession{}", std::process::id());
+    let trials = out.join("trials");
+    let limits = write_file(
+        &out,
+        "limits.toml",
+        &format!(
+            "operator_watchdog_cycles = {WATCHDOG_CYCLES}\noverrun_tolerance_cycles = 5\n\
+             [stale]\ntorque_a = 5\ntorque_b = 5\nangle_a = 5\nangle_b = 5\nangle_s = 5\n\
+             estop = 5\ndrive_status = 5\n"
+        ),
+    );
+    let _sim = KillOnDrop(
+        root.command("tbm-sim")
+            .unwrap()
+            .args(["run", "--bus", &bus])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let log = std::fs::File::create(out.join("controller.log")).unwrap();
+    let controller = root
+        .command("tbm")
+        .unwrap()
+        .args(["run", "--serve", "--bus", &bus])
+        .args(["--instance", &instance, "--limits", &limits])
+        .args(["--rom-flexion-deg=-30", "--out"])
+        .arg(&trials)
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .unwrap();
+    let controller = KillOnDrop(controller);
+    let mut op = Operator::attach(&instance);
+    let presence = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "presence_process", "--ignored", "--nocapture"])
+        .env(PRESENCE_ENV, &instance)
+        .env("TBM_IPC_ROOT", root.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut presence = KillOnDrop(presence);
+
+    // Bring-up, then the start interlock is acknowledged (as an operator would).
+    op.wait_for("the nodes ready", |s| s.connection == 2);
+    let end = Instant::now() + WAIT;
+    while let Err(why) = op.call(RequestKind::Acknowledge, "", "") {
+        assert!(Instant::now() < end, "acknowledge refused: {why}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The status bar's node liveness: both drives heard recently (their heartbeat
+    // period is 100 ms, set at start-up); the sensor and instrument nodes have been heard (their
+    // boot-up: the bus map gives them no producer heartbeat, so their age grows).
+    let live = op.wait_for("a state after the acknowledge", |_| true);
+    let ages = live.heartbeat_age_ms;
+    assert!(
+        ages[..2].iter().all(|&ms| ms <= 500),
+        "heartbeat ages {ages:?}"
+    );
+    assert!(
+        ages[2..].iter().all(|&ms| ms < u32::MAX),
+        "heartbeat ages {ages:?}"
+    );
+    // Limits set while idle: the keys given over the current ones (the watchdog stays).
+    op.call(
+        RequestKind::SetLimits,
+        "",
+        "[axis_b]\ntorque_limit_nm = 30.0\n",
+    )
+    .expect("set limits while idle");
+    let set = op.wait_for("the new limits published", |s| s.limit_torque_b_nm == 30.0);
+    assert_eq!(u64::from(set.operator_watchdog_cycles), WATCHDOG_CYCLES);
+    assert_eq!(set.limit_torque_a_nm, 80.0);
+    let why = op
+        .call(
+            RequestKind::SetLimits,
+            "",
+            "[axis_a]\ntorque_limit_nm = 95.0\n",
+        )
+        .unwrap_err();
+    assert!(why.contains("axis_a.torque_limit_nm"), "{why}");
+    // Nothing to pause yet.
+    let why = op.call(RequestKind::Pause, "", "").unwrap_err();
+    assert!(why.contains("no protocol"), "{why}");
+    // A start is refused until the presence process is seen.
+    let end = Instant::now() + WAIT;
+    let body = "protocol = \"cyclic_flexion\"\nrepetitions = 2\n";
+    while let Err(why) = op.call(RequestKind::Start, "s01", body) {
+        assert!(
+            why.contains("no operator present") && Instant::now() < end,
+            "start refused: {why}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+
+    // Pause a second into the first flexion.
+    let flexing = op.wait_for("flexion of cycle 1, 1 s in", |s| {
+        s.phase == 2 && s.repetition == 1 && s.protocol_running == 1 && s.elapsed_s > 1.0
+    });
+    let why = op
+        .call(RequestKind::SetLimits, "", "warning_fraction = 0.8\n")
+        .unwrap_err();
+    assert!(why.contains("while a protocol runs"), "{why}");
+    op.call(RequestKind::Pause, "", "").expect("pause");
+    assert!(
+        op.call(RequestKind::Pause, "", "")
+            .unwrap_err()
+            .contains("already")
+    );
+    let paused = op.wait_for("paused", |s| s.paused == 1);
+    assert!(paused.cycle >= flexing.cycle);
+    // Hold for 150 cycles: phase hold of cycle 1 throughout, the table at rest once braked.
+    let held_from = op.wait_for("braked (50 cycles into the pause)", |s| {
+        s.cycle >= paused.cycle + 50
+    });
+    let mut moved = 0.0f64;
+    let mut not_hold = None;
+    op.wait_for("150 cycles into the pause", |s| {
+        moved = moved.max((s.angle_a_deg - held_from.angle_a_deg).abs());
+        if s.phase != 1 || s.repetition != 1 || s.paused != 1 {
+            not_hold.get_or_insert(*s);
+        }
+        s.cycle >= paused.cycle + 150
+    });
+    assert!(
+        not_hold.is_none(),
+        "paused: phase hold of cycle 1 throughout: {not_hold:?}"
+    );
+    assert!(
+        moved < 0.3,
+        "the table holds while paused: moved {moved} deg"
+    );
+
+    // Resume: the same cycle's flexion goes on.
+    op.call(RequestKind::Resume, "", "").expect("resume");
+    let resumed = op.wait_for("flexion again", |s| s.phase == 2 && s.paused == 0);
+    assert_eq!(resumed.repetition, 1, "resumed where it stopped");
+    op.wait_for("well into the flexion", |s| s.cycle >= resumed.cycle + 25);
+
+    // The UI vanishes.
+    presence.0.kill().unwrap();
+    let _ = presence.0.wait();
+    let killed_at = op.latest.cycle;
+    let tripped = op.wait_for("the watchdog's trip", |s| s.safety == 2);
+    assert!(
+        tripped.trip_cause.as_str().contains("operator_absent"),
+        "{}",
+        tripped.trip_cause.as_str()
+    );
+    op.wait_for("the protocol ended", |s| s.protocol_running == 0);
+    // The trial closes 25 cycles after the trip; then the controller is stopped (SIGTERM).
+    op.wait_for("the trial closed", |s| s.cycle >= tripped.cycle + 60);
+    let _ = op.poll(|_| false);
+    let status = Command::new("kill")
+        .args(["-TERM", &controller.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mut controller = controller;
+    let exit = controller.0.wait().unwrap();
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+    assert!(exit.success(), "controller: {exit}\n{log}");
+
+    let dir = the_trial(&trials);
+    let ev = events(&dir);
+    let operator = |action: &str| {
+        ev.iter().any(|e| {
+            e["event"] == "operator"
+                && e["action"] == action
+                && e["outcome"]
+                    .as_str()
+                    .is_some_and(|o| o.starts_with("accepted"))
+        })
+    };
+    assert!(operator("Pause") && operator("Resume"), "{ev:#?}");
+    let phases: Vec<(String, u64)> = ev
+        .iter()
+        .filter(|e| e["event"] == "phase")
+        .map(|e| {
+            (
+                e["phase"].as_str().unwrap_or("").to_string(),
+                e["repetition"].as_u64().unwrap_or(0),
+            )
+        })
+        .collect();
+    let i = phases
+        .iter()
+        .position(|p| p == &("flexion".to_string(), 1))
+        .expect("flexion 1");
+    assert_eq!(
+        phases[i..i + 3],
+        [
+            ("flexion".to_string(), 1),
+            ("hold".to_string(), 1),
+            ("flexion".to_string(), 1)
+        ],
+        "pause = hold of the same cycle, then the flexion goes on: {phases:?}"
+    );
+    // The trip: the watchdog's cause, exactly one cycle past the watchdog since the last presence.
+    let trip = ev
+        .iter()
+        .find(|e| e["event"] == "trip")
+        .expect("a trip event");
+    let cause: serde_json::Value = serde_json::from_str(trip["cause"].as_str().unwrap()).unwrap();
+    assert_eq!(cause["cause"], "operator_absent", "{trip}");
+    assert_eq!(cause["cycles_ago"], WATCHDOG_CYCLES + 1, "{trip}");
+    let trip_cycle = trip["cycle"].as_u64().unwrap();
+    assert!(
+        trip_cycle >= killed_at,
+        "tripped at {trip_cycle}, after the kill (seen at {killed_at})"
+    );
+    assert!(
+        trip_cycle <= killed_at + WATCHDOG_CYCLES + 10,
+        "tripped at {trip_cycle}, within the watchdog of the kill (seen at {killed_at})"
+    );
+    // Torque is removed: the rows after the trip are phase stop, and the gauge falls under
+    // 1 N m.
+    let r = rows(&dir);
+    let at = r
+        .iter()
+        .position(|x| x.0 >= trip_cycle)
+        .unwrap_or_else(|| panic!("no row at the trip cycle {trip_cycle}: {:?}", r.last()));
+    assert!(r[at..].iter().all(|x| x.1 == "stop"), "stop after the trip");
+    let torque: Vec<f64> = r[at..].iter().filter_map(|x| x.2).collect();
+    // The quick stop brakes the table against the subject (a few N m for some cycles); by the
+    // end of the 25 cycles recorded after the trip the drives hold no torque.
+    assert!(torque.len() >= 20, "rows after the trip: {torque:?}");
+    assert!(
+        torque[torque.len() - 5..].iter().all(|m| m.abs() < 1.0),
+        "torque falls after the trip: {torque:?}"
+    );
+    // The recorded rows while paused (after braking): the angle held.
+    let pause_rows: Vec<f64> = r
+        .iter()
+        .filter(|x| x.0 >= held_from.cycle && x.0 < held_from.cycle + 100)
+        .filter_map(|x| x.3)
+        .collect();
+    let (lo, hi) = pause_rows
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
+    assert!(!pause_rows.is_empty() && hi - lo < 0.3, "{lo} .. {hi}");
+}
