@@ -47,6 +47,9 @@ pub enum BenchCommand {
         /// Seconds to spin.
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
+        /// Spin at normal priority (no SCHED_FIFO, so no real-time throttling).
+        #[arg(long)]
+        normal: bool,
     },
     /// The receiving side of `tbm bench bus` (started by it).
     #[command(hide = true)]
@@ -64,7 +67,7 @@ pub enum BenchCommand {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Loop { seconds } => super::bench_loop::run(seconds),
-        BenchCommand::Machine { seconds } => super::bench_machine::run(seconds),
+        BenchCommand::Machine { seconds, normal } => super::bench_machine::run(seconds, normal),
         BenchCommand::BusPeer { bus, spin_us } => {
             let mut b = bus::open(
                 &bus,

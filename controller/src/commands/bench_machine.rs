@@ -5,7 +5,9 @@
 //! another task, or on a virtual machine the hypervisor holding the virtual CPU). No user-space
 //! program on this machine can react faster than these gaps allow, so they bound what `tbm bench
 //! bus` and `tbm bench loop` can show: with gaps of milliseconds, a p99 under 100 us needs the gaps
-//! to cover less than 1 % of the time.
+//! to cover less than 1 % of the time. A thread that spins at SCHED_FIFO is also throttled by the
+//! kernel (`sched_rt_runtime_us`: 50 ms of every second by default), which the control loop, which
+//! sleeps between cycles, never meets; `--normal` spins at normal priority to tell the two apart.
 
 use std::time::{Duration, Instant};
 
@@ -14,15 +16,15 @@ use controller::rt::spawn_rt;
 /// Gap thresholds reported (microseconds).
 const THRESHOLDS_US: [u64; 4] = [10, 100, 1_000, 10_000];
 
-/// Spin for `seconds` and print the gaps.
-pub fn run(seconds: f64) -> anyhow::Result<()> {
+/// Spin for `seconds` (at SCHED_FIFO unless `normal`) and print the gaps.
+pub fn run(seconds: f64, normal: bool) -> anyhow::Result<()> {
     anyhow::ensure!(
         seconds.is_finite() && seconds > 0.0 && seconds <= 600.0,
         "--seconds must be in (0, 600]"
     );
     let span = Duration::from_secs_f64(seconds);
     let steal_before = steal_ticks();
-    let handle = spawn_rt("bench-machine", true, 80, move |setup| {
+    let handle = spawn_rt("bench-machine", !normal, 80, move |setup| {
         let mut counts = [0u64; THRESHOLDS_US.len()];
         let mut lost = [Duration::ZERO; THRESHOLDS_US.len()];
         let mut max_gap = Duration::ZERO;
@@ -50,7 +52,11 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
     let (setup, reads, counts, lost, max_gap, elapsed) = handle
         .join()
         .map_err(|_| anyhow::anyhow!("the spinning thread panicked"))?;
-    println!("tbm bench machine: {}", setup.describe());
+    if normal {
+        println!("tbm bench machine: normal scheduling, as asked (--normal)");
+    } else {
+        println!("tbm bench machine: {}", setup.describe());
+    }
     println!(
         "spun {:.2} s, {reads} clock readings ({:.0} ns apart on average)",
         elapsed.as_secs_f64(),
