@@ -364,3 +364,36 @@ fn killed_controller_makes_the_drives_quick_stop() {
         "EMCY 0x8130 (master heartbeat lost) from drive A and B"
     );
 }
+
+/// The subject's ROM given on the command line is a safety bound: a torque ramp that bends the
+/// table past the flexion extreme plus its margin trips on the first sample beyond it.
+#[test]
+fn an_angle_past_the_subjects_rom_trips_on_the_first_sample_beyond_it() {
+    const RAMP: &str = "protocol = \"torque_ramp\"\n";
+    // The default subject under the paper's 30 N m ramp flexes phi_A from about -52 to -13 deg.
+    let dir = tripped_run_with("rom", &[], RAMP, &["--rom-flexion-deg=-30"]);
+    let causes = trip_causes(&dir);
+    assert!(causes[0].contains("rom_exceeded"), "{causes:?}");
+    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (angle, safety) = (col("angle_a_deg"), col("safety"));
+    let rows: Vec<(f64, String)> = lines
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((f.get(angle)?.parse().ok()?, f.get(safety)?.to_string()))
+        })
+        .collect();
+    // Flexion is increasing phi_A here; the bound is -30 deg plus the 3 deg margin.
+    let bound_deg = -30.0 + 3.0;
+    let first_beyond = rows
+        .iter()
+        .position(|(a, _)| *a > bound_deg)
+        .expect("the ramp never passed the ROM");
+    assert_eq!(rows[first_beyond].1, "tripped", "{:?}", &rows[first_beyond]);
+    assert!(
+        rows[..first_beyond].iter().all(|(_, s)| s != "tripped"),
+        "tripped before the angle passed the bound"
+    );
+}

@@ -19,7 +19,7 @@ use controller::{
     plant::EmbeddedPlant,
     probe::{ProbeResult, find_machine},
     rt::{CycleLoop, Timing, spawn_rt},
-    safety::Limits,
+    safety::{Limits, RomBounds},
 };
 use firmware_bridge::{
     bus::{self, AttachOptions, BusUrl, socketcan},
@@ -241,6 +241,25 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let token = SessionToken::create(&args.instance)?;
     let server = CommandServer::create(&args.instance, token)?;
     let publisher = StatePublisher::create(&args.instance)?;
+    // The ROM given on the command line is a safety bound too, not only the protocol's amplitude.
+    let limits = match RomBounds::from_extremes(
+        args.rom_flexion_deg,
+        args.rom_extension_deg,
+        &limits.axis_a,
+    ) {
+        Some(rom) => {
+            let limits = limits.with_rom(rom);
+            limits
+                .validate()
+                .context("the ROM given by --rom-flexion-deg/--rom-extension-deg")?;
+            say(&format!(
+                "tbm: subject ROM {:.1} .. {:.1} deg, trips beyond {:.1} deg of margin",
+                rom.min_deg, rom.max_deg, rom.margin_deg
+            ));
+            limits
+        }
+        None => limits,
+    };
     let subject = SubjectSetup {
         neutral_angle_a_deg: args.neutral_deg,
         rom_flexion_angle_a_deg: args.rom_flexion_deg,

@@ -13,7 +13,7 @@ use crate::{
 };
 
 /// Margin around the captured ROM before the measured angle trips, deg.
-const ROM_MARGIN_DEG: f64 = 3.0;
+const ROM_MARGIN_DEG: f64 = crate::safety::ROM_MARGIN_DEG_DEFAULT;
 
 impl Executor {
     pub(super) fn poll_commands(&mut self, sample: &Sample) {

@@ -72,6 +72,37 @@ pub struct RomBounds {
     pub margin_deg: f64,
 }
 
+/// The margin beyond the subject's ROM at which the measured angle trips, deg (default).
+pub const ROM_MARGIN_DEG_DEFAULT: f64 = 3.0;
+
+impl RomBounds {
+    /// The ROM from the operator's extremes of phi_A (flexion and extension, either may be
+    /// unknown; an unknown side is bounded by the machine's range `axis`); `None` when neither
+    /// is known.
+    pub fn from_extremes(
+        flexion_deg: Option<f64>,
+        extension_deg: Option<f64>,
+        axis: &AxisLimits,
+    ) -> Option<RomBounds> {
+        if flexion_deg.is_none() && extension_deg.is_none() {
+            return None;
+        }
+        let flexion_positive = protocols::protocol::limits::FLEXION_SIGN > 0.0;
+        let (flexion_side, extension_side) = if flexion_positive {
+            (axis.angle_max_deg, axis.angle_min_deg)
+        } else {
+            (axis.angle_min_deg, axis.angle_max_deg)
+        };
+        let a = flexion_deg.unwrap_or(flexion_side);
+        let b = extension_deg.unwrap_or(extension_side);
+        Some(RomBounds {
+            min_deg: a.min(b),
+            max_deg: a.max(b),
+            margin_deg: ROM_MARGIN_DEG_DEFAULT,
+        })
+    }
+}
+
 /// Consecutive cycles each field may be missing before it trips (0: the first miss trips).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -40,7 +40,7 @@ pub use cause::{Axis, CauseKind, CauseSet, Field, SetpointFault, Trip, TripCause
 #[allow(unused_imports)]
 pub use filter::DriveCommand;
 #[allow(unused_imports)]
-pub use limits::{Limits, LimitsError, RomBounds, TORQUE_A_HARD_MAX_NM};
+pub use limits::{Limits, LimitsError, ROM_MARGIN_DEG_DEFAULT, RomBounds, TORQUE_A_HARD_MAX_NM};
 #[allow(unused_imports)]
 pub use supervisor::{
     AckRefused, CycleInput, CycleOutput, SafetyState, SetLimitsRefused, Supervisor,

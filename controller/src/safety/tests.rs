@@ -1590,3 +1590,21 @@ mod property {
         }
     }
 }
+
+#[test]
+fn rom_from_the_operators_extremes_bounds_an_unknown_side_by_the_machine() {
+    let axis = Limits::default().axis_a;
+    assert_eq!(RomBounds::from_extremes(None, None, &axis), None);
+    let both = RomBounds::from_extremes(Some(-30.0), Some(-60.0), &axis).unwrap();
+    assert_eq!((both.min_deg, both.max_deg), (-60.0, -30.0));
+    assert_eq!(both.margin_deg, crate::safety::ROM_MARGIN_DEG_DEFAULT);
+    let one = RomBounds::from_extremes(Some(-30.0), None, &axis).unwrap();
+    let other_side = if protocols::protocol::limits::FLEXION_SIGN > 0.0 {
+        axis.angle_min_deg
+    } else {
+        axis.angle_max_deg
+    };
+    assert!(one.min_deg == other_side.min(-30.0) && one.max_deg == other_side.max(-30.0));
+    // The result passes the limits' own validation.
+    assert!(Limits::default().with_rom(one).validate().is_ok());
+}
