@@ -95,6 +95,10 @@ pub struct NodeSection {
     /// The master's heartbeat consumer time for it, ms (0: loss not reported).
     #[serde(default = "default_consumer_ms")]
     pub heartbeat_timeout_ms: u32,
+    /// The node's own heartbeat period, ms (0x1017, written and read back at start-up; 0: no
+    /// heartbeat). Under `heartbeat_timeout_ms`, and required when that is set.
+    #[serde(default)]
+    pub producer_heartbeat_ms: u16,
     /// Present only on the simulated plant's bus.
     #[serde(default)]
     pub simulation_only: bool,
@@ -146,8 +150,6 @@ pub struct DriveSection {
     pub quick_stop_option: i16,
     /// Abort connection option code (0x6007).
     pub abort_connection_option: i16,
-    /// The drive's heartbeat period, ms (0x1017).
-    pub producer_heartbeat_ms: u16,
     /// The drive's consumer time for the master's heartbeat, ms (0x1016 sub 1).
     pub consumer_heartbeat_ms: u16,
 }
@@ -375,6 +377,26 @@ impl BusMap {
                 }
                 _ => {}
             }
+            let producer_ms = u32::from(n.producer_heartbeat_ms);
+            if n.heartbeat_timeout_ms > 0 && producer_ms == 0 {
+                return Err(invalid(
+                    format!("{at}.producer_heartbeat_ms"),
+                    format!(
+                        "missing or 0, but the master expects a heartbeat within {} ms \
+                         (heartbeat_timeout_ms)",
+                        n.heartbeat_timeout_ms
+                    ),
+                ));
+            }
+            if n.heartbeat_timeout_ms > 0 && producer_ms >= n.heartbeat_timeout_ms {
+                return Err(invalid(
+                    format!("{at}.producer_heartbeat_ms"),
+                    format!(
+                        "{producer_ms} is not under heartbeat_timeout_ms = {}",
+                        n.heartbeat_timeout_ms
+                    ),
+                ));
+            }
             for (dir, j, p) in n.pdos() {
                 let pat = format!("{at}.{}[{j}]", dir_key(dir));
                 if !(1..=4).contains(&p.number) && p.cob_id.is_none() {
@@ -539,11 +561,12 @@ impl BusMap {
 
     /// The start-up values of the drive named `name` (`None` if it is not a drive).
     pub fn startup_config(&self, name: &str) -> Option<StartupConfig> {
-        let d = self.node(name)?.drive?;
+        let n = self.node(name)?;
+        let d = n.drive?;
         Some(StartupConfig {
             master: NodeId::new(self.master.node_id).ok()?,
             consumer_time_ms: d.consumer_heartbeat_ms,
-            producer_time_ms: d.producer_heartbeat_ms,
+            producer_time_ms: n.producer_heartbeat_ms,
             max_torque_permille: d.max_torque_permille,
             quick_stop_option: d.quick_stop_option,
             abort_connection_option: d.abort_connection_option,
@@ -693,6 +716,11 @@ mod tests {
             ),
             ("kind = \"sensor\"", "kind = \"drive\"", "node[2].drive"),
             (
+                "producer_heartbeat_ms = 100",
+                "producer_heartbeat_ms = 300",
+                "node[0].producer_heartbeat_ms",
+            ),
+            (
                 "sync_period_ms = 20",
                 "sync_period_ms = 20\nsync_counter_overflow = 1",
                 "master.sync_counter_overflow",
@@ -701,6 +729,43 @@ mod tests {
         for (from, to, key) in cases {
             let e = refused(from, to);
             assert_eq!(key_of(&e), key, "{to}: {e}");
+        }
+    }
+
+    #[test]
+    fn every_node_produces_a_heartbeat_under_its_timeout() {
+        let m = BusMap::builtin();
+        for n in &m.nodes {
+            assert_eq!(n.producer_heartbeat_ms, 100, "{}", n.name);
+        }
+        assert_eq!(m.startup_config("drive_b").unwrap().producer_time_ms, 100);
+        // Sensor (node[2]) and instrument (node[3]): a missing or zero period is refused while
+        // the master expects a heartbeat; accepted when it does not.
+        let sensor = "name = \"sensor\"\nid = 3\nkind = \"sensor\"\nheartbeat_timeout_ms = 300\n";
+        let without =
+            DEFAULT_TOML.replacen(&format!("{sensor}producer_heartbeat_ms = 100"), sensor, 1);
+        assert_ne!(without, DEFAULT_TOML);
+        let e = BusMap::from_toml(&without).unwrap_err();
+        assert_eq!(key_of(&e), "node[2].producer_heartbeat_ms", "{e}");
+        assert!(e.to_string().contains("300 ms"), "{e}");
+        let instrument =
+            "simulation_only = true\nheartbeat_timeout_ms = 300\nproducer_heartbeat_ms = 100";
+        let e = refused(instrument, &instrument.replace("= 100", "= 0"));
+        assert_eq!(key_of(&e), "node[3].producer_heartbeat_ms", "{e}");
+        let unwatched = without.replacen(&format!("{sensor}"), &sensor.replace("= 300", "= 0"), 1);
+        let m = BusMap::from_toml(&unwatched).unwrap();
+        assert_eq!(m.node("sensor").unwrap().producer_heartbeat_ms, 0);
+        // A bad type names the key.
+        let e = refused("producer_heartbeat_ms = 100", "producer_heartbeat_ms = -1");
+        assert!(e.to_string().contains("producer_heartbeat_ms"), "{e}");
+        // The drives' old place for it is refused, naming the key (one source of truth).
+        let e = refused(
+            "consumer_heartbeat_ms = 300",
+            "consumer_heartbeat_ms = 300\nproducer_heartbeat_ms = 100",
+        );
+        match &e {
+            BusMapError::Parse(msg) => assert!(msg.contains("producer_heartbeat_ms"), "{msg}"),
+            other => panic!("{other:?}"),
         }
     }
 

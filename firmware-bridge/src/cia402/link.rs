@@ -1,11 +1,12 @@
 //! [`DriveLink`]: one drive on a [`Master`]: its start-up sequence, then its drive client,
 //! with the master's events routed to them and their SDO accesses submitted to the master.
-//! Glue only; the controller still decides the goal and packs the RPDO.
+//! Glue only; the controller still decides the goal and packs the RPDO. [`NodeStartupLink`]
+//! does the same for a node that is not a drive (the sensor, the instrument): its start-up only.
 
 use std::time::Duration;
 
 use super::drive::{DEFAULT_TRANSITION_TIMEOUT, DriveClient};
-use super::startup::{Startup, StartupStatus, startup_steps};
+use super::startup::{Startup, StartupStatus, producer_heartbeat_step, startup_steps};
 use crate::busmap::{BusMap, Direction};
 use crate::canopen::heartbeat::HeartbeatEvent;
 use crate::canopen::sdo::TransferId;
@@ -152,6 +153,70 @@ impl DriveLink {
             while let Some(op) = self.client.poll_sdo() {
                 self.transfers.push(master.sdo(self.node, op, now));
             }
+        }
+    }
+}
+
+/// A node that is not a drive, seen by the master: its start-up (the producer heartbeat,
+/// 0x1017, written and read back), run again after a reboot (the node lost its settings).
+#[derive(Debug, Clone)]
+pub struct NodeStartupLink {
+    node: NodeId,
+    startup: Startup,
+    transfers: Vec<TransferId>,
+}
+
+impl NodeStartupLink {
+    /// The start-up of the node `name` in a bus map (`None` if it has no valid id).
+    pub fn from_busmap(map: &BusMap, name: &str) -> Option<Self> {
+        let n = map.node(name)?;
+        Some(Self {
+            node: n.node_id()?,
+            startup: Startup::new(vec![producer_heartbeat_step(n.producer_heartbeat_ms)]),
+            transfers: vec![],
+        })
+    }
+
+    /// The node.
+    pub fn node(&self) -> NodeId {
+        self.node
+    }
+
+    /// The start-up's status.
+    pub fn startup_status(&self) -> &StartupStatus {
+        self.startup.status()
+    }
+
+    /// Whether an SDO access of this node is submitted and not yet answered.
+    pub fn sdo_in_flight(&self) -> bool {
+        !self.transfers.is_empty()
+    }
+
+    /// Feed a master event; returns whether it concerned this node. A reboot restarts the
+    /// start-up.
+    pub fn handle_event(&mut self, event: &MasterEvent, now: Duration) -> bool {
+        match event {
+            MasterEvent::Sdo(e) if e.node == self.node => {
+                let Some(i) = self.transfers.iter().position(|id| *id == e.id) else {
+                    return false;
+                };
+                self.transfers.swap_remove(i);
+                self.startup.handle_sdo(e, now);
+                true
+            }
+            MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node }) if *node == self.node => {
+                self.startup = Startup::new(self.startup.steps().to_vec());
+                self.transfers.clear();
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Submit the start-up's pending SDO accesses to the master.
+    pub fn pump(&mut self, master: &mut Master, now: Duration) {
+        while let Some(op) = self.startup.poll_sdo() {
+            self.transfers.push(master.sdo(self.node, op, now));
         }
     }
 }

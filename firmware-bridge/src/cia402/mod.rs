@@ -13,10 +13,11 @@ pub mod state;
 pub mod words;
 
 pub use drive::{DriveClient, DriveEvent, Goal};
-pub use link::{DriveLink, PdoSlot};
+pub use link::{DriveLink, NodeStartupLink, PdoSlot};
 pub use mode::Mode;
 pub use startup::{
-    Startup, StartupConfig, StartupError, StartupStatus, StartupStep, startup_steps,
+    Startup, StartupConfig, StartupError, StartupStatus, StartupStep, producer_heartbeat_step,
+    startup_steps,
 };
 pub use state::{Command, PowerState, TRANSITIONS, Transition, Trigger, transition};
 pub use words::{Controlword, Statusword};

@@ -88,12 +88,7 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
             1,
             consumer.to_le_bytes().to_vec(),
         ),
-        step(
-            "heartbeat producer",
-            PRODUCER_HEARTBEAT_TIME,
-            0,
-            c.producer_time_ms.to_le_bytes().to_vec(),
-        ),
+        producer_heartbeat_step(c.producer_time_ms),
         StartupStep {
             what: "mode of operation",
             index: MODES_OF_OPERATION,
@@ -102,6 +97,18 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
             read_back: (MODES_OF_OPERATION_DISPLAY, 0),
         },
     ]
+}
+
+/// The write of a node's own heartbeat period (0x1017), read back: every node's start-up
+/// has it, a drive's among its other steps.
+pub fn producer_heartbeat_step(producer_time_ms: u16) -> StartupStep {
+    StartupStep {
+        what: "heartbeat producer",
+        index: PRODUCER_HEARTBEAT_TIME,
+        sub: 0,
+        value: producer_time_ms.to_le_bytes().to_vec(),
+        read_back: (PRODUCER_HEARTBEAT_TIME, 0),
+    }
 }
 
 /// Why the start-up failed.
