@@ -66,6 +66,8 @@ pub struct Sample {
     pub drive_a: DriveFeedback,
     /// Drive B (length adjustment motor).
     pub drive_b: DriveFeedback,
+    /// The sensor node's heartbeat is within its consumer time (its loss trips, like a drive's).
+    pub sensor_heartbeat_ok: bool,
 }
 
 impl Sample {

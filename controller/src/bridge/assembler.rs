@@ -120,6 +120,11 @@ impl SampleAssembler {
         drive_fields(&mut x.drive_b, &s.drive_b, cob_id, values);
     }
 
+    /// Record the sensor node's heartbeat health.
+    pub fn set_sensor_health(&mut self, heartbeat_ok: bool) {
+        self.sample.sensor_heartbeat_ok = heartbeat_ok;
+    }
+
     /// Record the drives' heartbeat health and any EMCY of this cycle.
     pub fn set_drive_health(&mut self, heartbeat_ok: [bool; 2], emcy_code: [Option<u16>; 2]) {
         self.sample.drive_a.heartbeat_ok = heartbeat_ok[0];

@@ -4,7 +4,8 @@
 //! in, and sends what [`Control::poll_transmit`] returns.
 //!
 //! Bring-up: NMT reset communication → boot-ups → each drive's start-up (writes and reads back
-//! 0x6072, 0x605A, 0x6007, 0x1016, 0x1017, 0x6060) → NMT start → [`Connection::Ready`]. From then on
+//! 0x6072, 0x605A, 0x6007, 0x1016, 0x1017, 0x6060) and the other nodes' (0x1017: the sensor,
+//! and the instrument when simulated) → NMT start → [`Connection::Ready`]. From then on
 //! every cycle yields a [`Sample`]; drives stay disabled until commanded.
 
 mod command;
@@ -18,7 +19,7 @@ use firmware_bridge::{
         heartbeat::{HeartbeatEvent, Liveness},
         nmt::{NmtCommand, NmtTarget},
     },
-    cia402::{DriveLink, Goal, StartupStatus},
+    cia402::{DriveLink, Goal, NodeStartupLink, StartupStatus},
     frame::CanFrame,
 };
 use protocols::Sample;
@@ -51,6 +52,9 @@ pub enum ControlError {
     /// A drive is missing from the bus map.
     #[error("bus map has no drive named {0}")]
     NoDrive(&'static str),
+    /// The sensor node is missing from the bus map.
+    #[error("bus map has no node named sensor")]
+    NoSensor,
 }
 
 /// Something the loop should know or log.
@@ -58,10 +62,10 @@ pub enum ControlError {
 pub enum ControlEvent {
     /// The connection state changed.
     Connection(Connection),
-    /// A drive's start-up failed (text for the log).
+    /// A node's start-up failed (text for the log).
     StartupFailed {
-        /// Drive index (0 = A).
-        drive: usize,
+        /// The node's bus-map name (`drive_a`, `sensor`, ...).
+        node: String,
         /// Why.
         reason: String,
     },
@@ -74,6 +78,8 @@ pub enum ControlEvent {
 }
 
 const DRIVES: [&str; 2] = ["drive_a", "drive_b"];
+/// The nodes that are not drives and get a start-up (0x1017) when on the bus.
+const OTHER_NODES: [&str; 2] = ["sensor", "instrument"];
 
 /// The nodes whose heartbeat ages are reported, in [`Control::heartbeat_ages`]'s order.
 pub const HEARTBEAT_NODES: [&str; 4] = ["drive_a", "drive_b", "sensor", "instrument"];
@@ -83,6 +89,8 @@ pub struct Control {
     master: Master,
     drives: [DriveLink; 2],
     drive_nodes: [NodeId; 2],
+    /// Start-ups of the other nodes on this bus, with their names.
+    others: Vec<(&'static str, NodeStartupLink)>,
     /// The watched nodes of [`HEARTBEAT_NODES`] (`None`: not on this bus).
     heartbeat_nodes: [Option<NodeId>; 4],
     nodes: Vec<NodeId>,
@@ -114,11 +122,21 @@ impl Control {
         };
         let drives = [link(0)?, link(1)?];
         let drive_nodes = [drives[0].node(), drives[1].node()];
+        if map.node("sensor").is_none() {
+            return Err(ControlError::NoSensor);
+        }
+        // The simulation-only instrument is not in `nodes` on hardware: no start-up there.
+        let others = OTHER_NODES
+            .into_iter()
+            .filter_map(|name| Some((name, NodeStartupLink::from_busmap(map, name)?)))
+            .filter(|(_, l)| nodes.contains(&l.node()))
+            .collect();
         let rpdo = command::RpdoImage::new(&config, &signals);
         Ok(Self {
             master: Master::new(config),
             drives,
             drive_nodes,
+            others,
             heartbeat_nodes,
             nodes,
             assembler: SampleAssembler::new(signals),
@@ -176,7 +194,8 @@ impl Control {
     /// flight (so that, in lock-step, SDO traffic never races the SYNCs). Before the nodes are
     /// operational, never: the loop's guard time decides.
     pub fn cycle_complete(&self) -> bool {
-        let sdo_idle = !self.drives.iter().any(DriveLink::sdo_in_flight);
+        let sdo_idle = !self.drives.iter().any(DriveLink::sdo_in_flight)
+            && !self.others.iter().any(|(_, l)| l.sdo_in_flight());
         match self.connection {
             // PDOs flow only after the NMT start: a cycle that began before it waits for none.
             Connection::Ready if self.awaiting_pdos => self.assembler.complete() && sdo_idle,
@@ -188,8 +207,9 @@ impl Control {
 
     /// Why the cycle is not complete (for the log when a collect window closes early).
     pub fn pending(&self) -> String {
+        let others: Vec<_> = self.others.iter().map(|(_, l)| l.sdo_in_flight()).collect();
         format!(
-            "connection {:?}, awaiting PDOs {}, sample complete {}, SDO in flight [{}, {}]",
+            "connection {:?}, awaiting PDOs {}, sample complete {}, SDO in flight [{}, {}] {others:?}",
             self.connection,
             self.awaiting_pdos,
             self.assembler.complete(),
@@ -198,10 +218,15 @@ impl Control {
         )
     }
 
-    /// Close the cycle's sample: what arrived, plus the drives' heartbeat health and EMCYs.
+    /// Close the cycle's sample: what arrived, plus the drives' and the sensor's heartbeat health
+    /// and the drives' EMCYs.
     pub fn close_cycle(&mut self) -> Sample {
         let hb = [0, 1].map(|i| self.master.liveness(self.drive_nodes[i]) == Some(Liveness::Alive));
         self.assembler.set_drive_health(hb, self.emcy);
+        // The sensor's heartbeat is safety-relevant; the instrument's (simulation only) is not.
+        let sensor = self.heartbeat_nodes[2];
+        let sensor_ok = sensor.is_some_and(|n| self.master.liveness(n) == Some(Liveness::Alive));
+        self.assembler.set_sensor_health(sensor_ok);
         *self.assembler.sample()
     }
 
@@ -239,6 +264,9 @@ impl Control {
         for d in &mut self.drives {
             d.pump(&mut self.master, now);
         }
+        for (_, l) in &mut self.others {
+            l.pump(&mut self.master, now);
+        }
     }
 
     /// The next frame to send.
@@ -273,6 +301,9 @@ impl Control {
             for d in &mut self.drives {
                 d.handle_event(&ev, now);
             }
+            for (_, l) in &mut self.others {
+                l.handle_event(&ev, now);
+            }
             match &ev {
                 MasterEvent::Pdo { cob_id, values, .. } => self.assembler.on_pdo(*cob_id, values),
                 MasterEvent::Emergency { node, emergency } => {
@@ -290,7 +321,13 @@ impl Control {
                 }
                 MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node }) => {
                     self.events.push_back(ControlEvent::Rebooted(*node));
-                    if self.drive_nodes.contains(node) {
+                    // A rebooted drive or sensor lost its settings and is pre-operational: bring
+                    // it up again (its PDOs stop meanwhile, which the supervisor trips on).
+                    let sensor = self
+                        .others
+                        .iter()
+                        .any(|(n, l)| *n == "sensor" && l.node() == *node);
+                    if self.drive_nodes.contains(node) || sensor {
                         self.set_connection(Connection::Configuring);
                     }
                 }
@@ -309,20 +346,30 @@ impl Control {
             for d in &mut self.drives {
                 d.pump(&mut self.master, now);
             }
-            for i in 0..2 {
-                if let StartupStatus::Failed(e) = self.drives[i].startup_status() {
-                    let reason = e.to_string();
-                    self.events
-                        .push_back(ControlEvent::StartupFailed { drive: i, reason });
-                    self.set_connection(Connection::Failed);
-                    return;
+            for (_, l) in &mut self.others {
+                l.pump(&mut self.master, now);
+            }
+            let statuses = DRIVES
+                .into_iter()
+                .zip(self.drives.iter().map(DriveLink::startup_status))
+                .chain(self.others.iter().map(|(n, l)| (*n, l.startup_status())));
+            let mut all_done = true;
+            for (name, status) in statuses {
+                match status {
+                    StartupStatus::Failed(e) => {
+                        let reason = e.to_string();
+                        self.events.push_back(ControlEvent::StartupFailed {
+                            node: name.to_string(),
+                            reason,
+                        });
+                        self.set_connection(Connection::Failed);
+                        return;
+                    }
+                    StartupStatus::Running => all_done = false,
+                    StartupStatus::Done => {}
                 }
             }
-            if self
-                .drives
-                .iter()
-                .all(|d| *d.startup_status() == StartupStatus::Done)
-            {
+            if all_done {
                 self.master.nmt(NmtCommand::Start, NmtTarget::All);
                 for d in &mut self.drives {
                     d.client_mut().set_goal(Goal::Disabled, now);

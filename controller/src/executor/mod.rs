@@ -491,11 +491,14 @@ impl CycleHandler for Executor {
     }
 
     fn on_event(&mut self, event: &ControlEvent) {
-        tracing::info!("{event:?}");
-        if let ControlEvent::StartupFailed { .. } = event
-            && self.exit_when_done
-        {
-            self.finished = true;
+        match event {
+            ControlEvent::StartupFailed { node, reason } => {
+                tracing::error!("start-up of node {node} failed: {reason}");
+                if self.exit_when_done {
+                    self.finished = true;
+                }
+            }
+            other => tracing::info!("{other:?}"),
         }
     }
 

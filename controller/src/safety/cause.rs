@@ -184,6 +184,11 @@ pub enum TripCause {
         /// Consecutive cycles without heartbeat.
         cycles: u32,
     },
+    /// The sensor node's heartbeat not within its consumer time for more cycles than tolerated.
+    SensorHeartbeatLost {
+        /// Consecutive cycles without heartbeat.
+        cycles: u32,
+    },
     /// An EMCY from a drive.
     Emcy {
         /// Axis.
@@ -265,6 +270,7 @@ impl TripCause {
             TripCause::HeartbeatLost { axis, .. } => {
                 by_axis(axis, K::HeartbeatLostA, K::HeartbeatLostB)
             }
+            TripCause::SensorHeartbeatLost { .. } => K::HeartbeatLostSensor,
             TripCause::Emcy { axis, .. } => by_axis(axis, K::EmcyA, K::EmcyB),
             TripCause::DriveFault { axis } => by_axis(axis, K::DriveFaultA, K::DriveFaultB),
             TripCause::TorqueDisagreement { axis, .. } => {
@@ -332,6 +338,7 @@ cause_kinds! {
     StaleDriveBStatus => "stale_drive_b_status", "Drive B statusword missing.";
     HeartbeatLostA => "heartbeat_lost_a", "Drive A heartbeat lost.";
     HeartbeatLostB => "heartbeat_lost_b", "Drive B heartbeat lost.";
+    HeartbeatLostSensor => "heartbeat_lost_sensor", "Sensor node heartbeat lost.";
     EmcyA => "emcy_a", "EMCY from drive A.";
     EmcyB => "emcy_b", "EMCY from drive B.";
     DriveFaultA => "drive_fault_a", "Drive A in Fault.";

@@ -283,6 +283,9 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
             });
         }
     }
+    if !s.sensor_heartbeat_ok {
+        f.put(TripCause::SensorHeartbeatLost { cycles: 0 });
+    }
     if let (Some(rom), Some(a)) = (&l.rom, sensor_angle_deg(s, Axis::A)) {
         let (min_deg, max_deg) = rom.trip_bounds_deg();
         if a < min_deg || a > max_deg {
@@ -346,6 +349,7 @@ fn count(found: &mut Found, kind: CauseKind, counter: &mut u32, tolerance: u32, 
         match cause {
             TripCause::Stale { cycles, .. }
             | TripCause::HeartbeatLost { cycles, .. }
+            | TripCause::SensorHeartbeatLost { cycles }
             | TripCause::TorqueDisagreement { cycles, .. }
             | TripCause::AngleDisagreement { cycles, .. } => *cycles = *counter,
             _ => {}
@@ -368,8 +372,8 @@ pub struct Supervisor {
     latched: [Option<Trip>; CAUSE_KINDS],
     /// Consecutive cycles each field has been missing.
     stale_cycles: [u32; FIELDS],
-    /// Consecutive cycles each drive's heartbeat has been lost.
-    heartbeat_lost_cycles: [u32; 2],
+    /// Consecutive cycles each drive's (A, B) and the sensor node's heartbeat has been lost.
+    heartbeat_lost_cycles: [u32; 3],
     /// Consecutive cycles gauge and drive torque have disagreed, per axis.
     torque_disagreement_cycles: [u32; 2],
     /// Consecutive cycles angle sensor A and drive A position have disagreed.
@@ -405,7 +409,7 @@ impl Supervisor {
             causes,
             latched,
             stale_cycles: [0; FIELDS],
-            heartbeat_lost_cycles: [0; 2],
+            heartbeat_lost_cycles: [0; 3],
             torque_disagreement_cycles: [0; 2],
             angle_disagreement_cycles: 0,
             stop: [StopStage::Disable; 2],
@@ -528,7 +532,7 @@ impl Supervisor {
         self.causes = CauseSet::EMPTY;
         self.latched = [None; CAUSE_KINDS];
         self.stale_cycles = [0; FIELDS];
-        self.heartbeat_lost_cycles = [0; 2];
+        self.heartbeat_lost_cycles = [0; 3];
         self.torque_disagreement_cycles = [0; 2];
         self.angle_disagreement_cycles = 0;
         self.last_position_deg = [None; 2];
@@ -575,6 +579,13 @@ impl Supervisor {
                 true,
             );
         }
+        count(
+            found,
+            TripCause::SensorHeartbeatLost { cycles: 0 }.kind(),
+            &mut self.heartbeat_lost_cycles[2],
+            self.limits.heartbeat_loss_cycles,
+            true,
+        );
         for axis in Axis::BOTH {
             let i = axis.index();
             let kind = TripCause::HeartbeatLost { axis, cycles: 0 }.kind();

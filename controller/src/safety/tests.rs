@@ -35,6 +35,7 @@ fn good(cycle: u64) -> Sample {
         estop_pressed: Some(false),
         drive_a: drive(-50.0),
         drive_b: drive(0.0),
+        sensor_heartbeat_ok: true,
     }
 }
 
@@ -756,6 +757,30 @@ fn lost_drive_heartbeat() {
     rig.step(a);
     assert!(!rig.sup.is_tripped());
     assert_eq!(primary_kind(&rig.step(a)), Some(CauseKind::HeartbeatLostA));
+}
+
+/// The sensor node's heartbeat is a trip cause like a drive's, with the same tolerance.
+#[test]
+fn lost_sensor_heartbeat() {
+    let lost = |s: &mut Sample| s.sensor_heartbeat_ok = false;
+    assert_trips(
+        Limits::default(),
+        none,
+        lost,
+        Flags::default(),
+        &idle(),
+        CauseKind::HeartbeatLostSensor,
+    );
+    let mut rig = Rig::new(Limits {
+        heartbeat_loss_cycles: 1,
+        ..Limits::default()
+    });
+    rig.step(lost);
+    assert!(!rig.sup.is_tripped());
+    assert_eq!(
+        primary_kind(&rig.step(lost)),
+        Some(CauseKind::HeartbeatLostSensor)
+    );
 }
 
 #[test]
