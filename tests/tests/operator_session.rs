@@ -220,19 +220,11 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         assert!(Instant::now() < end, "acknowledge refused: {why}");
         std::thread::sleep(Duration::from_millis(20));
     }
-    // The status bar's node liveness: both drives heard recently (their heartbeat
-    // period is 100 ms, set at start-up); the sensor and instrument nodes have been heard (their
-    // boot-up: the bus map gives them no producer heartbeat, so their age grows).
+    // The status bar's node liveness: every node heard recently (their heartbeat period is
+    // 100 ms, written to 0x1017 at start-up; the master's consumer time is 300 ms).
     let live = op.wait_for("a state after the acknowledge", |_| true);
     let ages = live.heartbeat_age_ms;
-    assert!(
-        ages[..2].iter().all(|&ms| ms <= 500),
-        "heartbeat ages {ages:?}"
-    );
-    assert!(
-        ages[2..].iter().all(|&ms| ms < u32::MAX),
-        "heartbeat ages {ages:?}"
-    );
+    assert!(ages.iter().all(|&ms| ms <= 500), "heartbeat ages {ages:?}");
     // Limits set while idle: the keys given over the current ones (the watchdog stays).
     op.call(
         RequestKind::SetLimits,

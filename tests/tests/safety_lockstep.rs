@@ -193,11 +193,54 @@ fn a_silent_sensor_node_trips_within_2_cycles() {
         trip <= first_stale + 1,
         "trip at row {trip}, first stale row {first_stale}"
     );
-    assert!(
-        trip_causes(&dir)[0].contains("stale"),
-        "{:?}",
-        trip_causes(&dir)
+    // The trip records its first cause: the stale PDO, cycles before the sensor's heartbeat
+    // loss (300 ms consumer time), a cause of its own (controller/src/safety tests).
+    let causes = trip_causes(&dir);
+    assert!(causes[0].contains("stale"), "{causes:?}");
+}
+
+/// Every node produces a heartbeat (0x1017 written at start-up): in the trial's bus log of a
+/// normal lock-step run each of drive A, drive B, the sensor and the instrument is heard every
+/// 5 SYNCs (100 ms at 20 ms), well within the master's 300 ms consumer time, and the run
+/// completes without a heartbeat loss.
+#[test]
+fn every_node_heartbeat_is_fresh_during_a_run() {
+    let rig = Rig::start("hbfresh", &[]).unwrap();
+    let file = write_file(
+        &rig.out,
+        "p.toml",
+        "protocol = \"idle\"\nduration_s = 2.0\n",
     );
+    let r = rig.run_tbm(&[file.as_str(), "--subject", "hb"]).unwrap();
+    assert!(r.success, "{}", r.stderr);
+    assert_eq!(r.trials.len(), 1, "{}", r.stderr);
+    assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
+    assert!(!r.stderr.contains("HeartbeatLost"), "{}", r.stderr);
+    let log = std::fs::read(r.trials[0].0.join("bus.log")).unwrap();
+    let (frames, _) = firmware_bridge::log::read_log(&log[..]).unwrap();
+    let ids: Vec<u16> = frames.iter().filter_map(|f| f.frame.std_id()).collect();
+    let syncs = ids.iter().filter(|&&id| id == 0x080).count();
+    assert!(syncs > 50, "{syncs} SYNCs");
+    for node in [0x701u16, 0x702, 0x703, 0x70A] {
+        // SYNCs between consecutive heartbeats of the node (and before its first).
+        let mut gaps = vec![];
+        let mut since = 0usize;
+        for &id in &ids {
+            if id == 0x080 {
+                since += 1;
+            } else if id == node {
+                gaps.push(since);
+                since = 0;
+            }
+        }
+        gaps.push(since);
+        assert!(
+            gaps.len() > syncs / 6,
+            "{node:#x}: {} heartbeats",
+            gaps.len()
+        );
+        assert!(gaps.iter().all(|&g| g <= 6), "{node:#x}: gaps {gaps:?}");
+    }
 }
 
 /// The sensor node's TPDO1 (both gauges, angles A and B) not sent, or delayed by 3 cycles: the
