@@ -712,3 +712,60 @@ fn drive_link_routes_by_transfer_and_restarts_after_reboot() {
     assert_eq!(link.startup_status(), &StartupStatus::Running);
     link.pump(&mut master, now);
 }
+
+#[test]
+fn node_startup_link_writes_and_reads_back_the_producer_heartbeat() {
+    use crate::busmap::BusMap;
+    use crate::canopen::heartbeat::HeartbeatEvent;
+    use crate::canopen::sdo::AbortCode;
+    use crate::canopen::{Master, MasterEvent};
+    let map = BusMap::builtin();
+    let mut master = Master::new(map.master_config(true).unwrap());
+    let mut link = NodeStartupLink::from_busmap(&map, "sensor").unwrap();
+    assert_eq!(link.node().get(), 3);
+    let now = Duration::ZERO;
+    link.pump(&mut master, now);
+    // Expedited download of 2 bytes: 100 ms to 0x1017:0 of node 3.
+    let write = master.poll_transmit().unwrap();
+    assert_eq!(write.to_string(), "603#2B17100064000000");
+    assert!(link.sdo_in_flight());
+    link.pump(&mut master, now);
+    assert!(master.poll_transmit().is_none(), "one access at a time");
+    let node = link.node();
+    let sdo = |id, result| {
+        MasterEvent::Sdo(SdoEvent {
+            id,
+            node,
+            index: 0x1017,
+            sub: 0,
+            result,
+        })
+    };
+    // Only its own transfer counts.
+    assert!(!link.handle_event(&sdo(TransferId(999), Ok(SdoDone::Written)), now));
+    assert!(link.handle_event(&sdo(TransferId(0), Ok(SdoDone::Written)), now));
+    link.pump(&mut master, now);
+    // The read-back is submitted (the master sends it once its write is answered on the bus).
+    assert!(link.sdo_in_flight());
+    assert!(link.handle_event(&sdo(TransferId(1), Ok(SdoDone::Read(vec![100, 0]))), now));
+    assert_eq!(link.startup_status(), &StartupStatus::Done);
+    assert!(!link.sdo_in_flight());
+
+    // A reboot starts it again; a refused write fails it, naming the step.
+    let reboot = MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node: link.node() });
+    assert!(link.handle_event(&reboot, now));
+    assert_eq!(link.startup_status(), &StartupStatus::Running);
+    link.pump(&mut master, now);
+    let _ = master.poll_transmit();
+    let abort = Err(SdoError::Aborted(AbortCode::DeviceState));
+    assert!(link.handle_event(&sdo(TransferId(2), abort), now));
+    match link.startup_status() {
+        StartupStatus::Failed(e) => {
+            assert!(e.to_string().starts_with("heartbeat producer (0x1017:0)"))
+        }
+        other => panic!("{other:?}"),
+    }
+    // The instrument's link exists; on hardware the controller leaves it out (simulation only).
+    assert!(NodeStartupLink::from_busmap(&map, "instrument").is_some());
+    assert!(NodeStartupLink::from_busmap(&map, "nothing").is_none());
+}
