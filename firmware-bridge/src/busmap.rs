@@ -752,7 +752,7 @@ mod tests {
             "simulation_only = true\nheartbeat_timeout_ms = 300\nproducer_heartbeat_ms = 100";
         let e = refused(instrument, &instrument.replace("= 100", "= 0"));
         assert_eq!(key_of(&e), "node[3].producer_heartbeat_ms", "{e}");
-        let unwatched = without.replacen(&format!("{sensor}"), &sensor.replace("= 300", "= 0"), 1);
+        let unwatched = without.replacen(sensor, &sensor.replace("= 300", "= 0"), 1);
         let m = BusMap::from_toml(&unwatched).unwrap();
         assert_eq!(m.node("sensor").unwrap().producer_heartbeat_ms, 0);
         // A bad type names the key.
