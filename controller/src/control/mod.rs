@@ -17,7 +17,7 @@ use firmware_bridge::{
     canopen::{
         Master, MasterEvent, NodeId,
         heartbeat::{HeartbeatEvent, Liveness},
-        nmt::{NmtCommand, NmtTarget},
+        nmt::{NmtCommand, NmtState, NmtTarget},
     },
     cia402::{DriveLink, Goal, NodeStartupLink, StartupStatus},
     frame::CanFrame,
@@ -157,6 +157,12 @@ impl Control {
             n.and_then(|n| self.master.heartbeat_heard_at(n))
                 .map(|t| now.saturating_sub(t))
         })
+    }
+
+    /// The NMT state each node (in [`Control::heartbeat_ages`]'s order) last announced.
+    pub fn nmt_states(&self) -> [Option<NmtState>; 4] {
+        self.heartbeat_nodes
+            .map(|n| n.and_then(|n| self.master.node_state(n)))
     }
 
     /// Where the connection stands.

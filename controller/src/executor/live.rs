@@ -62,6 +62,9 @@ pub(super) fn update(
             u32::try_from(d.as_millis()).unwrap_or(u32::MAX - 1)
         })
     });
+    live.nmt_state = info
+        .nmt_state
+        .map(|n| n.map_or(crate::ipc::NMT_UNKNOWN, |n| n.to_byte()));
     live.connection = match info.connection {
         Connection::Booting => 0,
         Connection::Configuring => 1,

@@ -14,7 +14,7 @@ mod token;
 pub use commands::{
     CommandClient, CommandServer, OperatorCommand, OperatorReply, OperatorRequest, RequestKind,
 };
-pub use state::{LiveState, StatePublisher, StateSubscriber};
+pub use state::{LiveState, NMT_UNKNOWN, StatePublisher, StateSubscriber};
 pub use text::Text;
 pub use token::{SessionToken, TokenError};
 

@@ -7,6 +7,9 @@ use iceoryx2::{
 
 use super::{IpcError, Text, ipc_err, node, service_name};
 
+/// [`LiveState::nmt_state`] of a node whose state is not known.
+pub const NMT_UNKNOWN: u8 = 0xFF;
+
 /// Everything a monitor shows, one per cycle. NaN marks a stale or absent value.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
@@ -56,6 +59,9 @@ pub struct LiveState {
     pub incomplete_cycles: u64,
     /// Heartbeat age per node (drive A, drive B, sensor, instrument), ms; u32::MAX = never.
     pub heartbeat_age_ms: [u32; 4],
+    /// NMT state per node (same order) as its heartbeat byte (0x05 operational, 0x7F
+    /// pre-operational, 0x04 stopped, 0x00 boot-up); 0xFF: unknown.
+    pub nmt_state: [u8; 4],
     /// Current repetition.
     pub repetition: u32,
     /// Repetitions in total.
@@ -109,6 +115,7 @@ impl Default for LiveState {
             overruns: 0,
             incomplete_cycles: 0,
             heartbeat_age_ms: [u32::MAX; 4],
+            nmt_state: [NMT_UNKNOWN; 4],
             repetition: 0,
             repetitions_total: 0,
             operator_watchdog_cycles: 0,

@@ -17,6 +17,7 @@ use std::{
 
 use firmware_bridge::{
     bus::{Bus, BusError, BusEvent},
+    canopen::nmt::NmtState,
     frame::CanFrame,
 };
 use protocols::Sample;
@@ -64,6 +65,8 @@ pub struct CycleInfo {
     /// How long ago each node (drive A, drive B, sensor, instrument) was last heard, at the
     /// cycle's deadline; `None`: never, or not on this bus.
     pub heartbeat_age: [Option<Duration>; 4],
+    /// The NMT state each node (same order) last announced in its heartbeat; `None`: unknown.
+    pub nmt_state: [Option<NmtState>; 4],
 }
 
 /// The cycle's decision: the safety supervisor and the protocol live behind this.
@@ -220,6 +223,7 @@ impl CycleLoop {
                 last_pdo_to_decision: last_pdo.map(|t| t.elapsed()),
                 sim_values: control.sim_values(),
                 heartbeat_age: control.heartbeat_ages(now),
+                nmt_state: control.nmt_states(),
             };
             let sample = control.close_cycle();
             let decision = handler.on_cycle(&sample, &info);

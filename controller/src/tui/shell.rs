@@ -437,6 +437,7 @@ mod tests {
             connection: 2,
             drive_status: [1, 1],
             heartbeat_age_ms: [20, 20, 20, u32::MAX],
+            nmt_state: [0x05; 4],
             limit_torque_a_nm: 80.0,
             limit_torque_b_nm: 40.0,
             warning_torque_a_nm: 72.0,

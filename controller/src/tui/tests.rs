@@ -71,6 +71,7 @@ fn running(cycle: u64) -> LiveState {
         overruns: 0,
         incomplete_cycles: 1,
         heartbeat_age_ms: [12, 14, 10, u32::MAX],
+        nmt_state: [0x05; 4],
         repetition: 3,
         repetitions_total: 20,
         simulated: 1,
@@ -180,7 +181,7 @@ fn snapshot_live_80x24() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -215,7 +216,7 @@ fn snapshot_live_120x32() {
         &render(&a, 120, 32),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -264,7 +265,7 @@ fn snapshot_trip_banner() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  [!] TRIPPED   loop: overruns 0 incomplete 1  controller: answering
 [!] TRIPPED at cycle 5001: torque A 81.3 N m over the limit 80 N m
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -305,7 +306,7 @@ fn snapshot_warning() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 3000  t 60.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  [~] WARNING   loop: overruns 0 incomplete 1  controller: answering
 [~] WARNING: torque A in the warning band (>= 72.0 N m of 80.0 N m)
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -342,7 +343,7 @@ fn snapshot_stale_values() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 3000  t 60.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 [?] NO LIVE DATA for 3.2 s: values are stale -- is tbm running?
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -377,6 +378,7 @@ fn snapshot_nan_fields_shown_as_stale() {
         angle_b_deg: f64::NAN,
         lumbar_deg: f64::NAN,
         heartbeat_age_ms: [12, 14, 900, u32::MAX],
+        nmt_state: [0x05, 0x05, 0x7F, 0xFF],
         drive_status: [3, 255],
         ..running(3000)
     };
@@ -386,7 +388,7 @@ fn snapshot_nan_fields_shown_as_stale() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 3000  t 60.0 s
-drive A FAULT[!] 12ms  drive B unknown 14ms  sensor 900ms[!]  instr none
+drive A FAULT[!] 12ms  drive B unknown 14ms  sensor PREOP 900ms[!]  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -461,7 +463,7 @@ fn snapshot_help_overlay() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -497,7 +499,7 @@ fn snapshot_setup() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -533,7 +535,7 @@ fn snapshot_protocol_form() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -572,7 +574,7 @@ fn snapshot_form_refused_value() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -610,7 +612,7 @@ fn snapshot_confirm_with_limits() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -737,7 +739,7 @@ fn snapshot_log() {
         &render(&a, 80, 24),
         r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  [!] TRIPPED   loop: overruns 0 incomplete 1  controller: answering
 [!] TRIPPED at cycle 5001: torque A 81.3 N m over the limit 80 N m
  F2 Live  F3 Setup  F4 Protocol  F5 Trials [F6 Log] F1 help SPACE/ESC=STOP
@@ -1524,7 +1526,7 @@ fn limits_are_sent_when_idle_and_refused_while_a_protocol_runs() {
 
 const SNAP_LIMITS: &str = r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -1550,7 +1552,7 @@ Up/Dn field | Enter edit | Y set | D reload | N back | Q quit
 "#;
 const SNAP_LIMITS_REFUSED: &str = r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
@@ -1588,7 +1590,7 @@ fn snapshot_paused_80x24() {
 
 const SNAP_PAUSED: &str = r#"
  SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
-drive A enabled 12ms  drive B enabled 14ms  sensor 10ms  instr none
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 [=] PAUSED: R resumes, Space stops
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP

@@ -68,6 +68,17 @@ fn drive_status(b: u8) -> &'static str {
     }
 }
 
+/// A node's NMT state from its heartbeat byte, short; upper case when PDOs do not flow.
+fn nmt(b: u8) -> &'static str {
+    match b {
+        0x05 => "op",
+        0x7F => "PREOP",
+        0x04 => "STOP",
+        0x00 => "boot",
+        _ => "?",
+    }
+}
+
 fn connection(b: u8) -> &'static str {
     match b {
         0 => "booting",
@@ -137,17 +148,18 @@ fn draw_status(frame: &mut Frame, area: Rect, app: &App) {
             ]));
             let hb = s.heartbeat_age_ms;
             lines.push(Line::raw(format!(
-                "drive A {} {}  drive B {} {}  sensor {}  instr {}",
+                "drive A {} {}  drive B {} {}  sensor {} {}  instr {}",
                 drive_status(s.drive_status[0]),
                 heartbeat(hb[0]),
                 drive_status(s.drive_status[1]),
                 heartbeat(hb[1]),
+                nmt(s.nmt_state[2]),
                 heartbeat(hb[2]),
                 // The instrument node is optional (simulated plant only): none is no fault.
                 if hb[3] == u32::MAX {
                     "none".to_string()
                 } else {
-                    heartbeat(hb[3])
+                    format!("{} {}", nmt(s.nmt_state[3]), heartbeat(hb[3]))
                 },
             )));
             let safety_style = match s.safety {
