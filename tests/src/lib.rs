@@ -103,6 +103,39 @@ impl Drop for KillOnDrop {
     }
 }
 
+/// Start `tbm-sim run --bus BUS` with `args` under `root`; returns once the plant says it is on
+/// the bus (so the controller's first frames reach it). Its log is drained meanwhile, so it never
+/// blocks on a full pipe; it is killed when the returned guard is dropped.
+pub fn start_plant(root: &IpcRoot, bus: &str, args: &[&str]) -> Result<KillOnDrop, String> {
+    let mut sim = root
+        .command("tbm-sim")?
+        .args(["run", "--bus", bus])
+        .args(args)
+        .env("RUST_LOG", "info")
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let stderr = sim.stderr.take().ok_or("tbm-sim stderr not piped")?;
+    let sim = KillOnDrop(sim);
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut ready = Some(ready_tx);
+        for line in BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            if line.contains("plant on the bus")
+                && let Some(tx) = ready.take()
+            {
+                let _ = tx.send(());
+            }
+        }
+    });
+    ready_rx
+        .recv_timeout(patience(Duration::from_secs(30)))
+        .map_err(|_| format!("tbm-sim did not come up on {bus}"))?;
+    Ok(sim)
+}
+
 /// A simulated plant (`tbm-sim`, lock-step) on a private virtual bus, and runs of `tbm` on it.
 pub struct Rig {
     // Dropped first: the plant is killed before its folder goes.
@@ -150,35 +183,10 @@ impl Rig {
         let out = root.path().join("out");
         std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
         let log = out.join("plant.log");
-        let mut sim = root
-            .command("tbm-sim")?
-            .args(["run", "--bus", &bus, "--lockstep", "--bus-log"])
-            .arg(&log)
-            .args(sim_args)
-            .env("RUST_LOG", "info")
-            .stderr(Stdio::piped())
-            .stdout(Stdio::null())
-            .spawn()
-            .map_err(|e| e.to_string())?;
-        let stderr = sim.stderr.take().ok_or("tbm-sim stderr not piped")?;
-        let sim = KillOnDrop(sim);
-        // Wait until the plant says it is on the bus, so the controller's first frames reach it;
-        // then keep draining its log so it never blocks on a full pipe.
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let mut ready = Some(ready_tx);
-            for line in BufReader::new(stderr).lines() {
-                let Ok(line) = line else { break };
-                if line.contains("plant on the bus")
-                    && let Some(tx) = ready.take()
-                {
-                    let _ = tx.send(());
-                }
-            }
-        });
-        ready_rx
-            .recv_timeout(patience(Duration::from_secs(30)))
-            .map_err(|_| format!("tbm-sim did not come up on {bus}"))?;
+        let log = log.to_string_lossy();
+        let mut args = vec!["--lockstep", "--bus-log", log.as_ref()];
+        args.extend_from_slice(sim_args);
+        let sim = start_plant(&root, &bus, &args)?;
         Ok(Self {
             root,
             bus,

@@ -2,11 +2,11 @@
 //! own processes, a UI-like client over the controller's IPC (the controller library's
 //! `CommandClient` and `StateSubscriber`), and a separate *presence process* standing for the UI.
 //!
-//! The controller paces the loop in real time (tbm-sim steps its plant per SYNC), not in
-//! lock-step: in lock-step the loop runs some 3000 cycles a second, so a presence
-//! process descheduled for 50 ms on a busy machine would trip the watchdog before the kill; at
-//! 50 Hz the watchdog's 150 cycles are 3 s of slack. The loop's tolerances are at their largest
-//! so that a late wake-up does not trip first (this test is about the operator's commands).
+//! The loop runs in paced lock-step (`tbm run --paced`, `tbm-sim --lockstep`): deterministic
+//! cycles, 50 of them per second of wall time. Unpaced, the loop runs some 3000 cycles a second,
+//! so a presence process descheduled for 50 ms would trip the watchdog before the kill; in real
+//! time, this machine's scheduling gaps trip the loop on overruns. Paced, the watchdog's 150
+//! cycles are 3 s of slack and a late controller only delays the simulated time.
 //!
 //! One cyclic flexion: pause (the table brakes and holds, phase `hold` of the same cycle),
 //! resume (the same cycle goes on), then the presence process is SIGKILLed: the operator-presence
@@ -21,7 +21,7 @@ use std::{
 };
 
 use controller::ipc::{CommandClient, LiveState, RequestKind, SessionToken, StateSubscriber};
-use system_tests::{IpcRoot, KillOnDrop, write_file};
+use system_tests::{IpcRoot, KillOnDrop, start_plant, write_file};
 
 /// Set for the presence process: the controller instance it keeps present.
 const PRESENCE_ENV: &str = "TBM_TEST_PRESENCE_INSTANCE";
@@ -173,27 +173,14 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let limits = write_file(
         &out,
         "limits.toml",
-        &format!(
-            "operator_watchdog_cycles = {WATCHDOG_CYCLES}\noverrun_tolerance_cycles = 5\n\
-             [stale]\ntorque_a = 5\ntorque_b = 5\nangle_a = 5\nangle_b = 5\nangle_s = 5\n\
-             estop = 5\ndrive_status = 5\n"
-        ),
+        &format!("operator_watchdog_cycles = {WATCHDOG_CYCLES}\n"),
     );
-    let _sim = KillOnDrop(
-        root.command("tbm-sim")
-            .unwrap()
-            .args(["run", "--bus", &bus])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    std::thread::sleep(Duration::from_millis(300));
+    let _sim = start_plant(&root, &bus, &["--lockstep"]).unwrap();
     let log = std::fs::File::create(out.join("controller.log")).unwrap();
     let controller = root
         .command("tbm")
         .unwrap()
-        .args(["run", "--serve", "--bus", &bus])
+        .args(["run", "--serve", "--paced", "--bus", &bus])
         .args(["--instance", &instance, "--limits", &limits])
         .args(["--rom-flexion-deg=-30", "--out"])
         .arg(&trials)

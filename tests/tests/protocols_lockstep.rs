@@ -183,3 +183,50 @@ fn bus_noise_and_a_silent_instrument_do_not_stop_a_run() {
         }
     }
 }
+
+/// `--paced` (how `tbm` in a terminal runs the simulated plant) is the lock-step run at the
+/// operator's pace: the same trial, row for row, and no faster than one SYNC period of wall time
+/// per cycle (a lower bound, which a busy machine cannot break).
+#[test]
+fn a_paced_run_is_the_lockstep_run_at_50_cycles_per_second() {
+    let hold = "protocol = \"static_hold\"\nrepetitions = 1\nhold_s = 1.0\nrest_s = 0.5\n";
+    let samples = |paced: bool| {
+        let rig = Rig::start(if paced { "paced" } else { "unpaced" }, &[]).unwrap();
+        let file = write_file(&rig.out, "protocol.toml", hold);
+        let mut args = vec![file.as_str(), "--subject", "s01"];
+        if paced {
+            args.push("--paced");
+        }
+        let started = std::time::Instant::now();
+        let r = rig.run_tbm(&args).unwrap();
+        let wall = started.elapsed();
+        assert!(r.success, "{}", r.stderr);
+        assert_eq!(r.trials.len(), 1, "{}", r.stderr);
+        assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
+        let cycles: u64 = r
+            .stderr
+            .lines()
+            .find_map(|l| l.strip_prefix("tbm: ")?.split_once(" cycles, "))
+            .and_then(|(n, _)| n.parse().ok())
+            .unwrap_or_else(|| panic!("no cycle count in:\n{}", r.stderr));
+        let text = std::fs::read_to_string(r.trials[0].0.join("samples.csv")).unwrap();
+        (text, cycles, wall, r.stderr)
+    };
+    let (unpaced, unpaced_cycles, _, _) = samples(false);
+    let (paced, cycles, wall, stderr) = samples(true);
+    assert!(stderr.contains("paced lock-step"), "{stderr}");
+    assert_eq!(cycles, unpaced_cycles, "the same number of cycles");
+    assert_eq!(
+        paced.lines().count(),
+        unpaced.lines().count(),
+        "the same rows"
+    );
+    for (k, (p, u)) in paced.lines().zip(unpaced.lines()).enumerate() {
+        assert_eq!(p, u, "row {k} differs");
+    }
+    let period = std::time::Duration::from_millis(20);
+    assert!(
+        wall >= period * (cycles as u32 - 1),
+        "{cycles} paced cycles took only {wall:?}"
+    );
+}

@@ -1,7 +1,12 @@
 //! End to end through the operator's terminal: `tbm ui` in a tmux pane (keys by `send-keys`,
-//! the screen by `capture-pane`) against `tbm run --serve` and `tbm-sim`, all in real time on a
-//! private virtual bus. Set up a subject, run a cyclic flexion, see its progress move, press
-//! Space, see the trip banner, acknowledge, quit.
+//! the screen by `capture-pane`) against `tbm run --serve --paced` and `tbm-sim --lockstep` on a
+//! private virtual bus: lock-step at the operator's pace (50 cycles per second of wall time), as
+//! `tbm` in a terminal runs the simulated plant. Set up a subject, run a cyclic flexion, see its
+//! progress move, press Space, see the trip banner, acknowledge, quit.
+//!
+//! Lock-step, because in real time this machine's scheduling gaps (up to ~110 ms, `tbm bench
+//! machine`) trip the loop on overruns, rightly, before the operator's Space: one run in five
+//! did. Paced, because the operator works in wall time.
 //!
 //! Skips with one `SKIPPED` line where tmux is missing; fails instead when `TBM_REQUIRE_TMUX` is
 //! set (CI installs tmux). A private tmux server (`tmux -L`) is killed at the end, also on
@@ -14,7 +19,7 @@ use std::{
     time::{Duration, Instant},
 };
 
-use system_tests::{IpcRoot, KillOnDrop, bin_path, write_file};
+use system_tests::{IpcRoot, KillOnDrop, bin_path, start_plant, write_file};
 
 /// The longest wait for one screen.
 const WAIT: Duration = Duration::from_secs(60);
@@ -157,30 +162,22 @@ fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
     let trials = out.join("trials");
     let bus = format!("virtual:e2e{}", std::process::id() % 100_000);
     let instance = format!("e2e{}", std::process::id());
-    // Real time on a shared machine: the loop's tolerances at their largest, so that a late
-    // wake-up does not trip before the operator's Space does (this test is about the UI).
-    let limits = write_file(
-        &out,
-        "limits.toml",
-        "overrun_tolerance_cycles = 5\noperator_watchdog_cycles = 250\n\
-         [stale]\ntorque_a = 5\ntorque_b = 5\nangle_a = 5\nangle_b = 5\nangle_s = 5\n\
-         estop = 5\ndrive_status = 5\n",
-    );
-    let _sim = KillOnDrop(
-        root.command("tbm-sim")
-            .unwrap()
-            .args(["run", "--bus", &bus])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    std::thread::sleep(Duration::from_millis(300));
+    // The presence watchdog at 5 s of cycles: the UI's presence is not delayed by tmux polls.
+    let limits = write_file(&out, "limits.toml", "operator_watchdog_cycles = 250\n");
+    let _sim = start_plant(&root, &bus, &["--lockstep"]).unwrap();
     let log = out.join("controller.log");
     let mut controller = KillOnDrop(
         root.command("tbm")
             .unwrap()
-            .args(["run", "--serve", "--bus", &bus, "--instance", &instance])
+            .args([
+                "run",
+                "--serve",
+                "--paced",
+                "--bus",
+                &bus,
+                "--instance",
+                &instance,
+            ])
             .args(["--limits", &limits, "--rom-flexion-deg=-30", "--out"])
             .arg(&trials)
             .stdout(Stdio::null())

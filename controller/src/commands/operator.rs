@@ -57,7 +57,9 @@ impl Controller {
         let err = file.try_clone()?;
         let exe = std::env::current_exe().context("cannot find the tbm executable")?;
         let mut cmd = Command::new(exe);
-        cmd.args(["run", "--serve", "--instance", INSTANCE, "--out"])
+        // On the simulated plant: lock-step at the operator's pace, so a busy host slows the
+        // rehearsal rather than tripping it on overruns; the machine runs in real time.
+        cmd.args(["run", "--serve", "--paced", "--instance", INSTANCE, "--out"])
             .arg(out)
             .stdin(Stdio::null())
             .stdout(file)

@@ -47,6 +47,12 @@ pub struct RunArgs {
     /// Lock-step with the simulated plant: deterministic, as fast as possible.
     #[arg(long)]
     pub lockstep: bool,
+    /// On the simulated plant, lock-step at the operator's pace: one SYNC period of wall time per
+    /// cycle, the plant's time still advanced by SYNC (a busy host slows the rehearsal instead of
+    /// tripping it). Implies --lockstep when the plant is simulated; a machine found by the probe
+    /// runs in real time.
+    #[arg(long)]
+    pub paced: bool,
     /// Safety limits (TOML); default: 80 N m and the built-in bounds.
     #[arg(long)]
     pub limits: Option<PathBuf>,
@@ -122,9 +128,14 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
                 true
             }
         };
-        if args.lockstep && !simulated {
+        if (args.lockstep || args.paced) && !simulated {
+            let flag = if args.lockstep {
+                "--lockstep"
+            } else {
+                "--paced"
+            };
             bail!(
-                "--lockstep is for the simulated plant (virtual: buses, vcan interfaces); \
+                "{flag} is for the simulated plant (virtual: buses, vcan interfaces); \
                  the machine on {url} runs in real time"
             );
         }
@@ -140,7 +151,7 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
     } else {
         find_machine(map, Duration::from_millis(350))
     };
-    let lockstep = args.lockstep || args.lockstep_if_simulated;
+    let lockstep = args.lockstep || args.lockstep_if_simulated || args.paced;
     match probe {
         ProbeResult::Hardware { url } => Ok(Plant {
             banner: format!("HARDWARE on {url}"),
@@ -153,7 +164,11 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
             let embedded = EmbeddedPlant::start(&url, lockstep, &args.plant_subject)
                 .map_err(anyhow::Error::msg)
                 .context("cannot start the simulated plant")?;
-            let mode = if lockstep { "lock-step" } else { "real time" };
+            let mode = match (lockstep, args.paced) {
+                (true, true) => "lock-step paced at the SYNC rate",
+                (true, false) => "lock-step",
+                (false, _) => "real time",
+            };
             Ok(Plant {
                 banner: format!(
                     "SIMULATED PLANT (embedded, virtual subject {:?}, {mode}) on {url}: {}",
@@ -222,7 +237,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         None => ProtocolSpec::from_toml("protocol = \"torque_ramp\"\n")?,
     };
     let plant = choose_plant(&args, &map)?;
-    let lockstep = args.lockstep || (args.lockstep_if_simulated && plant.embedded.is_some());
+    let lockstep = args.lockstep
+        || (args.paced && plant.simulated)
+        || (args.lockstep_if_simulated && plant.embedded.is_some());
+    let paced = lockstep && args.paced;
     say(&format!("tbm: {}", plant.banner));
     tracing::info!("{}", plant.banner);
 
@@ -300,19 +318,22 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let timing = if lockstep {
         Timing::LockStep {
             guard: Duration::from_secs(2),
+            paced,
         }
     } else {
         Timing::RealTime {
             collect: Duration::from_millis(15),
         }
     };
+    // One cycle per SYNC of the bus map (50 Hz, paper sect. 2.3.1).
+    let sync_period = Duration::from_millis(u64::from(map.master.sync_period_ms.max(1)));
     let loop_stop = Arc::new(AtomicBool::new(false));
     let ls = loop_stop.clone();
     let realtime = !lockstep;
     let rt = spawn_rt("tbm-rt", realtime, 80, move |_setup| {
         let mut executor = executor;
         let l = CycleLoop {
-            period: Duration::from_millis(20),
+            period: sync_period,
             timing,
         };
         let report = l.run(bus.as_mut(), &mut control, &mut executor, &ls);
@@ -346,10 +367,17 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     if let Some(p) = plant.embedded {
         let _ = p.stop();
     }
-    say(&format!(
-        "tbm: {} cycles, {} incomplete, {} overruns ({} cycles missed)",
-        report.cycles, report.incomplete_cycles, report.overruns, report.missed_cycles
-    ));
+    if paced {
+        say(&format!(
+            "tbm: {} cycles, {} incomplete, paced lock-step: {} cycles started a period or more late",
+            report.cycles, report.incomplete_cycles, report.pace_slips
+        ));
+    } else {
+        say(&format!(
+            "tbm: {} cycles, {} incomplete, {} overruns ({} cycles missed)",
+            report.cycles, report.incomplete_cycles, report.overruns, report.missed_cycles
+        ));
+    }
     let trials = executor.wait_for_trials().to_vec();
     if args.serve {
         for (dir, outcome) in &trials {

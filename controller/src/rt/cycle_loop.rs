@@ -6,6 +6,9 @@
 //! - Lock-step: time is `cycle × period` (the plant advances one period per SYNC); the cycle is
 //!   closed when all its PDOs have arrived (and no SDO is in flight), with a wall-clock guard so
 //!   that a silent node cannot hang the loop. Same code, deterministic.
+//! - Paced lock-step: lock-step whose SYNCs go out no faster than one per period of wall time,
+//!   for an operator rehearsing on the simulated plant. A late wake-up delays the simulated time
+//!   instead of skipping cycles, so what happens is the same as unpaced, cycle for cycle.
 
 use std::{
     sync::{
@@ -42,6 +45,9 @@ pub enum Timing {
     LockStep {
         /// Wall-clock guard per cycle.
         guard: Duration,
+        /// Start each cycle no earlier than its wall-clock deadline (the operator's pace); the
+        /// cycle's time stays virtual.
+        paced: bool,
     },
 }
 
@@ -105,6 +111,9 @@ pub struct LoopReport {
     pub overruns: u64,
     /// Cycles skipped.
     pub missed_cycles: u64,
+    /// Paced lock-step: cycles that started a period or more after their wall-clock deadline
+    /// (the simulated time fell behind the wall clock; nothing was skipped).
+    pub pace_slips: u64,
 }
 
 fn wall_now() -> Duration {
@@ -170,7 +179,19 @@ impl CycleLoop {
                     let w = pacer.woke(clock.now());
                     (clock.now(), w.missed, w.lateness)
                 }
-                Timing::LockStep { .. } => (virtual_now(cycle), 0, Duration::ZERO),
+                Timing::LockStep { paced, .. } => {
+                    if paced {
+                        // Wall time only sets when the cycle starts; a late wake-up is not an
+                        // overrun of the simulation (its time is virtual), so none is reported.
+                        let deadline = pacer.next_deadline();
+                        let t = clock.now();
+                        if deadline > t {
+                            std::thread::sleep(deadline - t);
+                        }
+                        pacer.woke(clock.now());
+                    }
+                    (virtual_now(cycle), 0, Duration::ZERO)
+                }
             };
             // 2. SYNC out.
             control.begin_cycle(cycle, now);
@@ -181,8 +202,8 @@ impl CycleLoop {
             let window_end = Instant::now()
                 + match self.timing {
                     Timing::RealTime { collect } => collect,
-                    Timing::LockStep { guard } if degraded => guard.min(DEGRADED_GUARD),
-                    Timing::LockStep { guard } => guard,
+                    Timing::LockStep { guard, .. } if degraded => guard.min(DEGRADED_GUARD),
+                    Timing::LockStep { guard, .. } => guard,
                 };
             let mut last_pdo: Option<Instant> = None;
             while !control.cycle_complete() {
@@ -234,8 +255,12 @@ impl CycleLoop {
             cycle += 1;
         }
         report.cycles = cycle;
-        report.overruns = pacer.overruns;
-        report.missed_cycles = pacer.missed_total;
+        if !lockstep {
+            report.overruns = pacer.overruns;
+            report.missed_cycles = pacer.missed_total;
+        } else {
+            report.pace_slips = pacer.overruns;
+        }
         Ok(report)
     }
 }
