@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use protocols::Sample;
 use protocols::protocol::{RomCapture, SubjectSetup};
 
+use super::field_edit::CheckedForm;
 use super::form::ProtocolForm;
 use super::history::{History, phase};
 use super::limits::LimitsForm;
@@ -714,26 +715,18 @@ impl App {
     }
 
     fn key_form_edit(&mut self, key: Key) {
-        match key {
-            Key::Enter => {
-                if self.form.commit() {
-                    self.note("value taken");
-                } else if let Some((_, why)) = self.form.last_refusal() {
-                    let text = format!("refused: {why}");
-                    self.refuse(&text);
-                }
-            }
-            Key::Tab => {
-                self.form.cancel_edit();
-                self.note("typed value dropped");
-            }
-            Key::Backspace => self.form.backspace(),
-            Key::Char(c) => self.form.type_char(c),
-            Key::F(n @ 2..=6) => {
-                self.form.cancel_edit();
-                self.screen = Screen::TABS[usize::from(n - 2)];
-            }
-            _ => {}
+        let outcome = edit_key(&mut self.form, key);
+        self.edit_outcome(outcome, "value taken");
+    }
+
+    /// Tell the operator what a key did to the value being typed.
+    fn edit_outcome(&mut self, outcome: EditOutcome, taken: &str) {
+        match outcome {
+            EditOutcome::Taken => self.note(taken),
+            EditOutcome::Refused(why) => self.refuse(&format!("refused: {why}")),
+            EditOutcome::Dropped => self.note("typed value dropped"),
+            EditOutcome::Left(screen) => self.screen = screen,
+            EditOutcome::Typing => {}
         }
     }
 
@@ -831,27 +824,8 @@ impl App {
     }
 
     fn key_limits_edit(&mut self, key: Key) {
-        match key {
-            Key::Enter => {
-                if self.limits.commit() {
-                    self.note("value taken: Y sends the limits");
-                } else if let Some((_, why)) = self.limits.last_refusal() {
-                    let text = format!("refused: {why}");
-                    self.refuse(&text);
-                }
-            }
-            Key::Tab => {
-                self.limits.cancel_edit();
-                self.note("typed value dropped");
-            }
-            Key::Backspace => self.limits.backspace(),
-            Key::Char(c) => self.limits.type_char(c),
-            Key::F(n @ 2..=6) => {
-                self.limits.cancel_edit();
-                self.screen = Screen::TABS[usize::from(n - 2)];
-            }
-            _ => {}
-        }
+        let outcome = edit_key(&mut self.limits, key);
+        self.edit_outcome(outcome, "value taken: Y sends the limits");
     }
 
     fn key_confirm(&mut self, key: Key) {
@@ -954,6 +928,52 @@ impl App {
             self.log.pop_front();
         }
         self.log.push_back(e);
+    }
+}
+
+/// What a key did to the value being typed into a form.
+#[derive(Debug, Clone, PartialEq)]
+enum EditOutcome {
+    /// Still typing (a character typed or deleted, or a key without meaning here).
+    Typing,
+    /// Enter: the value was taken.
+    Taken,
+    /// Enter: the value was refused, for this reason; typing goes on.
+    Refused(String),
+    /// Tab: the typed value was dropped.
+    Dropped,
+    /// A screen key: the typed value was dropped and that screen opened.
+    Left(Screen),
+}
+
+/// A key while a value is typed into `form` (the protocol form or the limits form).
+fn edit_key(form: &mut impl CheckedForm, key: Key) -> EditOutcome {
+    match key {
+        Key::Enter => {
+            if form.commit() {
+                EditOutcome::Taken
+            } else {
+                let why = form.last_refusal().map(|(_, why)| why.to_string());
+                why.map_or(EditOutcome::Typing, EditOutcome::Refused)
+            }
+        }
+        Key::Tab => {
+            form.cancel_edit();
+            EditOutcome::Dropped
+        }
+        Key::Backspace => {
+            form.backspace();
+            EditOutcome::Typing
+        }
+        Key::Char(c) => {
+            form.type_char(c);
+            EditOutcome::Typing
+        }
+        Key::F(n @ 2..=6) => {
+            form.cancel_edit();
+            EditOutcome::Left(Screen::TABS[usize::from(n - 2)])
+        }
+        _ => EditOutcome::Typing,
     }
 }
 

@@ -7,6 +7,8 @@
 
 use protocols::protocol::ProtocolSpec;
 
+use super::field_edit::{CheckedForm, FieldEditor};
+
 /// Keys that a protocol's defaults leave out but the operator may set: (protocol, key, hint).
 const OPTIONAL_KEYS: &[(&str, &str, &str)] = &[
     ("idle", "duration_s", "empty: until stopped"),
@@ -31,15 +33,6 @@ pub struct Field {
     pub hint: Option<&'static str>,
 }
 
-/// The value being typed into the selected field.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Edit {
-    /// What has been typed.
-    pub buffer: String,
-    /// Why the typed value would be refused (`None`: valid).
-    pub refusal: Option<String>,
-}
-
 /// The protocol form.
 #[derive(Debug, Clone)]
 pub struct ProtocolForm {
@@ -48,9 +41,7 @@ pub struct ProtocolForm {
     spec: ProtocolSpec,
     fields: Vec<Field>,
     selected: usize,
-    edit: Option<Edit>,
-    /// The last value refused on Enter: (key, reason).
-    last_refusal: Option<(String, String)>,
+    editor: FieldEditor,
 }
 
 impl Default for ProtocolForm {
@@ -73,8 +64,7 @@ impl ProtocolForm {
             choice,
             fields: Vec::new(),
             selected: 0,
-            edit: None,
-            last_refusal: None,
+            editor: FieldEditor::new(MAX_VALUE_LEN),
         };
         form.refill();
         form
@@ -112,33 +102,16 @@ impl ProtocolForm {
         self.selected
     }
 
-    /// The value being typed, if any.
-    pub fn edit(&self) -> Option<&Edit> {
-        self.edit.as_ref()
-    }
-
-    /// Whether a value is being typed.
-    pub fn is_editing(&self) -> bool {
-        self.edit.is_some()
-    }
-
-    /// The last value refused on Enter: (key, reason).
-    pub fn last_refusal(&self) -> Option<(&str, &str)> {
-        self.last_refusal
-            .as_ref()
-            .map(|(k, r)| (k.as_str(), r.as_str()))
-    }
-
     /// Choose the protocol `delta` places on (wrapping), with its defaults.
     pub fn cycle_protocol(&mut self, delta: isize) {
-        if self.edit.is_some() || self.choices.is_empty() {
+        if self.is_editing() || self.choices.is_empty() {
             return;
         }
         let n = self.choices.len() as isize;
         self.choice = (self.choice as isize + delta).rem_euclid(n) as usize;
         self.spec = self.choices[self.choice].clone();
         self.selected = 0;
-        self.last_refusal = None;
+        self.editor.clear_refusal();
         self.refill();
     }
 
@@ -146,11 +119,10 @@ impl ProtocolForm {
     pub fn choose(&mut self, name: &str) -> bool {
         match self.choices.iter().position(|s| s.name() == name) {
             Some(i) => {
-                self.edit = None;
+                self.editor.reset();
                 self.choice = i;
                 self.spec = self.choices[i].clone();
                 self.selected = 0;
-                self.last_refusal = None;
                 self.refill();
                 true
             }
@@ -160,106 +132,18 @@ impl ProtocolForm {
 
     /// Back to the chosen protocol's defaults.
     pub fn reset(&mut self) {
-        self.edit = None;
+        self.editor.reset();
         self.spec = self.choices[self.choice].clone();
-        self.last_refusal = None;
         self.refill();
     }
 
     /// Select the field `delta` places on (clamped).
     pub fn move_selection(&mut self, delta: isize) {
-        if self.edit.is_some() || self.fields.is_empty() {
+        if self.is_editing() || self.fields.is_empty() {
             return;
         }
         let last = self.fields.len() as isize - 1;
         self.selected = (self.selected as isize + delta).clamp(0, last) as usize;
-    }
-
-    /// Start typing into the selected field with `c` as the first character (the old value
-    /// replaced).
-    pub fn begin_edit_with(&mut self, c: char) {
-        if self.fields.get(self.selected).is_some() {
-            self.edit = Some(Edit {
-                buffer: String::new(),
-                refusal: None,
-            });
-            self.type_char(c);
-        }
-    }
-
-    /// Start typing into the selected field, pre-filled with its value.
-    pub fn begin_edit(&mut self) {
-        if let Some(f) = self.fields.get(self.selected) {
-            let buffer = f.value.clone();
-            let refusal = self.check(&f.key.clone(), &buffer).err();
-            self.edit = Some(Edit { buffer, refusal });
-        }
-    }
-
-    /// Type one character; the value is validated at once.
-    pub fn type_char(&mut self, c: char) {
-        if c.is_control() {
-            return;
-        }
-        if let Some(e) = &mut self.edit
-            && e.buffer.len() + c.len_utf8() <= MAX_VALUE_LEN
-        {
-            e.buffer.push(c);
-        }
-        self.revalidate();
-    }
-
-    /// Delete the last typed character.
-    pub fn backspace(&mut self) {
-        if let Some(e) = &mut self.edit {
-            e.buffer.pop();
-        }
-        self.revalidate();
-    }
-
-    /// Take the typed value if valid (true); else keep typing and remember the refusal.
-    pub fn commit(&mut self) -> bool {
-        let Some(edit) = self.edit.clone() else {
-            return false;
-        };
-        let Some(key) = self.fields.get(self.selected).map(|f| f.key.clone()) else {
-            self.edit = None;
-            return false;
-        };
-        match self.check(&key, &edit.buffer) {
-            Ok(spec) => {
-                self.spec = spec;
-                self.edit = None;
-                self.last_refusal = None;
-                self.refill();
-                true
-            }
-            Err(reason) => {
-                self.last_refusal = Some((key, reason.clone()));
-                self.edit = Some(Edit {
-                    refusal: Some(reason),
-                    ..edit
-                });
-                false
-            }
-        }
-    }
-
-    /// Drop the typed value, keep the field as it was.
-    pub fn cancel_edit(&mut self) {
-        self.edit = None;
-    }
-
-    fn revalidate(&mut self) {
-        let Some(key) = self.fields.get(self.selected).map(|f| f.key.clone()) else {
-            return;
-        };
-        if let Some(buffer) = self.edit.as_ref().map(|e| e.buffer.clone()) {
-            let refusal = self.check(&key, &buffer).err();
-            if let Some(e) = &mut self.edit {
-                e.refusal = refusal;
-            }
-        }
     }
 
     /// The spec with `key` set to the TOML value `text` (empty: removed), or the reason why not.
@@ -327,6 +211,39 @@ impl ProtocolForm {
         }
         self.fields = fields;
         self.selected = self.selected.min(self.fields.len().saturating_sub(1));
+    }
+}
+
+impl CheckedForm for ProtocolForm {
+    fn editor(&self) -> &FieldEditor {
+        &self.editor
+    }
+
+    fn editor_mut(&mut self) -> &mut FieldEditor {
+        &mut self.editor
+    }
+
+    fn selected_key(&self) -> Option<String> {
+        self.fields.get(self.selected).map(|f| f.key.clone())
+    }
+
+    fn selected_value(&self) -> Option<String> {
+        self.fields.get(self.selected).map(|f| f.value.clone())
+    }
+
+    fn check_selected(&self, text: &str) -> Result<(), String> {
+        let key = self.selected_key().ok_or("no field selected")?;
+        self.check(&key, text).map(|_| ())
+    }
+
+    fn take_selected(&mut self, text: &str) {
+        if let Some(spec) = self
+            .selected_key()
+            .and_then(|key| self.check(&key, text).ok())
+        {
+            self.spec = spec;
+            self.refill();
+        }
     }
 }
 

@@ -5,7 +5,7 @@
 //! current limits (the others, the subject's ROM included, stay) and refuses while a protocol
 //! runs.
 
-use super::form::Edit;
+use super::field_edit::{CheckedForm, FieldEditor};
 use crate::ipc::LiveState;
 use crate::safety::Limits;
 
@@ -46,8 +46,7 @@ impl LimitField {
 pub struct LimitsForm {
     fields: Vec<LimitField>,
     selected: usize,
-    edit: Option<Edit>,
-    last_refusal: Option<(String, String)>,
+    editor: FieldEditor,
 }
 
 impl Default for LimitsForm {
@@ -138,8 +137,7 @@ impl LimitsForm {
                 ),
             ],
             selected: 0,
-            edit: None,
-            last_refusal: None,
+            editor: FieldEditor::new(MAX_VALUE_LEN),
         }
     }
 
@@ -161,8 +159,7 @@ impl LimitsForm {
         for (f, v) in self.fields.iter_mut().zip(values) {
             f.value = v;
         }
-        self.edit = None;
-        self.last_refusal = None;
+        self.editor.reset();
     }
 
     /// The fields.
@@ -173,23 +170,6 @@ impl LimitsForm {
     /// The selected field.
     pub fn selected(&self) -> usize {
         self.selected
-    }
-
-    /// The value being typed.
-    pub fn edit(&self) -> Option<&Edit> {
-        self.edit.as_ref()
-    }
-
-    /// A value is being typed.
-    pub fn is_editing(&self) -> bool {
-        self.edit.is_some()
-    }
-
-    /// The last value refused on Enter: (key, reason).
-    pub fn last_refusal(&self) -> Option<(&str, &str)> {
-        self.last_refusal
-            .as_ref()
-            .map(|(k, r)| (k.as_str(), r.as_str()))
     }
 
     /// The form as TOML, with `value` in place of the field `at` (if given).
@@ -266,83 +246,32 @@ impl LimitsForm {
             self.selected = (self.selected as isize + delta).rem_euclid(n) as usize;
         }
     }
+}
 
-    /// Start typing into the selected field, pre-filled with its value.
-    pub fn begin_edit(&mut self) {
-        if let Some(f) = self.fields.get(self.selected) {
-            let buffer = f.value.clone();
-            let refusal = self.check(self.selected, &buffer).err();
-            self.edit = Some(Edit { buffer, refusal });
-        }
+impl CheckedForm for LimitsForm {
+    fn editor(&self) -> &FieldEditor {
+        &self.editor
     }
 
-    /// Start typing into the selected field with `c` (replacing its value).
-    pub fn begin_edit_with(&mut self, c: char) {
-        self.edit = Some(Edit {
-            buffer: String::new(),
-            refusal: None,
-        });
-        self.type_char(c);
+    fn editor_mut(&mut self) -> &mut FieldEditor {
+        &mut self.editor
     }
 
-    /// Type one character; the value is checked at once.
-    pub fn type_char(&mut self, c: char) {
-        if c.is_control() {
-            return;
-        }
-        if let Some(e) = &mut self.edit
-            && e.buffer.len() + c.len_utf8() <= MAX_VALUE_LEN
-        {
-            e.buffer.push(c);
-        }
-        self.revalidate();
+    fn selected_key(&self) -> Option<String> {
+        self.fields.get(self.selected).map(|f| f.key.to_string())
     }
 
-    /// Delete the last typed character.
-    pub fn backspace(&mut self) {
-        if let Some(e) = &mut self.edit {
-            e.buffer.pop();
-        }
-        self.revalidate();
+    fn selected_value(&self) -> Option<String> {
+        self.fields.get(self.selected).map(|f| f.value.clone())
     }
 
-    /// Take the typed value if valid (true); else keep typing and remember the refusal.
-    pub fn commit(&mut self) -> bool {
-        let Some(edit) = self.edit.clone() else {
-            return false;
-        };
-        match self.check(self.selected, &edit.buffer) {
-            Ok(()) => {
-                if let Some(f) = self.fields.get_mut(self.selected) {
-                    f.value = edit.buffer.trim().to_string();
-                }
-                self.edit = None;
-                self.last_refusal = None;
-                true
-            }
-            Err(reason) => {
-                let key = self.fields[self.selected].key.to_string();
-                self.last_refusal = Some((key, reason.clone()));
-                self.edit = Some(Edit {
-                    refusal: Some(reason),
-                    ..edit
-                });
-                false
-            }
-        }
+    fn check_selected(&self, text: &str) -> Result<(), String> {
+        self.check(self.selected, text)
     }
 
-    /// Drop the typed value.
-    pub fn cancel_edit(&mut self) {
-        self.edit = None;
-    }
-
-    fn revalidate(&mut self) {
-        if let Some(buffer) = self.edit.as_ref().map(|e| e.buffer.clone()) {
-            let refusal = self.check(self.selected, &buffer).err();
-            if let Some(e) = &mut self.edit {
-                e.refusal = refusal;
-            }
+    fn take_selected(&mut self, text: &str) {
+        if let Some(f) = self.fields.get_mut(self.selected) {
+            f.value = text.trim().to_string();
         }
     }
 }

@@ -10,6 +10,7 @@
 //! flexion or extension half of the current cycle in the torque-angle chart.
 
 pub mod app;
+pub mod field_edit;
 pub mod form;
 pub mod history;
 pub mod limits;

@@ -7,6 +7,7 @@ use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 
 use super::app::{App, Key, Link, Reply, Screen, UiAction};
+use super::field_edit::CheckedForm;
 use super::history::{History, phase};
 use super::trials::{TrialEntry, analyse_trial};
 use super::view;

@@ -8,6 +8,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph, Wrap};
 
 use super::app::{App, Link, Screen};
+use super::field_edit::CheckedForm;
 use super::history::phase;
 use super::plot::{Plot, Series, axis_label};
 use super::trials::quantity_label;
