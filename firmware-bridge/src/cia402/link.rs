@@ -1,7 +1,8 @@
-//! [`DriveLink`]: one drive on a [`Master`]: its start-up sequence, then its drive client,
-//! with the master's events routed to them and their SDO accesses submitted to the master.
-//! Glue only; the controller still decides the goal and packs the RPDO. [`NodeStartupLink`]
-//! does the same for a node that is not a drive (the sensor, the instrument): its start-up only.
+//! [`NodeStartupLink`]: one node on a [`Master`] and its start-up sequence, with the master's
+//! events routed to it, its SDO accesses submitted and tracked, and the start-up run again
+//! after a reboot. The sensor and the instrument need only that. [`DriveLink`] is a drive: the
+//! same start-up link, then its CiA 402 drive client on top. Glue only; the controller still
+//! decides the goal and packs the RPDO.
 
 use std::time::Duration;
 
@@ -9,7 +10,7 @@ use super::drive::{DEFAULT_TRANSITION_TIMEOUT, DriveClient};
 use super::startup::{Startup, StartupStatus, producer_heartbeat_step, startup_steps};
 use crate::busmap::{BusMap, Direction};
 use crate::canopen::heartbeat::HeartbeatEvent;
-use crate::canopen::sdo::TransferId;
+use crate::canopen::sdo::{SdoEvent, SdoOp, TransferId};
 use crate::canopen::{Master, MasterEvent, NodeId};
 
 /// Where a value sits: a PDO's COB-ID and the position in its mapping.
@@ -24,26 +25,23 @@ pub struct PdoSlot {
 /// A drive on the bus, seen by the master.
 #[derive(Debug, Clone)]
 pub struct DriveLink {
-    node: NodeId,
+    /// The node, its start-up and every SDO access in flight (the start-up's and the client's).
+    base: NodeStartupLink,
     statusword: PdoSlot,
     mode_display: Option<PdoSlot>,
     controlword: Option<PdoSlot>,
-    startup: Startup,
     client: DriveClient,
-    transfers: Vec<TransferId>,
 }
 
 impl DriveLink {
     /// A link for `node` whose statusword arrives at `statusword`.
     pub fn new(node: NodeId, statusword: PdoSlot, startup: Startup, client: DriveClient) -> Self {
         Self {
-            node,
+            base: NodeStartupLink::new(node, startup),
             statusword,
             mode_display: None,
             controlword: None,
-            startup,
             client,
-            transfers: vec![],
         }
     }
 
@@ -75,7 +73,7 @@ impl DriveLink {
 
     /// The drive's node.
     pub fn node(&self) -> NodeId {
-        self.node
+        self.base.node
     }
 
     /// Where the controlword goes in the RPDO, if the map says.
@@ -85,7 +83,7 @@ impl DriveLink {
 
     /// The start-up's status.
     pub fn startup_status(&self) -> &StartupStatus {
-        self.startup.status()
+        self.base.startup_status()
     }
 
     /// The drive client.
@@ -96,7 +94,7 @@ impl DriveLink {
     /// Whether an SDO access of this drive is submitted and not yet answered (lock-step waits for
     /// it so that SDO traffic never races the SYNCs).
     pub fn sdo_in_flight(&self) -> bool {
-        !self.transfers.is_empty()
+        self.base.sdo_in_flight()
     }
 
     /// The drive client, to set goals and take the controlword and events.
@@ -108,14 +106,6 @@ impl DriveLink {
     /// client and restarts the start-up (the drive lost its settings).
     pub fn handle_event(&mut self, event: &MasterEvent, now: Duration) -> bool {
         match event {
-            MasterEvent::Sdo(e) if e.node == self.node => {
-                let Some(i) = self.transfers.iter().position(|id| *id == e.id) else {
-                    return false;
-                };
-                self.transfers.swap_remove(i);
-                let _ = self.startup.handle_sdo(e, now) || self.client.handle_sdo(e, now);
-                true
-            }
             MasterEvent::Pdo { cob_id, values, .. } => {
                 let mut mine = false;
                 if *cob_id == self.statusword.cob_id
@@ -133,25 +123,26 @@ impl DriveLink {
                 }
                 mine
             }
-            MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node }) if *node == self.node => {
+            MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node }) if *node == self.node() => {
                 self.client.reset(now);
-                self.startup = Startup::new(self.startup.steps().to_vec());
-                self.transfers.clear();
-                true
+                self.base.handle_event(event, now)
             }
-            _ => false,
+            // SDO answers: the start-up's first, then the client's.
+            _ => {
+                let client = &mut self.client;
+                self.base
+                    .handle_event_then(event, now, |e, now| client.handle_sdo(e, now))
+            }
         }
     }
 
     /// Submit the start-up's and the client's pending SDO accesses to the master (the
     /// client's only once the start-up is done).
     pub fn pump(&mut self, master: &mut Master, now: Duration) {
-        while let Some(op) = self.startup.poll_sdo() {
-            self.transfers.push(master.sdo(self.node, op, now));
-        }
-        if *self.startup.status() == StartupStatus::Done {
+        self.base.pump(master, now);
+        if *self.base.startup_status() == StartupStatus::Done {
             while let Some(op) = self.client.poll_sdo() {
-                self.transfers.push(master.sdo(self.node, op, now));
+                self.base.submit(master, op, now);
             }
         }
     }
@@ -170,11 +161,19 @@ impl NodeStartupLink {
     /// The start-up of the node `name` in a bus map (`None` if it has no valid id).
     pub fn from_busmap(map: &BusMap, name: &str) -> Option<Self> {
         let n = map.node(name)?;
-        Some(Self {
-            node: n.node_id()?,
-            startup: Startup::new(vec![producer_heartbeat_step(n.producer_heartbeat_ms)]),
+        Some(Self::new(
+            n.node_id()?,
+            Startup::new(vec![producer_heartbeat_step(n.producer_heartbeat_ms)]),
+        ))
+    }
+
+    /// A link for `node` running `startup`.
+    pub fn new(node: NodeId, startup: Startup) -> Self {
+        Self {
+            node,
+            startup,
             transfers: vec![],
-        })
+        }
     }
 
     /// The node.
@@ -195,13 +194,24 @@ impl NodeStartupLink {
     /// Feed a master event; returns whether it concerned this node. A reboot restarts the
     /// start-up.
     pub fn handle_event(&mut self, event: &MasterEvent, now: Duration) -> bool {
+        self.handle_event_then(event, now, |_, _| false)
+    }
+
+    /// [`Self::handle_event`], with the answers of this node's SDO accesses that the start-up
+    /// does not claim given to `other` (a drive's client).
+    fn handle_event_then(
+        &mut self,
+        event: &MasterEvent,
+        now: Duration,
+        mut other: impl FnMut(&SdoEvent, Duration) -> bool,
+    ) -> bool {
         match event {
             MasterEvent::Sdo(e) if e.node == self.node => {
                 let Some(i) = self.transfers.iter().position(|id| *id == e.id) else {
                     return false;
                 };
                 self.transfers.swap_remove(i);
-                self.startup.handle_sdo(e, now);
+                let _ = self.startup.handle_sdo(e, now) || other(e, now);
                 true
             }
             MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node }) if *node == self.node => {
@@ -216,7 +226,12 @@ impl NodeStartupLink {
     /// Submit the start-up's pending SDO accesses to the master.
     pub fn pump(&mut self, master: &mut Master, now: Duration) {
         while let Some(op) = self.startup.poll_sdo() {
-            self.transfers.push(master.sdo(self.node, op, now));
+            self.submit(master, op, now);
         }
+    }
+
+    /// Submit one SDO access of this node and track it until it is answered.
+    fn submit(&mut self, master: &mut Master, op: SdoOp, now: Duration) {
+        self.transfers.push(master.sdo(self.node, op, now));
     }
 }
