@@ -46,25 +46,28 @@ fn the_gateway_refuses_a_non_loopback_address() {
 }
 
 #[test]
-fn lockstep_is_refused_on_an_interface_that_is_not_virtual() {
-    // No such interface: it cannot be shown to be a vcan, so it counts as the machine.
-    let out = tbm()
-        .args([
-            "run",
-            "--bus",
-            "socketcan:nosuchcan9",
-            "--lockstep",
-            "--subject",
-            "x",
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("--lockstep is for the simulated plant"),
-        "{err}"
-    );
+fn lockstep_and_paced_are_refused_on_an_interface_that_is_not_virtual() {
+    // No such interface: it cannot be shown to be a vcan, so it counts as the machine, which
+    // runs in real time only (its overrun and staleness bounds cannot be switched off).
+    for flag in ["--lockstep", "--paced"] {
+        let out = tbm()
+            .args([
+                "run",
+                "--bus",
+                "socketcan:nosuchcan9",
+                flag,
+                "--subject",
+                "x",
+            ])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&format!("{flag} is for the simulated plant")),
+            "{err}"
+        );
+    }
 }
 
 #[test]
