@@ -167,6 +167,25 @@ fn drive_fault() {
 }
 
 #[test]
+fn reboot_a_drive() {
+    let mut b = Bench::new();
+    b.enable();
+    let c = b.cycle;
+    b.inject(&format!("reboot:node=drive_a,at={}", c + 2));
+    b.cycles(5);
+    let boot_up = b.frames_with_id(0x701, c + 1, c + 5);
+    assert!(
+        boot_up.iter().any(|f| f.payload() == [0x00]),
+        "drive A sends its boot-up: {boot_up:?}"
+    );
+    assert_eq!(b.state(1), PowerState::OperationEnabled, "drive B goes on");
+    assert_ne!(b.state(0), PowerState::OperationEnabled, "drive A lost it");
+    // Pre-operational: no TPDO any more, SDO still served.
+    assert!(b.frames_with_id(0x181, c + 3, c + 5).is_empty());
+    assert!(b.read(1, 0x1000, 0).is_ok());
+}
+
+#[test]
 fn garbage_and_unknown_frames() {
     let mut b = running();
     let c = b.cycle;

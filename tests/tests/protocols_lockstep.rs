@@ -230,3 +230,34 @@ fn a_paced_run_is_the_lockstep_run_at_50_cycles_per_second() {
         "{cycles} paced cycles took only {wall:?}"
     );
 }
+
+/// The simulation-only instrument reboots mid-run (boot-up, pre-operational, its 0x1017 lost):
+/// the controller configures and starts that node alone again and the run goes on untripped.
+/// Its values are missing only while it was down (empty cells), never for the rest of the trial.
+#[test]
+fn a_rebooted_instrument_is_started_again_and_the_run_goes_on() {
+    let rig = Rig::start("reboot", &["--fault", "reboot:node=instrument,at=80"]).unwrap();
+    let dir = run(&rig, "protocol = \"idle\"\nduration_s = 3.0\n", &[]);
+    let s = check_folder(&dir, "idle");
+    assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    let empty: Vec<usize> = (0..s.t_s.len())
+        .filter(|&k| s.lumbar_deg[k].is_nan())
+        .collect();
+    assert!(!empty.is_empty(), "the reboot is seen as missing values");
+    assert!(
+        empty.windows(2).all(|w| w[1] == w[0] + 1),
+        "one gap: {empty:?}"
+    );
+    assert!(
+        empty.len() <= 5,
+        "started again within 5 cycles: {} empty rows",
+        empty.len()
+    );
+    let last = *empty.last().unwrap();
+    assert!(
+        last + 1 < s.t_s.len() && (last + 1..s.t_s.len()).all(|k| !s.lumbar_deg[k].is_nan()),
+        "the instrument's values come back for good after row {last}"
+    );
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    assert!(!events.contains("\"event\":\"trip\""), "{events}");
+}

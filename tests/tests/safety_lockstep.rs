@@ -277,6 +277,20 @@ fn a_lost_drive_trips() {
     );
 }
 
+/// A drive or the sensor that reboots mid-run lost its settings and its PDOs stop: the run
+/// trips on the first cycle without them.
+#[test]
+fn a_rebooted_drive_or_sensor_trips_on_its_first_missing_cycle() {
+    for node in ["drive_a", "sensor"] {
+        let fault = format!("reboot:node={node},at=150");
+        let dir = tripped_run(&format!("reboot{node}"), &fault, IDLE, &[]);
+        let causes = trip_causes(&dir);
+        assert!(causes[0].contains("stale"), "{node}: {causes:?}");
+        // The plant's SYNC 150 is the loop's cycle 149: its PDOs are the first missing.
+        assert_eq!(trip_cycle(&dir), 149, "{node}: {causes:?}");
+    }
+}
+
 #[test]
 fn an_emcy_trips() {
     let dir = tripped_run("emcy", "drive-fault:node=drive_a,at=150", IDLE, &[]);

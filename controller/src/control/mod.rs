@@ -73,6 +73,16 @@ pub enum ControlEvent {
     HeartbeatLost(NodeId),
     /// A node rebooted.
     Rebooted(NodeId),
+    /// A node that rebooted while the others ran (the instrument) was configured and started
+    /// again by itself (its bus-map name).
+    Restarted(String),
+    /// Such a node's start-up failed; it stays pre-operational, the run goes on.
+    RestartFailed {
+        /// The node's bus-map name.
+        node: String,
+        /// Why.
+        reason: String,
+    },
     /// A frame that was not understood (kept for the log; the bus log has the frame).
     Unknown(String),
 }
@@ -91,6 +101,9 @@ pub struct Control {
     drive_nodes: [NodeId; 2],
     /// Start-ups of the other nodes on this bus, with their names.
     others: Vec<(&'static str, NodeStartupLink)>,
+    /// Nodes outside the safety chain (the instrument) that rebooted while the connection was
+    /// ready: configured and started again on their own, the run going on.
+    restarting: Vec<NodeId>,
     /// The watched nodes of [`HEARTBEAT_NODES`] (`None`: not on this bus).
     heartbeat_nodes: [Option<NodeId>; 4],
     nodes: Vec<NodeId>,
@@ -137,6 +150,7 @@ impl Control {
             drives,
             drive_nodes,
             others,
+            restarting: Vec::new(),
             heartbeat_nodes,
             nodes,
             assembler: SampleAssembler::new(signals),
@@ -335,6 +349,11 @@ impl Control {
                         .any(|(n, l)| *n == "sensor" && l.node() == *node);
                     if self.drive_nodes.contains(node) || sensor {
                         self.set_connection(Connection::Configuring);
+                    } else if self.others.iter().any(|(_, l)| l.node() == *node)
+                        && !self.restarting.contains(node)
+                    {
+                        // The instrument: only its own start-up again, then its NMT start.
+                        self.restarting.push(*node);
                     }
                 }
                 _ => {}
@@ -376,11 +395,46 @@ impl Control {
                 }
             }
             if all_done {
+                self.restarting.clear();
                 self.master.nmt(NmtCommand::Start, NmtTarget::All);
                 for d in &mut self.drives {
                     d.client_mut().set_goal(Goal::Disabled, now);
                 }
                 self.set_connection(Connection::Ready);
+            }
+        }
+        if self.connection == Connection::Ready && !self.restarting.is_empty() {
+            self.restart_others(now);
+        }
+    }
+
+    /// Run the start-up of the nodes in `restarting` and start each once it is done (a failed
+    /// one is reported and left pre-operational: it is outside the safety chain).
+    fn restart_others(&mut self, now: Duration) {
+        for (name, l) in &mut self.others {
+            let node = l.node();
+            if !self.restarting.contains(&node) {
+                continue;
+            }
+            l.pump(&mut self.master, now);
+            let done = match l.startup_status() {
+                StartupStatus::Running => false,
+                StartupStatus::Done => {
+                    self.master.nmt(NmtCommand::Start, NmtTarget::Node(node));
+                    self.events
+                        .push_back(ControlEvent::Restarted((*name).to_string()));
+                    true
+                }
+                StartupStatus::Failed(e) => {
+                    self.events.push_back(ControlEvent::RestartFailed {
+                        node: (*name).to_string(),
+                        reason: e.to_string(),
+                    });
+                    true
+                }
+            };
+            if done {
+                self.restarting.retain(|n| *n != node);
             }
         }
     }

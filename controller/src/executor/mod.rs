@@ -498,6 +498,9 @@ impl CycleHandler for Executor {
                     self.finished = true;
                 }
             }
+            ControlEvent::RestartFailed { node, reason } => {
+                tracing::warn!("node {node} rebooted and could not be started again: {reason}");
+            }
             other => tracing::info!("{other:?}"),
         }
     }

@@ -190,6 +190,12 @@ pub enum Fault {
         #[serde(default = "default_per_cycle")]
         per_cycle: u32,
     },
+    /// The node loses power for a moment and boots again: its boot-up message, then
+    /// pre-operational with its settings (0x1017, ...) and its application's state lost.
+    Reboot {
+        /// Bus map node name.
+        node: String,
+    },
     /// The e-stop is pressed (or released).
     Estop {
         /// Pressed.
@@ -215,6 +221,7 @@ impl Fault {
             Self::DelayPdo { .. } => "delay-pdo",
             Self::Babble { .. } => "babble",
             Self::Estop { .. } => "estop",
+            Self::Reboot { .. } => "reboot",
         }
     }
 
@@ -222,7 +229,10 @@ impl Fault {
     pub fn is_one_shot(&self) -> bool {
         matches!(
             self,
-            Self::DriveFault { .. } | Self::Garbage { .. } | Self::Unknown { .. }
+            Self::DriveFault { .. }
+                | Self::Garbage { .. }
+                | Self::Unknown { .. }
+                | Self::Reboot { .. }
         )
     }
 }

@@ -289,7 +289,7 @@ impl SimMachine {
     pub fn inject(&mut self, fault: ScheduledFault) -> Result<(), FaultError> {
         let kind = fault.fault.kind();
         match &fault.fault {
-            Fault::Silence { node } | Fault::DelayPdo { node, .. } => {
+            Fault::Silence { node } | Fault::DelayPdo { node, .. } | Fault::Reboot { node } => {
                 self.node_ref(kind, node)?;
             }
             Fault::DriveFault { node, .. } => {
@@ -680,6 +680,17 @@ impl SimMachine {
                 let p = *pressed;
                 self.sensor.with_app(now, |app, _| app.set_estop(p));
             }
+            Fault::Reboot { node } => match self.names.get(node) {
+                Some(NodeRef::DriveA) => self.drive_a.power_cycle(now),
+                Some(NodeRef::DriveB) => self.drive_b.power_cycle(now),
+                Some(NodeRef::Sensor) => self.sensor.power_cycle(now),
+                Some(NodeRef::Instrument) => {
+                    if let Some(i) = &mut self.instrument {
+                        i.power_cycle(now);
+                    }
+                }
+                None => {}
+            },
         }
     }
 
@@ -750,7 +761,10 @@ impl SimMachine {
                 let p = !*pressed;
                 self.sensor.with_app(now, |app, _| app.set_estop(p));
             }
-            Fault::DriveFault { .. } | Fault::Garbage { .. } | Fault::Unknown { .. } => {}
+            Fault::DriveFault { .. }
+            | Fault::Garbage { .. }
+            | Fault::Unknown { .. }
+            | Fault::Reboot { .. } => {}
         }
     }
 

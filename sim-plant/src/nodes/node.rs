@@ -260,6 +260,13 @@ impl<A: Application> CanopenNode<A> {
         r
     }
 
+    /// Power off and on again: the application's state and the communication settings lost,
+    /// then [`Self::boot`] (the `reboot` fault; as NMT Reset Node).
+    pub fn power_cycle(&mut self, now: Duration) {
+        self.app.reset();
+        self.boot(now);
+    }
+
     /// Power on (or reset): send the boot-up message and enter Pre-operational.
     pub fn boot(&mut self, now: Duration) {
         self.reset_communication();
@@ -345,10 +352,7 @@ impl<A: Application> CanopenNode<A> {
             NmtCommand::Start => self.set_nmt(NmtState::Operational),
             NmtCommand::Stop => self.set_nmt(NmtState::Stopped),
             NmtCommand::EnterPreOperational => self.set_nmt(NmtState::PreOperational),
-            NmtCommand::ResetNode => {
-                self.app.reset();
-                self.boot(now);
-            }
+            NmtCommand::ResetNode => self.power_cycle(now),
             NmtCommand::ResetCommunication => self.boot(now),
         }
     }
