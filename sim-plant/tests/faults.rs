@@ -287,13 +287,19 @@ fn spastic_subject_raises_the_torque_on_the_bus() {
     let at = |b: &Bench, k: u64| mean_torque_a_nm(b, c + k, c + k + 10);
     let base = at(&passive, 140);
     assert!(base.abs() < 5.0, "the passive subject at rest: {base} N m");
+    // The stimulation reaches its ceiling of 0.5 after 2.4 s (cycle 120): M_A rises until
+    // then and holds near its peak after.
     let rising: Vec<f64> = [20, 50, 80, 110, 140]
         .iter()
         .map(|&k| at(&spastic, k))
         .collect();
     assert!(
-        rising.windows(2).all(|w| w[1] > w[0]),
+        rising[..4].windows(2).all(|w| w[1] > w[0]),
         "M_A rises with the stimulation: {rising:?}"
+    );
+    assert!(
+        (rising[4] - rising[3]).abs() < 2.0,
+        "M_A holds at the ceiling: {rising:?}"
     );
     assert!(
         rising[4] - base > 15.0,

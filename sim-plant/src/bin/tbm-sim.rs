@@ -36,7 +36,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Emulate the machine's nodes on a bus.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// Print the physics' validation table against the paper; exit 1 on a failing row.
     Validate {
         /// JSON instead of a table.
@@ -97,6 +97,10 @@ struct RunArgs {
     /// Seed of the sensor noise and garbage frames.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// How long the subject lies still on the machine before it is switched on, s: the
+    /// physics settles from the model's initial condition (the paper's 2 s; 0: none).
+    #[arg(long, default_value_t = sim_plant::physics::validation::SETTLE_S)]
+    settle_s: f64,
     /// Scenario file of faults (`[[fault]]` tables; see sim-plant/src/faults/example-scenario.toml).
     #[arg(long)]
     scenario: Option<PathBuf>,
@@ -136,7 +140,7 @@ fn main() -> ExitCode {
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
-        Cmd::Run(a) => run(a),
+        Cmd::Run(a) => run(*a),
         Cmd::Validate { json } => Ok(validate(json)),
         Cmd::Bench { cycles, subject } => bench(cycles, &subject),
         Cmd::Eds { node } => {
@@ -194,6 +198,7 @@ fn run(a: RunArgs) -> Result<ExitCode> {
         seed: a.seed,
         instrument: !a.no_instrument,
         faults,
+        presettle_s: a.settle_s,
         ..MachineConfig::new(PlantParams::default())
     };
     let machine = SimMachine::new(config)?;

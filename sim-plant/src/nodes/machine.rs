@@ -25,7 +25,7 @@ use super::sensor::{SensorApp, SensorModel};
 use crate::faults::{Fault, FaultChange, FaultEngine, FaultError, MAX_FRAMES, ScheduledFault};
 use crate::physics::{
     DriveCommand, DriveCommands, DriveMode, MuscleSet, ParamsError, Plant, PlantOutputs,
-    PlantParams,
+    PlantParams, validation::SETTLE_S,
 };
 
 /// The emulated drives' internal control cycle, s. **CHOICE**: servo drives close their current
@@ -49,10 +49,15 @@ pub struct MachineConfig {
     pub instrument: bool,
     /// Faults scheduled from the start.
     pub faults: Vec<ScheduledFault>,
+    /// How long the subject lies on the machine before it is switched on, s: the physics
+    /// settles from the model's initial condition with the table free and joint B held
+    /// ([`Plant::settle`]), so the first trial does not start in that transient. 0: none.
+    pub presettle_s: f64,
 }
 
 impl MachineConfig {
-    /// The built-in bus map, the default subject, seed 1, the instrument on, no faults.
+    /// The built-in bus map, the default subject, seed 1, the instrument on, no faults, the
+    /// paper's 2 s of settling ([`SETTLE_S`]).
     pub fn new(params: PlantParams) -> Self {
         Self {
             busmap: BusMap::builtin(),
@@ -61,6 +66,7 @@ impl MachineConfig {
             sensor: SensorModel::default(),
             instrument: true,
             faults: vec![],
+            presettle_s: SETTLE_S,
         }
     }
 }
@@ -80,7 +86,13 @@ pub enum MachineError {
     /// A scheduled fault names nothing.
     #[error(transparent)]
     Fault(#[from] FaultError),
+    /// The settling time before power-on is not a time.
+    #[error("settling time {0} s is not within 0..={MAX_PRESETTLE_S} s")]
+    Presettle(f64),
 }
+
+/// The longest settling before power-on, s (ten minutes on the table).
+pub const MAX_PRESETTLE_S: f64 = 600.0;
 
 /// Which emulated node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -202,7 +214,13 @@ impl SimMachine {
             tpdo_cobs.insert(r, cobs);
         }
         let sync_period = Duration::from_millis(u64::from(map.master.sync_period_ms.max(1)));
-        let plant = Plant::new(config.params.clone())?;
+        if !(0.0..=MAX_PRESETTLE_S).contains(&config.presettle_s) {
+            return Err(MachineError::Presettle(config.presettle_s));
+        }
+        let mut plant = Plant::new(config.params.clone())?;
+        if config.presettle_s > 0.0 {
+            plant.settle(config.presettle_s);
+        }
         let outputs = *plant.outputs();
         let mut m = Self {
             plant,

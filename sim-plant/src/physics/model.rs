@@ -709,6 +709,33 @@ impl Plant {
         self.evaluate(None);
     }
 
+    /// Let the subject lie still for `seconds` as before the paper's ramp (sect. 2.5.11,
+    /// 2.5.12): table A free (M_A = 0), joint B held where it is, so that the energy left in the
+    /// initial condition is dissipated and what follows starts near equilibrium.
+    pub fn settle(&mut self, seconds: f64) -> &PlantOutputs {
+        if !(seconds.is_finite() && seconds > 0.0) {
+            return &self.out;
+        }
+        let commands = DriveCommands {
+            a: DriveCommand {
+                mode: DriveMode::Torque { torque_nm: 0.0 },
+                max_torque_nm: self.p.drive_a.peak_torque_nm,
+            },
+            b: DriveCommand {
+                mode: DriveMode::Position {
+                    angle_deg: self.out.angle_b_deg,
+                },
+                max_torque_nm: self.p.drive_b.peak_torque_nm,
+            },
+        };
+        let period_s = super::validation::SAMPLE_PERIOD_S;
+        let steps = (seconds / period_s).round().max(0.0) as usize;
+        for _ in 0..steps {
+            self.step(&commands, period_s);
+        }
+        &self.out
+    }
+
     /// Advance by `period_s` with equal inner sub-steps no longer than the configured maximum,
     /// holding `commands` over the period. Returns the outputs at the end.
     pub fn step(&mut self, commands: &DriveCommands, period_s: f64) -> &PlantOutputs {
