@@ -830,3 +830,50 @@ fn drive_config(
         ..d
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn machine(presettle_s: f64) -> Result<SimMachine, MachineError> {
+        SimMachine::new(MachineConfig {
+            presettle_s,
+            ..MachineConfig::new(PlantParams::default())
+        })
+    }
+
+    #[test]
+    fn the_subject_is_switched_on_settled() {
+        let settled = machine(SETTLE_S).unwrap();
+        let s = settled.outputs();
+        // Settled: the neutral lumbar posture (sect. 2.5.3, -25.6 deg), the table at rest.
+        assert!(
+            (s.lumbar_angle_deg + 25.6).abs() < 0.3,
+            "{}",
+            s.lumbar_angle_deg
+        );
+        assert!(s.velocity_a_deg_s.abs() < 0.5, "{}", s.velocity_a_deg_s);
+        // One more SYNC period of the table free: the settled subject hardly moves, the raw
+        // initial condition does (the transient the settling removes).
+        let drift = |presettle_s: f64| {
+            let mut m = machine(presettle_s).unwrap();
+            let before = m.outputs().lumbar_angle_deg;
+            for _ in 0..10 {
+                m.plant.step(&DriveCommands::FREE, 0.02);
+            }
+            (m.plant.outputs().lumbar_angle_deg - before).abs()
+        };
+        assert!(drift(SETTLE_S) < 0.1, "settled drift {}", drift(SETTLE_S));
+        assert!(drift(0.0) > 0.5, "raw drift {}", drift(0.0));
+    }
+
+    #[test]
+    fn a_settling_time_that_is_not_a_time_is_refused() {
+        for bad in [-1.0, f64::NAN, f64::INFINITY, MAX_PRESETTLE_S + 1.0] {
+            assert!(
+                matches!(machine(bad), Err(MachineError::Presettle(_))),
+                "{bad}"
+            );
+        }
+    }
+}
