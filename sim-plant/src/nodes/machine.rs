@@ -853,7 +853,7 @@ mod tests {
             s.lumbar_angle_deg
         );
         assert!(s.velocity_a_deg_s.abs() < 0.5, "{}", s.velocity_a_deg_s);
-        // One more SYNC period of the table free: the settled subject hardly moves, the raw
+        // 0.2 s more with the table free: the settled subject hardly moves, the raw
         // initial condition does (the transient the settling removes).
         let drift = |presettle_s: f64| {
             let mut m = machine(presettle_s).unwrap();
