@@ -15,6 +15,7 @@ fn check_folder(dir: &Path, protocol: &str) -> protocols::analysis::trial::Sampl
     assert_eq!(meta["plant"], "simulated");
     assert_eq!(meta["protocol"], protocol);
     assert_eq!(meta["outcome"], "completed");
+    assert_eq!(meta["timing"], "lock-step", "{meta}");
     assert!(
         meta["sync_pulse_wall_s"].is_number() || protocol == "idle",
         "{meta}"
@@ -209,6 +210,16 @@ fn a_paced_run_is_the_lockstep_run_at_50_cycles_per_second() {
             .find_map(|l| l.strip_prefix("tbm: ")?.split_once(" cycles, "))
             .and_then(|(n, _)| n.parse().ok())
             .unwrap_or_else(|| panic!("no cycle count in:\n{}", r.stderr));
+        let meta = std::fs::read_to_string(r.trials[0].0.join("trial.json")).unwrap();
+        let timing = if paced {
+            "paced lock-step"
+        } else {
+            "lock-step"
+        };
+        assert!(
+            meta.contains(&format!("\"timing\": \"{timing}\"")),
+            "{meta}"
+        );
         let text = std::fs::read_to_string(r.trials[0].0.join("samples.csv")).unwrap();
         (text, cycles, wall, r.stderr)
     };

@@ -57,6 +57,11 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
     (q(0.5), q(0.99), q(1.0))
 }
 
+/// The bench measures the real-time loop.
+const TIMING: Timing = Timing::RealTime {
+    collect: Duration::from_millis(15),
+};
+
 /// Run the loop for `seconds` in real time on the embedded plant and print the numbers.
 pub fn run(seconds: f64) -> anyhow::Result<()> {
     let url = format!("virtual:lb{}", std::process::id() % 100_000);
@@ -69,6 +74,7 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
         bus_url: url.clone(),
         bus_iface: "bench".into(),
         sim_columns: controller::bridge::sim_columns(&map),
+        timing: TIMING,
     };
     let executor = Executor::new(Limits::default(), settings, Presence::Headless)
         .map_err(anyhow::Error::msg)?;
@@ -91,9 +97,7 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
         };
         let l = CycleLoop {
             period: Duration::from_millis(20),
-            timing: Timing::RealTime {
-                collect: Duration::from_millis(15),
-            },
+            timing: TIMING,
         };
         let report = l.run(bus.as_mut(), &mut control, &mut h, &stop);
         (setup, report, h)

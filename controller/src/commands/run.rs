@@ -249,12 +249,23 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         .parse::<BusUrl>()
         .map(|u| u.name().to_string())
         .unwrap_or_default();
+    let timing = if lockstep {
+        Timing::LockStep {
+            guard: Duration::from_secs(2),
+            paced,
+        }
+    } else {
+        Timing::RealTime {
+            collect: Duration::from_millis(15),
+        }
+    };
     let settings = TrialSettings {
         out_dir: args.out.clone(),
         simulated: plant.simulated,
         bus_url: plant.url.clone(),
         bus_iface,
         sim_columns: controller::bridge::sim_columns(&map),
+        timing,
     };
     let token = SessionToken::create(&args.instance)?;
     let server = CommandServer::create(&args.instance, token)?;
@@ -315,16 +326,6 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             ..Default::default()
         },
     )?;
-    let timing = if lockstep {
-        Timing::LockStep {
-            guard: Duration::from_secs(2),
-            paced,
-        }
-    } else {
-        Timing::RealTime {
-            collect: Duration::from_millis(15),
-        }
-    };
     // One cycle per SYNC of the bus map (50 Hz, paper sect. 2.3.1).
     let sync_period = Duration::from_millis(u64::from(map.master.sync_period_ms.max(1)));
     let loop_stop = Arc::new(AtomicBool::new(false));

@@ -89,6 +89,7 @@ impl Executor {
         let supervisor = Supervisor::new(limits).map_err(|e| e.to_string())?;
         let mut live = LiveState {
             simulated: u8::from(settings.simulated),
+            timing: settings.timing.code(),
             bus: crate::ipc::Text::new(&settings.bus_url),
             ..LiveState::default()
         };

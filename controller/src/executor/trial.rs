@@ -6,6 +6,7 @@ use protocols::protocol::ProtocolSpec;
 
 use crate::{
     recorder::{Record, Recorder, RecorderFault, RecorderOptions, TrialMeta, timestamp},
+    rt::Timing,
     safety::Limits,
 };
 
@@ -39,6 +40,8 @@ pub struct TrialSettings {
     /// The `sim_` columns of `samples.csv` (the bus map's simulation-only values; empty cells
     /// on hardware).
     pub sim_columns: Vec<String>,
+    /// How the loop keeps time (real time, lock-step, paced lock-step).
+    pub timing: Timing,
 }
 
 /// A trial being recorded.
@@ -98,6 +101,7 @@ impl RunningTrial {
             .into(),
             software_version: concat!("tbm ", env!("CARGO_PKG_VERSION")).into(),
             bus: settings.bus_url.clone(),
+            timing: settings.timing.name().into(),
             start_time: timestamp::rfc3339_utc(now),
             ..TrialMeta::default()
         };

@@ -70,6 +70,9 @@ pub struct LiveState {
     pub operator_watchdog_cycles: u32,
     /// 1 = simulated plant, 0 = hardware.
     pub simulated: u8,
+    /// How the loop keeps time ([`crate::rt::Timing::code`]: 0 real time, 1 lock-step, 2
+    /// paced lock-step).
+    pub timing: u8,
     /// 0 armed, 1 warning, 2 tripped.
     pub safety: u8,
     /// 0 booting, 1 configuring, 2 ready, 3 failed.
@@ -120,6 +123,7 @@ impl Default for LiveState {
             repetitions_total: 0,
             operator_watchdog_cycles: 0,
             simulated: 0,
+            timing: 0,
             safety: 0,
             connection: 0,
             drive_status: [255; 2],

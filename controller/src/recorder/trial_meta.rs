@@ -19,6 +19,10 @@ pub struct TrialMeta {
     pub software_version: String,
     /// The bus URL.
     pub bus: String,
+    /// How the loop kept time: `real time`, `lock-step` or `paced lock-step` (empty in folders
+    /// written before it was recorded).
+    #[serde(default)]
+    pub timing: String,
     /// Start, RFC 3339 UTC.
     pub start_time: String,
     /// Wall-clock time of the sync pulse, s since the epoch, once raised.

@@ -51,6 +51,38 @@ pub enum Timing {
     },
 }
 
+impl Timing {
+    /// Lock-step (paced or not): the cycle's time is virtual, wall-clock overruns do not exist.
+    pub fn is_lockstep(&self) -> bool {
+        matches!(self, Self::LockStep { .. })
+    }
+
+    /// How the loop keeps time, for `trial.json` and the operator's status bar.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::RealTime { .. } => "real time",
+            Self::LockStep { paced: false, .. } => "lock-step",
+            Self::LockStep { paced: true, .. } => "paced lock-step",
+        }
+    }
+
+    /// [`Self::name`] as [`crate::ipc::LiveState::timing`]'s code.
+    pub fn code(&self) -> u8 {
+        match self {
+            Self::RealTime { .. } => TIMING_REAL_TIME,
+            Self::LockStep { paced: false, .. } => TIMING_LOCKSTEP,
+            Self::LockStep { paced: true, .. } => TIMING_PACED_LOCKSTEP,
+        }
+    }
+}
+
+/// [`Timing::code`] of real time.
+pub const TIMING_REAL_TIME: u8 = 0;
+/// [`Timing::code`] of lock-step.
+pub const TIMING_LOCKSTEP: u8 = 1;
+/// [`Timing::code`] of paced lock-step.
+pub const TIMING_PACED_LOCKSTEP: u8 = 2;
+
 /// What the handler learns about a cycle besides the sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CycleInfo {
@@ -159,7 +191,7 @@ impl CycleLoop {
         let mut report = LoopReport::default();
         let mut cycle: u64 = 0;
         let mut degraded = false;
-        let lockstep = matches!(self.timing, Timing::LockStep { .. });
+        let lockstep = self.timing.is_lockstep();
         let virtual_now = |k: u64| self.period * (k as u32);
         control.start(if lockstep {
             Duration::ZERO

@@ -7,6 +7,9 @@ mod pacer;
 mod thread;
 
 pub use clock::{Clock, ManualClock, MonotonicClock};
-pub use cycle_loop::{CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, Timing};
+pub use cycle_loop::{
+    CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, TIMING_LOCKSTEP,
+    TIMING_PACED_LOCKSTEP, TIMING_REAL_TIME, Timing,
+};
 pub use pacer::{Pacer, Wake};
 pub use thread::{RtSetup, spawn_rt};

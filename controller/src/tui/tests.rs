@@ -209,6 +209,32 @@ P pause | R resume | Q quit
     );
 }
 
+/// The loop's line says how it keeps time: overruns in real time only; in lock-step (paced or
+/// not) none can happen and the bar names the mode instead, the trip banner still fitting 80.
+#[test]
+fn the_status_bar_names_a_lockstep_loop_instead_of_its_overruns() {
+    for (timing, word) in [
+        (crate::rt::TIMING_REAL_TIME, "loop: overruns 7 incomplete 1"),
+        (crate::rt::TIMING_LOCKSTEP, "loop: lock-step incomplete 1"),
+        (
+            crate::rt::TIMING_PACED_LOCKSTEP,
+            "loop: paced lock-step incomplete 1",
+        ),
+    ] {
+        let mut a = app();
+        let s = LiveState {
+            timing,
+            overruns: 7,
+            ..tripped(400)
+        };
+        a.handle_state(&s, s.t_s);
+        let screen = render(&a, 80, 24);
+        let line = screen.lines().nth(2).unwrap_or_default();
+        assert!(line.contains(word), "{timing}: {line}");
+        assert!(line.ends_with("controller: answering"), "fits 80: {line}");
+    }
+}
+
 #[test]
 fn snapshot_live_120x32() {
     let a = app_with_cycle(5000);

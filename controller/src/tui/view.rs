@@ -13,6 +13,7 @@ use super::history::phase;
 use super::plot::{Plot, Series, axis_label};
 use super::trials::quantity_label;
 use crate::ipc::LiveState;
+use crate::rt::{TIMING_LOCKSTEP, TIMING_PACED_LOCKSTEP};
 use crate::safety::TORQUE_A_HARD_MAX_NM;
 
 /// The window of the torque-over-time chart, s.
@@ -172,8 +173,8 @@ fn draw_status(frame: &mut Frame, area: Rect, app: &App) {
                 Span::raw("SAFETY "),
                 Span::styled(format!(" {} ", safety_word(s.safety)), safety_style),
                 Span::raw(format!(
-                    "  loop: overruns {} incomplete {}  {}",
-                    s.overruns,
+                    "  loop: {} incomplete {}  {}",
+                    loop_timing(s),
                     s.incomplete_cycles,
                     link_text(&app.link)
                 )),
@@ -194,6 +195,16 @@ fn draw_status(frame: &mut Frame, area: Rect, app: &App) {
     }
     lines.push(banner(app, stale, usize::from(area.width)));
     frame.render_widget(Paragraph::new(lines), area);
+}
+
+/// The loop's timing in the status bar: overruns exist in real time only (lock-step time is
+/// virtual, so none is counted there, and the bar says so).
+fn loop_timing(s: &LiveState) -> String {
+    match s.timing {
+        TIMING_LOCKSTEP => "lock-step".to_string(),
+        TIMING_PACED_LOCKSTEP => "paced lock-step".to_string(),
+        _ => format!("overruns {}", s.overruns),
+    }
 }
 
 fn link_text(link: &Link) -> String {
