@@ -1261,11 +1261,33 @@ impl Plant {
         let (m, bias) = self.machine_mass_bias();
         let (fa, fb) = self.gear_friction();
         let rhs = [
-            self.qgen[0] + self.drives[0].torque - fa - bias[0],
+            self.qgen[0] + self.drives[0].torque - fa - bias[0] + self.end_stop_torque_a(),
             self.qgen[1] + self.drives[1].torque - fb - bias[1],
             self.qgen[2] - bias[2],
         ];
         self.qdd = solve3(&m, rhs);
+    }
+
+    /// Torque of axis A's end stops on the lever, N m: a buffer spring beyond a stop (and its
+    /// damper while compressed, if dissipation is on); zero inside the range.
+    fn end_stop_torque_a(&self) -> f64 {
+        let mc = &self.p.machine;
+        let deg = core::f64::consts::PI / 180.0;
+        let [lo, hi] = mc.end_stop_a_deg.map(|a| a * deg);
+        let q = self.q[0];
+        let into = if q < lo {
+            lo - q
+        } else if q > hi {
+            hi - q
+        } else {
+            return 0.0;
+        };
+        let damping = if self.damping {
+            mc.end_stop_damping_nms_per_rad * self.qd[0]
+        } else {
+            0.0
+        };
+        mc.end_stop_stiffness_nm_per_rad * into - damping
     }
 
     /// Viscous gear friction of drives A and B at the current velocities, N m.
@@ -1940,6 +1962,30 @@ mod tests {
                 "{name}: {o:?}"
             );
         }
+    }
+
+    /// Driven hard into extension (-60 N m on axis A, the subject on the table), the lever comes
+    /// to rest on the lower end stop's buffer, a few degrees into it, instead of swinging on;
+    /// inside the range the stops do nothing.
+    #[test]
+    fn axis_a_comes_to_rest_on_its_end_stop() {
+        let p = PlantParams::default();
+        let [lo, _] = p.machine.end_stop_a_deg;
+        let mut plant = Plant::new(p).expect("default plant");
+        assert_eq!(plant.end_stop_torque_a(), 0.0, "inside the range");
+        let b = hold_b(&plant);
+        let mut lowest = f64::INFINITY;
+        for _ in 0..200 {
+            let o = plant.step(&DriveCommands { a: torque_a(-60.0), b }, 0.02);
+            lowest = lowest.min(o.angle_a_deg);
+        }
+        let o = plant.outputs();
+        assert!(lowest < lo, "the lever reached the stop: lowest {lowest} deg");
+        assert!(lowest > lo - 5.0, "the buffer holds it: lowest {lowest} deg");
+        assert!(o.velocity_a_deg_s.abs() < 1.0, "at rest: {o:?}");
+        // At rest the buffer carries (part of, with the subject) the drive's torque.
+        let held = plant.end_stop_torque_a();
+        assert!(held > 0.0 && held <= 60.0 + 1e-6, "the buffer pushes back: {held} N m");
     }
 
     #[test]

@@ -225,6 +225,37 @@ impl PlantParams {
                 });
             }
         }
+        let mc = &self.machine;
+        let [lo, hi] = mc.end_stop_a_deg;
+        if !(lo.is_finite()
+            && hi.is_finite()
+            && lo < mc.initial_phi_a_deg
+            && mc.initial_phi_a_deg < hi)
+        {
+            return Err(ParamsError::OutOfRange {
+                name: "machine.end_stop_a_deg",
+                value: lo,
+                why: "needs finite stops, lowest < initial_phi_a_deg < highest",
+            });
+        }
+        for (name, value) in [
+            (
+                "machine.end_stop_stiffness_nm_per_rad",
+                mc.end_stop_stiffness_nm_per_rad,
+            ),
+            (
+                "machine.end_stop_damping_nms_per_rad",
+                mc.end_stop_damping_nms_per_rad,
+            ),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ParamsError::OutOfRange {
+                    name,
+                    value,
+                    why: "must be finite and >= 0",
+                });
+            }
+        }
         Ok(())
     }
 }
@@ -751,6 +782,14 @@ pub struct MachineParams {
     pub gear_viscous_a_nms_per_rad: f64,
     /// Viscous gear friction of drive B, N m s/rad. CHOICE.
     pub gear_viscous_b_nms_per_rad: f64,
+    /// Mechanical end stops of axis A (lowest, highest phi_A), deg: rubber buffers beyond the
+    /// controller's machine range (-120..0 deg, `safety::Limits`). CHOICE.
+    pub end_stop_a_deg: [f64; 2],
+    /// Stiffness of an end stop's buffer, N m/rad. CHOICE.
+    pub end_stop_stiffness_nm_per_rad: f64,
+    /// Damping of an end stop's buffer while compressed, N m s/rad. CHOICE: about critical for
+    /// the table and a subject.
+    pub end_stop_damping_nms_per_rad: f64,
 }
 
 impl Default for MachineParams {
@@ -770,6 +809,9 @@ impl Default for MachineParams {
             drive_inertia_b_kgm2: 0.2,
             gear_viscous_a_nms_per_rad: 0.0,
             gear_viscous_b_nms_per_rad: 0.0,
+            end_stop_a_deg: [-130.0, 10.0],
+            end_stop_stiffness_nm_per_rad: 5000.0,
+            end_stop_damping_nms_per_rad: 250.0,
         }
     }
 }
