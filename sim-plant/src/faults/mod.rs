@@ -508,8 +508,15 @@ mod tests {
     #[test]
     fn example_scenario_parses() {
         let s = Scenario::from_toml(include_str!("example-scenario.toml")).unwrap();
-        assert_eq!(s.faults.len(), 4);
+        assert_eq!(s.faults.len(), 5);
         assert_eq!(s.faults[3].fault.kind(), "drive-fault");
+        assert_eq!(
+            s.faults[4].fault,
+            Fault::Reboot {
+                node: "instrument".into()
+            }
+        );
+        assert!(s.faults[4].fault.is_one_shot());
         assert!(Scenario::from_toml("[[fault]]\nkind = \"silence\"\nnode = 3\n").is_err());
     }
 

@@ -1976,16 +1976,31 @@ mod tests {
         let b = hold_b(&plant);
         let mut lowest = f64::INFINITY;
         for _ in 0..200 {
-            let o = plant.step(&DriveCommands { a: torque_a(-60.0), b }, 0.02);
+            let o = plant.step(
+                &DriveCommands {
+                    a: torque_a(-60.0),
+                    b,
+                },
+                0.02,
+            );
             lowest = lowest.min(o.angle_a_deg);
         }
         let o = plant.outputs();
-        assert!(lowest < lo, "the lever reached the stop: lowest {lowest} deg");
-        assert!(lowest > lo - 5.0, "the buffer holds it: lowest {lowest} deg");
+        assert!(
+            lowest < lo,
+            "the lever reached the stop: lowest {lowest} deg"
+        );
+        assert!(
+            lowest > lo - 5.0,
+            "the buffer holds it: lowest {lowest} deg"
+        );
         assert!(o.velocity_a_deg_s.abs() < 1.0, "at rest: {o:?}");
         // At rest the buffer carries (part of, with the subject) the drive's torque.
         let held = plant.end_stop_torque_a();
-        assert!(held > 0.0 && held <= 60.0 + 1e-6, "the buffer pushes back: {held} N m");
+        assert!(
+            held > 0.0 && held <= 60.0 + 1e-6,
+            "the buffer pushes back: {held} N m"
+        );
     }
 
     #[test]
