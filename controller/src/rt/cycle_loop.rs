@@ -25,7 +25,7 @@ use firmware_bridge::{
 };
 use protocols::Sample;
 
-use super::{Clock, MonotonicClock, Pacer};
+use super::{Clock, MonotonicClock, Pacer, Wake};
 use crate::bridge::SimValues;
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 
@@ -148,6 +148,16 @@ pub struct LoopReport {
     pub pace_slips: u64,
 }
 
+/// Sleep until the pacer's next deadline and account for the wake-up.
+fn wait_for_deadline(pacer: &mut Pacer, clock: &MonotonicClock) -> Wake {
+    let deadline = pacer.next_deadline();
+    let t = clock.now();
+    if deadline > t {
+        std::thread::sleep(deadline - t);
+    }
+    pacer.woke(clock.now())
+}
+
 fn wall_now() -> Duration {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -203,24 +213,14 @@ impl CycleLoop {
             // 1. Wake at the deadline.
             let (now, missed, lateness) = match self.timing {
                 Timing::RealTime { .. } => {
-                    let deadline = pacer.next_deadline();
-                    let t = clock.now();
-                    if deadline > t {
-                        std::thread::sleep(deadline - t);
-                    }
-                    let w = pacer.woke(clock.now());
+                    let w = wait_for_deadline(&mut pacer, &clock);
                     (clock.now(), w.missed, w.lateness)
                 }
                 Timing::LockStep { paced, .. } => {
                     if paced {
                         // Wall time only sets when the cycle starts; a late wake-up is not an
                         // overrun of the simulation (its time is virtual), so none is reported.
-                        let deadline = pacer.next_deadline();
-                        let t = clock.now();
-                        if deadline > t {
-                            std::thread::sleep(deadline - t);
-                        }
-                        pacer.woke(clock.now());
+                        wait_for_deadline(&mut pacer, &clock);
                     }
                     (virtual_now(cycle), 0, Duration::ZERO)
                 }
