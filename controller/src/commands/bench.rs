@@ -35,11 +35,15 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 0)]
         spin_us: u64,
     },
-    /// The real-time loop on the embedded plant: wake-up lateness and last PDO to RPDOs.
+    /// The real-time loop on the embedded plant: wake-up lateness and last PDO to RPDOs; with
+    /// `--paced`, the paced lock-step's rate and cycle intervals instead.
     Loop {
         /// Seconds to run.
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
+        /// Paced lock-step (as `tbm` in a terminal runs the simulated plant).
+        #[arg(long)]
+        paced: bool,
     },
     /// This machine's own scheduling gaps: a thread spinning on the clock, at real-time priority
     /// where granted; the floor under every latency the other benches measure.
@@ -66,7 +70,7 @@ pub enum BenchCommand {
 /// Run a benchmark.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
-        BenchCommand::Loop { seconds } => super::bench_loop::run(seconds),
+        BenchCommand::Loop { seconds, paced } => super::bench_loop::run(seconds, paced),
         BenchCommand::Machine { seconds, normal } => super::bench_machine::run(seconds, normal),
         BenchCommand::BusPeer { bus, spin_us } => {
             let mut b = bus::open(

@@ -1,8 +1,9 @@
-//! `tbm bench loop`: the real-time loop against the embedded plant, measured.
+//! `tbm bench loop`: the real-time loop against the embedded plant, measured; `--paced`: the
+//! paced lock-step's rate and the wall time between its cycles.
 
 use std::{
     sync::{Arc, atomic::AtomicBool},
-    time::Duration,
+    time::{Duration, Instant},
 };
 
 use controller::{
@@ -25,10 +26,13 @@ struct Measured {
     cycles_left: u64,
     lateness_us: Vec<f64>,
     pdo_to_rpdo_us: Vec<f64>,
+    /// Wall time at each cycle's decision.
+    decided_at: Vec<Instant>,
 }
 
 impl CycleHandler for Measured {
     fn on_cycle(&mut self, sample: &Sample, info: &CycleInfo) -> Decision {
+        self.decided_at.push(Instant::now());
         self.inner.on_cycle(sample, info)
     }
     fn on_frame(&mut self, wall: Duration, frame: &CanFrame) {
@@ -57,15 +61,20 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
     (q(0.5), q(0.99), q(1.0))
 }
 
-/// The bench measures the real-time loop.
-const TIMING: Timing = Timing::RealTime {
-    collect: Duration::from_millis(15),
-};
-
 /// Run the loop for `seconds` in real time on the embedded plant and print the numbers.
-pub fn run(seconds: f64) -> anyhow::Result<()> {
+pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
+    let timing = if paced {
+        Timing::LockStep {
+            guard: Duration::from_secs(2),
+            paced: true,
+        }
+    } else {
+        Timing::RealTime {
+            collect: Duration::from_millis(15),
+        }
+    };
     let url = format!("virtual:lb{}", std::process::id() % 100_000);
-    let plant = EmbeddedPlant::start(&url, false, "default").map_err(anyhow::Error::msg)?;
+    let plant = EmbeddedPlant::start(&url, paced, "default").map_err(anyhow::Error::msg)?;
     let map = BusMap::builtin();
     let mut control = Control::new(&map, true)?;
     let settings = TrialSettings {
@@ -74,7 +83,7 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
         bus_url: url.clone(),
         bus_iface: "bench".into(),
         sim_columns: controller::bridge::sim_columns(&map),
-        timing: TIMING,
+        timing,
     };
     let executor = Executor::new(Limits::default(), settings, Presence::Headless)
         .map_err(anyhow::Error::msg)?;
@@ -88,16 +97,17 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
     )?;
     let cycles = (seconds * 50.0).round().max(10.0) as u64;
     let stop = Arc::new(AtomicBool::new(false));
-    let rt = spawn_rt("tbm-rt-bench", true, 80, move |setup| {
+    let rt = spawn_rt("tbm-rt-bench", !paced, 80, move |setup| {
         let mut h = Measured {
             inner: executor,
             cycles_left: cycles,
             lateness_us: Vec::with_capacity(cycles as usize),
             pdo_to_rpdo_us: Vec::with_capacity(cycles as usize),
+            decided_at: Vec::with_capacity(cycles as usize),
         };
         let l = CycleLoop {
             period: Duration::from_millis(20),
-            timing: TIMING,
+            timing,
         };
         let report = l.run(bus.as_mut(), &mut control, &mut h, &stop);
         (setup, report, h)
@@ -107,6 +117,33 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("the loop thread panicked"))?;
     let report = report?;
     drop(plant);
+    let mut interval_ms: Vec<f64> = h
+        .decided_at
+        .windows(2)
+        .map(|w| (w[1] - w[0]).as_secs_f64() * 1e3)
+        .collect();
+    let span_s = match (h.decided_at.first(), h.decided_at.last()) {
+        (Some(a), Some(b)) => (*b - *a).as_secs_f64(),
+        _ => f64::NAN,
+    };
+    let rate_hz = (h.decided_at.len().saturating_sub(1)) as f64 / span_s;
+    let (i50, i99, imax) = quantiles(&mut interval_ms);
+    if paced {
+        println!(
+            "tbm bench loop --paced: {} cycles of paced lock-step on the embedded plant ({})",
+            report.cycles,
+            setup.describe()
+        );
+        println!("  rate {rate_hz:6.2} cycles/s of wall time   (aim 50, never more)");
+        println!(
+            "  between decisions     p50 {i50:8.2} ms  p99 {i99:8.2} ms  max {imax:8.2} ms   (aim: 20 ms)"
+        );
+        println!(
+            "  cycles started a period or more late {}, incomplete cycles {} (lock-step: no overruns)",
+            report.pace_slips, report.incomplete_cycles
+        );
+        return Ok(());
+    }
     let (l50, l99, lmax) = quantiles(&mut h.lateness_us);
     let (p50, p99, pmax) = quantiles(&mut h.pdo_to_rpdo_us);
     println!(
@@ -120,6 +157,9 @@ pub fn run(seconds: f64) -> anyhow::Result<()> {
     println!(
         "  last PDO -> RPDOs out p50 {p50:8.1} us  p99 {p99:8.1} us  max {pmax:8.1} us   ({} complete cycles; aim p99 < 100 us)",
         h.pdo_to_rpdo_us.len()
+    );
+    println!(
+        "  between decisions     p50 {i50:8.2} ms  p99 {i99:8.2} ms  max {imax:8.2} ms   (rate {rate_hz:.2} Hz)"
     );
     println!(
         "  overruns {} ({} cycles missed), incomplete cycles {}",
