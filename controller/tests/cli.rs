@@ -108,3 +108,26 @@ fn a_bus_log_that_is_not_on_the_reference_bus_disagrees() {
     assert!(err.contains("DISAGREES") && err.contains("201#04"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `tbm bench loop --paced` runs and prints its numbers; the paced loop is never faster than 50
+/// cycles per second of wall time (it sleeps to each deadline: an upper bound, not a latency).
+#[test]
+fn the_paced_loop_bench_prints_a_rate_of_at_most_50_per_second() {
+    let root = std::env::temp_dir().join(format!("tbm-cli-pace-{}", std::process::id()));
+    let out = tbm()
+        .args(["bench", "loop", "--paced", "--seconds", "1"])
+        .env("TBM_IPC_ROOT", &root)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&root);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let rate: f64 = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("rate "))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("no rate in:\n{text}"));
+    assert!(rate > 0.0 && rate <= 50.5, "rate {rate}\n{text}");
+    assert!(text.contains("between decisions"), "{text}");
+}
