@@ -168,9 +168,25 @@ fn bus_noise_and_a_silent_instrument_do_not_stop_a_run() {
         ],
     )
     .unwrap();
-    let dir = run(&rig, "protocol = \"idle\"\nduration_s = 3.0\n", &[]);
+    let file = write_file(
+        &rig.out,
+        "protocol.toml",
+        "protocol = \"idle\"\nduration_s = 3.0\n",
+    );
+    let r = rig.run_tbm(&[file.as_str(), "--subject", "s01"]).unwrap();
+    assert!(r.success, "tbm run failed:\n{}", r.stderr);
+    let dir = r.trials[0].0.clone();
     let s = check_folder(&dir, "idle");
     assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    // 2,500 babbled frames and 50 unknown ones: the first 10 are named in the log, the rest
+    // counted once a second (a babbling node cannot flood the log or slow the loop with it).
+    let named = r.stderr.matches("unknown COB-ID").count();
+    assert!(named <= 10, "{named} frames named one by one");
+    assert!(
+        r.stderr.contains("more frames not understood"),
+        "{}",
+        r.stderr
+    );
     let sim = sim_columns(&dir);
     assert_eq!(sim.len(), 3);
     let empty: Vec<usize> = (0..s.t_s.len())

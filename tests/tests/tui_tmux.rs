@@ -162,7 +162,8 @@ fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
     let trials = out.join("trials");
     let bus = format!("virtual:e2e{}", std::process::id() % 100_000);
     let instance = format!("e2e{}", std::process::id());
-    // The presence watchdog at 5 s of cycles: the UI's presence is not delayed by tmux polls.
+    // The presence watchdog at 250 cycles (5 s paced): a UI slowed by the test's tmux polling
+    // is not taken for absent.
     let limits = write_file(&out, "limits.toml", "operator_watchdog_cycles = 250\n");
     let _sim = start_plant(&root, &bus, &["--lockstep"]).unwrap();
     let log = out.join("controller.log");

@@ -83,9 +83,24 @@ pub enum ControlEvent {
         /// Why.
         reason: String,
     },
-    /// A frame that was not understood (kept for the log; the bus log has the frame).
+    /// A frame that was not understood (kept for the log; the bus log has the frame). Only the
+    /// first [`UNKNOWN_FRAMES_NAMED`] are named; after them, [`ControlEvent::UnknownFrames`].
     Unknown(String),
+    /// More frames were not understood since the last report (a babbling node must not flood
+    /// the log or cost the loop an allocation per frame): reported at most once a second.
+    UnknownFrames {
+        /// Since the last report.
+        since_last: u64,
+        /// Since the start.
+        total: u64,
+    },
 }
+
+/// Frames not understood that are named one by one before they are only counted.
+pub const UNKNOWN_FRAMES_NAMED: u64 = 10;
+
+/// Cycles between two counts of frames not understood (1 s at 50 Hz).
+const UNKNOWN_REPORT_CYCLES: u64 = 50;
 
 const DRIVES: [&str; 2] = ["drive_a", "drive_b"];
 /// The nodes that are not drives and get a start-up (0x1017) when on the bus.
@@ -116,6 +131,10 @@ pub struct Control {
     started: bool,
     /// The cycle's SYNC went out with the nodes operational, so its PDOs are due.
     awaiting_pdos: bool,
+    /// Frames not understood: since the start, as of the last report, and the cycle of that.
+    unknown_total: u64,
+    unknown_reported: u64,
+    unknown_report_cycle: u64,
 }
 
 impl Control {
@@ -161,6 +180,9 @@ impl Control {
             rpdo,
             started: false,
             awaiting_pdos: false,
+            unknown_total: 0,
+            unknown_reported: 0,
+            unknown_report_cycle: 0,
         })
     }
 
@@ -196,13 +218,27 @@ impl Control {
     /// A frame from the bus.
     pub fn handle_frame(&mut self, frame: &CanFrame, now: Duration) {
         if let Err(e) = self.master.handle_frame(frame, now) {
-            self.events.push_back(ControlEvent::Unknown(e.to_string()));
+            self.unknown_total += 1;
+            if self.unknown_total <= UNKNOWN_FRAMES_NAMED {
+                self.unknown_reported = self.unknown_total;
+                self.events.push_back(ControlEvent::Unknown(e.to_string()));
+            }
         }
         self.process(now);
     }
 
     /// Advance timers to `now`: at a cycle deadline this emits the SYNC. Starts a new sample.
     pub fn begin_cycle(&mut self, cycle: u64, now: Duration) {
+        if self.unknown_total > self.unknown_reported
+            && cycle >= self.unknown_report_cycle + UNKNOWN_REPORT_CYCLES
+        {
+            self.events.push_back(ControlEvent::UnknownFrames {
+                since_last: self.unknown_total - self.unknown_reported,
+                total: self.unknown_total,
+            });
+            self.unknown_reported = self.unknown_total;
+            self.unknown_report_cycle = cycle;
+        }
         self.master.handle_timeout(now);
         self.process(now);
         self.assembler.begin(cycle, now.as_secs_f64());

@@ -499,6 +499,11 @@ impl CycleHandler for Executor {
                     self.finished = true;
                 }
             }
+            ControlEvent::UnknownFrames { since_last, total } => {
+                tracing::info!(
+                    "{since_last} more frames not understood ({total} in all; bus.log has them)"
+                );
+            }
             ControlEvent::RestartFailed { node, reason } => {
                 tracing::warn!("node {node} rebooted and could not be started again: {reason}");
             }
