@@ -2,15 +2,21 @@
 //!
 //! Error frames are enabled and reported as [`BusEvent::Error`] with the decoded controller state
 //! (bus-off, error-passive, ...). On a kernel without CAN the open fails with
-//! [`BusErrorKind::Unsupported`] and a message naming the cause.
+//! [`BusErrorKind::Unsupported`] and a message naming the cause. The socket's receive buffer is
+//! sized for [`AttachOptions::queue_len`] frames, so a burst (a babbling node, the controller
+//! descheduled for 100 ms) waits in the kernel instead of being dropped there.
 
-use std::{io, time::Duration};
+use std::{io, os::fd::AsRawFd as _, time::Duration};
 
 use embedded_can::Frame as _;
 use socketcan::{CanSocket, Socket, SocketOptions};
 
 use super::{AttachOptions, Bus, BusError, BusErrorKind, BusEvent, BusStats};
 use crate::frame::{CanFrame, FrameKind};
+
+/// Receive-buffer bytes asked per frame of [`AttachOptions::queue_len`]: the kernel accounts a
+/// CAN frame's whole socket buffer (its truesize, several hundred bytes), not its 16 bytes.
+const RCVBUF_BYTES_PER_FRAME: usize = 1024;
 
 /// An open SocketCAN raw socket.
 pub struct SocketCanBus {
@@ -60,6 +66,16 @@ impl SocketCanBus {
             socket.set_recv_own_msgs(options.recv_own),
             "set recv_own_msgs",
         )?;
+        let wanted = options.queue_len.saturating_mul(RCVBUF_BYTES_PER_FRAME);
+        match set_receive_buffer(&socket, wanted) {
+            Ok(got) if got < wanted => tracing::info!(
+                "{url}: receive buffer {} KiB of the {} KiB asked (raise net.core.rmem_max)",
+                got / 1024,
+                wanted / 1024
+            ),
+            Ok(_) => {}
+            Err(e) => tracing::warn!("{url}: cannot size the receive buffer: {e}"),
+        }
         Ok(Self {
             url,
             socket,
@@ -67,6 +83,11 @@ impl SocketCanBus {
             timeout: None,
             stats: BusStats::default(),
         })
+    }
+
+    /// The socket's receive buffer as the kernel reports it, bytes.
+    pub fn receive_buffer_bytes(&self) -> io::Result<usize> {
+        receive_buffer(&self.socket)
     }
 
     fn io_error(&self, what: &str, e: &io::Error) -> BusError {
@@ -190,6 +211,49 @@ impl Bus for SocketCanBus {
     }
 }
 
+/// Ask for a receive buffer of `bytes` (beyond `net.core.rmem_max` where the process may,
+/// `SO_RCVBUFFORCE`); returns what the kernel granted.
+fn set_receive_buffer(socket: &CanSocket, bytes: usize) -> io::Result<usize> {
+    let value = libc::c_int::try_from(bytes).unwrap_or(libc::c_int::MAX);
+    let set = |option: libc::c_int| {
+        // SAFETY: the descriptor is an open socket owned by `socket`; the option value is a
+        // c_int whose size is passed with it.
+        unsafe {
+            libc::setsockopt(
+                socket.as_raw_fd(),
+                libc::SOL_SOCKET,
+                option,
+                std::ptr::from_ref(&value).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        }
+    };
+    if set(libc::SO_RCVBUFFORCE) != 0 && set(libc::SO_RCVBUF) != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    receive_buffer(socket)
+}
+
+/// `SO_RCVBUF` of `socket`, bytes.
+fn receive_buffer(socket: &CanSocket) -> io::Result<usize> {
+    let mut value: libc::c_int = 0;
+    let mut len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+    // SAFETY: as in `set_receive_buffer`; `value` and `len` are valid for the call.
+    let r = unsafe {
+        libc::getsockopt(
+            socket.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            std::ptr::from_mut(&mut value).cast(),
+            &mut len,
+        )
+    };
+    if r != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(usize::try_from(value).unwrap_or(0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -294,6 +358,47 @@ mod tests {
             peer.recv(Duration::from_secs(1)).unwrap(),
             Some(BusEvent::Frame(f))
         );
+    }
+
+    /// The receive buffer holds `queue_len` frames: a burst of 1,000 frames sent while the
+    /// receiver reads nothing all arrive (the kernel's default buffer holds some 200-300).
+    #[test]
+    fn a_burst_waits_in_the_socket_instead_of_being_dropped() {
+        let iface = match test_iface() {
+            Ok(i) => i,
+            Err(why) => return skip(&why),
+        };
+        let options = AttachOptions {
+            queue_len: 4096,
+            ..AttachOptions::default()
+        };
+        let mut rx = SocketCanBus::open(&iface, &options).unwrap();
+        let granted = rx.receive_buffer_bytes().unwrap();
+        // As root (the VM suite) the size is forced past net.core.rmem_max.
+        if std::env::var_os("TBM_REQUIRE_SOCKETCAN").is_some() {
+            assert!(granted >= 4096 * RCVBUF_BYTES_PER_FRAME, "{granted} bytes");
+        }
+        let mut tx = SocketCanBus::open(&iface, &AttachOptions::default()).unwrap();
+        const BURST: u16 = 1000;
+        for k in 0..BURST {
+            let f = CanFrame::std(0x300, &k.to_le_bytes()).unwrap();
+            loop {
+                match tx.send(&f) {
+                    Ok(()) => break,
+                    Err(e) if e.kind == BusErrorKind::TxQueueFull => {
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                    Err(e) => panic!("{e}"),
+                }
+            }
+        }
+        for k in 0..BURST {
+            let want = CanFrame::std(0x300, &k.to_le_bytes()).unwrap();
+            match rx.recv(Duration::from_secs(1)).unwrap() {
+                Some(BusEvent::Frame(f)) => assert_eq!(f, want, "frame {k}"),
+                other => panic!("frame {k} of the burst: {other:?} ({granted} bytes of buffer)"),
+            }
+        }
     }
 
     #[test]
