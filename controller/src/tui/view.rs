@@ -8,7 +8,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph, Wrap};
 
 use super::app::{App, Link, Screen};
-use super::field_edit::CheckedForm;
+use super::field_edit::{CheckedForm, Edit};
 use super::history::phase;
 use super::plot::{Plot, Series, axis_label};
 use super::trials::quantity_label;
@@ -673,24 +673,7 @@ fn draw_protocol(frame: &mut Frame, area: Rect, app: &App) {
     for (i, f) in form.fields().iter().enumerate() {
         let sel = i == form.selected();
         let marker = if sel { ">" } else { " " };
-        let (text, style) = match form.edit() {
-            Some(e) if sel => {
-                let verdict = if e.refusal.is_some() {
-                    " [!] refused"
-                } else {
-                    " ok"
-                };
-                (format!("[{}_]{verdict}", e.buffer), bold())
-            }
-            _ => {
-                let v = if f.value.is_empty() {
-                    "(absent)"
-                } else {
-                    &f.value
-                };
-                (v.to_string(), if sel { bold() } else { Style::new() })
-            }
-        };
+        let (text, style) = field_text(form.edit(), sel, &f.value, "(absent)");
         let hint = f.hint.map(|h| format!("  ({h})")).unwrap_or_default();
         lines.push(Line::from(vec![
             Span::raw(format!("{marker} {:<key_w$}  ", f.key)),
@@ -720,30 +703,32 @@ fn draw_protocol(frame: &mut Frame, area: Rect, app: &App) {
     );
 }
 
+/// A form field's value as shown: what is being typed (with its verdict) in the selected field,
+/// else the value, `empty` when it has none.
+fn field_text(edit: Option<&Edit>, selected: bool, value: &str, empty: &str) -> (String, Style) {
+    match edit {
+        Some(e) if selected => {
+            let verdict = if e.refusal.is_some() {
+                " [!] refused"
+            } else {
+                " ok"
+            };
+            (format!("[{}_]{verdict}", e.buffer), bold())
+        }
+        _ => (
+            if value.is_empty() { empty } else { value }.to_string(),
+            if selected { bold() } else { Style::new() },
+        ),
+    }
+}
+
 fn draw_limits(frame: &mut Frame, area: Rect, app: &App) {
     let form = &app.limits;
     let mut lines = Vec::new();
     for (i, f) in form.fields().iter().enumerate() {
         let sel = i == form.selected();
         let marker = if sel { ">" } else { " " };
-        let (text, style) = match form.edit() {
-            Some(e) if sel => {
-                let verdict = if e.refusal.is_some() {
-                    " [!] refused"
-                } else {
-                    " ok"
-                };
-                (format!("[{}_]{verdict}", e.buffer), bold())
-            }
-            _ => (
-                if f.value.is_empty() {
-                    "?".to_string()
-                } else {
-                    f.value.clone()
-                },
-                if sel { bold() } else { Style::new() },
-            ),
-        };
+        let (text, style) = field_text(form.edit(), sel, &f.value, "?");
         lines.push(Line::from(vec![
             Span::raw(format!("{marker} {:<15}", f.label)),
             Span::styled(format!("{text:<10}"), style),
