@@ -347,6 +347,11 @@ impl Control {
 
     fn set_connection(&mut self, c: Connection) {
         if self.connection != c {
+            if c != Connection::Ready {
+                // A node lost (a reboot) mid-cycle: this SYNC's PDOs are no longer due, so the
+                // cycle is not held open for them (the supervisor sees them missing all the same).
+                self.awaiting_pdos = false;
+            }
             self.connection = c;
             self.events.push_back(ControlEvent::Connection(c));
         }
