@@ -60,7 +60,7 @@ fn main() -> ExitCode {
         Some(Command::Bench { command }) => commands::bench::run(command),
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Analyze(args)) => commands::analyze::run(args),
-        Some(Command::Ui { instance }) => controller::tui::run(&instance),
+        Some(Command::Ui { instance }) => tui::run(&instance),
         Some(Command::Status { instance }) => commands::status::run(&instance),
         // With a terminal: the operator UI, the controller beside it as its own process.
         None if commands::operator::terminal_attached() => commands::operator::run(),

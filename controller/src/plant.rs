@@ -14,10 +14,27 @@ use std::{
 
 use firmware_bridge::bus::{self, AttachOptions, BusError};
 use sim_plant::{
-    nodes::machine::{MachineConfig, SimMachine},
-    physics::params::PlantParams,
+    nodes::machine::{MachineConfig, MachineError, SimMachine},
+    physics::params::{ParamsError, PlantParams},
     runner::{Pacing, RunReport, Runner},
 };
+
+/// Why the embedded plant did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    /// No such virtual subject, or its parameters are invalid.
+    #[error("virtual subject: {0}")]
+    Subject(#[from] ParamsError),
+    /// The emulated machine refused its configuration.
+    #[error("simulated machine: {0}")]
+    Machine(#[from] MachineError),
+    /// The private virtual bus could not be attached.
+    #[error("virtual bus: {0}")]
+    Bus(#[from] BusError),
+    /// The plant's thread could not be started.
+    #[error("plant thread: {0}")]
+    Thread(#[from] std::io::Error),
+}
 
 /// A running embedded plant.
 pub struct EmbeddedPlant {
@@ -29,9 +46,9 @@ pub struct EmbeddedPlant {
 
 impl EmbeddedPlant {
     /// Start the plant for the virtual subject `subject` on `url`, in lock-step or real time.
-    pub fn start(url: &str, lockstep: bool, subject: &str) -> Result<Self, String> {
-        let params = PlantParams::subject(subject).map_err(|e| e.to_string())?;
-        let machine = SimMachine::new(MachineConfig::new(params)).map_err(|e| e.to_string())?;
+    pub fn start(url: &str, lockstep: bool, subject: &str) -> Result<Self, PlantError> {
+        let params = PlantParams::subject(subject)?;
+        let machine = SimMachine::new(MachineConfig::new(params))?;
         let mut bus = bus::open(
             url,
             &AttachOptions {
@@ -39,8 +56,7 @@ impl EmbeddedPlant {
                 queue_len: 4096,
                 ..Default::default()
             },
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         let period = machine.sync_period();
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
@@ -53,8 +69,7 @@ impl EmbeddedPlant {
                     Pacing::RealTime { tick: period }
                 };
                 Runner::new(machine, bus.as_mut(), pacing).run(&s)
-            })
-            .map_err(|e| e.to_string())?;
+            })?;
         Ok(Self {
             stop,
             thread: Some(thread),

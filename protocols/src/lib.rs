@@ -1,14 +1,13 @@
-//! Measurement protocols of the trunk-bending machine and the analysis of what they measure.
+//! The measurement protocols of the trunk-bending machine, and the sample and setpoint they speak.
 //!
-//! A *protocol* (idle, static hold, cyclic flexion, torque ramp) is a pure step function
-//! `(state, sample, now) -> setpoint`; the *analysis* turns a recorded trial into the paper's
-//! torque-angle characteristic (eq. 2 fit per flexion/extension *branch*) and stiffness figures.
+//! A *protocol* (idle, B set-up, static hold, cyclic flexion, torque ramp) is a pure step function
+//! `(state, sample, now) -> setpoint`, its parameters a serde document with the paper's defaults.
+//! The analysis of what they measure is the `analysis` crate.
 //!
-//! This crate reads no clock and starts no thread; its only I/O is
-//! [`analysis::trial::read_trial_dir`], the thin edge that opens a trial's `samples.csv`.
+//! This crate does no I/O: it reads no clock, no file, and starts no thread.
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 
-pub mod analysis;
 /// The measurement protocols (idle, B set-up, static hold, cyclic flexion, torque ramp) as pure step functions.
 pub mod protocol;
 pub mod sample;

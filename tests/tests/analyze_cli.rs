@@ -203,7 +203,7 @@ fn unreadable_input_is_a_clear_error_and_the_rest_is_still_reported() {
     let root = IpcRoot::new("analyze-bad");
     let good = root.path().join("good");
     std::fs::create_dir_all(&good).unwrap();
-    let header = protocols::analysis::trial::COLUMNS.join(",");
+    let header = analysis::trial::COLUMNS.join(",");
     std::fs::write(
         good.join("samples.csv"),
         format!("{header}\n0.00,0,idle,0.1,0,-60,0,0,,armed\n"),

@@ -20,7 +20,7 @@ use std::{
     time::{Duration, Instant},
 };
 
-use controller::ipc::{CommandClient, LiveState, RequestKind, SessionToken, StateSubscriber};
+use ipc::{CommandClient, LiveState, RequestKind, SessionToken, StateSubscriber};
 use system_tests::{IpcRoot, KillOnDrop, start_plant, write_file};
 
 /// Set for the presence process: the controller instance it keeps present.

@@ -3,10 +3,11 @@
 
 use std::path::Path;
 
-use protocols::{Phase, analysis::trial::read_trial_dir};
+use analysis::trial::read_trial_dir;
+use protocols::Phase;
 use system_tests::{Rig, write_file};
 
-fn check_folder(dir: &Path, protocol: &str) -> protocols::analysis::trial::Samples {
+fn check_folder(dir: &Path, protocol: &str) -> analysis::trial::Samples {
     for f in ["samples.csv", "trial.json", "events.jsonl", "bus.log"] {
         assert!(dir.join(f).is_file(), "{} lacks {f}", dir.display());
     }
@@ -118,7 +119,7 @@ fn cyclic_flexion_completes_with_labelled_branches() {
             );
         }
     }
-    let a = protocols::analysis::characteristic::analyze(&s, &Default::default());
+    let a = analysis::characteristic::analyze(&s, &Default::default());
     assert_eq!(
         a.branches.len(),
         4,

@@ -6,13 +6,8 @@ use std::{
     time::{Duration, Instant},
 };
 
-use controller::{
-    control::Control,
-    executor::{Executor, Presence, TrialSettings},
-    plant::EmbeddedPlant,
-    rt::{CycleHandler, CycleInfo, CycleLoop, Decision, Timing, spawn_rt},
-    safety::Limits,
-};
+use controller::{control::Control, executor::{Executor, Presence, TrialSettings}, plant::EmbeddedPlant, rt::{CycleHandler, CycleInfo, CycleLoop, Decision, Timing, spawn_rt}};
+use safety::Limits;
 use firmware_bridge::{
     bus::{self, AttachOptions},
     busmap::BusMap,
@@ -74,7 +69,7 @@ pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
         }
     };
     let url = format!("virtual:lb{}", std::process::id() % 100_000);
-    let plant = EmbeddedPlant::start(&url, paced, "default").map_err(anyhow::Error::msg)?;
+    let plant = EmbeddedPlant::start(&url, paced, "default")?;
     let map = BusMap::builtin();
     let mut control = Control::new(&map, true)?;
     let settings = TrialSettings {

@@ -16,7 +16,7 @@ use std::{
 };
 
 use anyhow::Context as _;
-use controller::tui::{self, UiOptions};
+use tui::{self, UiOptions};
 
 /// The controller instance the pair uses (the same as `tbm run --serve` and `tbm ui`).
 const INSTANCE: &str = "machine";

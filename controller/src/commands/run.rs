@@ -12,15 +12,9 @@ use std::{
 
 use anyhow::{Context, bail};
 use clap::Args;
-use controller::{
-    control::Control,
-    executor::{Executor, Presence, TrialPlan, TrialSettings},
-    ipc::{CommandServer, LiveState, SessionToken, StatePublisher, StateSubscriber},
-    plant::EmbeddedPlant,
-    probe::{ProbeResult, find_machine},
-    rt::{CycleLoop, Timing, spawn_rt},
-    safety::{Limits, RomBounds},
-};
+use controller::{control::Control, executor::{Executor, Presence, TrialPlan, TrialSettings}, plant::EmbeddedPlant, probe::{ProbeResult, find_machine}, rt::{CycleLoop, Timing, spawn_rt}};
+use ipc::{CommandServer, LiveState, SessionToken, StatePublisher, StateSubscriber};
+use safety::{Limits, RomBounds};
 use firmware_bridge::{
     bus::{self, AttachOptions, BusUrl, socketcan},
     busmap::BusMap,
@@ -162,7 +156,6 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
         ProbeResult::NotFound { .. } => {
             let url = format!("virtual:tbm{}", std::process::id() % 100_000);
             let embedded = EmbeddedPlant::start(&url, lockstep, &args.plant_subject)
-                .map_err(anyhow::Error::msg)
                 .context("cannot start the simulated plant")?;
             let mode = match (lockstep, args.paced) {
                 (true, true) => "lock-step paced at the SYNC rate",

@@ -3,7 +3,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use controller::ipc::{LiveState, StateSubscriber};
+use ipc::{LiveState, StateSubscriber};
 
 /// Print the latest state of `instance`, or say that no controller publishes it.
 pub fn run(instance: &str) -> anyhow::Result<()> {

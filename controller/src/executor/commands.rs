@@ -6,14 +6,12 @@ use protocols::{
 };
 
 use super::{Executor, TrialPlan, live};
-use crate::{
-    ipc::{OperatorCommand, OperatorReply, RequestKind},
-    recorder::{Event, Record},
-    safety::RomBounds,
-};
+use crate::{recorder::{Event, Record}};
+use ipc::{OperatorCommand, OperatorReply, RequestKind};
+use safety::RomBounds;
 
 /// Margin around the captured ROM before the measured angle trips, deg.
-const ROM_MARGIN_DEG: f64 = crate::safety::ROM_MARGIN_DEG_DEFAULT;
+const ROM_MARGIN_DEG: f64 = safety::ROM_MARGIN_DEG_DEFAULT;
 
 impl Executor {
     pub(super) fn poll_commands(&mut self, sample: &Sample) {

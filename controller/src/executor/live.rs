@@ -2,12 +2,9 @@
 
 use protocols::{DriveStatus, Phase, Sample, protocol::Protocol};
 
-use crate::{
-    control::{AxisCommand, Connection},
-    ipc::{LiveState, Text},
-    rt::CycleInfo,
-    safety::{CycleOutput, Limits, SafetyState},
-};
+use crate::{control::{AxisCommand, Connection}, rt::CycleInfo};
+use ipc::{LiveState, Text};
+use safety::{CycleOutput, Limits, SafetyState};
 
 fn nan(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
@@ -64,7 +61,7 @@ pub(super) fn update(
     });
     live.nmt_state = info
         .nmt_state
-        .map(|n| n.map_or(crate::ipc::NMT_UNKNOWN, |n| n.to_byte()));
+        .map(|n| n.map_or(ipc::NMT_UNKNOWN, |n| n.to_byte()));
     live.connection = match info.connection {
         Connection::Booting => 0,
         Connection::Configuring => 1,

@@ -19,13 +19,9 @@ use protocols::{
     protocol::{Protocol, RomCapture, StepInput, SubjectSetup},
 };
 
-use crate::{
-    control::{AxisCommand, Connection, ControlEvent},
-    ipc::{CommandServer, LiveState, StatePublisher},
-    recorder::{Event, Record, Row},
-    rt::{CycleHandler, CycleInfo, Decision},
-    safety::{CycleInput, DriveCommand, Limits, SafetyState, Supervisor},
-};
+use crate::{control::{AxisCommand, Connection, ControlEvent}, recorder::{Event, Record, Row}, rt::{CycleHandler, CycleInfo, Decision}};
+use ipc::{CommandServer, LiveState, StatePublisher};
+use safety::{CycleInput, DriveCommand, Limits, SafetyState, Supervisor};
 
 pub use trial::{TrialPlan, TrialSettings};
 
@@ -89,8 +85,8 @@ impl Executor {
         let supervisor = Supervisor::new(limits).map_err(|e| e.to_string())?;
         let mut live = LiveState {
             simulated: u8::from(settings.simulated),
-            timing: settings.timing.code(),
-            bus: crate::ipc::Text::new(&settings.bus_url),
+            timing: settings.timing.kind().code(),
+            bus: ipc::Text::new(&settings.bus_url),
             ..LiveState::default()
         };
         live::limits_into(&mut live, supervisor.limits());
@@ -275,7 +271,7 @@ impl Executor {
             plan.subject,
             running.recorder.dir().display()
         ));
-        self.live.protocol = crate::ipc::Text::new(plan.spec_name());
+        self.live.protocol = ipc::Text::new(plan.spec_name());
         self.trial = Some(running);
         self.protocol = Some(protocol);
         self.started_any = true;
@@ -338,7 +334,7 @@ impl Executor {
 }
 
 /// A trip cause in words for logs and events (its JSON form: kind and values).
-pub(crate) fn describe_cause(cause: &crate::safety::TripCause) -> String {
+pub(crate) fn describe_cause(cause: &safety::TripCause) -> String {
     serde_json::to_string(cause).unwrap_or_else(|_| format!("{cause:?}"))
 }
 

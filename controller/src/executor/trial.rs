@@ -4,11 +4,8 @@ use std::{path::PathBuf, time::SystemTime};
 
 use protocols::protocol::ProtocolSpec;
 
-use crate::{
-    recorder::{Record, Recorder, RecorderFault, RecorderOptions, TrialMeta, timestamp},
-    rt::Timing,
-    safety::Limits,
-};
+use crate::{recorder::{Record, Recorder, RecorderFault, RecorderOptions, TrialMeta, timestamp}, rt::Timing};
+use safety::Limits;
 
 /// What to run: a protocol for a subject.
 #[derive(Debug, Clone)]
@@ -101,7 +98,7 @@ impl RunningTrial {
             .into(),
             software_version: concat!("tbm ", env!("CARGO_PKG_VERSION")).into(),
             bus: settings.bus_url.clone(),
-            timing: settings.timing.name().into(),
+            timing: settings.timing.kind().name().into(),
             start_time: timestamp::rfc3339_utc(now),
             ..TrialMeta::default()
         };

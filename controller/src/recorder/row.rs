@@ -7,7 +7,7 @@ use protocols::{Phase, Sample};
 /// The first columns of `samples.csv` (one list, shared with the reader in `protocols`).
 /// `cycle` is the protocol's repetition index (what the analysis splits branches by); the loop's
 /// SYNC count follows as `loop_cycle`.
-pub use protocols::analysis::trial::COLUMNS;
+pub use analysis::trial::COLUMNS;
 
 /// Most `sim_` columns a trial can carry.
 pub const MAX_EXTRA: usize = 16;
@@ -143,7 +143,7 @@ mod tests {
             "t_s,cycle,phase,torque_a_nm,torque_b_nm,angle_a_deg,angle_b_deg,angle_s_deg,lumbar_deg,safety,loop_cycle,sim_ivd_l45_n\n\
              0.14,3,flexion,1.5,,-50.25,,,,armed,7,42\n"
         );
-        let parsed = protocols::analysis::trial::read_samples(text.as_bytes()).unwrap();
+        let parsed = analysis::trial::read_samples(text.as_bytes()).unwrap();
         assert_eq!(parsed.torque_a_nm.len(), 1);
     }
 }

@@ -352,7 +352,7 @@ mod tests {
         }))
         .unwrap();
         assert_eq!(rec.finish(), None);
-        let s = protocols::analysis::trial::read_trial_dir(&dir).unwrap();
+        let s = analysis::trial::read_trial_dir(&dir).unwrap();
         assert_eq!(s.t_s.len(), 100);
         let log = fs::read_to_string(dir.join("bus.log")).unwrap();
         assert_eq!(log.lines().count(), 100);

@@ -28,6 +28,7 @@ use protocols::Sample;
 use super::{Clock, MonotonicClock, Pacer, Wake};
 use crate::bridge::SimValues;
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
+use ipc::LoopTiming;
 
 /// Lock-step guard once a cycle closed incomplete (a silent node): short, so a tripped run
 /// still ends promptly.
@@ -57,31 +58,15 @@ impl Timing {
         matches!(self, Self::LockStep { .. })
     }
 
-    /// How the loop keeps time, for `trial.json` and the operator's status bar.
-    pub fn name(&self) -> &'static str {
+    /// The kind of timing, as `trial.json` and the operator's status bar name it.
+    pub fn kind(&self) -> LoopTiming {
         match self {
-            Self::RealTime { .. } => "real time",
-            Self::LockStep { paced: false, .. } => "lock-step",
-            Self::LockStep { paced: true, .. } => "paced lock-step",
-        }
-    }
-
-    /// [`Self::name`] as [`crate::ipc::LiveState::timing`]'s code.
-    pub fn code(&self) -> u8 {
-        match self {
-            Self::RealTime { .. } => TIMING_REAL_TIME,
-            Self::LockStep { paced: false, .. } => TIMING_LOCKSTEP,
-            Self::LockStep { paced: true, .. } => TIMING_PACED_LOCKSTEP,
+            Self::RealTime { .. } => LoopTiming::RealTime,
+            Self::LockStep { paced: false, .. } => LoopTiming::LockStep,
+            Self::LockStep { paced: true, .. } => LoopTiming::PacedLockStep,
         }
     }
 }
-
-/// [`Timing::code`] of real time.
-pub const TIMING_REAL_TIME: u8 = 0;
-/// [`Timing::code`] of lock-step.
-pub const TIMING_LOCKSTEP: u8 = 1;
-/// [`Timing::code`] of paced lock-step.
-pub const TIMING_PACED_LOCKSTEP: u8 = 2;
 
 /// What the handler learns about a cycle besides the sample.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,8 +8,7 @@ mod thread;
 
 pub use clock::{Clock, ManualClock, MonotonicClock};
 pub use cycle_loop::{
-    CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, TIMING_LOCKSTEP,
-    TIMING_PACED_LOCKSTEP, TIMING_REAL_TIME, Timing,
+    CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, Timing,
 };
 pub use pacer::{Pacer, Wake};
 pub use thread::{RtSetup, spawn_rt};

@@ -219,12 +219,12 @@ fn interp_at_phi(
 }
 
 /// The eq. (2) figures of the ramp's L4/5 characteristic: (k_TP+5, k_TP+15, phi_M0), from the fit
-/// in `protocols::analysis`.
+/// in `analysis`.
 pub fn ramp_fit(trial: &RampTrial) -> Result<(f64, f64, Option<f64>), String> {
     let ramp = &trial.samples[trial.ramp_start..];
     let phi: Vec<f64> = ramp.iter().map(|o| o.lumbar_angle_deg).collect();
     let m: Vec<f64> = ramp.iter().map(|o| o.l45_torque_nm).collect();
-    let fit = protocols::analysis::fit_branch(&phi, &m).map_err(|e| e.to_string())?;
+    let fit = analysis::fit_branch(&phi, &m).map_err(|e| e.to_string())?;
     let fig = fit.figures();
     Ok((fig.k_tp_plus5, fig.k_tp_plus15, fig.phi_m0_deg.ok()))
 }

@@ -1,19 +1,19 @@
 //! `tbm analyze TRIAL_DIR...`: the paper's passive torque-angle characteristic of recorded trials.
 //!
 //! Reads each folder's `samples.csv` (and the subject from `trial.json`), runs
-//! [`protocols::analysis::characteristic::analyze`] and prints
-//! [`protocols::analysis::report`]'s table, or JSON (`--json`); writes the branch rows as CSV
+//! [`analysis::characteristic::analyze`] and prints
+//! [`analysis::report`]'s table, or JSON (`--json`); writes the branch rows as CSV
 //! (`--csv`) and the plots (`--plots`). A trial that cannot be analysed gets its reason in the
 //! report; only input that cannot be read at all (no folder, no `samples.csv`, malformed rows)
 //! makes the exit code non-zero, after the readable trials were reported.
 
-mod plots;
+
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use protocols::analysis::{
+use analysis::{
     characteristic::{AnalysisOptions, TorqueSource, TrialAnalysis, analyze, analyze_torque},
     fit::{FitOptions, Starts},
     markers::read_markers,
@@ -228,7 +228,7 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
     if let Some(dir) = &args.plots {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         for l in &loaded {
-            let written = plots::write_trial(
+            let written = analysis::plots::write_trial(
                 dir,
                 &l.name,
                 &l.samples,

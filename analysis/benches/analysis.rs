@@ -1,0 +1,66 @@
+//! Speed of the analysis: one eq. (2) branch fit of 200 samples (the paper's single start and the
+//! default multi-start), and a 20-cycle trial analysed end to end (parse `samples.csv` text,
+//! smooth, split, fit 40 branches, figures, report).
+//!
+//! `cargo bench -p analysis --bench analysis`
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use analysis::{
+    characteristic::{AnalysisOptions, analyze},
+    eq2::Eq2Params,
+    fit::{FitOptions, Starts, fit_branch_with},
+    report::{TrialInput, build},
+    synthetic::{Noise, branch, cyclic_trial_csv},
+    trial::read_samples,
+};
+use std::hint::black_box;
+
+const FLEX: Eq2Params = Eq2Params {
+    c: 0.02,
+    phi_tp_deg: -15.0,
+    nu: 2.2,
+    k_tp: 0.15,
+    m_tp_nm: 2.0,
+};
+
+fn benches(c: &mut Criterion) {
+    // The same branch as the Octave cross-check's timing branch (analysis/tests/octave_crosscheck.rs).
+    let (phi, m) = branch(&FLEX, -35.0, 5.0, 200, 0.1, &mut Noise::new(20_240_611));
+    let mut g = c.benchmark_group("fit_branch_200");
+    for (name, starts) in [
+        ("paper_start", Starts::Paper),
+        ("default_starts", Starts::PaperAndGrid),
+    ] {
+        let options = FitOptions { starts };
+        g.bench_function(name, |b| {
+            b.iter(|| fit_branch_with(black_box(&phi), black_box(&m), &options))
+        });
+    }
+    g.finish();
+
+    let ext = Eq2Params {
+        m_tp_nm: 1.0,
+        ..FLEX
+    };
+    // 20 cycles of 2 x 200 samples (40 deg at 10 deg/s, 50 Hz) after 1 s idle: 8050 rows.
+    let text = cyclic_trial_csv(20, &FLEX, &ext, (-35.0, 5.0), 200, 0.1, 9);
+    let mut g = c.benchmark_group("trial_20_cycles");
+    g.sample_size(10);
+    g.bench_function("end_to_end", |b| {
+        b.iter(|| {
+            let s = read_samples(black_box(text.as_bytes())).unwrap();
+            let a = analyze(&s, &AnalysisOptions::default());
+            let input = TrialInput {
+                name: "bench",
+                subject: "s01",
+                samples: &s,
+                analysis: &a,
+            };
+            build(&[input], &[])
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(analysis, benches);
+criterion_main!(analysis);

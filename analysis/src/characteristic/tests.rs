@@ -1,0 +1,170 @@
+//! End to end: a synthetic cyclic trial as `samples.csv` text, read, smoothed, split, fitted and
+//! summarised.
+
+use super::*;
+use crate::branches::BranchKind;
+use crate::eq2::Eq2Params;
+use crate::summary::{Quantity, summarize};
+use crate::trial::read_samples;
+
+const FLEX: Eq2Params = Eq2Params {
+    c: 0.02,
+    phi_tp_deg: -15.0,
+    nu: 2.2,
+    k_tp: 0.15,
+    m_tp_nm: 2.0,
+};
+/// Chosen so that the torque is continuous at both turning points (a real loop is closed).
+const EXT: Eq2Params = Eq2Params {
+    c: 0.067_786,
+    phi_tp_deg: -20.0,
+    nu: 1.8,
+    k_tp: 0.1,
+    m_tp_nm: -5.190_8,
+};
+
+/// `cycles` flexion-extension cycles between -35 and 5 deg at 10 deg/s, 50 Hz, after 1 s idle.
+fn trial_csv(cycles: u32, nan_at: Option<usize>) -> String {
+    let mut out = String::from(
+        "t_s,cycle,phase,torque_a_nm,torque_b_nm,angle_a_deg,angle_b_deg,angle_s_deg,lumbar_deg,safety\n",
+    );
+    let mut row = 0usize;
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut noise = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.3
+    };
+    let mut push = |cycle: u32, phase: &str, phi: f64, m: f64, out: &mut String| {
+        let torque = if nan_at == Some(row) {
+            "NaN".to_string()
+        } else {
+            format!("{m:.4}")
+        };
+        out.push_str(&format!(
+            "{:.2},{cycle},{phase},{torque},0.0,{:.3},0,0,{phi:.4},ok\n",
+            row as f64 * 0.02,
+            phi - 40.0
+        ));
+        row += 1;
+    };
+    for _ in 0..50 {
+        push(0, "idle", -35.0, FLEX.eval(-35.0), &mut out);
+    }
+    for c in 1..=cycles {
+        for i in 0..200 {
+            let phi = -35.0 + 0.2 * i as f64;
+            push(c, "flexion", phi, FLEX.eval(phi) + noise(), &mut out);
+        }
+        for i in 0..200 {
+            let phi = 5.0 - 0.2 * i as f64;
+            push(c, "extension", phi, EXT.eval(phi) + noise(), &mut out);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_synthetic_trial_is_fitted_branch_by_branch() {
+    let samples = read_samples(trial_csv(4, None).as_bytes()).unwrap();
+    let a = analyze(&samples, &AnalysisOptions::default());
+    assert_eq!(a.angle, AngleSource::Lumbar);
+    assert_eq!(a.branches.len(), 8);
+    for b in &a.branches {
+        let fit = &b.outcome.as_ref().expect("fitted").fit;
+        assert!(fit.accepted, "{b:?}");
+        let truth = match b.branch.kind {
+            BranchKind::Flexion => FLEX,
+            BranchKind::Extension => EXT,
+        };
+        // Smoothing the turning points of the triangle wave distorts the ends of each branch, so
+        // compare the curves away from the ends.
+        for phi in [-25.0, -15.0, -5.0] {
+            assert!(
+                (fit.eval(phi) - truth.eval(phi)).abs() < 0.25,
+                "{phi}: {b:?}"
+            );
+        }
+    }
+    let (counts, table) = summarize(&a.branches);
+    assert_eq!((counts.flexion_accepted, counts.extension_accepted), (4, 4));
+    let phi_m0 = table
+        .iter()
+        .find(|s| s.quantity == Quantity::PhiM0)
+        .unwrap();
+    let truth_flex = Figures::of(&FLEX, -35.0, 5.0).phi_m0_deg.unwrap();
+    let truth_ext = Figures::of(&EXT, -35.0, 5.0).phi_m0_deg.unwrap();
+    assert!(
+        (phi_m0.flexion.unwrap().median - truth_flex).abs() < 0.5,
+        "{phi_m0:?}"
+    );
+    assert!(
+        (phi_m0.extension.unwrap().median - truth_ext).abs() < 0.5,
+        "{phi_m0:?}"
+    );
+    let paired = phi_m0.paired.unwrap();
+    assert_eq!(paired.n_used, 4);
+    // Exact: all four differences have the same sign, the smallest possible two-sided p for n = 4.
+    assert!((paired.p_two_sided - 0.125).abs() < 1e-12);
+}
+
+#[test]
+fn a_nan_torque_spoils_only_its_branch_and_gives_a_reason() {
+    // Row 50 + 200 + 100: the middle of cycle 1's extension.
+    let samples = read_samples(trial_csv(2, Some(350)).as_bytes()).unwrap();
+    assert_eq!(samples.issues.len(), 1);
+    let a = analyze(&samples, &AnalysisOptions::default());
+    assert_eq!(a.branches.len(), 4);
+    let bad = &a.branches[1];
+    assert_eq!(
+        (bad.branch.cycle, bad.branch.kind),
+        (1, BranchKind::Extension)
+    );
+    match &bad.outcome {
+        Err(BranchFailure::MissingSamples { count, first_row }) => {
+            assert_eq!((*count, *first_row), (1, 350));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(a.branches[0].accepted().is_some());
+    assert!(a.branches[3].accepted().is_some());
+}
+
+#[test]
+fn a_torn_trial_and_short_or_empty_trials_never_panic() {
+    let mut text = trial_csv(1, None);
+    text.push_str("18.00,1,extension,1.2");
+    let samples = read_samples(text.as_bytes()).unwrap();
+    assert!(samples.torn_last_line.is_some());
+    assert_eq!(
+        analyze(&samples, &AnalysisOptions::default())
+            .branches
+            .len(),
+        2
+    );
+
+    // 10 idle and 20 flexion rows: shorter than the 51-sample angle window.
+    let full = trial_csv(1, None);
+    let mut lines = full.lines();
+    let header = lines.next().unwrap();
+    let short: String = std::iter::once(header)
+        .chain(lines.skip(40).take(30))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let a = analyze(
+        &read_samples(short.as_bytes()).unwrap(),
+        &AnalysisOptions::default(),
+    );
+    assert_eq!(a.branches.len(), 1);
+    assert!(matches!(
+        a.branches[0].outcome,
+        Err(BranchFailure::MissingSamples { .. })
+    ));
+    let (counts, table) = summarize(&a.branches);
+    assert_eq!(counts.flexion_accepted, 0);
+    assert!(table.iter().all(|s| s.flexion.is_none()));
+
+    let a = analyze(&Samples::default(), &AnalysisOptions::default());
+    assert!(a.branches.is_empty());
+}

@@ -1,0 +1,362 @@
+//! Cross-check of the eq. (2) fit against GNU Octave's `lsqcurvefit` (optim package), the tool
+//! the paper used (sect. 2.4.1), on synthetic branches with known parameters and noise: convex,
+//! concave (`nu < 1`) and nearly linear ones whose first run touches the lower `C` bound.
+//!
+//! Claims tested on every branch:
+//! - our summed squared residual is no larger than Octave's, up to a relative
+//!   [`SSR_REL_EPS`] (both solvers stop at a 1e-10 change tolerance, not at the exact minimum);
+//! - where both converge, they end in the same minimum (sums of squares within
+//!   [`SAME_MINIMUM_REL`]) and every parameter agrees within 1 % (plus [`PARAM_ABS_OF_BOUNDS`] of
+//!   its first-run bound interval, for values at zero such as `k_TP` on its bound); a fit with
+//!   `nu` near 0 is a step function whose `phi_TP` is not determined, so only its sum of squares
+//!   is compared.
+//!
+//! The script is `analysis/octave/eq2_lsqcurvefit.m`. Without `octave-cli` and its optim package
+//! the test prints one `SKIPPED` line; with `TBM_REQUIRE_OCTAVE` set (CI) it fails instead.
+//! It also prints the time per fit of both (Octave's measured with tic/toc inside Octave, so its
+//! start-up is excluded); timing is printed, never asserted.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use analysis::eq2::Eq2Params;
+use analysis::fit::{
+    BranchRanges, FitOptions, Starts, first_run_bounds, fit_branch_with,
+};
+use analysis::regression::Line;
+use analysis::synthetic::{Noise, branch};
+
+/// Relative slack on "our sum of squares is no larger than Octave's".
+const SSR_REL_EPS: f64 = 1e-7;
+/// Two fits with sums of squares this close (relative) sit in the same minimum.
+const SAME_MINIMUM_REL: f64 = 1e-4;
+/// Parameter agreement where both fits sit in the same minimum (sect. 2.4.1's cross-check aim).
+const PARAM_REL: f64 = 0.01;
+/// Absolute floor of the parameter comparison, as a fraction of the first-run bound interval
+/// (for values at or near zero, e.g. `k_TP` on its lower bound).
+const PARAM_ABS_OF_BOUNDS: f64 = 1e-6;
+/// A fitted `nu` below this is a step function (see the test).
+const DEGENERATE_NU: f64 = 0.01;
+/// Samples per branch (a 40 deg branch at 10 deg/s and 50 Hz).
+const N: usize = 200;
+/// Fits of the timing branch inside Octave.
+const OCTAVE_REPS: usize = 20;
+/// Fits of the timing branch on our side.
+const OUR_REPS: usize = 500;
+
+struct Case {
+    name: &'static str,
+    p: Eq2Params,
+    phi_deg: (f64, f64),
+    noise_nm: f64,
+}
+
+fn cases() -> Vec<Case> {
+    let e = |c, phi_tp_deg, nu, k_tp, m_tp_nm| Eq2Params {
+        c,
+        phi_tp_deg,
+        nu,
+        k_tp,
+        m_tp_nm,
+    };
+    let mut v = vec![
+        Case {
+            name: "convex nu 2.2",
+            p: e(0.02, -15.0, 2.2, 0.15, 2.0),
+            phi_deg: (-35.0, 5.0),
+            noise_nm: 0.1,
+        },
+        Case {
+            name: "convex nu 2.2 ext",
+            p: e(0.02, -15.0, 2.2, 0.15, 0.5),
+            phi_deg: (5.0, -35.0),
+            noise_nm: 0.2,
+        },
+        Case {
+            name: "convex nu 1.5",
+            p: e(0.05, -20.0, 1.5, 0.1, 1.0),
+            phi_deg: (-35.0, 0.0),
+            noise_nm: 0.1,
+        },
+        Case {
+            name: "convex nu 3",
+            p: e(0.0005, -18.0, 3.0, 0.2, 3.0),
+            phi_deg: (-35.0, 5.0),
+            noise_nm: 0.15,
+        },
+        Case {
+            name: "convex nu 4",
+            p: e(0.00002, -20.0, 4.0, 0.3, 2.0),
+            phi_deg: (-30.0, 10.0),
+            noise_nm: 0.1,
+        },
+        Case {
+            name: "concave nu 0.5",
+            p: e(0.8, -15.0, 0.5, 0.2, 4.0),
+            phi_deg: (-35.0, 5.0),
+            noise_nm: 0.1,
+        },
+        Case {
+            name: "concave nu 0.7",
+            p: e(0.5, -10.0, 0.7, 0.1, 1.0),
+            phi_deg: (-30.0, 10.0),
+            noise_nm: 0.05,
+        },
+        Case {
+            name: "concave nu 0.6 ext",
+            p: e(0.6, -22.0, 0.6, 0.15, 3.0),
+            phi_deg: (0.0, -40.0),
+            noise_nm: 0.2,
+        },
+        Case {
+            name: "C bound: almost linear",
+            p: e(0.0003, -15.0, 2.0, 0.25, 1.0),
+            phi_deg: (-35.0, 5.0),
+            noise_nm: 0.1,
+        },
+        Case {
+            name: "C bound: linear",
+            p: e(0.0, -15.0, 1.0, 0.3, 0.0),
+            phi_deg: (-30.0, 10.0),
+            noise_nm: 0.1,
+        },
+        Case {
+            name: "low noise convex",
+            p: e(0.01, -12.0, 2.5, 0.05, 0.0),
+            phi_deg: (-35.0, 5.0),
+            noise_nm: 0.01,
+        },
+        Case {
+            name: "noisy convex",
+            p: e(0.02, -15.0, 2.0, 0.1, 2.0),
+            phi_deg: (-35.0, 5.0),
+            noise_nm: 0.5,
+        },
+    ];
+    // The simulated spine's range: a stiff, strongly convex branch.
+    v.push(Case {
+        name: "stiff convex",
+        p: e(0.004, -25.0, 2.8, 0.6, 5.0),
+        phi_deg: (-26.0, -12.0),
+        noise_nm: 0.1,
+    });
+    v
+}
+
+fn octave_ready() -> bool {
+    let ok = Command::new("octave-cli")
+        .args([
+            "-q",
+            "--no-gui",
+            "--norc",
+            "--eval",
+            "pkg load optim; exit(!exist('lsqcurvefit'))",
+        ])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok || std::env::var_os("TBM_REQUIRE_OCTAVE").is_none(),
+        "octave-cli with the optim package is required here (TBM_REQUIRE_OCTAVE is set) but not usable"
+    );
+    ok
+}
+
+fn script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/eq2_lsqcurvefit.m")
+}
+
+struct OctaveFit {
+    p: [f64; 5],
+    sum_sq: f64,
+    converged: bool,
+    second_run: bool,
+}
+
+fn bounds_of(phi: &[f64], m: &[f64]) -> analysis::lm::Bounds<5> {
+    let line = Line::fit(phi, m).unwrap();
+    let min_max = |v: &[f64]| {
+        v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, x| {
+            (a.0.min(*x), a.1.max(*x))
+        })
+    };
+    let ((lo, hi), (mlo, mhi)) = (min_max(phi), min_max(m));
+    first_run_bounds(
+        line.a0,
+        &BranchRanges {
+            phi_min_deg: lo,
+            phi_range_deg: hi - lo,
+            m_min_nm: mlo,
+            m_range_nm: mhi - mlo,
+        },
+    )
+}
+
+fn close(a: f64, b: f64, abs_floor: f64) -> bool {
+    (a - b).abs() <= PARAM_REL * a.abs().max(b.abs()) + abs_floor
+}
+
+#[test]
+fn our_fit_matches_octave_lsqcurvefit() {
+    if !octave_ready() {
+        eprintln!("SKIPPED octave cross-check: octave-cli with the optim package is not installed");
+        return;
+    }
+    let cases = cases();
+    let mut noise = Noise::new(20_240_611);
+    let data: Vec<(Vec<f64>, Vec<f64>)> = cases
+        .iter()
+        .map(|c| branch(&c.p, c.phi_deg.0, c.phi_deg.1, N, c.noise_nm, &mut noise))
+        .collect();
+    let dir = std::env::temp_dir().join(format!("tbm-octave-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (input, output) = (dir.join("in.csv"), dir.join("out.csv"));
+    let mut text = String::new();
+    for (id, (phi, m)) in data.iter().enumerate() {
+        for (x, y) in phi.iter().zip(m) {
+            let _ = writeln!(text, "{id},{x:e},{y:e}");
+        }
+    }
+    std::fs::write(&input, text).unwrap();
+    let run = Command::new("octave-cli")
+        .args(["-q", "--no-gui", "--norc"])
+        .arg(script())
+        .arg(&input)
+        .arg(&output)
+        .args(["0", &OCTAVE_REPS.to_string()])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "octave failed:\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let out = std::fs::read_to_string(&output).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut octave = Vec::new();
+    let mut octave_s_per_fit = f64::NAN;
+    for line in out.lines() {
+        let f: Vec<f64> = line.split(',').map(|v| v.trim().parse().unwrap()).collect();
+        if f[0] < 0.0 {
+            octave_s_per_fit = f[1];
+        } else {
+            octave.push(OctaveFit {
+                p: [f[1], f[2], f[3], f[4], f[5]],
+                sum_sq: f[6],
+                converged: f[7] > 0.0,
+                second_run: f[8] > 0.0,
+            });
+        }
+    }
+    assert_eq!(octave.len(), cases.len());
+
+    let mut failures = Vec::new();
+    let (mut same, mut second_runs) = (0, 0);
+    eprintln!(
+        "{:<24} {:>12} {:>12} {:>9} {:>9}  parameters (ours / octave)",
+        "branch", "S ours", "S octave", "oct conv", "2nd runs"
+    );
+    for ((case, (phi, m)), oct) in cases.iter().zip(&data).zip(&octave) {
+        let ours = fit_branch_with(phi, m, &FitOptions::default()).expect("our fit converges");
+        let paper = fit_branch_with(
+            phi,
+            m,
+            &FitOptions {
+                starts: Starts::Paper,
+            },
+        );
+        let q = ours.params().to_array();
+        second_runs += ours.second_run as usize;
+        eprintln!(
+            "{:<24} {:>12.6} {:>12.6} {:>9} {:>4}/{:<4}  {:.5?} / {:.5?}",
+            case.name,
+            ours.sum_sq_nm2,
+            oct.sum_sq,
+            oct.converged,
+            ours.second_run,
+            oct.second_run,
+            q,
+            oct.p
+        );
+        if ours.sum_sq_nm2 > oct.sum_sq * (1.0 + SSR_REL_EPS) {
+            failures.push(format!(
+                "{}: our S {} > octave's {}",
+                case.name, ours.sum_sq_nm2, oct.sum_sq
+            ));
+        }
+        if let Ok(p) = &paper {
+            // The paper's single start must not be worse than Octave's from the same start, either,
+            // unless Octave found a different (lower) minimum.
+            if p.sum_sq_nm2 > oct.sum_sq * (1.0 + SSR_REL_EPS)
+                && (p.sum_sq_nm2 - oct.sum_sq) / oct.sum_sq < SAME_MINIMUM_REL
+            {
+                failures.push(format!(
+                    "{}: paper-start S {} > octave's {}",
+                    case.name, p.sum_sq_nm2, oct.sum_sq
+                ));
+            }
+        }
+        if !oct.converged {
+            continue;
+        }
+        // Both converged: the same minimum, and the same parameters.
+        if (ours.sum_sq_nm2 - oct.sum_sq).abs() > SAME_MINIMUM_REL * oct.sum_sq.max(1e-12) {
+            failures.push(format!(
+                "{}: different minima, S {} (ours) and {} (octave)",
+                case.name, ours.sum_sq_nm2, oct.sum_sq
+            ));
+            continue;
+        }
+        same += 1;
+        if q[2] < DEGENERATE_NU || oct.p[2] < DEGENERATE_NU {
+            // nu = 0 makes eq. (2) a step at phi_TP: S is flat while phi_TP moves between two
+            // samples, so phi_TP and M_TP are not determined; only S is compared.
+            continue;
+        }
+        let b = bounds_of(phi, m);
+        for (i, (ours_i, oct_i)) in q.iter().zip(&oct.p).enumerate() {
+            let floor = PARAM_ABS_OF_BOUNDS * (b.upper[i] - b.lower[i]);
+            if !close(*ours_i, *oct_i, floor) {
+                failures.push(format!(
+                    "{}: parameter {i}: ours {ours_i} octave {oct_i} (S {} and {})",
+                    case.name, ours.sum_sq_nm2, oct.sum_sq
+                ));
+            }
+        }
+    }
+    assert!(
+        second_runs >= 1,
+        "the C-bound cases exercise the second run"
+    );
+
+    // Speed: the paper's procedure (one start) and our default, on branch 0.
+    let (phi, m) = &data[0];
+    let t = Instant::now();
+    for _ in 0..OUR_REPS {
+        let _ = std::hint::black_box(fit_branch_with(
+            phi,
+            m,
+            &FitOptions {
+                starts: Starts::Paper,
+            },
+        ));
+    }
+    let paper_s = t.elapsed().as_secs_f64() / OUR_REPS as f64;
+    let t = Instant::now();
+    for _ in 0..OUR_REPS {
+        let _ = std::hint::black_box(fit_branch_with(phi, m, &FitOptions::default()));
+    }
+    let default_s = t.elapsed().as_secs_f64() / OUR_REPS as f64;
+    eprintln!(
+        "one {N}-sample branch: octave lsqcurvefit {:.3} ms, ours {:.1} us (paper start, {:.0}x faster), {:.1} us (default starts, {:.0}x faster); {same} of {} branches in the same minimum",
+        octave_s_per_fit * 1e3,
+        paper_s * 1e6,
+        octave_s_per_fit / paper_s,
+        default_s * 1e6,
+        octave_s_per_fit / default_s,
+        cases.len()
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -1,0 +1,220 @@
+//! The per-cycle state the controller publishes (`tbm/<instance>/state`).
+
+use iceoryx2::{
+    port::{publisher::Publisher, subscriber::Subscriber},
+    prelude::*,
+};
+
+use super::{IpcError, Text, ipc_err, node, service_name};
+
+/// [`LiveState::nmt_state`] of a node whose state is not known.
+pub const NMT_UNKNOWN: u8 = 0xFF;
+
+/// Everything a monitor shows, one per cycle. NaN marks a stale or absent value.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tbm::LiveState")]
+pub struct LiveState {
+    /// Loop cycle.
+    pub cycle: u64,
+    /// Time since the loop started, s.
+    pub t_s: f64,
+    /// Strain-gauge torque A, N m.
+    pub torque_a_nm: f64,
+    /// Strain-gauge torque B, N m.
+    pub torque_b_nm: f64,
+    /// Angle A, deg.
+    pub angle_a_deg: f64,
+    /// Angle B, deg.
+    pub angle_b_deg: f64,
+    /// Angle S, deg.
+    pub angle_s_deg: f64,
+    /// Lumbar angle, deg (simulated instrument only).
+    pub lumbar_deg: f64,
+    /// Commanded torque A (after the supervisor), N m.
+    pub command_torque_a_nm: f64,
+    /// Commanded position A (after the supervisor), deg.
+    pub command_angle_a_deg: f64,
+    /// Torque limit of A, N m.
+    pub limit_torque_a_nm: f64,
+    /// Torque limit of B, N m.
+    pub limit_torque_b_nm: f64,
+    /// Warning level of A, N m.
+    pub warning_torque_a_nm: f64,
+    /// Warning band as a fraction of the torque limit.
+    pub warning_fraction: f64,
+    /// Highest commanded velocity of A, deg/s.
+    pub max_velocity_a_deg_s: f64,
+    /// Machine range of A: lowest angle, deg.
+    pub angle_min_a_deg: f64,
+    /// Machine range of A: highest angle, deg.
+    pub angle_max_a_deg: f64,
+    /// Protocol elapsed time, s.
+    pub elapsed_s: f64,
+    /// Protocol remaining time, s (NaN: unknown).
+    pub remaining_s: f64,
+    /// Wake-ups later than a period since start.
+    pub overruns: u64,
+    /// Cycles closed without all their PDOs.
+    pub incomplete_cycles: u64,
+    /// Heartbeat age per node (drive A, drive B, sensor, instrument), ms; u32::MAX = never.
+    pub heartbeat_age_ms: [u32; 4],
+    /// NMT state per node (same order) as its heartbeat byte (0x05 operational, 0x7F
+    /// pre-operational, 0x04 stopped, 0x00 boot-up); 0xFF: unknown.
+    pub nmt_state: [u8; 4],
+    /// Current repetition.
+    pub repetition: u32,
+    /// Repetitions in total.
+    pub repetitions_total: u32,
+    /// The operator-presence watchdog, cycles.
+    pub operator_watchdog_cycles: u32,
+    /// 1 = simulated plant, 0 = hardware.
+    pub simulated: u8,
+    /// How the loop keeps time ([`LoopTiming`](crate::LoopTiming)'s code).
+    pub timing: u8,
+    /// 0 armed, 1 warning, 2 tripped.
+    pub safety: u8,
+    /// 0 booting, 1 configuring, 2 ready, 3 failed.
+    pub connection: u8,
+    /// Drive A and B status: 0 disabled, 1 enabled, 2 quick stop, 3 fault, 255 unknown.
+    pub drive_status: [u8; 2],
+    /// Phase: 0 idle, 1 hold, 2 flexion, 3 extension, 4 ramp, 5 stop; 255 none.
+    pub phase: u8,
+    /// 1 while a protocol runs.
+    pub protocol_running: u8,
+    /// 1 while the operator has the running protocol paused.
+    pub paused: u8,
+    /// The primary trip cause, when tripped.
+    pub trip_cause: Text,
+    /// Name of the running protocol, or the last one.
+    pub protocol: Text,
+    /// The bus URL.
+    pub bus: Text,
+}
+
+impl Default for LiveState {
+    fn default() -> Self {
+        Self {
+            cycle: 0,
+            t_s: 0.0,
+            torque_a_nm: f64::NAN,
+            torque_b_nm: f64::NAN,
+            angle_a_deg: f64::NAN,
+            angle_b_deg: f64::NAN,
+            angle_s_deg: f64::NAN,
+            lumbar_deg: f64::NAN,
+            command_torque_a_nm: f64::NAN,
+            command_angle_a_deg: f64::NAN,
+            limit_torque_a_nm: f64::NAN,
+            limit_torque_b_nm: f64::NAN,
+            warning_torque_a_nm: f64::NAN,
+            warning_fraction: f64::NAN,
+            max_velocity_a_deg_s: f64::NAN,
+            angle_min_a_deg: f64::NAN,
+            angle_max_a_deg: f64::NAN,
+            elapsed_s: 0.0,
+            remaining_s: f64::NAN,
+            overruns: 0,
+            incomplete_cycles: 0,
+            heartbeat_age_ms: [u32::MAX; 4],
+            nmt_state: [NMT_UNKNOWN; 4],
+            repetition: 0,
+            repetitions_total: 0,
+            operator_watchdog_cycles: 0,
+            simulated: 0,
+            timing: 0,
+            safety: 0,
+            connection: 0,
+            drive_status: [255; 2],
+            phase: 255,
+            protocol_running: 0,
+            paused: 0,
+            trip_cause: Text::default(),
+            protocol: Text::default(),
+            bus: Text::default(),
+        }
+    }
+}
+
+type S = ipc_threadsafe::Service;
+
+fn open(
+    node: &Node<S>,
+    instance: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, LiveState, ()>,
+    IpcError,
+> {
+    node.service_builder(&service_name(instance, "state")?)
+        .publish_subscribe::<LiveState>()
+        .max_publishers(1)
+        .max_subscribers(8)
+        .subscriber_max_buffer_size(64)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| ipc_err("state service", e))
+}
+
+/// The controller's side.
+pub struct StatePublisher {
+    publisher: Publisher<S, LiveState, ()>,
+    _node: Node<S>,
+}
+
+impl StatePublisher {
+    /// Create the state service of `instance`.
+    pub fn create(instance: &str) -> Result<Self, IpcError> {
+        let node = node("tbm-state")?;
+        let publisher = open(&node, instance)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| ipc_err("state publisher (is another tbm running?)", e))?;
+        Ok(Self {
+            publisher,
+            _node: node,
+        })
+    }
+
+    /// Publish one cycle's state (a copy into shared memory; never blocks).
+    pub fn publish(&self, state: &LiveState) {
+        if let Err(e) = self.publisher.send_copy(*state) {
+            tracing::debug!(error = ?e, "state not published");
+        }
+    }
+}
+
+/// A monitor's side.
+pub struct StateSubscriber {
+    subscriber: Subscriber<S, LiveState, ()>,
+    _node: Node<S>,
+}
+
+impl StateSubscriber {
+    /// Attach to the state service of `instance`.
+    pub fn attach(instance: &str) -> Result<Self, IpcError> {
+        let node = node("tbm-monitor")?;
+        let subscriber = open(&node, instance)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ipc_err("state subscriber", e))?;
+        Ok(Self {
+            subscriber,
+            _node: node,
+        })
+    }
+
+    /// Every state received since the last call, oldest first, handed to `f`; returns how many.
+    pub fn drain(&self, mut f: impl FnMut(&LiveState)) -> Result<usize, IpcError> {
+        let mut n = 0;
+        while let Some(s) = self
+            .subscriber
+            .receive()
+            .map_err(|e| ipc_err("state receive", e))?
+        {
+            f(s.payload());
+            n += 1;
+        }
+        Ok(n)
+    }
+}

@@ -1,0 +1,537 @@
+//! The thin shell: the crossterm terminal (restored on exit, on error and on panic), the 20 Hz
+//! loop that feeds the [`App`] with keys and live states and executes its [`UiAction`]s, and a
+//! command thread that owns the [`CommandClient`] and sends operator presence regularly (the
+//! controller's watchdog stops a protocol when the UI goes away).
+//!
+//! Nothing here decides anything: a missing controller is shown by the app, not an error here.
+
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::time::{Duration, Instant};
+
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+
+use super::app::{App, Command, Key, Link, Reply, UiAction};
+use super::trials::{TrialEntry, load_trials};
+use super::view;
+use ipc::{CommandClient, RequestKind, SessionToken, StateSubscriber};
+
+/// Where the trial folders are unless `TBM_TRIALS_DIR` says otherwise.
+pub const DEFAULT_TRIALS_DIR: &str = "trials";
+
+/// Settings of the UI process.
+#[derive(Debug, Clone)]
+pub struct UiOptions {
+    /// The controller instance (`tbm/<instance>/...` services, `<instance>.token`).
+    pub instance: String,
+    /// The directory of the trial folders.
+    pub trials_dir: PathBuf,
+    /// Loop period: keys, live states, redraw (50 ms: 20 Hz).
+    pub tick: Duration,
+    /// How often presence is sent; well under the controller's watchdog (default 1 s).
+    pub presence_period: Duration,
+    /// How long a command waits for its answer.
+    pub reply_timeout: Duration,
+    /// Pause between attempts to attach to a missing controller.
+    pub retry_period: Duration,
+}
+
+impl UiOptions {
+    /// Defaults for `instance`; the trials directory from `TBM_TRIALS_DIR`, else `trials`.
+    pub fn new(instance: &str) -> Self {
+        Self {
+            instance: instance.to_string(),
+            trials_dir: std::env::var_os("TBM_TRIALS_DIR")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| PathBuf::from(DEFAULT_TRIALS_DIR)),
+            tick: Duration::from_millis(50),
+            presence_period: Duration::from_millis(200),
+            reply_timeout: Duration::from_millis(500),
+            retry_period: Duration::from_secs(1),
+        }
+    }
+}
+
+/// Run the operator UI for controller `instance` until the operator quits.
+pub fn run(instance: &str) -> anyhow::Result<()> {
+    run_with(UiOptions::new(instance))
+}
+
+/// Restores the terminal when dropped (normal exit and early error return; ratatui's panic
+/// hook covers panics).
+struct TerminalGuard;
+
+impl Drop for TerminalGuard {
+    fn drop(&mut self) {
+        ratatui::restore();
+    }
+}
+
+/// Run the operator UI with `options`.
+pub fn run_with(options: UiOptions) -> anyhow::Result<()> {
+    let mut terminal = ratatui::try_init()?;
+    let _guard = TerminalGuard;
+    let mut app = App::new(&options.instance, options.trials_dir.clone());
+
+    let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
+    let (event_tx, event_rx) = mpsc::channel::<WorkerEvent>();
+    let worker = {
+        let options = options.clone();
+        std::thread::Builder::new()
+            .name("tbm-ui-commands".into())
+            .spawn(move || command_worker(&options, &cmd_rx, &event_tx))?
+    };
+    let (trials_tx, trials_rx) = mpsc::channel::<Result<Vec<TrialEntry>, String>>();
+
+    let start = Instant::now();
+    let mut subscriber: Option<StateSubscriber> = None;
+    let mut next_attach = start;
+    let mut attach_error: Option<String> = None;
+    app.reload_trials();
+
+    'outer: loop {
+        let now = Instant::now();
+        let now_s = now.duration_since(start).as_secs_f64();
+        app.tick(now_s);
+
+        if subscriber.is_none() && now >= next_attach {
+            match StateSubscriber::attach(&options.instance) {
+                Ok(s) => {
+                    subscriber = Some(s);
+                    attach_error = None;
+                }
+                Err(e) => {
+                    let text = format!("live state: {e}");
+                    if attach_error.as_deref() != Some(text.as_str()) {
+                        app.report(&text);
+                        attach_error = Some(text);
+                    }
+                    next_attach = now + options.retry_period;
+                }
+            }
+        }
+        if let Some(sub) = &subscriber
+            && let Err(e) = sub.drain(|s| app.handle_state(s, now_s))
+        {
+            app.report(&format!("live state lost: {e}"));
+            subscriber = None;
+            next_attach = now + options.retry_period;
+        }
+        for ev in event_rx.try_iter() {
+            match ev {
+                WorkerEvent::Reply(kind, reply) => app.handle_reply(kind, reply),
+                WorkerEvent::Link(link) => app.set_link(link),
+            }
+        }
+        for trials in trials_rx.try_iter() {
+            app.set_trials(trials);
+        }
+
+        terminal.draw(|f| view::draw(f, &app))?;
+
+        let deadline = now + options.tick;
+        loop {
+            let wait = deadline.saturating_duration_since(Instant::now());
+            if !event::poll(wait)? {
+                break;
+            }
+            if let Event::Key(k) = event::read()?
+                && let Some(key) = map_key(&k)
+            {
+                app.handle_key(key);
+            }
+            while let Some(action) = app.poll_action() {
+                if execute(action, &mut app, &cmd_tx, &trials_tx) {
+                    break 'outer;
+                }
+            }
+        }
+        while let Some(action) = app.poll_action() {
+            if execute(action, &mut app, &cmd_tx, &trials_tx) {
+                break 'outer;
+            }
+        }
+    }
+    // Hand the last commands (a stop on quit) to the worker and let it send them.
+    drop(cmd_tx);
+    let _ = worker.join();
+    drop(terminal);
+    Ok(())
+}
+
+/// Carry out one action; true to quit.
+fn execute(
+    action: UiAction,
+    app: &mut App,
+    commands: &Sender<Command>,
+    trials: &Sender<Result<Vec<TrialEntry>, String>>,
+) -> bool {
+    match action {
+        UiAction::Send(c) => {
+            if commands.send(c).is_err() {
+                app.report("command thread ended: commands cannot be sent");
+            }
+        }
+        UiAction::ReloadTrials => {
+            let dir = app.trials_dir().to_path_buf();
+            let tx = trials.clone();
+            let spawned = std::thread::Builder::new()
+                .name("tbm-ui-trials".into())
+                .spawn(move || {
+                    let _ = tx.send(load_trials(&dir));
+                });
+            if let Err(e) = spawned {
+                app.set_trials(Err(format!("cannot start the reader: {e}")));
+            }
+        }
+        UiAction::Quit => return true,
+    }
+    false
+}
+
+/// The terminal's key as the app's key (`None` for releases).
+pub fn map_key(k: &KeyEvent) -> Option<Key> {
+    if k.kind == KeyEventKind::Release {
+        return None;
+    }
+    let ctrl = k.modifiers.contains(KeyModifiers::CONTROL);
+    Some(match k.code {
+        KeyCode::Char('c') if ctrl => Key::Interrupt,
+        KeyCode::Char(_) if ctrl => Key::Other,
+        KeyCode::Char(c) => Key::Char(c),
+        KeyCode::Enter => Key::Enter,
+        KeyCode::Esc => Key::Esc,
+        KeyCode::Backspace => Key::Backspace,
+        KeyCode::Tab => Key::Tab,
+        KeyCode::BackTab => Key::BackTab,
+        KeyCode::Up => Key::Up,
+        KeyCode::Down => Key::Down,
+        KeyCode::Left => Key::Left,
+        KeyCode::Right => Key::Right,
+        KeyCode::PageUp => Key::PageUp,
+        KeyCode::PageDown => Key::PageDown,
+        KeyCode::F(n) => Key::F(n),
+        _ => Key::Other,
+    })
+}
+
+/// What the command thread tells the loop.
+enum WorkerEvent {
+    /// The answer to a command.
+    Reply(RequestKind, Reply),
+    /// The channel's condition changed or was checked.
+    Link(Link),
+}
+
+/// Owns the command client: sends the loop's commands (stops first) and presence every
+/// `presence_period`; re-reads the token and re-attaches when the controller is missing or
+/// restarted. Ends when the loop drops its sender, after sending what is queued.
+fn command_worker(options: &UiOptions, rx: &Receiver<Command>, tx: &Sender<WorkerEvent>) {
+    let mut client: Option<CommandClient> = None;
+    let mut next_attach = Instant::now();
+    let mut next_presence = Instant::now();
+    let mut last_link: Option<Link> = None;
+    let mut report = |link: Link| {
+        if last_link.as_ref() != Some(&link) {
+            let _ = tx.send(WorkerEvent::Link(link.clone()));
+            last_link = Some(link);
+        }
+    };
+    let mut not_connected = String::from("not attached yet");
+    loop {
+        let now = Instant::now();
+        if client.is_none() && now >= next_attach {
+            let attached = SessionToken::read(&options.instance)
+                .map_err(|e| e.to_string())
+                .and_then(|t| {
+                    CommandClient::attach(&options.instance, t).map_err(|e| e.to_string())
+                });
+            match attached {
+                Ok(c) => client = Some(c),
+                Err(e) => {
+                    not_connected = e.clone();
+                    report(Link::Connecting(e));
+                    next_attach = now + options.retry_period;
+                }
+            }
+        }
+        let wait = next_presence.saturating_duration_since(Instant::now());
+        let mut batch = Vec::new();
+        let mut closed = false;
+        match rx.recv_timeout(wait) {
+            Ok(c) => batch.push(c),
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => closed = true,
+        }
+        batch.extend(rx.try_iter());
+        // Stops jump the queue (stable: the rest keep their order).
+        batch.sort_by_key(|c| c.kind != RequestKind::Stop);
+        for c in batch {
+            let reply = match &client {
+                None => Reply::NoAnswer(format!("no controller: {not_connected}")),
+                Some(cl) => match cl.call(c.kind, &c.text, &c.body, options.reply_timeout) {
+                    Ok(r) if r.accepted == 1 => Reply::Accepted(r.reason.as_str().into()),
+                    Ok(r) => Reply::Refused(r.reason.as_str().into()),
+                    Err(e) => Reply::NoAnswer(e.to_string()),
+                },
+            };
+            let _ = tx.send(WorkerEvent::Reply(c.kind, reply));
+        }
+        if closed {
+            return;
+        }
+        if Instant::now() >= next_presence {
+            next_presence = Instant::now() + options.presence_period;
+            if let Some(cl) = &client {
+                match cl.call(RequestKind::Presence, "", "", options.reply_timeout) {
+                    Ok(r) if r.accepted == 1 => report(Link::Answering),
+                    Ok(r) => {
+                        let why = r.reason.as_str().to_string();
+                        // A restarted controller has a new token: read it again.
+                        if why.contains("session token") {
+                            client = None;
+                        }
+                        report(Link::NotAnswering(format!("presence refused: {why}")));
+                    }
+                    Err(e) => report(Link::NotAnswering(e.to_string())),
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc::{CommandServer, OperatorReply};
+    use ratatui::crossterm::event::KeyEventState;
+
+    /// The IPC root the controller's own IPC tests use in this test binary (the same value, so
+    /// the order in which the tests set it does not matter).
+    fn private_root() {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            let dir = std::env::temp_dir().join(format!("tbm-ipc-ctl-{}", std::process::id()));
+            // SAFETY: the same value as every other setter in this binary, before IPC here.
+            unsafe { std::env::set_var(firmware_bridge::bus::shm::IPC_ROOT_ENV, &dir) };
+        });
+    }
+
+    fn options(instance: &str) -> UiOptions {
+        UiOptions {
+            presence_period: Duration::from_millis(20),
+            reply_timeout: Duration::from_secs(2),
+            retry_period: Duration::from_millis(20),
+            ..UiOptions::new(instance)
+        }
+    }
+
+    fn stop() -> Command {
+        Command {
+            kind: RequestKind::Stop,
+            text: String::new(),
+            body: String::new(),
+        }
+    }
+
+    #[test]
+    fn the_worker_sends_presence_and_the_stop() {
+        private_root();
+        let token = SessionToken::create("tui-w1").unwrap();
+        let server = CommandServer::create("tui-w1", token).unwrap();
+        let (cmd_tx, cmd_rx) = mpsc::channel();
+        let (ev_tx, ev_rx) = mpsc::channel();
+        let opts = options("tui-w1");
+        let worker = std::thread::spawn(move || command_worker(&opts, &cmd_rx, &ev_tx));
+        cmd_tx.send(stop()).unwrap();
+        let (mut presence, mut stops) = (0, 0);
+        let end = Instant::now() + Duration::from_secs(20);
+        while (presence < 2 || stops < 1) && Instant::now() < end {
+            server.poll(|c| match c.kind {
+                RequestKind::Presence => {
+                    presence += 1;
+                    OperatorReply::ok("")
+                }
+                RequestKind::Stop => {
+                    stops += 1;
+                    OperatorReply::ok("stopped")
+                }
+                _ => OperatorReply::refused("unexpected"),
+            });
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        assert!(
+            presence >= 2 && stops == 1,
+            "presence {presence}, stops {stops}"
+        );
+        drop(cmd_tx);
+        // The worker may be waiting for a presence answer: keep answering until it ends.
+        while !worker.is_finished() {
+            server.poll(|_| OperatorReply::ok(""));
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        worker.join().unwrap();
+        let events: Vec<_> = ev_rx.try_iter().collect();
+        assert!(events.iter().any(|e| matches!(e,
+            WorkerEvent::Reply(RequestKind::Stop, Reply::Accepted(n)) if n == "stopped")));
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, WorkerEvent::Link(Link::Answering)))
+        );
+    }
+
+    #[test]
+    fn without_a_controller_a_stop_is_answered_no_answer() {
+        private_root();
+        let (cmd_tx, cmd_rx) = mpsc::channel();
+        let (ev_tx, ev_rx) = mpsc::channel();
+        cmd_tx.send(stop()).unwrap();
+        drop(cmd_tx);
+        command_worker(&options("tui-nobody"), &cmd_rx, &ev_tx);
+        let events: Vec<_> = ev_rx.try_iter().collect();
+        assert!(events.iter().any(|e| matches!(e,
+            WorkerEvent::Link(Link::Connecting(why)) if why.contains("token"))));
+        assert!(events.iter().any(|e| matches!(e,
+            WorkerEvent::Reply(RequestKind::Stop, Reply::NoAnswer(why)) if why.contains("no controller"))));
+    }
+
+    #[test]
+    fn terminal_keys_map_to_app_keys() {
+        let k = |code, modifiers, kind| KeyEvent {
+            code,
+            modifiers,
+            kind,
+            state: KeyEventState::NONE,
+        };
+        let press = KeyEventKind::Press;
+        let none = KeyModifiers::NONE;
+        assert_eq!(
+            map_key(&k(KeyCode::Char(' '), none, press)),
+            Some(Key::Char(' '))
+        );
+        assert_eq!(map_key(&k(KeyCode::Esc, none, press)), Some(Key::Esc));
+        assert_eq!(
+            map_key(&k(KeyCode::Esc, none, KeyEventKind::Repeat)),
+            Some(Key::Esc)
+        );
+        assert_eq!(map_key(&k(KeyCode::Esc, none, KeyEventKind::Release)), None);
+        assert_eq!(
+            map_key(&k(KeyCode::Char('c'), KeyModifiers::CONTROL, press)),
+            Some(Key::Interrupt)
+        );
+        assert_eq!(map_key(&k(KeyCode::F(1), none, press)), Some(Key::F(1)));
+    }
+
+    /// A stand-in controller for a smoke run of the real terminal loop: publishes a live state
+    /// at 50 Hz, runs a fake cyclic protocol on Start, trips on Stop, clears on Acknowledge.
+    fn fake_controller(instance: &str) {
+        use ipc::{LiveState, StatePublisher, Text};
+        use protocols::protocol::ProtocolSpec;
+        let token = SessionToken::create(instance).unwrap();
+        let server = CommandServer::create(instance, token).unwrap();
+        let publisher = StatePublisher::create(instance).unwrap();
+        let mut s = LiveState {
+            simulated: 1,
+            bus: Text::new("shm:fake"),
+            connection: 2,
+            drive_status: [1, 1],
+            heartbeat_age_ms: [20, 20, 20, u32::MAX],
+            nmt_state: [0x05; 4],
+            limit_torque_a_nm: 80.0,
+            limit_torque_b_nm: 40.0,
+            warning_torque_a_nm: 72.0,
+            torque_a_nm: 0.0,
+            torque_b_nm: 0.0,
+            angle_a_deg: -50.0,
+            angle_b_deg: 0.0,
+            angle_s_deg: 0.0,
+            ..LiveState::default()
+        };
+        let mut started_s = 0.0;
+        let mut next = Instant::now();
+        loop {
+            s.cycle += 1;
+            s.t_s = s.cycle as f64 * 0.02;
+            if s.protocol_running == 1 {
+                let e = s.t_s - started_s;
+                let rep = (e / 8.0) as u32 + 1;
+                if rep > s.repetitions_total {
+                    s.protocol_running = 0;
+                    s.phase = 255;
+                } else {
+                    let x = (e % 8.0) / 4.0;
+                    let flex = x < 1.0;
+                    let f = if flex { x } else { 2.0 - x };
+                    s.repetition = rep;
+                    s.phase = if flex { 2 } else { 3 };
+                    s.angle_a_deg = -50.0 + 30.0 * f;
+                    s.torque_a_nm = 40.0 * f * f + if flex { 2.0 } else { -2.0 };
+                    s.elapsed_s = e;
+                    s.remaining_s = f64::from(s.repetitions_total) * 8.0 - e;
+                }
+            }
+            server.poll(|c| match c.kind {
+                RequestKind::Presence => OperatorReply::ok(""),
+                RequestKind::Stop | RequestKind::EStop => {
+                    s.safety = 2;
+                    s.trip_cause = Text::new("operator stop key");
+                    s.protocol_running = 0;
+                    s.phase = 5;
+                    s.torque_a_nm = 0.0;
+                    OperatorReply::ok("stop: torque removed")
+                }
+                RequestKind::Acknowledge if s.safety == 2 => {
+                    s.safety = 0;
+                    s.trip_cause = Text::default();
+                    OperatorReply::ok("acknowledged: armed")
+                }
+                RequestKind::Acknowledge => OperatorReply::refused("not tripped"),
+                RequestKind::Start if s.safety == 2 => {
+                    OperatorReply::refused("tripped: acknowledge first")
+                }
+                RequestKind::Start => match ProtocolSpec::from_toml(c.body) {
+                    Ok(spec) => {
+                        s.protocol = Text::new(spec.name());
+                        s.repetitions_total = match &spec {
+                            ProtocolSpec::CyclicFlexion(p) => p.repetitions,
+                            _ => 1,
+                        };
+                        s.protocol_running = 1;
+                        started_s = s.t_s;
+                        OperatorReply::ok("started")
+                    }
+                    Err(e) => OperatorReply::refused(&e.to_string()),
+                },
+                RequestKind::MarkNeutral => {
+                    OperatorReply::ok(&format!("neutral at {:.1} deg", s.angle_a_deg))
+                }
+                RequestKind::RomBegin | RequestKind::RomEnd => OperatorReply::ok(""),
+                _ => OperatorReply::refused("not available in the fake controller"),
+            });
+            publisher.publish(&s);
+            next += Duration::from_millis(20);
+            std::thread::sleep(next.saturating_duration_since(Instant::now()));
+        }
+    }
+
+    /// The real terminal loop against [`fake_controller`], for a manual or tmux smoke run:
+    /// `<test binary> --ignored --exact tui::shell::tests::interactive_with_fake_controller`.
+    #[test]
+    #[ignore = "interactive: needs a terminal (run it in tmux)"]
+    fn interactive_with_fake_controller() {
+        private_root();
+        let instance = format!("tui-smoke-{}", std::process::id());
+        // `TBM_TUI_SMOKE_NO_CONTROLLER=1`: see how the UI shows a missing controller.
+        if std::env::var_os("TBM_TUI_SMOKE_NO_CONTROLLER").is_none() {
+            let i = instance.clone();
+            std::thread::spawn(move || fake_controller(&i));
+            std::thread::sleep(Duration::from_millis(300));
+        }
+        run_with(UiOptions {
+            trials_dir: std::env::temp_dir().join("tbm-tui-smoke-trials"),
+            ..UiOptions::new(&instance)
+        })
+        .unwrap();
+    }
+}

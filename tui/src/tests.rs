@@ -1,0 +1,1643 @@
+//! Snapshot tests of every screen (ratatui's `TestBackend`), app-logic tests and a no-panic
+//! property test over random keys and live states.
+
+use std::path::PathBuf;
+
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+use super::app::{App, Key, Link, Reply, Screen, UiAction};
+use super::field_edit::CheckedForm;
+use super::history::{History, phase};
+use super::trials::{TrialEntry, analyse_trial};
+use super::view;
+use ipc::{LiveState, RequestKind, Text};
+
+/// The screen as text, one line per row, trailing blanks cut.
+fn render(app: &App, width: u16, height: u16) -> String {
+    let mut terminal = Terminal::new(TestBackend::new(width, height)).unwrap();
+    terminal.draw(|f| view::draw(f, app)).unwrap();
+    let buf = terminal.backend().buffer();
+    let mut out = String::new();
+    for y in 0..buf.area.height {
+        let mut line = String::new();
+        for x in 0..buf.area.width {
+            line.push_str(buf[(x, y)].symbol());
+        }
+        out.push_str(line.trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+/// Compare with the expected text; on a difference print both (the actual one ready to paste).
+/// With `TBM_TUI_SNAPSHOTS=<dir>` set, the actual screen is written to `<dir>/<name>.txt`.
+#[track_caller]
+fn assert_screen(name: &str, actual: &str, expected: &str) {
+    if let Some(dir) = std::env::var_os("TBM_TUI_SNAPSHOTS") {
+        let dir = PathBuf::from(dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(format!("{name}.txt")), actual).unwrap();
+        return;
+    }
+    let expected = expected.strip_prefix('\n').unwrap_or(expected);
+    if actual != expected {
+        panic!("screen {name} differs.\n--- actual ---\n{actual}--- expected ---\n{expected}");
+    }
+}
+
+/// A running cyclic flexion on the simulated plant, in flexion of cycle 3 of 20.
+fn running(cycle: u64) -> LiveState {
+    LiveState {
+        cycle,
+        t_s: cycle as f64 * 0.02,
+        torque_a_nm: 12.3,
+        torque_b_nm: 1.5,
+        angle_a_deg: -42.0,
+        angle_b_deg: 3.0,
+        angle_s_deg: 10.5,
+        lumbar_deg: -20.1,
+        command_torque_a_nm: 12.0,
+        command_angle_a_deg: -41.9,
+        limit_torque_a_nm: 80.0,
+        limit_torque_b_nm: 40.0,
+        warning_torque_a_nm: 72.0,
+        warning_fraction: 0.9,
+        max_velocity_a_deg_s: 20.0,
+        angle_min_a_deg: -120.0,
+        angle_max_a_deg: 0.0,
+        operator_watchdog_cycles: 50,
+        elapsed_s: 52.0,
+        remaining_s: 348.0,
+        overruns: 0,
+        incomplete_cycles: 1,
+        heartbeat_age_ms: [12, 14, 10, u32::MAX],
+        nmt_state: [0x05; 4],
+        repetition: 3,
+        repetitions_total: 20,
+        simulated: 1,
+        safety: 0,
+        connection: 2,
+        drive_status: [1, 1],
+        phase: phase::FLEXION,
+        protocol_running: 1,
+        trip_cause: Text::default(),
+        protocol: Text::new("cyclic_flexion"),
+        bus: Text::new("shm:tbm0"),
+        ..LiveState::default()
+    }
+}
+
+fn app() -> App {
+    let mut a = App::new("tbm0", PathBuf::from("/data/trials"));
+    a.set_link(Link::Answering);
+    a
+}
+
+/// An app that saw `n` states of one flexion-extension cycle ending at cycle `end`.
+fn app_with_cycle(end: u64) -> App {
+    let mut a = app();
+    let n = 100;
+    for i in 0..n {
+        let mut s = running(end - (n - 1 - i));
+        let x = i as f64 / (n - 1) as f64;
+        let up = x < 0.5;
+        let f = if up { x * 2.0 } else { 2.0 - x * 2.0 };
+        s.phase = if up { phase::FLEXION } else { phase::EXTENSION };
+        s.angle_a_deg = -50.0 + 30.0 * f;
+        s.lumbar_deg = -25.0 + 20.0 * f;
+        s.torque_a_nm = 30.0 * f * f + if up { 2.0 } else { -2.0 };
+        a.handle_state(&s, s.t_s);
+    }
+    a
+}
+
+fn drain(a: &mut App) -> Vec<UiAction> {
+    std::iter::from_fn(|| a.poll_action()).collect()
+}
+
+fn press(a: &mut App, keys: &[Key]) -> Vec<UiAction> {
+    for &k in keys {
+        a.handle_key(k);
+    }
+    drain(a)
+}
+
+fn typed(s: &str) -> Vec<Key> {
+    s.chars().map(Key::Char).collect()
+}
+
+fn tripped(cycle: u64) -> LiveState {
+    LiveState {
+        safety: 2,
+        phase: phase::STOP,
+        torque_a_nm: 0.4,
+        trip_cause: Text::new("torque A 81.3 N m over the limit 80 N m"),
+        ..running(cycle)
+    }
+}
+
+/// A subject with id, neutral and ROM, as after the set-up steps.
+fn set_up(a: &mut App) {
+    a.show(Screen::Setup);
+    press(a, &[Key::Enter]);
+    press(a, &typed("S07"));
+    press(a, &[Key::Enter]);
+    let mut s = running(100);
+    s.protocol_running = 0;
+    s.phase = phase::IDLE;
+    s.protocol = Text::new("idle");
+    s.angle_a_deg = -50.0;
+    a.handle_state(&s, 2.0);
+    press(a, &[Key::Char('n')]);
+    a.handle_reply(
+        RequestKind::MarkNeutral,
+        Reply::Accepted("neutral -50.0 deg".into()),
+    );
+    press(a, &[Key::Char('b')]);
+    a.handle_reply(RequestKind::RomBegin, Reply::Accepted(String::new()));
+    for (i, angle) in [-50.0, -30.0, -10.0, -30.0, -55.0, -50.0]
+        .into_iter()
+        .enumerate()
+    {
+        s.cycle += 1;
+        s.t_s += 0.02;
+        s.angle_a_deg = angle;
+        a.handle_state(&s, 2.0 + i as f64 * 0.02);
+    }
+    press(a, &[Key::Char('e')]);
+    a.handle_reply(
+        RequestKind::RomEnd,
+        Reply::Accepted("ROM -55.0 .. -10.0 deg".into()),
+    );
+}
+
+// ---- snapshots ----
+
+#[test]
+fn snapshot_live_80x24() {
+    let a = app_with_cycle(5000);
+    assert_screen(
+        "live_80x24",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A       -2.0 N m [.........|] 80.0    ││31.4 |                          *   │
+│M_B        1.5 N m [..........] 40.0    ││     |                          **  │
+│phi_A    -50.0 deg [ ROM not captured ] ││     |                         * *  │
+│phi_B      3.0 deg (no limit published) ││     |                        ** *  │
+│phi_S     10.5 deg (no limit published) ││     |-----------------------**---**│
+│lumbar   -25.0 deg                      ││-5.0 |                             *│
+│                                        ││      -10s                       now│
+│protocol cyclic_flexion RUNNING         │└────────────────────────────────────┘
+│phase EXTENSION  cycle 3 of 20          │┌M_A/lumbar [deg] +flex o ext .old───┐
+│elapsed 52.0 s  remaining 348.0 s       ││31.4 |                           +++│
+│command M_A 12.0 N m  phi_A -41.9 deg   ││     |                      ++++++o │
+│                                        ││     |                +++++++oo     │
+│                                        ││     |  ++++++++++++++ooo           │
+│                                        ││-2.0 |+++ooooooooo------------------│
+│                                        ││      -25.0                     -5.2│
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+P pause | R resume | Q quit
+"#,
+    );
+}
+
+/// The loop's line says how it keeps time: overruns in real time only; in lock-step (paced or
+/// not) none can happen and the bar names the mode instead, the trip banner still fitting 80.
+#[test]
+fn the_status_bar_names_a_lockstep_loop_instead_of_its_overruns() {
+    for (timing, word) in [
+        (ipc::LoopTiming::RealTime.code(), "loop: overruns 7 incomplete 1"),
+        (ipc::LoopTiming::LockStep.code(), "loop: lock-step incomplete 1"),
+        (
+            ipc::LoopTiming::PacedLockStep.code(),
+            "loop: paced lock-step incomplete 1",
+        ),
+    ] {
+        let mut a = app();
+        let s = LiveState {
+            timing,
+            overruns: 7,
+            ..tripped(400)
+        };
+        a.handle_state(&s, s.t_s);
+        let screen = render(&a, 80, 24);
+        let line = screen.lines().nth(2).unwrap_or_default();
+        assert!(line.contains(word), "{timing}: {line}");
+        assert!(line.ends_with("controller: answering"), "fits 80: {line}");
+    }
+}
+
+#[test]
+fn snapshot_live_120x32() {
+    let a = app_with_cycle(5000);
+    assert_screen(
+        "live_120x32",
+        &render(&a, 120, 32),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────────────────────────────────────────────┐
+│M_A       -2.0 N m [.........|] 80.0    ││31.4 |                                                              *       │
+│M_B        1.5 N m [..........] 40.0    ││     |                                                             **       │
+│phi_A    -50.0 deg [ ROM not captured ] ││     |                                                             * *      │
+│phi_B      3.0 deg (no limit published) ││     |                                                            ** *      │
+│phi_S     10.5 deg (no limit published) ││     |                                                            *   *     │
+│lumbar   -25.0 deg                      ││     |                                                           *    **    │
+│                                        ││     |                                                          **     **   │
+│protocol cyclic_flexion RUNNING         ││     |                                                       ***        **  │
+│phase EXTENSION  cycle 3 of 20          ││     |-------------------------------------------------------------------***│
+│elapsed 52.0 s  remaining 348.0 s       ││-5.0 |                                                                      │
+│command M_A 12.0 N m  phi_A -41.9 deg   ││      -10s                                                               now│
+│                                        │└────────────────────────────────────────────────────────────────────────────┘
+│                                        │┌M_A/lumbar [deg] +flex o ext .old───────────────────────────────────────────┐
+│                                        ││31.4 |                                                                    ++│
+│                                        ││     |                                                              ++ ++ oo│
+│                                        ││     |                                                        + ++ +oo oo   │
+│                                        ││     |                                                 + ++ ++o oo o        │
+│                                        ││     |                                          + +++ +o oo oo              │
+│                                        ││     |                                + ++ +++ +o ooo o                     │
+│                                        ││     |                    ++ +++ ++ ++o oo ooo o                            │
+│                                        ││     |++ ++ +++ ++ +++ ++ oo ooo oo oo                                      │
+│                                        ││-2.0 |oo-oo-ooo-oo-ooo-oo---------------------------------------------------│
+│                                        ││      -25.0                                                             -5.2│
+└────────────────────────────────────────┘└────────────────────────────────────────────────────────────────────────────┘
+
+P pause | R resume | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_trip_banner() {
+    let mut a = app_with_cycle(5000);
+    a.handle_state(&tripped(5001), 100.1);
+    press(&mut a, &[Key::Char(' ')]);
+    a.handle_reply(
+        RequestKind::Stop,
+        Reply::Accepted("stopped: tripped".into()),
+    );
+    assert_screen(
+        "trip_banner",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  [!] TRIPPED   loop: overruns 0 incomplete 1  controller: answering
+[!] TRIPPED at cycle 5001: torque A 81.3 N m over the limit 80 N m
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A        0.4 N m [.........|] 80.0    ││31.4 |                          *   │
+│M_B        1.5 N m [..........] 40.0    ││     |                         **   │
+│phi_A    -42.0 deg [ ROM not captured ] ││     |                         * *  │
+│phi_B      3.0 deg (no limit published) ││     |                        ** *  │
+│phi_S     10.5 deg (no limit published) ││     |-----------------------**--***│
+│lumbar   -20.1 deg                      ││-5.0 |                             *│
+│                                        ││      -10s                       now│
+│protocol cyclic_flexion RUNNING         │└────────────────────────────────────┘
+│phase STOP  cycle 3 of 20               │┌M_A/lumbar [deg] +flex o ext .old───┐
+│elapsed 52.0 s  remaining 348.0 s       ││31.4 |                           +++│
+│command M_A 12.0 N m  phi_A -41.9 deg   ││     |                      ++++++o │
+│                                        ││     |                +++++++oo     │
+│                                        ││     |  ++++++++++++++ooo           │
+│                                        ││-2.0 |+++ooooooooo------------------│
+│                                        ││      -25.0                     -5.2│
+└────────────────────────────────────────┘└────────────────────────────────────┘
+STOP: accepted: stopped: tripped
+A ACKNOWLEDGE | P pause | R resume | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_warning() {
+    let mut a = app();
+    let s = LiveState {
+        safety: 1,
+        torque_a_nm: 74.2,
+        ..running(3000)
+    };
+    a.handle_state(&s, 60.0);
+    assert_screen(
+        "warning",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 3000  t 60.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  [~] WARNING   loop: overruns 0 incomplete 1  controller: answering
+[~] WARNING: torque A in the warning band (>= 72.0 N m of 80.0 N m)
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A       74.2 N m [#########|] 80.0 [~]││74.2 |                             *│
+│M_B        1.5 N m [..........] 40.0    ││     |                              │
+│phi_A    -42.0 deg [ ROM not captured ] ││     |                              │
+│phi_B      3.0 deg (no limit published) ││     |                              │
+│phi_S     10.5 deg (no limit published) ││     |                              │
+│lumbar   -20.1 deg                      ││-5.0 |------------------------------│
+│                                        ││      -10s                       now│
+│protocol cyclic_flexion RUNNING         │└────────────────────────────────────┘
+│phase FLEXION  cycle 3 of 20            │┌M_A/lumbar [deg] +flex o ext .old───┐
+│elapsed 52.0 s  remaining 348.0 s       ││74.2 |               +              │
+│command M_A 12.0 N m  phi_A -41.9 deg   ││     |                              │
+│                                        ││     |                              │
+│                                        ││     |                              │
+│                                        ││0.0  |------------------------------│
+│                                        ││      -20.1                    -20.1│
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+P pause | R resume | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_stale_values() {
+    let mut a = app();
+    a.handle_state(&running(3000), 60.0);
+    a.tick(63.2);
+    assert_screen(
+        "stale",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 3000  t 60.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+[?] NO LIVE DATA for 3.2 s: values are stale -- is tbm running?
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values [?] STALE───────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A      stale N m [  stale   ] 80.0 [?]││12.3 |                             *│
+│M_B      stale N m [  stale   ] 40.0 [?]││     |                              │
+│phi_A    stale deg [ ROM not captured ] ││     |                              │
+│phi_B    stale deg (no limit published) ││     |                              │
+│phi_S    stale deg (no limit published) ││     |------------------------------│
+│lumbar   stale deg [?]                  ││-5.0 |                              │
+│                                        ││      -10s                       now│
+│protocol cyclic_flexion RUNNING         │└────────────────────────────────────┘
+│phase FLEXION  cycle 3 of 20            │┌M_A/lumbar [deg] +flex o ext .old───┐
+│elapsed 52.0 s  remaining 348.0 s       ││12.3 |               +              │
+│command M_A 12.0 N m  phi_A -41.9 deg   ││     |                              │
+│                                        ││     |                              │
+│                                        ││     |                              │
+│                                        ││0.0  |------------------------------│
+│                                        ││      -20.1                    -20.1│
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+P pause | R resume | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_nan_fields_shown_as_stale() {
+    let mut a = app();
+    let s = LiveState {
+        torque_a_nm: f64::NAN,
+        angle_b_deg: f64::NAN,
+        lumbar_deg: f64::NAN,
+        heartbeat_age_ms: [12, 14, 900, u32::MAX],
+        nmt_state: [0x05, 0x05, 0x7F, 0xFF],
+        drive_status: [3, 255],
+        ..running(3000)
+    };
+    a.handle_state(&s, 60.0);
+    assert_screen(
+        "nan_fields",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 3000  t 60.0 s
+drive A FAULT[!] 12ms  drive B unknown 14ms  sensor PREOP 900ms[!]  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A      stale N m [  stale   ] 80.0 [?]││                                    │
+│M_B        1.5 N m [..........] 40.0    ││                                    │
+│phi_A    -42.0 deg [ ROM not captured ] ││                                    │
+│phi_B    stale deg (no limit published) ││ no torque data                     │
+│phi_S     10.5 deg (no limit published) ││                                    │
+│lumbar      -- (no instrument gives it) ││                                    │
+│                                        ││                                    │
+│protocol cyclic_flexion RUNNING         │└────────────────────────────────────┘
+│phase FLEXION  cycle 3 of 20            │┌M_A/phi_A [deg] +flex o ext .old────┐
+│elapsed 52.0 s  remaining 348.0 s       ││                                    │
+│command M_A 12.0 N m  phi_A -41.9 deg   ││                                    │
+│                                        ││                                    │
+│                                        ││ no torque-angle data               │
+│                                        ││                                    │
+│                                        ││                                    │
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+P pause | R resume | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_no_controller() {
+    let mut a = App::new("tbm0", PathBuf::from("/data/trials"));
+    a.set_link(Link::Connecting(
+        "session token /run/tbm/tbm0.token: not found".into(),
+    ));
+    a.tick(5.0);
+    assert_screen(
+        "no_controller",
+        &render(&a, 80, 24),
+        r#"
+ PLANT UNKNOWN  no live data from tbm tbm0
+nodes: unknown
+SAFETY  [?] UNKNOWN   controller: [!] NOT CONNECTED
+[?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values [?] STALE───────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A      stale N m [  stale   ] ? [?]   ││                                    │
+│M_B      stale N m [  stale   ] ? [?]   ││                                    │
+│phi_A    stale deg [ ROM not captured ] ││                                    │
+│phi_B    stale deg (no limit published) ││ no torque data                     │
+│phi_S    stale deg (no limit published) ││                                    │
+│lumbar   stale deg [?]                  ││                                    │
+│                                        ││                                    │
+│protocol: unknown (no live data)        │└────────────────────────────────────┘
+│                                        │┌M_A/phi_A [deg] +flex o ext .old────┐
+│                                        ││                                    │
+│                                        ││                                    │
+│                                        ││                                    │
+│                                        ││ no torque-angle data               │
+│                                        ││                                    │
+│                                        ││                                    │
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+S start | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_help_overlay() {
+    let mut a = app_with_cycle(5000);
+    press(&mut a, &[Key::F(1)]);
+    assert_screen(
+        "help",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A       -2.0 N m [.........|] 80.0    ││31.4 |                          *   │
+│M_B   ┌Help (keys)─────────────────────────────────────────────────────┐  **  │
+│phi_A │Space / Esc   STOP: trips at once, torque removed (always)      │ * *  │
+│phi_B │A             acknowledge a trip (only while tripped)           │** *  │
+│phi_S │S             start: shows limits, Y confirms                   │*---**│
+│lumbar│P / R         pause / resume the running protocol               │     *│
+│      │F2..F6        Live, Setup, Protocol, Trials, Log                │   now│
+│protoc│Tab / S-Tab   next / previous screen                            │──────┘
+│phase │Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │old───┐
+│elapse│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │   +++│
+│comman│typing        Enter take, Tab drop, Backspace                   │++++o │
+│      │F1 / ? / h    this help (F1, ?, Enter close)                    │o     │
+│      │Q / Ctrl-C    quit (stops a running protocol)                   │      │
+│      └────────────────────────────────────────────────────────────────┘------│
+│                                        ││      -25.0                     -5.2│
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+help: F1/?/Enter closes | Space/Esc STOP
+"#,
+    );
+}
+
+#[test]
+fn snapshot_setup() {
+    let mut a = app();
+    set_up(&mut a);
+    assert_screen(
+        "setup",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Subject set-up (idle mode)────────────────────────────────────────────────────┐
+│Subject id: S07                                                               │
+│                                                                              │
+│Idle mode: no force on A; the investigator moves the table by hand.           │
+│machine: phase IDLE, protocol idle not running                                │
+│                                                                              │
+│[x] 1. Subject id typed (Enter)                                               │
+│[x] 2. Neutral: move the table to the neutral posture, press N                │
+│       phi_A now -50.0 deg, neutral -50.0 deg                                 │
+│[x] 3. ROM: press B, move to full flexion and extension, press E              │
+│       ROM -55.0 .. -10.0 deg                                                 │
+│[ ] 4. Choose the protocol (F4), check limits (L) and start (S)               │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+ROM end: accepted: ROM -55.0 .. -10.0 deg
+Enter id | N neutral | B/E ROM | I idle | L limits | S start | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_protocol_form() {
+    let mut a = app_with_cycle(5000);
+    press(&mut a, &[Key::F(4)]);
+    assert_screen(
+        "protocol",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Protocol and parameters───────────────────────────────────────────────────────┐
+│ idle  length_setup  static_hold <cyclic_flexion> torque_ramp                 │
+│                                                                              │
+│> velocity_deg_s    10.0                                                      │
+│  amplitude_pct     80.0                                                      │
+│  repetitions       20                                                        │
+│  accel_max_deg_s2  20.0                                                      │
+│  jerk_max_deg_s3   100.0                                                     │
+│  motor_b           { mode = "hold" }                                         │
+│                                                                              │
+│pre-filled with the paper's defaults; every value checked as typed            │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+
+Up/Dn field | Lt/Rt protocol | Enter edit | D defaults | P pause | R resume | Q
+"#,
+    );
+}
+
+#[test]
+fn snapshot_form_refused_value() {
+    let mut a = app_with_cycle(5000);
+    press(&mut a, &[Key::F(4), Key::Enter]);
+    press(&mut a, &[Key::Backspace; 4]);
+    press(&mut a, &typed("35"));
+    press(&mut a, &[Key::Enter]);
+    assert_screen(
+        "form_refused",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Protocol and parameters───────────────────────────────────────────────────────┐
+│ idle  length_setup  static_hold <cyclic_flexion> torque_ramp                 │
+│                                                                              │
+│> velocity_deg_s    [35_] [!] refused                                         │
+│  amplitude_pct     80.0                                                      │
+│  repetitions       20                                                        │
+│  accel_max_deg_s2  20.0                                                      │
+│  jerk_max_deg_s3   100.0                                                     │
+│  motor_b           { mode = "hold" }                                         │
+│                                                                              │
+│[!] REFUSED: `cyclic_flexion.velocity_deg_s` = 35: must be at most 30         │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+[!] refused: `cyclic_flexion.velocity_deg_s` = 35: must be at most 30
+typing: Enter take | Tab drop | Backspace | Space/Esc STOP
+"#,
+    );
+}
+
+#[test]
+fn snapshot_confirm_with_limits() {
+    let mut a = app();
+    set_up(&mut a);
+    press(&mut a, &[Key::F(4), Key::Right, Key::Left, Key::Char('s')]);
+    assert_eq!(a.screen(), Screen::Confirm);
+    assert_screen(
+        "confirm",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Confirm start─────────────────────────────────────────────────────────────────┐
+│Start cyclic_flexion for subject S07?                                         │
+│parameters: velocity_deg_s 10.0, amplitude_pct 80.0, repetitions 20,          │
+│accel_max_deg_s2 20.0, jerk_max_deg_s3 100.0, motor_b { mode = "hold" }       │
+│Limits (the controller's; fixed while the protocol runs):                     │
+│  torque A limit 80.0 N m (hard max 80), warning 72.0 N m (90 %)              │
+│  torque B limit 40.0 N m                                                     │
+│set-up seen here: neutral -50.0 deg, ROM -55.0 .. -10.0 deg                   │
+│check against that set-up: ok                                                 │
+│                                                                              │
+│Y = START    N = back                                                         │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+ROM end: accepted: ROM -55.0 .. -10.0 deg
+Y start | N back | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_trials() {
+    let mut a = app();
+    let (counts, quantities) = analysis::summary::summarize(&[]);
+    a.set_trials(Ok(vec![
+        TrialEntry {
+            path: PathBuf::from("/data/trials/2026-12-12T07-00-00_S07"),
+            summary: Ok(super::trials::TrialSummary {
+                rows: 4050,
+                angle: analysis::characteristic::AngleSource::Lumbar,
+                counts,
+                quantities,
+                torn_last_line: true,
+                issues: 0,
+            }),
+        },
+        TrialEntry {
+            path: PathBuf::from("/data/trials/2026-12-12T06-40-00_S07"),
+            summary: Err("samples.csv has no column \"lumbar_deg\"".into()),
+        },
+    ]));
+    press(&mut a, &[Key::F(5)]);
+    assert_screen(
+        "trials",
+        &render(&a, 80, 24),
+        r#"
+ PLANT UNKNOWN  no live data from tbm tbm0
+nodes: unknown
+SAFETY  [?] UNKNOWN   controller: answering
+[?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
+ F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
+┌Trials in /data/trials────────┐┌Analysis summary──────────────────────────────┐
+│>   2026-12-12T07-00-00_S07   ││folder /data/trials/2026-12-12T07-00-00_S07   │
+│ [!]2026-12-12T06-40-00_S07   ││4050 rows; accepted flexion 0/0, extension 0/0│
+│                              ││angle lumbar; torn last line dropped          │
+│                              ││median              flexion  extens.       p  │
+│                              ││C [N m deg^-nu]           -        -       -  │
+│                              ││phi_TP [deg]              -        -       -  │
+│                              ││nu                        -        -       -  │
+│                              ││M_TP [N m]                -        -       -  │
+│                              ││k_TP [N m/deg]            -        -       -  │
+│                              ││k_lin [N m/deg]           -        -       -  │
+│                              ││k_TP+5 [N m/deg]          -        -       -  │
+│                              ││k_TP+15 [N m/deg]         -        -       -  │
+│                              ││k_M0 [N m/deg]            -        -       -  │
+│                              ││phi_M0 [deg]              -        -       -  │
+│                              ││                                              │
+└──────────────────────────────┘└──────────────────────────────────────────────┘
+
+Up/Dn | L reload | S start | Q quit
+"#,
+    );
+    press(&mut a, &[Key::Down]);
+    assert_screen(
+        "trials_refused",
+        &render(&a, 80, 24),
+        r#"
+ PLANT UNKNOWN  no live data from tbm tbm0
+nodes: unknown
+SAFETY  [?] UNKNOWN   controller: answering
+[?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
+ F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
+┌Trials in /data/trials────────┐┌Analysis summary──────────────────────────────┐
+│    2026-12-12T07-00-00_S07   ││folder /data/trials/2026-12-12T06-40-00_S07   │
+│>[!]2026-12-12T06-40-00_S07   ││[!] cannot be analysed:                       │
+│                              ││samples.csv has no column "lumbar_deg"        │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+│                              ││                                              │
+└──────────────────────────────┘└──────────────────────────────────────────────┘
+
+Up/Dn | L reload | S start | Q quit
+"#,
+    );
+}
+
+#[test]
+fn snapshot_log() {
+    let mut a = app_with_cycle(5000);
+    a.handle_state(&tripped(5001), 100.1);
+    press(&mut a, &[Key::Char('a')]);
+    a.handle_reply(
+        RequestKind::Acknowledge,
+        Reply::Refused("torque A still over the limit".into()),
+    );
+    press(&mut a, &[Key::F(6)]);
+    assert_screen(
+        "log",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  [!] TRIPPED   loop: overruns 0 incomplete 1  controller: answering
+[!] TRIPPED at cycle 5001: torque A 81.3 N m over the limit 80 N m
+ F2 Live  F3 Setup  F4 Protocol  F5 Trials [F6 Log] F1 help SPACE/ESC=STOP
+┌Event log (9 lines)───────────────────────────────────────────────────────────┐
+│      - s  controller answers                                                 │
+│  98.02 s  live data from controller at cycle 4901                            │
+│  98.02 s  phase none -> FLEXION (cycle 3/20)                                 │
+│  98.02 s  protocol cyclic_flexion running                                    │
+│  99.02 s  phase FLEXION -> EXTENSION (cycle 3/20)                            │
+│ 100.02 s  phase EXTENSION -> STOP (cycle 3/20)                               │
+│ 100.02 s  TRIPPED at cycle 5001: torque A 81.3 N m over the limit 80 N m     │
+│ 100.02 s  operator: acknowledge                                              │
+│ 100.02 s  acknowledge: REFUSED: torque A still over the limit                │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+[!] acknowledge: REFUSED: torque A still over the limit
+Up/Dn/PgUp/PgDn scroll | A ACKNOWLEDGE | P pause | R resume | Q quit
+"#,
+    );
+}
+
+// ---- the stop key ----
+
+fn stop() -> UiAction {
+    UiAction::Send(super::app::Command {
+        kind: RequestKind::Stop,
+        text: String::new(),
+        body: String::new(),
+    })
+}
+
+/// Every screen in every mode the keyboard can be in.
+fn every_mode() -> Vec<(String, App)> {
+    let mut out = Vec::new();
+    for screen in [
+        Screen::Live,
+        Screen::Setup,
+        Screen::Protocol,
+        Screen::Confirm,
+        Screen::Limits,
+        Screen::Trials,
+        Screen::Log,
+    ] {
+        for mode in ["plain", "help", "quit prompt", "tripped", "no data"] {
+            let mut a = if mode == "no data" {
+                App::new("tbm0", PathBuf::from("/x"))
+            } else {
+                app_with_cycle(5000)
+            };
+            if mode == "tripped" {
+                a.handle_state(&tripped(5001), 100.1);
+            }
+            a.show(screen);
+            match mode {
+                "help" => a.handle_key(Key::F(1)),
+                "quit prompt" => a.handle_key(Key::Char('q')),
+                _ => {}
+            }
+            drain(&mut a);
+            out.push((format!("{screen:?}/{mode}"), a));
+        }
+    }
+    let mut a = app();
+    a.show(Screen::Setup);
+    a.handle_key(Key::Enter);
+    a.handle_key(Key::Char('S'));
+    assert!(a.typing());
+    out.push(("typing subject id".into(), a));
+    let mut a = app();
+    a.show(Screen::Protocol);
+    a.handle_key(Key::Enter);
+    a.handle_key(Key::Char('9'));
+    assert!(a.typing());
+    out.push(("typing a parameter".into(), a));
+    let mut a = app();
+    a.show(Screen::Protocol);
+    press(&mut a, &[Key::Enter, Key::Char('x'), Key::Enter]);
+    assert!(a.form().edit().is_some_and(|e| e.refusal.is_some()));
+    out.push(("a refused parameter".into(), a));
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(&mut a, &[Key::Char('l'), Key::Char('7')]);
+    assert!(a.typing() && a.screen() == Screen::Limits);
+    out.push(("typing a limit".into(), a));
+    let mut a = app();
+    a.show(Screen::Protocol);
+    press(&mut a, &[Key::Enter, Key::Char('1'), Key::F(1)]);
+    assert!(a.help_open() && a.typing());
+    out.push(("help over a form".into(), a));
+    out
+}
+
+#[test]
+fn space_and_esc_stop_from_every_screen_and_mode() {
+    for key in [Key::Char(' '), Key::Esc] {
+        for (name, mut a) in every_mode() {
+            let actions = press(&mut a, &[key]);
+            assert_eq!(actions, vec![stop()], "{key:?} in {name}");
+            // and again: no state swallows a second stop
+            let actions = press(&mut a, &[key]);
+            assert_eq!(actions, vec![stop()], "second {key:?} in {name}");
+        }
+    }
+}
+
+#[test]
+fn the_stop_key_does_not_type_into_a_form() {
+    let mut a = app();
+    a.show(Screen::Protocol);
+    press(
+        &mut a,
+        &[
+            Key::Enter,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+        ],
+    );
+    press(&mut a, &[Key::Char('1'), Key::Char(' '), Key::Char('2')]);
+    assert_eq!(a.form().edit().map(|e| e.buffer.as_str()), Some("12"));
+}
+
+// ---- acknowledge, start, pause ----
+
+#[test]
+fn acknowledge_only_offered_while_tripped() {
+    let mut a = app_with_cycle(5000);
+    assert!(!a.can_acknowledge());
+    assert_eq!(press(&mut a, &[Key::Char('a')]), vec![]);
+    assert!(
+        a.message()
+            .is_some_and(|m| m.error && m.text.contains("not tripped"))
+    );
+    assert!(!render(&a, 80, 24).contains("ACKNOWLEDGE"));
+
+    a.handle_state(&tripped(5001), 100.1);
+    assert!(a.can_acknowledge());
+    assert!(render(&a, 80, 24).contains("A ACKNOWLEDGE"));
+    let actions = press(&mut a, &[Key::Char('a')]);
+    assert!(matches!(&actions[..], [UiAction::Send(c)] if c.kind == RequestKind::Acknowledge));
+
+    // the trip shows its cause and the cycle (sample) that showed it
+    let trip = a.trip().unwrap();
+    assert_eq!(trip.cycle, 5001);
+    assert!(trip.cause.contains("81.3"));
+    assert!(!trip.before_attach);
+
+    let mut s = running(5100);
+    s.protocol_running = 0;
+    a.handle_state(&s, 102.0);
+    assert!(!a.can_acknowledge() && a.trip().is_none());
+    // the protocol ended: the trial list is read again
+    assert_eq!(drain(&mut a), vec![UiAction::ReloadTrials]);
+}
+
+#[test]
+fn a_trip_present_at_attach_says_so() {
+    let mut a = app();
+    a.handle_state(&tripped(777), 1.0);
+    assert!(a.trip().unwrap().before_attach);
+    assert!(render(&a, 80, 24).contains("TRIPPED seen at cycle 777"));
+}
+
+#[test]
+fn start_needs_a_subject_and_a_confirmation() {
+    let mut a = app();
+    let mut idle = running(10);
+    idle.protocol_running = 0;
+    a.handle_state(&idle, 0.2);
+    assert_eq!(press(&mut a, &[Key::Char('s')]), vec![]);
+    assert_eq!(a.screen(), Screen::Setup);
+    assert!(a.message().unwrap().text.contains("subject id"));
+
+    press(&mut a, &[Key::Enter]);
+    press(&mut a, &typed("S01"));
+    press(&mut a, &[Key::Enter]);
+    assert_eq!(press(&mut a, &[Key::Char('s')]), vec![]);
+    assert_eq!(a.screen(), Screen::Confirm);
+    assert_eq!(press(&mut a, &[Key::Char('n')]), vec![]);
+    assert_eq!(a.screen(), Screen::Protocol);
+
+    press(&mut a, &[Key::Char('s')]);
+    let actions = press(&mut a, &[Key::Char('y')]);
+    let [UiAction::Send(c)] = &actions[..] else {
+        panic!("{actions:?}")
+    };
+    assert_eq!((c.kind, c.text.as_str()), (RequestKind::Start, "S01"));
+    let spec = protocols::protocol::ProtocolSpec::from_toml(&c.body).unwrap();
+    assert_eq!(spec.name(), "cyclic_flexion");
+    a.handle_reply(RequestKind::Start, Reply::Accepted("started".into()));
+    assert_eq!(a.screen(), Screen::Live);
+}
+
+#[test]
+fn pause_and_resume_only_while_running() {
+    let mut a = app();
+    let mut idle = running(10);
+    idle.protocol_running = 0;
+    a.handle_state(&idle, 0.2);
+    assert_eq!(press(&mut a, &[Key::Char('p'), Key::Char('r')]), vec![]);
+    a.handle_state(&running(11), 0.22);
+    let actions = press(&mut a, &[Key::Char('p')]);
+    assert!(matches!(&actions[..], [UiAction::Send(c)] if c.kind == RequestKind::Pause));
+    a.handle_reply(RequestKind::Pause, Reply::Accepted(String::new()));
+    // PAUSED is what the controller says, not what the reply said.
+    assert!(!render(&a, 80, 24).contains("PAUSED"));
+    let mut paused = running(12);
+    paused.paused = 1;
+    a.handle_state(&paused, 0.24);
+    assert!(render(&a, 80, 24).contains("PAUSED"));
+    assert!(a.log().any(|e| e.text.contains("PAUSED")));
+    let actions = press(&mut a, &[Key::Char('r')]);
+    assert!(matches!(&actions[..], [UiAction::Send(c)] if c.kind == RequestKind::Resume));
+    a.handle_state(&running(13), 0.26);
+    assert!(!render(&a, 80, 24).contains("PAUSED"));
+    assert!(a.log().any(|e| e.text.contains("resumed")));
+}
+
+#[test]
+fn quitting_during_a_protocol_stops_it_first() {
+    let mut a = app_with_cycle(5000);
+    assert_eq!(press(&mut a, &[Key::Char('q')]), vec![]);
+    assert!(a.message().unwrap().text.contains("STOPPED"));
+    assert_eq!(
+        press(&mut a, &[Key::Char('y')]),
+        vec![stop(), UiAction::Quit]
+    );
+    let mut a = app_with_cycle(5000);
+    assert_eq!(
+        press(&mut a, &[Key::Interrupt]),
+        vec![stop(), UiAction::Quit]
+    );
+    let mut a = app();
+    assert_eq!(press(&mut a, &[Key::Char('q'), Key::Char('x')]), vec![]);
+    assert_eq!(
+        press(&mut a, &[Key::Char('q'), Key::Char('y')]),
+        vec![UiAction::Quit]
+    );
+}
+
+#[test]
+fn refused_and_unanswered_commands_are_said_plainly() {
+    let mut a = app();
+    a.handle_reply(
+        RequestKind::Stop,
+        Reply::NoAnswer("no controller: token missing".into()),
+    );
+    let m = a.message().unwrap();
+    assert!(m.error && m.text.contains("STOP: NO ANSWER"), "{m:?}");
+    a.handle_reply(
+        RequestKind::Start,
+        Reply::Refused("tripped: acknowledge first".into()),
+    );
+    assert!(a.message().unwrap().text.contains("REFUSED: tripped"));
+    assert_eq!(a.screen(), Screen::Live);
+}
+
+// ---- set-up steps ----
+
+#[test]
+fn neutral_and_rom_follow_the_controllers_answers() {
+    let mut a = app();
+    set_up(&mut a);
+    assert_eq!(a.subject().neutral_deg, Some(-50.0));
+    assert_eq!(a.subject().rom_done, Some((-55.0, -10.0)));
+    let setup = a.subject().setup(0.0);
+    assert_eq!(setup.rom_flexion_angle_a_deg, Some(-10.0));
+    assert_eq!(setup.rom_extension_angle_a_deg, Some(-55.0));
+
+    // a refused mark keeps nothing
+    let mut b = app();
+    b.show(Screen::Setup);
+    b.handle_state(&running(5), 0.1);
+    let actions = press(&mut b, &[Key::Char('n')]);
+    assert!(matches!(&actions[..], [UiAction::Send(c)] if c.kind == RequestKind::MarkNeutral));
+    b.handle_reply(RequestKind::MarkNeutral, Reply::Refused("idle only".into()));
+    assert_eq!(b.subject().neutral_deg, None);
+    // a stale angle is not marked at all
+    b.tick(5.0);
+    assert_eq!(press(&mut b, &[Key::Char('n')]), vec![]);
+    // the ROM end is only sent after a begin
+    assert_eq!(press(&mut b, &[Key::Char('e')]), vec![]);
+}
+
+#[test]
+fn subject_id_takes_only_folder_safe_characters() {
+    let mut a = app();
+    a.show(Screen::Setup);
+    press(&mut a, &[Key::Enter]);
+    press(&mut a, &typed("S-1/x_2"));
+    press(&mut a, &[Key::Enter]);
+    assert_eq!(a.subject().id, "S-1x_2");
+}
+
+// ---- parameter form ----
+
+#[test]
+fn parameters_are_prefilled_with_the_paper_defaults() {
+    let a = app();
+    let f = a.form();
+    let get = |k: &str| {
+        f.fields()
+            .iter()
+            .find(|x| x.key == k)
+            .map(|x| x.value.clone())
+    };
+    assert_eq!(f.spec().name(), "cyclic_flexion");
+    assert_eq!(get("velocity_deg_s").as_deref(), Some("10.0"));
+    assert_eq!(get("amplitude_pct").as_deref(), Some("80.0"));
+    assert_eq!(get("repetitions").as_deref(), Some("20"));
+}
+
+#[test]
+fn a_bad_value_is_refused_with_the_reason_as_typed() {
+    let mut a = app();
+    a.show(Screen::Protocol);
+    press(
+        &mut a,
+        &[
+            Key::Enter,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+        ],
+    );
+    press(&mut a, &[Key::Char('3')]);
+    assert_eq!(a.form().edit().unwrap().refusal, None, "3 deg/s is fine");
+    press(&mut a, &[Key::Char('5')]);
+    let why = a.form().edit().unwrap().refusal.clone().unwrap();
+    assert!(
+        why.contains("cyclic_flexion.velocity_deg_s") && why.contains("at most 30"),
+        "{why}"
+    );
+    // Enter does not take it
+    press(&mut a, &[Key::Enter]);
+    assert!(a.form().is_editing());
+    assert!(a.message().unwrap().text.contains("at most 30"));
+    assert!(a.form().body_toml().contains("velocity_deg_s = 10.0"));
+    // text that is no number is refused too
+    press(&mut a, &[Key::Backspace, Key::Backspace, Key::Char('x')]);
+    assert!(a.form().edit().unwrap().refusal.is_some());
+    // a good value is taken and sent
+    press(&mut a, &[Key::Backspace]);
+    press(&mut a, &typed("12.5"));
+    press(&mut a, &[Key::Enter]);
+    assert!(!a.form().is_editing());
+    assert!(a.form().body_toml().contains("velocity_deg_s = 12.5"));
+    // Tab drops a typed value
+    press(&mut a, &[Key::Down, Key::Enter]);
+    press(&mut a, &typed("0"));
+    press(&mut a, &[Key::Tab]);
+    assert!(a.form().body_toml().contains("amplitude_pct = 80.0"));
+}
+
+#[test]
+fn every_protocol_has_a_valid_default_form_and_refuses_zero_repetitions() {
+    let mut a = app();
+    a.show(Screen::Protocol);
+    for _ in 0..5 {
+        press(&mut a, &[Key::Right]);
+        let body = a.form().body_toml();
+        protocols::protocol::ProtocolSpec::from_toml(&body).unwrap();
+    }
+    press(&mut a, &[Key::Left]);
+    assert_eq!(a.form().spec().name(), "static_hold");
+    let keys: Vec<_> = a.form().fields().iter().map(|f| f.key.clone()).collect();
+    assert!(keys.contains(&"angle_a_deg".to_string()), "{keys:?}");
+    let i = keys.iter().position(|k| k == "repetitions").unwrap();
+    for _ in 0..i {
+        press(&mut a, &[Key::Down]);
+    }
+    press(
+        &mut a,
+        &[Key::Enter, Key::Backspace, Key::Char('0'), Key::Enter],
+    );
+    let why = a.form().edit().unwrap().refusal.clone().unwrap();
+    assert!(why.contains("static_hold.repetitions"), "{why}");
+}
+
+// ---- charts ----
+
+#[test]
+fn chart_buffers_split_flexion_and_extension_by_the_phase_byte() {
+    let mut h = History::with_capacity(100);
+    let mut push = |cycle: u64, ph: u8, rep: u32, angle: f64, torque: f64| {
+        let s = LiveState {
+            cycle,
+            t_s: cycle as f64 * 0.02,
+            phase: ph,
+            repetition: rep,
+            angle_a_deg: angle,
+            torque_a_nm: torque,
+            lumbar_deg: f64::NAN,
+            ..LiveState::default()
+        };
+        h.push(&s);
+    };
+    push(1, phase::FLEXION, 2, -40.0, 5.0); // earlier cycle
+    push(2, phase::EXTENSION, 2, -45.0, 1.0); // earlier cycle
+    push(3, phase::HOLD, 3, -50.0, 0.0);
+    push(4, phase::FLEXION, 3, -48.0, 2.0);
+    push(5, phase::FLEXION, 3, -46.0, f64::NAN); // stale: left out
+    push(6, phase::FLEXION, 3, -44.0, 4.0);
+    push(7, phase::EXTENSION, 3, -46.0, 3.0);
+    push(8, phase::RAMP, 3, f64::NAN, 3.0); // stale angle: left out
+    let b = h.branches();
+    assert_eq!(b.flexion, vec![(-48.0, 2.0), (-44.0, 4.0)]);
+    assert_eq!(b.extension, vec![(-46.0, 3.0)]);
+    assert_eq!(b.earlier, vec![(-40.0, 5.0), (-45.0, 1.0), (-50.0, 0.0)]);
+    assert!(!b.lumbar);
+    assert_eq!(h.torque_over_time(0.05).len(), 3);
+}
+
+#[test]
+fn the_ring_is_bounded_and_restarts_with_the_controller() {
+    let mut h = History::with_capacity(10);
+    for c in 0..25 {
+        h.push(&running(c));
+    }
+    assert_eq!(h.len(), 10);
+    assert_eq!(h.points().next().map(|p| p.t_s), Some(15.0 * 0.02));
+    h.push(&running(3));
+    assert_eq!(h.len(), 1);
+}
+
+// ---- trials ----
+
+/// A synthetic cyclic trial as the recorder writes it.
+fn write_trial(dir: &std::path::Path, cycles: u32) {
+    use analysis::Eq2Params;
+    let flex = Eq2Params {
+        c: 0.02,
+        phi_tp_deg: -15.0,
+        nu: 2.2,
+        k_tp: 0.15,
+        m_tp_nm: 2.0,
+    };
+    let ext = Eq2Params {
+        c: 0.067_786,
+        phi_tp_deg: -20.0,
+        nu: 1.8,
+        k_tp: 0.1,
+        m_tp_nm: -5.190_8,
+    };
+    let mut out = String::from(
+        "t_s,cycle,phase,torque_a_nm,torque_b_nm,angle_a_deg,angle_b_deg,angle_s_deg,lumbar_deg,safety\n",
+    );
+    let mut row = 0usize;
+    let mut line = |cycle: u32, phase: &str, phi: f64, m: f64, out: &mut String| {
+        let wobble = ((row * 7919) % 13) as f64 * 0.01 - 0.06;
+        out.push_str(&format!(
+            "{:.2},{cycle},{phase},{:.4},0.0,{:.3},0,0,{phi:.4},armed\n",
+            row as f64 * 0.02,
+            m + wobble,
+            phi - 40.0
+        ));
+        row += 1;
+    };
+    for _ in 0..50 {
+        line(0, "idle", -35.0, flex.eval(-35.0), &mut out);
+    }
+    for c in 1..=cycles {
+        for i in 0..200 {
+            let phi = -35.0 + 0.2 * i as f64;
+            line(c, "flexion", phi, flex.eval(phi), &mut out);
+        }
+        for i in 0..200 {
+            let phi = 5.0 - 0.2 * i as f64;
+            line(c, "extension", phi, ext.eval(phi), &mut out);
+        }
+    }
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(dir.join("samples.csv"), out).unwrap();
+}
+
+#[test]
+fn trial_folders_are_analysed_or_say_why_not() {
+    let root = std::env::temp_dir().join(format!("tbm-tui-trials-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    write_trial(&root.join("2026-12-12T07-00-00_S07"), 2);
+    std::fs::create_dir_all(root.join("2026-12-12T06-00-00_S07")).unwrap();
+    std::fs::write(
+        root.join("2026-12-12T06-00-00_S07").join("samples.csv"),
+        "t_s\n1\n",
+    )
+    .unwrap();
+    std::fs::create_dir_all(root.join("2026-12-12T05-00-00_empty")).unwrap();
+
+    let entries = super::trials::load_trials(&root).unwrap();
+    assert_eq!(entries.len(), 3);
+    let good = entries[0].summary.as_ref().unwrap();
+    assert_eq!((good.counts.flexion, good.counts.extension), (2, 2));
+    assert_eq!(good.counts.flexion_accepted, 2, "{good:?}");
+    let bad = entries[1].summary.as_ref().unwrap_err();
+    assert!(bad.contains("no column"), "{bad}");
+    let missing = entries[2].summary.as_ref().unwrap_err();
+    assert!(missing.contains("cannot read"), "{missing}");
+    assert_eq!(entries[2].path, analyse_trial(&entries[2].path).path);
+
+    let mut a = App::new("tbm0", root.clone());
+    a.reload_trials();
+    assert_eq!(drain(&mut a), vec![UiAction::ReloadTrials]);
+    a.set_trials(Ok(entries));
+    press(&mut a, &[Key::F(5)]);
+    let screen = render(&a, 100, 30);
+    assert!(
+        screen.contains("accepted flexion 2/2, extension"),
+        "{screen}"
+    );
+    assert!(screen.contains("2026-12-12T07-00-00_S07"), "{screen}");
+    press(&mut a, &[Key::Down]);
+    assert!(render(&a, 100, 30).contains("cannot be analysed"));
+    let _ = std::fs::remove_dir_all(&root);
+    assert!(
+        super::trials::load_trials(&root)
+            .unwrap_err()
+            .contains("cannot list")
+    );
+}
+
+// ---- no panics ----
+
+mod no_panic {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn any_key() -> impl Strategy<Value = Key> {
+        prop_oneof![
+            any::<char>().prop_map(Key::Char),
+            prop::sample::select(vec![
+                ' ', 'a', 's', 'y', 'n', 'p', 'r', 'q', 'b', 'e', 'i', 'd', 'l', '?', 'h', '1',
+                '2', '3', '4', '5', '.', '-', '{', '}', '"', '='
+            ])
+            .prop_map(Key::Char),
+            prop::sample::select(vec![
+                Key::Enter,
+                Key::Esc,
+                Key::Backspace,
+                Key::Tab,
+                Key::BackTab,
+                Key::Up,
+                Key::Down,
+                Key::Left,
+                Key::Right,
+                Key::PageUp,
+                Key::PageDown,
+                Key::Interrupt,
+                Key::Other,
+            ]),
+            (0u8..=13).prop_map(Key::F),
+        ]
+    }
+
+    fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -200.0f64..200.0,
+            any::<f64>(),
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+        ]
+    }
+
+    prop_compose! {
+        fn any_state()(
+            cycle in any::<u64>(),
+            t_s in any_f64(),
+            v in proptest::array::uniform12(any_f64()),
+            counts in proptest::array::uniform2(any::<u64>()),
+            hb in proptest::array::uniform4(any::<u32>()),
+            reps in proptest::array::uniform2(any::<u32>()),
+            bytes in proptest::array::uniform7(any::<u8>()),
+            cause in ".{0,200}",
+        ) -> LiveState {
+            LiveState {
+                cycle,
+                t_s,
+                torque_a_nm: v[0],
+                torque_b_nm: v[1],
+                angle_a_deg: v[2],
+                angle_b_deg: v[3],
+                angle_s_deg: v[4],
+                lumbar_deg: v[5],
+                command_torque_a_nm: v[6],
+                command_angle_a_deg: v[7],
+                limit_torque_a_nm: v[8],
+                limit_torque_b_nm: v[9],
+                warning_torque_a_nm: v[10],
+                elapsed_s: v[11],
+                remaining_s: v[0] * v[1],
+                overruns: counts[0],
+                incomplete_cycles: counts[1],
+                heartbeat_age_ms: hb,
+                repetition: reps[0],
+                repetitions_total: reps[1],
+                simulated: bytes[0] % 3,
+                safety: bytes[1] % 4,
+                connection: bytes[2],
+                drive_status: [bytes[3], bytes[4]],
+                phase: if bytes[5] < 128 { bytes[5] % 7 } else { bytes[5] },
+                protocol_running: bytes[6] % 3,
+                trip_cause: Text::new(&cause),
+                protocol: Text::new(&cause),
+                bus: Text::new(&cause),
+                ..LiveState::default()
+            }
+        }
+    }
+
+    #[derive(Debug, Clone)]
+    enum Input {
+        Key(Key),
+        State(Box<LiveState>, f64),
+        Reply(u8, u8, String),
+        Tick(f64),
+    }
+
+    fn any_input() -> impl Strategy<Value = Input> {
+        prop_oneof![
+            4 => any_key().prop_map(Input::Key),
+            2 => (any_state(), any_f64()).prop_map(|(s, t)| Input::State(Box::new(s), t)),
+            1 => (0u8..11, 0u8..3, ".{0,80}").prop_map(|(k, r, t)| Input::Reply(k, r, t)),
+            1 => any_f64().prop_map(Input::Tick),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        #[test]
+        fn no_input_panics_and_stop_always_works(
+            inputs in proptest::collection::vec(any_input(), 0..60),
+            w in 1u16..140,
+            h in 1u16..50,
+        ) {
+            let mut a = App::new("tbm0", PathBuf::from("/nonexistent"));
+            for (i, input) in inputs.into_iter().enumerate() {
+                match input {
+                    Input::Key(k) => a.handle_key(k),
+                    Input::State(s, t) => a.handle_state(&s, t),
+                    Input::Reply(k, r, text) => {
+                        let kind = RequestKind::from_u8(k).unwrap_or(RequestKind::Stop);
+                        let reply = match r {
+                            0 => Reply::Accepted(text),
+                            1 => Reply::Refused(text),
+                            _ => Reply::NoAnswer(text),
+                        };
+                        a.handle_reply(kind, reply);
+                    }
+                    Input::Tick(t) => a.tick(t),
+                }
+                drain(&mut a);
+                if i % 7 == 0 {
+                    render(&a, w, h);
+                }
+            }
+            render(&a, w, h);
+            render(&a, 80, 24);
+            a.set_trials(Err("x".into()));
+            prop_assert_eq!(press(&mut a, &[Key::Esc]), vec![stop()]);
+            prop_assert_eq!(press(&mut a, &[Key::Char(' ')]), vec![stop()]);
+        }
+    }
+}
+
+#[test]
+fn typing_a_number_on_the_form_starts_editing_with_it() {
+    let mut a = app();
+    a.show(Screen::Protocol);
+    press(&mut a, &typed("12"));
+    assert_eq!(a.form().edit().map(|e| e.buffer.as_str()), Some("12"));
+    press(&mut a, &[Key::Enter]);
+    assert!(a.form().body_toml().contains("velocity_deg_s = 12.0"));
+    assert_eq!(a.screen(), Screen::Protocol);
+}
+
+#[test]
+fn optional_keys_are_offered_empty_and_taken_when_typed() {
+    let mut a = app();
+    a.show(Screen::Protocol);
+    // cyclic_flexion -> static_hold -> length_setup -> idle
+    press(&mut a, &[Key::Left, Key::Left, Key::Left]);
+    assert_eq!(a.form().spec().name(), "idle");
+    let f = &a.form().fields()[0];
+    assert_eq!((f.key.as_str(), f.value.as_str()), ("duration_s", ""));
+    press(&mut a, &typed("30"));
+    press(&mut a, &[Key::Enter]);
+    assert!(
+        a.form().body_toml().contains("duration_s = 30"),
+        "{}",
+        a.form().body_toml()
+    );
+    // emptied again: the key is absent (run until stopped)
+    press(
+        &mut a,
+        &[
+            Key::Enter,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+        ],
+    );
+    press(&mut a, &[Key::Enter]);
+    assert!(!a.form().body_toml().contains("duration_s"));
+}
+
+// ---- limits ----
+
+/// An app with the default limits published and no protocol running.
+fn idle_app() -> App {
+    let mut a = app();
+    let mut idle = running(5001);
+    idle.protocol_running = 0;
+    idle.phase = phase::NONE;
+    a.handle_state(&idle, 100.1);
+    drain(&mut a);
+    a
+}
+
+#[test]
+fn snapshot_limits_80x24() {
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(&mut a, &[Key::Char('l')]);
+    assert_eq!(a.screen(), Screen::Limits);
+    assert_screen("limits_80x24", &render(&a, 80, 24), SNAP_LIMITS);
+}
+
+#[test]
+fn snapshot_limits_refused_value() {
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(&mut a, &[Key::Char('l'), Key::Char('9'), Key::Char('5')]);
+    assert_screen("limits_refused", &render(&a, 80, 24), SNAP_LIMITS_REFUSED);
+}
+
+#[test]
+fn limits_are_sent_when_idle_and_refused_while_a_protocol_runs() {
+    let mut a = idle_app();
+    a.show(Screen::Setup);
+    press(
+        &mut a,
+        &[Key::Char('l'), Key::Char('6'), Key::Char('0'), Key::Enter],
+    );
+    let actions = press(&mut a, &[Key::Char('y')]);
+    let [UiAction::Send(c)] = &actions[..] else {
+        panic!("{actions:?}")
+    };
+    assert_eq!(c.kind, RequestKind::SetLimits);
+    let l = safety::Limits::from_toml(&c.body).unwrap();
+    assert_eq!(l.axis_a.torque_limit_nm, 60.0);
+    assert_eq!(l.axis_b.torque_limit_nm, 40.0);
+    // The controller's refusal is shown with its reason.
+    a.handle_reply(
+        RequestKind::SetLimits,
+        Reply::Refused("limits cannot change while a protocol runs".into()),
+    );
+    assert!(
+        a.message()
+            .unwrap()
+            .text
+            .contains("REFUSED: limits cannot change")
+    );
+    // While a protocol runs the UI refuses before sending.
+    a.handle_state(&running(5002), 100.12);
+    assert_eq!(press(&mut a, &[Key::Char('y')]), vec![]);
+    assert!(a.message().unwrap().text.contains("while a protocol runs"));
+    assert!(render(&a, 80, 24).contains("limits are fixed until it ends"));
+    // Without live data there is nothing to show.
+    let mut b = App::new("tbm0", PathBuf::from("/x"));
+    b.show(Screen::Setup);
+    press(&mut b, &[Key::Char('l')]);
+    assert_eq!(b.screen(), Screen::Setup);
+    assert!(b.message().unwrap().text.contains("limits unknown"));
+}
+
+const SNAP_LIMITS: &str = r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Limits (set only while no protocol runs)──────────────────────────────────────┐
+│> torque limit A 80.0       N m      axis_a.torque_limit_nm                   │
+│  torque limit B 40.0       N m      axis_b.torque_limit_nm                   │
+│  warning band   0.9        of limit warning_fraction                         │
+│  max velocity A 20.0       deg/s    axis_a.max_velocity_deg_s                │
+│  angle A min    -120.0     deg      axis_a.angle_min_deg                     │
+│  angle A max    0.0        deg      axis_a.angle_max_deg                     │
+│  UI watchdog    50         cycles   operator_watchdog_cycles                 │
+│                                                                              │
+│hard max torque A 80 N m; other limits and the ROM stay as they are           │
+│Y = SET LIMITS    N = back                                                    │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+
+Up/Dn field | Enter edit | Y set | D reload | N back | Q quit
+"#;
+const SNAP_LIMITS_REFUSED: &str = r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Limits (set only while no protocol runs)──────────────────────────────────────┐
+│> torque limit A [95_] [!] refused N m      axis_a.torque_limit_nm            │
+│  torque limit B 40.0       N m      axis_b.torque_limit_nm                   │
+│  warning band   0.9        of limit warning_fraction                         │
+│  max velocity A 20.0       deg/s    axis_a.max_velocity_deg_s                │
+│  angle A min    -120.0     deg      axis_a.angle_min_deg                     │
+│  angle A max    0.0        deg      axis_a.angle_max_deg                     │
+│  UI watchdog    50         cycles   operator_watchdog_cycles                 │
+│                                                                              │
+│[!] REFUSED: limits: `axis_a.torque_limit_nm` = 95: above the hard maximum of │
+│80 N m (paper sect. 3.1.1)                                                    │
+│Y = SET LIMITS    N = back                                                    │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+
+typing: Enter take | Tab drop | Backspace | Space/Esc STOP
+"#;
+
+#[test]
+fn snapshot_paused_80x24() {
+    let mut a = app_with_cycle(5000);
+    let mut s = running(5001);
+    s.paused = 1;
+    s.phase = phase::HOLD;
+    a.handle_state(&s, 100.1);
+    drain(&mut a);
+    assert_screen("paused_80x24", &render(&a, 80, 24), SNAP_PAUSED);
+}
+
+const SNAP_PAUSED: &str = r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5001  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+[=] PAUSED: R resumes, Space stops
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
+│M_A       12.3 N m [##.......|] 80.0    ││31.4 |                          *   │
+│M_B        1.5 N m [..........] 40.0    ││     |                         **   │
+│phi_A    -42.0 deg [ ROM not captured ] ││     |                         * *  │
+│phi_B      3.0 deg (no limit published) ││     |                        ** * *│
+│phi_S     10.5 deg (no limit published) ││     |-----------------------**--**-│
+│lumbar   -20.1 deg                      ││-5.0 |                             *│
+│                                        ││      -10s                       now│
+│protocol cyclic_flexion PAUSED          │└────────────────────────────────────┘
+│phase HOLD  cycle 3 of 20               │┌M_A/lumbar [deg] +flex o ext .old───┐
+│elapsed 52.0 s  remaining 348.0 s       ││31.4 |                           +++│
+│command M_A 12.0 N m  phi_A -41.9 deg   ││     |                      ++++++o │
+│                                        ││     |       .        +++++++oo     │
+│                                        ││     |  ++++++++++++++ooo           │
+│                                        ││-2.0 |+++ooooooooo------------------│
+│                                        ││      -25.0                     -5.2│
+└────────────────────────────────────────┘└────────────────────────────────────┘
+
+P pause | R resume | Q quit
+"#;
