@@ -4,7 +4,6 @@
 //!
 //! `cargo bench -p analysis --bench analysis`
 
-use criterion::{Criterion, criterion_group, criterion_main};
 use analysis::{
     characteristic::{AnalysisOptions, analyze},
     eq2::Eq2Params,
@@ -13,6 +12,7 @@ use analysis::{
     synthetic::{Noise, branch, cyclic_trial_csv},
     trial::read_samples,
 };
+use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 const FLEX: Eq2Params = Eq2Params {

@@ -390,7 +390,7 @@ fn two_runs(
     b2: &Bounds<N_PARAMS>,
     options: &LmOptions,
 ) -> TwoRuns {
-    let run1 = lm::minimize(problem, x0, b1, options);
+    let run1 = step_gap_searched(problem, lm::minimize(problem, x0, b1, options), b1, options);
     let touched_first_run = touched_bounds(&run1.params, b1);
     if touched_first_run.is_empty() {
         return TwoRuns {
@@ -401,13 +401,48 @@ fn two_runs(
             iterations: run1.iterations,
         };
     }
-    let run2 = lm::minimize(problem, run1.params, b2, options);
+    let run2 = step_gap_searched(
+        problem,
+        lm::minimize(problem, run1.params, b2, options),
+        b2,
+        options,
+    );
     TwoRuns {
         run: run2,
         bounds: *b2,
         second_run: true,
         touched_first_run,
         iterations: run1.iterations + run2.iterations,
+    }
+}
+
+/// A run that ended with its power term a step ([`step::STEP_NU`]) has its turning point searched
+/// over the gaps between samples ([`step::best_gap`]) and polished from the best one; the lower
+/// converged sum of squares is kept. Any other run is returned as it is.
+fn step_gap_searched(
+    problem: &Eq2Problem<'_>,
+    run: lm::LmReport<N_PARAMS>,
+    bounds: &Bounds<N_PARAMS>,
+    options: &LmOptions,
+) -> lm::LmReport<N_PARAMS> {
+    if run.params[2].is_nan() || run.params[2] >= step::STEP_NU {
+        return run;
+    }
+    let Some((p, s)) = step::best_gap(problem.phi_deg, problem.torque_nm, &run.params, bounds)
+    else {
+        return run;
+    };
+    if s >= run.sum_sq {
+        return run;
+    }
+    let polished = lm::minimize(problem, p, bounds, options);
+    if polished.stop.converged() && polished.sum_sq < run.sum_sq {
+        lm::LmReport {
+            iterations: run.iterations + polished.iterations,
+            ..polished
+        }
+    } else {
+        run
     }
 }
 
@@ -552,6 +587,8 @@ fn min_max(v: &[f64]) -> (f64, f64) {
             (lo.min(*x), hi.max(*x))
         })
 }
+
+mod step;
 
 #[cfg(test)]
 mod tests;

@@ -8,8 +8,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use plotters::coord::Shift;
-use plotters::prelude::*;
 use crate::{
     branches::BranchKind,
     characteristic::{AnalysisOptions, AngleSource, TorqueSource, TrialAnalysis},
@@ -17,6 +15,8 @@ use crate::{
     savgol,
     trial::Samples,
 };
+use plotters::coord::Shift;
+use plotters::prelude::*;
 
 static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -280,7 +280,8 @@ pub fn write_trial(
 ) -> Result<Vec<PathBuf>, PlotError> {
     let mut font_failed = false;
     REGISTER.call_once(|| {
-        font_failed = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_err();
+        font_failed =
+            plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_err();
     });
     if font_failed {
         return Err(PlotError::Font);

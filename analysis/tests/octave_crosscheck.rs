@@ -22,9 +22,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use analysis::eq2::Eq2Params;
-use analysis::fit::{
-    BranchRanges, FitOptions, Starts, first_run_bounds, fit_branch_with,
-};
+use analysis::fit::{BranchRanges, FitOptions, Starts, first_run_bounds, fit_branch_with};
 use analysis::regression::Line;
 use analysis::synthetic::{Noise, branch};
 

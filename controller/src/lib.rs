@@ -26,4 +26,3 @@ pub mod plant;
 pub mod probe;
 pub mod recorder;
 pub mod rt;
-

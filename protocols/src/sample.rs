@@ -23,6 +23,20 @@ pub enum DriveStatus {
     Fault,
 }
 
+/// The NMT state a node last announced in its heartbeat (CiA 301 §7.2.8.3.2.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeState {
+    /// The boot-up message: the node has just initialised.
+    BootUp,
+    /// Pre-operational: SDO and NMT only, no PDOs.
+    PreOperational,
+    /// Operational: PDOs flow.
+    Operational,
+    /// Stopped: NMT and heartbeat only; RPDOs are ignored.
+    Stopped,
+}
+
 /// What one drive reported in this cycle (its TPDO and heartbeat).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct DriveFeedback {
@@ -38,6 +52,11 @@ pub struct DriveFeedback {
     pub heartbeat_ok: bool,
     /// Error code of an EMCY received in this cycle (0 = error reset is not reported here).
     pub emcy_code: Option<u16>,
+    /// The NMT state of its last heartbeat; `None` before one was heard.
+    pub nmt: Option<NodeState>,
+    /// Boot-up messages heard from it since the controller started (a reset node shows as one
+    /// more).
+    pub boot_ups: u32,
 }
 
 /// One cycle's view of the machine.
@@ -68,16 +87,4 @@ pub struct Sample {
     pub drive_b: DriveFeedback,
     /// The sensor node's heartbeat is within its consumer time (its loss trips, like a drive's).
     pub sensor_heartbeat_ok: bool,
-}
-
-impl Sample {
-    /// Angular velocity of axis A from this and the previous sample, deg/s (`None` if either angle
-    /// is stale or the time step is not positive).
-    pub fn angle_a_rate_deg_s(&self, previous: &Sample) -> Option<f64> {
-        let dt = self.t_s - previous.t_s;
-        match (self.angle_a_deg, previous.angle_a_deg) {
-            (Some(a), Some(b)) if dt > 0.0 => Some((a - b) / dt),
-            _ => None,
-        }
-    }
 }

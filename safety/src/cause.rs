@@ -5,7 +5,7 @@
 
 use std::fmt;
 
-use protocols::Sample;
+use protocols::{DriveStatus, NodeState, Sample};
 use serde::{Serialize, Serializer};
 
 /// One of the two motor axes.
@@ -124,6 +124,16 @@ pub enum SetpointFault {
     NoPositionReference,
 }
 
+/// Why the recorder stopped recording (the recorder reports it; the supervisor trips on it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecorderFault {
+    /// No space left on the device (ENOSPC, EDQUOT).
+    DiskFull,
+    /// Any other write or sync error.
+    WriteFailed,
+}
+
 /// Why the supervisor tripped, with the values that caused it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "cause")]
@@ -237,6 +247,31 @@ pub enum TripCause {
     },
     /// The recorder's queue is full: a sample would be lost.
     RecorderFull,
+    /// The recorder could not write the trial (a full disk, a write error): nothing more would
+    /// be recorded, so nothing more may move.
+    RecorderFault {
+        /// What failed.
+        fault: RecorderFault,
+    },
+    /// A drive's heartbeat says it left NMT Operational: it ignores every RPDO, the quick stop
+    /// included.
+    DriveNotOperational {
+        /// Axis.
+        axis: Axis,
+        /// The state its heartbeat announced.
+        state: NodeState,
+    },
+    /// A drive reports operation enabled while the controller commands it off, for more cycles
+    /// than [`DRIVE_MISMATCH_TOLERANCE_CYCLES`](crate::DRIVE_MISMATCH_TOLERANCE_CYCLES): someone
+    /// else commands it, or it does not obey.
+    DriveStateMismatch {
+        /// Axis.
+        axis: Axis,
+        /// What the drive reports.
+        status: DriveStatus,
+        /// Consecutive disagreeing cycles.
+        cycles: u32,
+    },
     /// A proposed setpoint the filter refuses.
     InvalidSetpoint {
         /// Axis.
@@ -282,6 +317,13 @@ impl TripCause {
             TripCause::EstopPressed => K::EstopPressed,
             TripCause::OperatorAbsent { .. } => K::OperatorAbsent,
             TripCause::RecorderFull => K::RecorderFull,
+            TripCause::RecorderFault { .. } => K::RecorderFault,
+            TripCause::DriveNotOperational { axis, .. } => {
+                by_axis(axis, K::DriveNotOperationalA, K::DriveNotOperationalB)
+            }
+            TripCause::DriveStateMismatch { axis, .. } => {
+                by_axis(axis, K::DriveStateMismatchA, K::DriveStateMismatchB)
+            }
             TripCause::InvalidSetpoint { axis, .. } => {
                 by_axis(axis, K::InvalidSetpointA, K::InvalidSetpointB)
             }
@@ -328,6 +370,8 @@ cause_kinds! {
     AngleBOutOfRange => "angle_b_out_of_range", "phi_B outside the machine range.";
     VelocityAOverLimit => "velocity_a_over_limit", "Axis A velocity over its trip bound.";
     VelocityBOverLimit => "velocity_b_over_limit", "Axis B velocity over its trip bound.";
+    DriveNotOperationalA => "drive_not_operational_a", "Drive A left NMT Operational.";
+    DriveNotOperationalB => "drive_not_operational_b", "Drive B left NMT Operational.";
     StaleTorqueA => "stale_torque_a", "Torque A missing.";
     StaleTorqueB => "stale_torque_b", "Torque B missing.";
     StaleAngleA => "stale_angle_a", "Angle A missing.";
@@ -343,12 +387,15 @@ cause_kinds! {
     EmcyB => "emcy_b", "EMCY from drive B.";
     DriveFaultA => "drive_fault_a", "Drive A in Fault.";
     DriveFaultB => "drive_fault_b", "Drive B in Fault.";
+    DriveStateMismatchA => "drive_state_mismatch_a", "Drive A enabled while commanded off.";
+    DriveStateMismatchB => "drive_state_mismatch_b", "Drive B enabled while commanded off.";
     TorqueDisagreementA => "torque_disagreement_a", "Gauge A vs drive A torque.";
     TorqueDisagreementB => "torque_disagreement_b", "Gauge B vs drive B torque.";
     AngleDisagreementA => "angle_disagreement_a", "Angle sensor A vs drive A position.";
     LoopOverrun => "loop_overrun", "More missed cycles than tolerated.";
     OperatorAbsent => "operator_absent", "Operator-presence watchdog expired.";
     RecorderFull => "recorder_full", "The recorder's queue is full.";
+    RecorderFault => "recorder_fault", "The recorder cannot write (disk full, write error).";
     StartInterlock => "start_interlock", "Restart interlock after power-on.";
 }
 

@@ -16,8 +16,10 @@
 //!
 //! ```text
 //! let out = supervisor.cycle(&CycleInput { sample: &sample, proposed: &setpoint,
-//!     missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, protocol_running });
+//!     missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, recorder_fault,
+//!     protocol_running });
 //! drive_a <- out.commands[0]; drive_b <- out.commands[1]   // Follow / QuickStop / Disable
+//! bus <- out.ladder              // NMT reset node of an unconfirmed drive, heartbeat silence
 //! protocol <- out.warning (hold or reverse); publish out.state (SafetyState::as_str)
 //! events.jsonl <- out.new_trip, and supervisor.trip(kind) for each kind in out.new_causes
 //! ```
@@ -35,15 +37,18 @@
 
 mod cause;
 mod filter;
+mod ladder;
 mod limits;
 mod supervisor;
 
 #[cfg(test)]
 mod tests;
 
-pub use cause::{Axis, CauseKind, CauseSet, Field, SetpointFault, Trip, TripCause};
+pub use cause::{Axis, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip, TripCause};
 pub use filter::DriveCommand;
+pub use ladder::{CONFIRM_CYCLES, LadderActions, RESET_REPEAT_CYCLES, Rung, StopLadder};
 pub use limits::{Limits, LimitsError, ROM_MARGIN_DEG_DEFAULT, RomBounds, TORQUE_A_HARD_MAX_NM};
 pub use supervisor::{
-    AckRefused, CycleInput, CycleOutput, SafetyState, SetLimitsRefused, Supervisor,
+    AckRefused, CycleInput, CycleOutput, DRIVE_MISMATCH_TOLERANCE_CYCLES, SafetyState,
+    SetLimitsRefused, Supervisor,
 };

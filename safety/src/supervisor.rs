@@ -12,13 +12,21 @@
 //! No clock, no I/O, no allocation, no panics: counts are in cycles, storage is fixed-size.
 
 use protocols::sample::SAMPLE_PERIOD_S;
-use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, Sample, Setpoint};
+use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, NodeState, Sample, Setpoint};
 use thiserror::Error;
 
 use super::cause::{
-    Axis, CAUSE_KINDS, CauseKind, CauseSet, Field, SetpointFault, Trip, TripCause, VelocitySource,
+    Axis, CAUSE_KINDS, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip, TripCause,
+    VelocitySource,
 };
+
+/// Cycles a drive may report operation enabled while commanded off before it trips
+/// ([`TripCause::DriveStateMismatch`]): a CiA 402 drive leaves operation enabled at the SYNC after
+/// a quick-stop or disable controlword, and its statusword says so one TPDO later; five cycles
+/// (100 ms) leave room for late PDOs.
+pub const DRIVE_MISMATCH_TOLERANCE_CYCLES: u32 = 5;
 use super::filter::{AxisContext, DriveCommand, filter_axis};
+use super::ladder::{LadderActions, StopLadder};
 use super::limits::{Limits, LimitsError, RomBounds};
 
 /// What the loop hands the supervisor each cycle.
@@ -36,6 +44,8 @@ pub struct CycleInput<'a> {
     pub ui_alive_cycles_ago: Option<u32>,
     /// The recorder's queue refused this cycle's row.
     pub recorder_full: bool,
+    /// The recorder reported that it cannot write any more.
+    pub recorder_fault: Option<RecorderFault>,
     /// A protocol is running (limits are frozen, the operator watchdog is armed).
     pub protocol_running: bool,
 }
@@ -81,6 +91,8 @@ pub struct CycleOutput {
     pub new_trip: Option<Trip>,
     /// Every cause latched in this cycle (details: [`Supervisor::trip`]).
     pub new_causes: CauseSet,
+    /// What the stop ladder asks of the bus this cycle (NMT reset node, heartbeat silence).
+    pub ladder: LadderActions,
 }
 
 /// An acknowledge the supervisor refused.
@@ -119,8 +131,12 @@ struct Flags {
     ui_alive_cycles_ago: Option<u32>,
     /// [`CycleInput::recorder_full`].
     recorder_full: bool,
+    /// [`CycleInput::recorder_fault`].
+    recorder_fault: Option<RecorderFault>,
     /// [`CycleInput::protocol_running`].
     protocol_running: bool,
+    /// The last cycle's command of each drive was not to follow (quick stop or disable).
+    commanded_off: [bool; 2],
 }
 
 /// Where a drive is in the quick-stop-then-disable sequence.
@@ -272,6 +288,18 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
         if d.status == Some(DriveStatus::Fault) {
             f.put(TripCause::DriveFault { axis });
         }
+        if let Some(state) = d.nmt
+            && state != NodeState::Operational
+        {
+            f.put(TripCause::DriveNotOperational { axis, state });
+        }
+        if flags.commanded_off[axis.index()] && d.status == Some(DriveStatus::Enabled) {
+            f.put(TripCause::DriveStateMismatch {
+                axis,
+                status: DriveStatus::Enabled,
+                cycles: 0,
+            });
+        }
         if let (Some(g), Some(t)) = (gauge_torque_nm(s, axis), usable(d.torque_actual_nm))
             && (g - t).abs() > l.torque_disagreement_nm
         {
@@ -332,6 +360,9 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
     if flags.recorder_full {
         f.put(TripCause::RecorderFull);
     }
+    if let Some(fault) = flags.recorder_fault {
+        f.put(TripCause::RecorderFault { fault });
+    }
     f
 }
 
@@ -351,7 +382,8 @@ fn count(found: &mut Found, kind: CauseKind, counter: &mut u32, tolerance: u32, 
             | TripCause::HeartbeatLost { cycles, .. }
             | TripCause::SensorHeartbeatLost { cycles }
             | TripCause::TorqueDisagreement { cycles, .. }
-            | TripCause::AngleDisagreement { cycles, .. } => *cycles = *counter,
+            | TripCause::AngleDisagreement { cycles, .. }
+            | TripCause::DriveStateMismatch { cycles, .. } => *cycles = *counter,
             _ => {}
         }
     } else {
@@ -378,6 +410,10 @@ pub struct Supervisor {
     torque_disagreement_cycles: [u32; 2],
     /// Consecutive cycles angle sensor A and drive A position have disagreed.
     angle_disagreement_cycles: u32,
+    /// Consecutive cycles each drive has been enabled while commanded off.
+    mismatch_cycles: [u32; 2],
+    /// The stop ladder of both drives.
+    ladder: StopLadder,
     /// Where each drive is in the quick-stop-then-disable sequence.
     stop: [StopStage; 2],
     /// The position target sent last cycle, per axis (the reference of the step limit).
@@ -412,6 +448,8 @@ impl Supervisor {
             heartbeat_lost_cycles: [0; 3],
             torque_disagreement_cycles: [0; 2],
             angle_disagreement_cycles: 0,
+            mismatch_cycles: [0; 2],
+            ladder: StopLadder::default(),
             stop: [StopStage::Disable; 2],
             last_position_deg: [None; 2],
             previous: None,
@@ -459,7 +497,9 @@ impl Supervisor {
             operator_stop: input.operator_stop,
             ui_alive_cycles_ago: input.ui_alive_cycles_ago,
             recorder_full: input.recorder_full,
+            recorder_fault: input.recorder_fault,
             protocol_running: input.protocol_running,
+            commanded_off: self.flags.commanded_off,
         };
         let mut found = instantaneous(&self.limits, s, self.previous.as_ref(), &self.flags);
         self.apply_counts(&mut found, s);
@@ -500,7 +540,11 @@ impl Supervisor {
                 DriveCommand::Follow(AxisSetpoint::Position { angle_deg, .. }) => Some(*angle_deg),
                 _ => None,
             };
+            self.flags.commanded_off[axis.index()] = !cmd.is_follow();
         }
+        let ladder = self
+            .ladder
+            .cycle(s.cycle, self.is_tripped(), [&s.drive_a, &s.drive_b]);
         self.previous = Some(*s);
         CycleOutput {
             state: self.state(),
@@ -508,6 +552,7 @@ impl Supervisor {
             commands,
             new_trip,
             new_causes,
+            ladder,
         }
         .with_warning_state()
     }
@@ -535,6 +580,7 @@ impl Supervisor {
         self.heartbeat_lost_cycles = [0; 3];
         self.torque_disagreement_cycles = [0; 2];
         self.angle_disagreement_cycles = 0;
+        self.mismatch_cycles = [0; 2];
         self.last_position_deg = [None; 2];
         Ok(())
     }
@@ -613,6 +659,21 @@ impl Supervisor {
                 &mut self.torque_disagreement_cycles[i],
                 duration,
                 evaluable,
+            );
+        }
+        for axis in Axis::BOTH {
+            let kind = TripCause::DriveStateMismatch {
+                axis,
+                status: DriveStatus::Enabled,
+                cycles: 0,
+            }
+            .kind();
+            count(
+                found,
+                kind,
+                &mut self.mismatch_cycles[axis.index()],
+                DRIVE_MISMATCH_TOLERANCE_CYCLES,
+                drive(s, axis).status.is_some(),
             );
         }
         let evaluable =

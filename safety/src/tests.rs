@@ -7,7 +7,7 @@
 #![allow(clippy::missing_docs_in_private_items, reason = "test helpers")]
 
 use protocols::sample::SAMPLE_PERIOD_S;
-use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, Phase, Sample, Setpoint};
+use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, NodeState, Phase, Sample, Setpoint};
 
 use super::*;
 
@@ -16,12 +16,14 @@ use super::*;
 /// A sample with every field fresh and every value well inside the default limits.
 fn good(cycle: u64) -> Sample {
     let drive = |pos: f64| DriveFeedback {
-        status: Some(DriveStatus::Enabled),
+        status: Some(DriveStatus::Disabled),
         torque_actual_nm: Some(0.0),
         position_deg: Some(pos),
         velocity_deg_s: Some(0.0),
         heartbeat_ok: true,
         emcy_code: None,
+        nmt: Some(NodeState::Operational),
+        boot_ups: 1,
     };
     Sample {
         cycle,
@@ -52,6 +54,15 @@ fn idle() -> Setpoint {
     }
 }
 
+/// Both drives off.
+fn disabled() -> Setpoint {
+    Setpoint {
+        a: AxisSetpoint::Disabled,
+        b: AxisSetpoint::Disabled,
+        ..idle()
+    }
+}
+
 /// The loop's flags of one cycle.
 #[derive(Debug, Clone, Copy)]
 struct Flags {
@@ -59,6 +70,7 @@ struct Flags {
     operator_stop: bool,
     ui_alive_cycles_ago: Option<u32>,
     recorder_full: bool,
+    recorder_fault: Option<RecorderFault>,
     protocol_running: bool,
 }
 
@@ -69,6 +81,7 @@ impl Default for Flags {
             operator_stop: false,
             ui_alive_cycles_ago: Some(0),
             recorder_full: false,
+            recorder_fault: None,
             protocol_running: false,
         }
     }
@@ -82,6 +95,7 @@ fn input<'a>(sample: &'a Sample, proposed: &'a Setpoint, f: Flags) -> CycleInput
         operator_stop: f.operator_stop,
         ui_alive_cycles_ago: f.ui_alive_cycles_ago,
         recorder_full: f.recorder_full,
+        recorder_fault: f.recorder_fault,
         protocol_running: f.protocol_running,
     }
 }
@@ -91,6 +105,8 @@ struct Rig {
     sup: Supervisor,
     next_cycle: u64,
     last: Sample,
+    /// The last cycle's commands: an obedient drive reports enabled while it follows.
+    commands: [DriveCommand; 2],
 }
 
 impl Rig {
@@ -105,6 +121,7 @@ impl Rig {
             sup: Supervisor::new(limits).unwrap(),
             next_cycle: 1,
             last: good(0),
+            commands: [DriveCommand::Disable; 2],
         };
         let out = rig.step(base);
         assert!(matches!(out.state, SafetyState::Tripped { .. }));
@@ -129,10 +146,22 @@ impl Rig {
         flags: Flags,
     ) -> CycleOutput {
         let mut s = good(self.next_cycle);
+        for (d, c) in [&mut s.drive_a, &mut s.drive_b]
+            .into_iter()
+            .zip(self.commands)
+        {
+            d.status = Some(if c.is_follow() {
+                DriveStatus::Enabled
+            } else {
+                DriveStatus::Disabled
+            });
+        }
         f(&mut s);
         self.next_cycle += 1;
         self.last = s;
-        self.sup.cycle(&input(&s, p, flags))
+        let out = self.sup.cycle(&input(&s, p, flags));
+        self.commands = out.commands;
+        out
     }
 
     fn step_flags(&mut self, flags: Flags) -> CycleOutput {
@@ -288,9 +317,13 @@ fn quick_stop_gives_up_after_n_cycles_and_disables() {
     let out = rig.step(|s| s.estop_pressed = Some(true));
     assert_eq!(out.commands, QUICK_STOP);
     // The drives keep reporting Enabled: quick stop is sent 3 times in all, then disable.
-    assert_eq!(rig.step(|_| {}).commands, QUICK_STOP);
-    assert_eq!(rig.step(|_| {}).commands, QUICK_STOP);
-    assert_eq!(rig.step(|_| {}).commands, [DriveCommand::Disable; 2]);
+    let enabled = |s: &mut Sample| {
+        s.drive_a.status = Some(DriveStatus::Enabled);
+        s.drive_b.status = Some(DriveStatus::Enabled);
+    };
+    assert_eq!(rig.step(enabled).commands, QUICK_STOP);
+    assert_eq!(rig.step(enabled).commands, QUICK_STOP);
+    assert_eq!(rig.step(enabled).commands, [DriveCommand::Disable; 2]);
 }
 
 // ------------------------------------------------------------------------------ acknowledge
@@ -1404,7 +1437,7 @@ mod property {
             recorder_full in prop::bool::weighted(0.01),
             protocol_running in prop::bool::weighted(0.5),
         ) -> (Option<bool>, [Option<DriveStatus>; 2], [bool; 2], [Option<u16>; 2], Flags) {
-            (estop, status, heartbeat, emcy, Flags { missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, protocol_running })
+            (estop, status, heartbeat, emcy, Flags { missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, recorder_fault: None, protocol_running })
         }
     }
 
@@ -1449,6 +1482,7 @@ mod property {
             operator_stop: false,
             ui_alive_cycles_ago: Some(st.flags.ui_alive_cycles_ago.unwrap_or(0).min(10)),
             recorder_full: false,
+            recorder_fault: None,
             protocol_running: st.flags.protocol_running,
         };
         let fix = |sp: AxisSetpoint| {
@@ -1634,4 +1668,73 @@ fn rom_from_the_operators_extremes_bounds_an_unknown_side_by_the_machine() {
     assert!(one.min_deg == other_side.min(-30.0) && one.max_deg == other_side.max(-30.0));
     // The result passes the limits' own validation.
     assert!(Limits::default().with_rom(one).validate().is_ok());
+}
+
+// ------------------------------------------------------------------------------ NMT, drive state, recorder
+
+#[test]
+fn a_drive_that_leaves_operational_trips_and_is_reset() {
+    let mut rig = Rig::armed();
+    let torque = Setpoint {
+        a: AxisSetpoint::Torque { torque_nm: 5.0 },
+        ..idle()
+    };
+    rig.step_full(|_| {}, &torque, Flags::default());
+    let out = rig.step_full(|_| {}, &torque, Flags::default());
+    assert_eq!(out.state, SafetyState::Armed);
+    // NMT stop of drive A: its TPDOs stop, its heartbeat says Stopped.
+    let stopped = |s: &mut Sample| {
+        s.drive_a.nmt = Some(NodeState::Stopped);
+        s.drive_a.status = None;
+    };
+    let out = rig.step_full(stopped, &torque, Flags::default());
+    assert_eq!(primary_kind(&out), Some(CauseKind::DriveNotOperationalA));
+    assert!(no_follow(&out));
+    // It was last seen enabled and cannot receive the quick stop: reset at once, heartbeat off.
+    assert_eq!(out.ladder.reset_node, [true, false]);
+    assert!(out.ladder.silence_heartbeat);
+    // The drive boots (reset node) and comes back disabled: the heartbeat returns.
+    let out = rig.step(|s| {
+        s.drive_a.nmt = Some(NodeState::BootUp);
+        s.drive_a.boot_ups = 2;
+        s.drive_a.status = None;
+    });
+    assert_eq!(out.ladder, LadderActions::default());
+    assert!(
+        rig.sup.acknowledge(&rig.last).is_err(),
+        "still pre-operational"
+    );
+}
+
+#[test]
+fn a_drive_enabled_while_commanded_off_trips_after_its_tolerance() {
+    let mut rig = Rig::armed();
+    let enabled = |s: &mut Sample| s.drive_b.status = Some(DriveStatus::Enabled);
+    for _ in 0..DRIVE_MISMATCH_TOLERANCE_CYCLES {
+        let out = rig.step_full(enabled, &disabled(), Flags::default());
+        assert_eq!(out.state, SafetyState::Armed);
+    }
+    let out = rig.step_full(enabled, &disabled(), Flags::default());
+    assert_eq!(primary_kind(&out), Some(CauseKind::DriveStateMismatchB));
+    // The ladder resets it when it goes on ignoring the stop.
+    let mut resets = 0;
+    for _ in 0..=CONFIRM_CYCLES {
+        resets += usize::from(rig.step(enabled).ladder.reset_node[1]);
+    }
+    assert_eq!(resets, 1);
+}
+
+#[test]
+fn a_recorder_fault_trips_and_holds_until_it_is_gone() {
+    let mut rig = Rig::armed();
+    let full = Flags {
+        recorder_fault: Some(RecorderFault::DiskFull),
+        ..Flags::default()
+    };
+    let out = rig.step_flags(full);
+    assert_eq!(primary_kind(&out), Some(CauseKind::RecorderFault));
+    assert!(no_follow(&out));
+    assert!(rig.sup.acknowledge(&rig.last).is_err());
+    rig.step_flags(Flags::default());
+    rig.sup.acknowledge(&rig.last).unwrap();
 }

@@ -214,8 +214,14 @@ P pause | R resume | Q quit
 #[test]
 fn the_status_bar_names_a_lockstep_loop_instead_of_its_overruns() {
     for (timing, word) in [
-        (ipc::LoopTiming::RealTime.code(), "loop: overruns 7 incomplete 1"),
-        (ipc::LoopTiming::LockStep.code(), "loop: lock-step incomplete 1"),
+        (
+            ipc::LoopTiming::RealTime.code(),
+            "loop: overruns 7 incomplete 1",
+        ),
+        (
+            ipc::LoopTiming::LockStep.code(),
+            "loop: lock-step incomplete 1",
+        ),
         (
             ipc::LoopTiming::PacedLockStep.code(),
             "loop: paced lock-step incomplete 1",

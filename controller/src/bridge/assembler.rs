@@ -2,7 +2,7 @@
 //! cycle stays `None` (stale); nothing is carried over from the previous cycle.
 
 use firmware_bridge::cia402::{PowerState, Statusword};
-use protocols::{DriveFeedback, DriveStatus, Sample};
+use protocols::{DriveFeedback, DriveStatus, NodeState, Sample};
 
 use super::signals::{DriveSlots, Signals, Slot};
 use crate::recorder::MAX_EXTRA;
@@ -131,6 +131,14 @@ impl SampleAssembler {
         self.sample.drive_b.heartbeat_ok = heartbeat_ok[1];
         self.sample.drive_a.emcy_code = emcy_code[0];
         self.sample.drive_b.emcy_code = emcy_code[1];
+    }
+
+    /// Each drive's NMT state from its last heartbeat and its boot-ups since the start.
+    pub fn set_drive_nmt(&mut self, nmt: [Option<NodeState>; 2], boot_ups: [u32; 2]) {
+        self.sample.drive_a.nmt = nmt[0];
+        self.sample.drive_b.nmt = nmt[1];
+        self.sample.drive_a.boot_ups = boot_ups[0];
+        self.sample.drive_b.boot_ups = boot_ups[1];
     }
 
     /// Whether every expected TPDO of this cycle has arrived.

@@ -6,14 +6,19 @@ use std::{
     time::{Duration, Instant},
 };
 
-use controller::{control::Control, executor::{Executor, Presence, TrialSettings}, plant::EmbeddedPlant, rt::{CycleHandler, CycleInfo, CycleLoop, Decision, Timing, spawn_rt}};
-use safety::Limits;
+use controller::{
+    control::Control,
+    executor::{Executor, Presence, TrialSettings},
+    plant::EmbeddedPlant,
+    rt::{CycleHandler, CycleInfo, CycleLoop, Decision, Timing, spawn_rt},
+};
 use firmware_bridge::{
     bus::{self, AttachOptions},
     busmap::BusMap,
     frame::CanFrame,
 };
 use protocols::Sample;
+use safety::Limits;
 
 /// The executor, with each cycle's timing kept.
 struct Measured {

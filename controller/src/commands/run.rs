@@ -12,14 +12,20 @@ use std::{
 
 use anyhow::{Context, bail};
 use clap::Args;
-use controller::{control::Control, executor::{Executor, Presence, TrialPlan, TrialSettings}, plant::EmbeddedPlant, probe::{ProbeResult, find_machine}, rt::{CycleLoop, Timing, spawn_rt}};
-use ipc::{CommandServer, LiveState, SessionToken, StatePublisher, StateSubscriber};
-use safety::{Limits, RomBounds};
+use controller::{
+    control::Control,
+    executor::{Executor, Presence, TrialPlan, TrialSettings},
+    plant::EmbeddedPlant,
+    probe::{ProbeResult, find_machine},
+    rt::{CycleLoop, Timing, spawn_rt},
+};
 use firmware_bridge::{
     bus::{self, AttachOptions, BusUrl, socketcan},
     busmap::BusMap,
 };
+use ipc::{CommandServer, LiveState, SessionToken, StatePublisher, StateSubscriber};
 use protocols::protocol::{ProtocolSpec, SubjectSetup};
+use safety::{Limits, RomBounds};
 
 use super::signals;
 

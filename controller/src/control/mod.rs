@@ -22,10 +22,21 @@ use firmware_bridge::{
     cia402::{DriveLink, Goal, NodeStartupLink, StartupStatus},
     frame::CanFrame,
 };
-use protocols::Sample;
+use protocols::{NodeState, Sample};
+use safety::LadderActions;
 
 use crate::bridge::{SampleAssembler, Signals, SignalsError, SimValues};
 pub use command::AxisCommand;
+
+/// The sample's word for a heartbeat's NMT state.
+fn node_state(s: NmtState) -> NodeState {
+    match s {
+        NmtState::BootUp => NodeState::BootUp,
+        NmtState::PreOperational => NodeState::PreOperational,
+        NmtState::Operational => NodeState::Operational,
+        NmtState::Stopped => NodeState::Stopped,
+    }
+}
 
 /// Where the connection to the machine's nodes stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,6 +87,10 @@ pub enum ControlEvent {
     /// A node that rebooted while the others ran (the instrument) was configured and started
     /// again by itself (its bus-map name).
     Restarted(String),
+    /// The stop ladder sent an NMT reset node to this drive.
+    ResetNodeSent(&'static str),
+    /// The stop ladder silenced (`true`) or resumed (`false`) the master's heartbeat.
+    HeartbeatSilenced(bool),
     /// Such a node's start-up failed; it stays pre-operational, the run goes on.
     RestartFailed {
         /// The node's bus-map name.
@@ -126,6 +141,8 @@ pub struct Control {
     connection: Connection,
     booted: Vec<NodeId>,
     emcy: [Option<u16>; 2],
+    /// Boot-ups heard from each drive since the start (its reset node shows as one more).
+    boot_ups: [u32; 2],
     events: std::collections::VecDeque<ControlEvent>,
     rpdo: command::RpdoImage,
     started: bool,
@@ -176,6 +193,7 @@ impl Control {
             connection: Connection::Booting,
             booted: Vec::new(),
             emcy: [None; 2],
+            boot_ups: [0; 2],
             events: Default::default(),
             rpdo,
             started: false,
@@ -283,6 +301,10 @@ impl Control {
         let sensor = self.heartbeat_nodes[2];
         let sensor_ok = sensor.is_some_and(|n| self.master.liveness(n) == Some(Liveness::Alive));
         self.assembler.set_sensor_health(sensor_ok);
+        let nmt = self
+            .drive_nodes
+            .map(|n| self.master.node_state(n).map(node_state));
+        self.assembler.set_drive_nmt(nmt, self.boot_ups);
         *self.assembler.sample()
     }
 
@@ -322,6 +344,26 @@ impl Control {
         }
         for (_, l) in &mut self.others {
             l.pump(&mut self.master, now);
+        }
+    }
+
+    /// Carry out what the safety stop ladder asks this cycle: an NMT reset node to each drive
+    /// named, and the master's heartbeat silenced or resumed. Whatever the connection's state:
+    /// a stopped or unconfigured drive still obeys NMT.
+    pub fn apply_ladder(&mut self, actions: &LadderActions, now: Duration) {
+        for (i, reset) in actions.reset_node.iter().enumerate() {
+            if *reset {
+                self.master
+                    .nmt(NmtCommand::ResetNode, NmtTarget::Node(self.drive_nodes[i]));
+                self.events
+                    .push_back(ControlEvent::ResetNodeSent(DRIVES[i]));
+            }
+        }
+        if actions.silence_heartbeat != self.master.heartbeat_silenced() {
+            self.master
+                .silence_heartbeat(actions.silence_heartbeat, now);
+            self.events
+                .push_back(ControlEvent::HeartbeatSilenced(actions.silence_heartbeat));
         }
     }
 
@@ -372,15 +414,17 @@ impl Control {
                         self.emcy[i] = Some(emergency.code);
                     }
                 }
-                MasterEvent::Heartbeat(HeartbeatEvent::BootUp { node })
-                    if !self.booted.contains(node) =>
-                {
-                    self.booted.push(*node);
+                MasterEvent::Heartbeat(HeartbeatEvent::BootUp { node }) => {
+                    self.count_boot_up(*node);
+                    if !self.booted.contains(node) {
+                        self.booted.push(*node);
+                    }
                 }
                 MasterEvent::Heartbeat(HeartbeatEvent::Lost { node, .. }) => {
                     self.events.push_back(ControlEvent::HeartbeatLost(*node));
                 }
                 MasterEvent::Heartbeat(HeartbeatEvent::Rebooted { node }) => {
+                    self.count_boot_up(*node);
                     self.events.push_back(ControlEvent::Rebooted(*node));
                     // A rebooted drive or sensor lost its settings and is pre-operational: bring
                     // it up again (its PDOs stop meanwhile, which the supervisor trips on).
@@ -446,6 +490,12 @@ impl Control {
         }
         if self.connection == Connection::Ready && !self.restarting.is_empty() {
             self.restart_others(now);
+        }
+    }
+
+    fn count_boot_up(&mut self, node: NodeId) {
+        if let Some(i) = self.drive_nodes.iter().position(|n| *n == node) {
+            self.boot_ups[i] = self.boot_ups[i].saturating_add(1);
         }
     }
 

@@ -6,7 +6,7 @@ use protocols::{
 };
 
 use super::{Executor, TrialPlan, live};
-use crate::{recorder::{Event, Record}};
+use crate::recorder::{Event, Record};
 use ipc::{OperatorCommand, OperatorReply, RequestKind};
 use safety::RomBounds;
 

@@ -2,7 +2,10 @@
 
 use protocols::{DriveStatus, Phase, Sample, protocol::Protocol};
 
-use crate::{control::{AxisCommand, Connection}, rt::CycleInfo};
+use crate::{
+    control::{AxisCommand, Connection},
+    rt::CycleInfo,
+};
 use ipc::{LiveState, Text};
 use safety::{CycleOutput, Limits, SafetyState};
 

@@ -19,7 +19,11 @@ use protocols::{
     protocol::{Protocol, RomCapture, StepInput, SubjectSetup},
 };
 
-use crate::{control::{AxisCommand, Connection, ControlEvent}, recorder::{Event, Record, Row}, rt::{CycleHandler, CycleInfo, Decision}};
+use crate::{
+    control::{AxisCommand, Connection, ControlEvent},
+    recorder::{Event, Record, Row},
+    rt::{CycleHandler, CycleInfo, Decision},
+};
 use ipc::{CommandServer, LiveState, StatePublisher};
 use safety::{CycleInput, DriveCommand, Limits, SafetyState, Supervisor};
 
@@ -382,6 +386,7 @@ impl CycleHandler for Executor {
             operator_stop: std::mem::take(&mut self.operator_stop),
             ui_alive_cycles_ago: self.ui_alive_cycles_ago(),
             recorder_full: std::mem::take(&mut self.recorder_full),
+            recorder_fault: self.trial.as_ref().and_then(|t| t.recorder.fault()),
             protocol_running,
         });
         self.warning = out.warning;
@@ -428,6 +433,15 @@ impl CycleHandler for Executor {
                     t_s: sample.t_s,
                     wall_s,
                 }));
+            }
+        }
+        let primary = out.new_trip.map(|t| t.cause.kind());
+        for kind in out.new_causes.iter().filter(|k| Some(*k) != primary) {
+            if let Some(trip) = self.supervisor.trip(kind) {
+                let (cycle, t_s, cause) =
+                    (trip.cycle, trip.sample.t_s, describe_cause(&trip.cause));
+                tracing::warn!(cycle, "further cause: {cause}");
+                self.record(Record::Event(Event::Cause { cycle, t_s, cause }));
             }
         }
         if let Some(trip) = out.new_trip {
@@ -478,6 +492,7 @@ impl CycleHandler for Executor {
         Decision {
             commands,
             sync_pulse: proposed.sync_pulse && !self.supervisor.is_tripped(),
+            ladder: out.ladder,
         }
     }
 
@@ -503,6 +518,16 @@ impl CycleHandler for Executor {
             ControlEvent::RestartFailed { node, reason } => {
                 tracing::warn!("node {node} rebooted and could not be started again: {reason}");
             }
+            ControlEvent::ResetNodeSent(drive) => {
+                self.note(format!(
+                    "stop ladder: NMT reset node sent to {drive} (it did not confirm the stop)"
+                ));
+            }
+            ControlEvent::HeartbeatSilenced(silenced) => self.note(if *silenced {
+                "stop ladder: master heartbeat silenced (the drives' 0x1016 reaction fires)".into()
+            } else {
+                "stop ladder: every drive confirmed; master heartbeat resumed".into()
+            }),
             other => tracing::info!("{other:?}"),
         }
     }

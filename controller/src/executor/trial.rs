@@ -4,7 +4,10 @@ use std::{path::PathBuf, time::SystemTime};
 
 use protocols::protocol::ProtocolSpec;
 
-use crate::{recorder::{Record, Recorder, RecorderFault, RecorderOptions, TrialMeta, timestamp}, rt::Timing};
+use crate::{
+    recorder::{Record, Recorder, RecorderFault, RecorderOptions, TrialMeta, timestamp},
+    rt::Timing,
+};
 use safety::Limits;
 
 /// What to run: a protocol for a subject.

@@ -26,6 +26,15 @@ pub enum Event {
         /// The cause, in words.
         cause: String,
     },
+    /// A further cause latched while the supervisor was tripped already.
+    Cause {
+        /// Loop cycle.
+        cycle: u64,
+        /// Time since the loop started, s.
+        t_s: f64,
+        /// The cause, in words.
+        cause: String,
+    },
     /// The operator did something (start, pause, stop, acknowledge, ...).
     Operator {
         /// Loop cycle.

@@ -2,14 +2,8 @@
 
 use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
 
-/// Why the recorder stopped writing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RecorderFault {
-    /// No space left on the device (ENOSPC / EDQUOT).
-    DiskFull,
-    /// Any other write or sync error.
-    WriteFailed,
-}
+/// Why the recorder stopped writing: the supervisor's own word for it, so that it trips on it.
+pub use safety::RecorderFault;
 
 /// Shared between the loop (reads) and the writer thread (writes).
 #[derive(Debug, Default)]

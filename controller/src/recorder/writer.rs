@@ -197,7 +197,12 @@ impl Recorder {
         }
     }
 
-    /// The writer's health (read every cycle by the loop).
+    /// The writer's first fault, if any (read every cycle by the loop: a fault trips).
+    pub fn fault(&self) -> Option<RecorderFault> {
+        self.health.fault()
+    }
+
+    /// The health shared with the writer thread.
     pub fn health(&self) -> &Arc<RecorderHealth> {
         &self.health
     }

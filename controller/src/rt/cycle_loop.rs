@@ -29,6 +29,7 @@ use super::{Clock, MonotonicClock, Pacer, Wake};
 use crate::bridge::SimValues;
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 use ipc::LoopTiming;
+use safety::LadderActions;
 
 /// Lock-step guard once a cycle closed incomplete (a silent node): short, so a tripped run
 /// still ends promptly.
@@ -115,6 +116,8 @@ pub struct Decision {
     pub commands: [AxisCommand; 2],
     /// Raise the sync pulse output.
     pub sync_pulse: bool,
+    /// The safety stop ladder's NMT reset nodes and heartbeat silence.
+    pub ladder: LadderActions,
 }
 
 /// Counters of a finished loop.
@@ -265,7 +268,8 @@ impl CycleLoop {
             };
             let sample = control.close_cycle();
             let decision = handler.on_cycle(&sample, &info);
-            // 5. RPDOs out.
+            // 5. RPDOs out, and the stop ladder's NMT commands.
+            control.apply_ladder(&decision.ladder, now);
             control.send_commands(now, &decision.commands, decision.sync_pulse);
             Self::flush(control, bus, handler)?;
             handler.on_rpdos_sent(last_pdo.map(|t| t.elapsed()), &info);

@@ -7,8 +7,6 @@ mod pacer;
 mod thread;
 
 pub use clock::{Clock, ManualClock, MonotonicClock};
-pub use cycle_loop::{
-    CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, Timing,
-};
+pub use cycle_loop::{CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, Timing};
 pub use pacer::{Pacer, Wake};
 pub use thread::{RtSetup, spawn_rt};

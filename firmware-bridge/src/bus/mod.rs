@@ -130,6 +130,8 @@ pub struct AttachOptions {
     /// Shared-memory bus: poll this long for a frame before sleeping (zero: sleep at once).
     /// Trades CPU for wake-up latency; the real-time loop uses it for its collect window.
     pub spin: Duration,
+    /// Shared-memory bus: the iceoryx2 root folder; `None`: `$TBM_IPC_ROOT`, else the default.
+    pub ipc_root: Option<std::path::PathBuf>,
 }
 
 impl Default for AttachOptions {
@@ -139,6 +141,7 @@ impl Default for AttachOptions {
             queue_len: 1024,
             node_name: "tbm".into(),
             spin: Duration::ZERO,
+            ipc_root: None,
         }
     }
 }

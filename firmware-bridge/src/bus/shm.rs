@@ -57,7 +57,15 @@ struct ShmFrame {
 
 /// The iceoryx2 configuration all of this project's processes share: our root folder.
 pub fn ipc_config() -> Result<Config, String> {
-    let mut root = std::env::var(IPC_ROOT_ENV).unwrap_or_else(|_| DEFAULT_IPC_ROOT.to_string());
+    ipc_config_at(None)
+}
+
+/// [`ipc_config`] with the root named explicitly (`None`: as [`ipc_config`]).
+pub fn ipc_config_at(root: Option<&std::path::Path>) -> Result<Config, String> {
+    let mut root = match root {
+        Some(r) => r.to_string_lossy().into_owned(),
+        None => std::env::var(IPC_ROOT_ENV).unwrap_or_else(|_| DEFAULT_IPC_ROOT.to_string()),
+    };
     if !root.ends_with('/') {
         root.push('/');
     }
@@ -115,7 +123,8 @@ impl ShmBus {
     pub fn attach(name: &str, options: &AttachOptions) -> Result<Self, BusError> {
         let url = format!("virtual:{name}");
         let io = BusErrorKind::Io;
-        let config = ipc_config().map_err(|e| BusError::new(io, &url, e))?;
+        let config =
+            ipc_config_at(options.ipc_root.as_deref()).map_err(|e| BusError::new(io, &url, e))?;
         cleanup_dead_nodes(&config);
 
         let node_name =

@@ -180,6 +180,7 @@ pub struct Master {
     config: MasterConfig,
     sync: Option<SyncProducer>,
     heartbeat: HeartbeatProducer,
+    heartbeat_silenced: bool,
     consumers: BTreeMap<NodeId, HeartbeatConsumer>,
     sdo: BTreeMap<NodeId, SdoClient>,
     tpdos: BTreeMap<u16, (NodeId, PdoMapping)>,
@@ -214,6 +215,7 @@ impl Master {
                 config.heartbeat_period,
                 NmtState::Operational,
             ),
+            heartbeat_silenced: false,
             consumers,
             sdo: BTreeMap::new(),
             tpdos,
@@ -251,9 +253,24 @@ impl Master {
         self.heartbeat.stop();
     }
 
-    /// The NMT state the master's own heartbeat reports (default operational).
-    pub fn set_own_state(&mut self, state: NmtState) {
-        self.heartbeat.set_state(state);
+    /// Silence the master's own heartbeat (`true`) or let it go on (`false`, the first one due
+    /// at `now`): the safety stop ladder's way to make every node's heartbeat consumer (0x1016)
+    /// fire its reaction.
+    pub fn silence_heartbeat(&mut self, silenced: bool, now: Duration) {
+        if silenced == self.heartbeat_silenced {
+            return;
+        }
+        self.heartbeat_silenced = silenced;
+        if silenced {
+            self.heartbeat.stop();
+        } else {
+            self.heartbeat.start(now);
+        }
+    }
+
+    /// Whether the master's heartbeat is silenced.
+    pub fn heartbeat_silenced(&self) -> bool {
+        self.heartbeat_silenced
     }
 
     /// Queue an NMT command.

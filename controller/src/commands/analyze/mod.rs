@@ -7,12 +7,8 @@
 //! report; only input that cannot be read at all (no folder, no `samples.csv`, malformed rows)
 //! makes the exit code non-zero, after the readable trials were reported.
 
-
-
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
-use clap::Args;
 use analysis::{
     characteristic::{AnalysisOptions, TorqueSource, TrialAnalysis, analyze, analyze_torque},
     fit::{FitOptions, Starts},
@@ -21,6 +17,8 @@ use analysis::{
     statics::{MachineGeometry, joint_torque_series},
     trial::{Samples, read_trial_dir},
 };
+use anyhow::{Context, bail};
+use clap::Args;
 
 /// Arguments of `tbm analyze`.
 #[derive(Debug, Args)]

@@ -1,0 +1,269 @@
+//! A second client on the bus attacks a running protocol on the simulated plant ("Stop means
+//! stopped"). The attacker watches the bus and strikes once drive A has been operation enabled
+//! for a while; each test then shows, from the trial's `bus.log` alone, that the trip reached
+//! the drives: drive A out of operation enabled, its torque and the gauge's under 5 N m, within a
+//! stated number of SYNCs of the attack, and the cause in `events.jsonl` and a non-zero exit.
+//! Lock-step: every count is in cycles (SYNCs), never wall time.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use firmware_bridge::{
+    bus::{self, AttachOptions, Bus, BusEvent},
+    busmap::BusMap,
+    canopen::master::PdoConfig,
+    cia402::{PowerState, Statusword},
+    frame::CanFrame,
+    log::parse_line,
+};
+use system_tests::{Rig, RunResult, patience, write_file};
+
+/// The attacked protocol: cyclic flexion, long enough that the attack lands mid-motion.
+const CYCLIC: &str = "protocol = \"cyclic_flexion\"\nrepetitions = 20\n";
+/// SYNCs of motion before the attacker strikes.
+const STRIKE_AFTER_SYNCS: usize = 200;
+/// Torque the subject may still feel once the trip has reached the drives, N m.
+const SAFE_TORQUE_NM: f64 = 5.0;
+
+const SYNC: u16 = 0x080;
+const DRIVE_A_TPDO1: u16 = 0x181;
+const DRIVE_A_BOOT_UP: u16 = 0x701;
+
+/// The attacker: attached to the rig's bus as one more node.
+fn attach(rig: &Rig) -> Box<dyn Bus> {
+    bus::open(
+        &rig.bus,
+        &AttachOptions {
+            node_name: "hostile".into(),
+            queue_len: 1 << 16,
+            ipc_root: Some(rig.root.path().to_path_buf()),
+            ..Default::default()
+        },
+    )
+    .expect("the attacker attaches to the bus")
+}
+
+fn is_operation_enabled(payload: &[u8]) -> bool {
+    payload.len() >= 2
+        && PowerState::from_statusword(Statusword::from_bits_retain(u16::from_le_bytes([
+            payload[0], payload[1],
+        ]))) == Some(PowerState::OperationEnabled)
+}
+
+/// Wait until drive A has reported operation enabled in `syncs` consecutive SYNC periods, then
+/// send `attack`. Returns false when the run ended first.
+fn strike(hostile: &mut dyn Bus, attack: &[CanFrame], syncs: usize) -> bool {
+    let deadline = Instant::now() + patience(Duration::from_secs(120));
+    let mut enabled_syncs = 0;
+    while Instant::now() < deadline {
+        match hostile.recv(Duration::from_millis(100)) {
+            Ok(Some(BusEvent::Frame(f))) => {
+                if f.std_id() == Some(DRIVE_A_TPDO1) {
+                    if is_operation_enabled(f.payload()) {
+                        enabled_syncs += 1;
+                    } else {
+                        enabled_syncs = 0;
+                    }
+                    if enabled_syncs >= syncs {
+                        for a in attack {
+                            hostile.send(a).expect("the attack is sent");
+                        }
+                        return true;
+                    }
+                }
+            }
+            Ok(_) => {}
+            Err(e) => panic!("attacker's bus: {e}"),
+        }
+    }
+    false
+}
+
+/// Run the cyclic protocol under `tbm` while the attacker strikes with `attack`.
+fn attacked_run(test: &str, attack: &[CanFrame]) -> (RunResult, PathBuf) {
+    let rig = Rig::start(test, &[]).unwrap();
+    let file = write_file(&rig.out, "cyclic.toml", CYCLIC);
+    let mut hostile = attach(&rig);
+    let result = std::thread::scope(|s| {
+        let run = s.spawn(|| {
+            rig.run_tbm(&[
+                file.as_str(),
+                "--subject",
+                "hostile",
+                "--rom-flexion-deg=-25",
+            ])
+        });
+        let struck = strike(hostile.as_mut(), attack, STRIKE_AFTER_SYNCS);
+        let r = run.join().expect("tbm runs").unwrap();
+        assert!(
+            struck,
+            "the attack never found drive A enabled:\n{}",
+            r.stderr
+        );
+        r
+    });
+    assert_eq!(result.trials.len(), 1, "{}", result.stderr);
+    let dir = result.trials[0].0.clone();
+    let keep = std::env::temp_dir().join(format!("tbm-hostile-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&keep);
+    std::fs::create_dir_all(&keep).unwrap();
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), keep.join(e.file_name())).unwrap();
+    }
+    (result, keep)
+}
+
+/// What the bus log shows after the attack.
+#[derive(Debug)]
+struct AfterAttack {
+    /// SYNCs from the attack to drive A's last operation-enabled statusword (0: none after it).
+    syncs_to_drive_off: usize,
+    /// SYNCs from the attack to drive A's boot-up (the stop ladder's reset node), if any.
+    syncs_to_reset: Option<usize>,
+    /// The last gauge torque A and drive A torque actual in the log, N m.
+    last_gauge_nm: Option<f64>,
+    last_drive_nm: Option<f64>,
+    /// Drive A's last statusword state.
+    last_state: Option<PowerState>,
+}
+
+fn mapping(cob_id: u16) -> PdoConfig {
+    BusMap::builtin()
+        .master_config(true)
+        .unwrap()
+        .tpdos
+        .into_iter()
+        .find(|p| p.cob_id == cob_id)
+        .expect("a TPDO of the bus map")
+}
+
+fn signal_value(frame: &CanFrame, name: &str) -> Option<f64> {
+    let s = BusMap::builtin().signal(name)?;
+    if frame.std_id() != Some(s.cob_id) {
+        return None;
+    }
+    let values = mapping(s.cob_id).mapping.unpack(frame.payload()).ok()?;
+    values.as_slice().get(s.position).copied()
+}
+
+/// Read `bus.log`: find the attack's first frame and what followed it.
+fn after_attack(dir: &Path, attack: &CanFrame) -> AfterAttack {
+    let text = std::fs::read_to_string(dir.join("bus.log")).unwrap();
+    let frames: Vec<CanFrame> = text
+        .lines()
+        .enumerate()
+        .filter_map(|(i, l)| parse_line(l, i + 1).ok())
+        .map(|e| e.frame)
+        .collect();
+    let at = frames
+        .iter()
+        .position(|f| f == attack)
+        .expect("the attack is in the controller's bus log");
+    let mut syncs = 0;
+    let mut out = AfterAttack {
+        syncs_to_drive_off: 0,
+        syncs_to_reset: None,
+        last_gauge_nm: None,
+        last_drive_nm: None,
+        last_state: None,
+    };
+    for f in &frames[at..] {
+        match f.std_id() {
+            Some(SYNC) => syncs += 1,
+            Some(DRIVE_A_TPDO1) => {
+                if is_operation_enabled(f.payload()) {
+                    out.syncs_to_drive_off = syncs;
+                }
+                let sw = u16::from_le_bytes([f.payload()[0], f.payload()[1]]);
+                out.last_state = PowerState::from_statusword(Statusword::from_bits_retain(sw));
+                out.last_drive_nm = signal_value(f, "drive_a_torque_nm");
+            }
+            Some(DRIVE_A_BOOT_UP) if f.payload() == [0x00] && out.syncs_to_reset.is_none() => {
+                out.syncs_to_reset = Some(syncs);
+            }
+            _ => {
+                if let Some(v) = signal_value(f, "torque_a_nm") {
+                    out.last_gauge_nm = Some(v);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The trip and cause events of `events.jsonl`.
+fn cause_events(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains("\"event\":\"trip\"") || l.contains("\"event\":\"cause\""))
+        .map(String::from)
+        .collect()
+}
+
+/// The run failed, tripped, `cause` is among the causes events.jsonl names, and drive A is off
+/// with the torque gone, as the bus log shows.
+fn assert_stopped(test: &str, r: &RunResult, dir: &Path, attack: &CanFrame, cause: &str) {
+    assert!(
+        !r.success,
+        "{test}: an attacked run must fail:\n{}",
+        r.stderr
+    );
+    assert!(
+        r.trials[0].1.starts_with("tripped"),
+        "{test}: outcome {:?}",
+        r.trials[0].1
+    );
+    let causes = cause_events(dir);
+    assert!(
+        causes.iter().any(|t| t.contains(cause)),
+        "{test}: {causes:?}"
+    );
+    let a = after_attack(dir, attack);
+    eprintln!("{test}: {a:?}");
+    // Drive A never again operation enabled after this many SYNCs, and off at the end.
+    assert!(a.syncs_to_drive_off <= 3, "{test}: {a:?}");
+    assert!(
+        a.last_state
+            .is_some_and(|s| !s.may_produce_torque() || s == PowerState::QuickStopActive),
+        "{test}: {a:?}"
+    );
+    for t in [a.last_gauge_nm, a.last_drive_nm] {
+        assert!(
+            t.is_some_and(|t| t.abs() < SAFE_TORQUE_NM),
+            "{test}: torque still on the subject: {a:?}"
+        );
+    }
+}
+
+/// NMT stop-all (`000#0200`): every node stops, the drives ignore RPDOs. The controller trips
+/// (drive not operational), resets the drives (NMT reset node) and silences its heartbeat; the
+/// drives boot switch-on disabled and are brought up again, disabled.
+#[test]
+fn nmt_stop_all_reaches_the_drives_by_reset_node() {
+    let attack = CanFrame::std(0x000, &[0x02, 0x00]).unwrap();
+    let (r, dir) = attacked_run("nmtstopall", &[attack]);
+    assert_stopped("nmt stop-all", &r, &dir, &attack, "drive_not_operational");
+    let a = after_attack(&dir, &attack);
+    let reset = a.syncs_to_reset.expect("drive A was reset");
+    assert!(reset <= 8, "{a:?}");
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    assert!(events.contains("reset node"), "{events}");
+}
+
+/// NMT stop of drive A alone (`000#0201`).
+#[test]
+fn nmt_stop_of_one_drive_reaches_it_by_reset_node() {
+    let attack = CanFrame::std(0x000, &[0x02, 0x01]).unwrap();
+    let (r, dir) = attacked_run("nmtstopone", &[attack]);
+    assert_stopped(
+        "nmt stop drive A",
+        &r,
+        &dir,
+        &attack,
+        "drive_not_operational",
+    );
+    let a = after_attack(&dir, &attack);
+    assert!(a.syncs_to_reset.is_some_and(|s| s <= 8), "{a:?}");
+}
