@@ -10,6 +10,7 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use controller::executor::ExitCode as RunExit;
 
 mod commands;
 mod logging;
@@ -30,6 +31,7 @@ enum Command {
         command: commands::bus::BusCommand,
     },
     /// Run a protocol headless (default: the paper's torque ramp on the simulated plant).
+    #[command(after_help = controller::executor::EXIT_CODES_HELP)]
     Run(commands::run::RunArgs),
     /// One look at a running controller: plant, safety state, values, protocol.
     Status {
@@ -55,21 +57,22 @@ enum Command {
 fn main() -> ExitCode {
     logging::init();
     let cli = Cli::parse();
+    let done = |r: anyhow::Result<()>| r.map(|()| RunExit::Completed);
     let result = match cli.command {
-        Some(Command::Bus { command }) => commands::bus::run(command),
-        Some(Command::Bench { command }) => commands::bench::run(command),
+        Some(Command::Bus { command }) => done(commands::bus::run(command)),
+        Some(Command::Bench { command }) => done(commands::bench::run(command)),
         Some(Command::Run(args)) => commands::run::run(args),
-        Some(Command::Analyze(args)) => commands::analyze::run(args),
-        Some(Command::Ui { instance }) => tui::run(&instance),
-        Some(Command::Status { instance }) => commands::status::run(&instance),
+        Some(Command::Analyze(args)) => done(commands::analyze::run(args)),
+        Some(Command::Ui { instance }) => done(tui::run(&instance)),
+        Some(Command::Status { instance }) => done(commands::status::run(&instance)),
         // With a terminal: the operator UI, the controller beside it as its own process.
-        None if commands::operator::terminal_attached() => commands::operator::run(),
+        None if commands::operator::terminal_attached() => done(commands::operator::run()),
         // The main job: the default protocol (the paper's torque ramp) on the machine, or on the
         // embedded simulated plant when no machine answers.
         None => commands::run::run(commands::run::default_args()),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(exit) => ExitCode::from(exit.code()),
         Err(e) => {
             eprintln!("tbm: {e:#}");
             ExitCode::FAILURE

@@ -86,6 +86,8 @@ pub struct LiveState {
     pub paused: u8,
     /// The primary trip cause, when tripped.
     pub trip_cause: Text,
+    /// Why the protocol queued to start does not start yet (empty: nothing waits).
+    pub start_blocked: Text,
     /// Name of the running protocol, or the last one.
     pub protocol: Text,
     /// The bus URL.
@@ -130,6 +132,7 @@ impl Default for LiveState {
             protocol_running: 0,
             paused: 0,
             trip_cause: Text::default(),
+            start_blocked: Text::default(),
             protocol: Text::default(),
             bus: Text::default(),
         }

@@ -154,6 +154,8 @@ pub struct Rig {
 pub struct RunResult {
     /// Exit status success.
     pub success: bool,
+    /// The exit status (`None`: killed by a signal).
+    pub code: Option<i32>,
     /// Everything it wrote to stderr.
     pub stderr: String,
     /// `(trial folder, outcome)` as reported.
@@ -198,12 +200,28 @@ impl Rig {
 
     /// `tbm run --bus <rig> --lockstep --out <rig>/trials` with `args`; waits for it.
     pub fn run_tbm(&self, args: &[&str]) -> Result<RunResult, String> {
-        let trials = self.out.join("trials");
+        self.run_tbm_into(&self.out.join("trials"), args)
+    }
+
+    /// [`Rig::run_tbm`] with the trials written to `trials`.
+    pub fn run_tbm_into(
+        &self,
+        trials: &std::path::Path,
+        args: &[&str],
+    ) -> Result<RunResult, String> {
         let output = self
             .root
             .command("tbm")?
             .args(["run", "--bus", &self.bus, "--lockstep", "--out"])
-            .arg(&trials)
+            .arg(trials)
+            .args(
+                (!args.iter().any(|a| a.starts_with("--start-timeout-s"))).then(|| {
+                    format!(
+                        "--start-timeout-s={}",
+                        patience(Duration::from_secs(10)).as_secs_f64()
+                    )
+                }),
+            )
             .args(args)
             .output()
             .map_err(|e| e.to_string())?;
@@ -216,6 +234,7 @@ impl Rig {
             .collect();
         Ok(RunResult {
             success: output.status.success(),
+            code: output.status.code(),
             stderr,
             trials,
         })
@@ -274,4 +293,48 @@ pub fn python_module(module: &str) -> bool {
         "python3 module {module} is required here (TBM_REQUIRE_INTEROP is set) but not importable"
     );
     ok
+}
+
+/// Whether this test runs as root (CI does): tests that mount a file system or add a user need
+/// it, and print a `SKIPPED` line elsewhere.
+pub fn is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("Uid:"))
+                .and_then(|l| l.split_whitespace().nth(1).map(|u| u == "0"))
+        })
+        .unwrap_or(false)
+}
+
+/// A tmpfs of `size_kib` mounted at a folder of its own; unmounted when dropped.
+pub struct SmallDisk {
+    /// Where it is mounted.
+    pub path: PathBuf,
+}
+
+impl SmallDisk {
+    /// Mount it at `path` (created). Needs root.
+    pub fn mount(path: PathBuf, size_kib: u32) -> Result<Self, String> {
+        std::fs::create_dir_all(&path).map_err(|e| e.to_string())?;
+        let out = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size_kib}k"), "tmpfs"])
+            .arg(&path)
+            .output()
+            .map_err(|e| format!("mount: {e}"))?;
+        if !out.status.success() {
+            return Err(format!(
+                "mount: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ));
+        }
+        Ok(Self { path })
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.path).status();
+    }
 }

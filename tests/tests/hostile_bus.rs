@@ -16,7 +16,7 @@ use firmware_bridge::{
     frame::CanFrame,
     log::parse_line,
 };
-use system_tests::{Rig, RunResult, patience, write_file};
+use system_tests::{Rig, RunResult, SmallDisk, is_root, patience, write_file};
 
 /// The attacked protocol: cyclic flexion, long enough that the attack lands mid-motion.
 const CYCLIC: &str = "protocol = \"cyclic_flexion\"\nrepetitions = 20\n";
@@ -266,4 +266,72 @@ fn nmt_stop_of_one_drive_reaches_it_by_reset_node() {
     );
     let a = after_attack(&dir, &attack);
     assert!(a.syncs_to_reset.is_some_and(|s| s <= 8), "{a:?}");
+}
+
+/// The frames of a candump-format log.
+fn log_frames(path: &Path) -> Vec<CanFrame> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .enumerate()
+        .filter_map(|(i, l)| parse_line(l, i + 1).ok())
+        .map(|e| e.frame)
+        .collect()
+}
+
+/// A full disk: the trial goes to a 256 KiB tmpfs, which fills within a few seconds of the
+/// cyclic protocol. The recorder's write error trips (`recorder_fault`): the motion stops, the
+/// exit status is 4 and the outcome says why. The trial's own files are on the full disk, so the
+/// proof is the plant's bus log (on another disk): drive A off and the torque gone, long before
+/// the protocol's end.
+#[test]
+fn a_full_disk_stops_the_motion() {
+    if !is_root() {
+        eprintln!("SKIPPED full-disk test: mounting a tmpfs needs root (CI runs it)");
+        return;
+    }
+    let mut rig = Rig::start("diskfull", &[]).unwrap();
+    let disk = SmallDisk::mount(rig.out.join("small-disk"), 256).unwrap();
+    let file = write_file(&rig.out, "cyclic.toml", CYCLIC);
+    let r = rig
+        .run_tbm_into(
+            &disk.path.join("trials"),
+            &[file.as_str(), "--subject", "disk", "--rom-flexion-deg=-25"],
+        )
+        .unwrap();
+    assert_eq!(r.code, Some(4), "{}", r.stderr);
+    assert_eq!(r.trials.len(), 1, "{}", r.stderr);
+    assert_eq!(r.trials[0].1, "recorder fault: the disk is full");
+    assert!(r.stderr.contains("recorder_fault"), "{}", r.stderr);
+    let frames = log_frames(&rig.out.join("plant.log"));
+    drop(disk);
+    let _ = rig.stop_plant();
+    let syncs: Vec<usize> = frames
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.std_id() == Some(SYNC))
+        .map(|(i, _)| i)
+        .collect();
+    let last_enabled = frames
+        .iter()
+        .rposition(|f| f.std_id() == Some(DRIVE_A_TPDO1) && is_operation_enabled(f.payload()))
+        .expect("drive A was enabled during the protocol");
+    let syncs_after = syncs.iter().filter(|i| **i > last_enabled).count();
+    // 20 repetitions of about 6 s each would be 6000 SYNCs: the fault stopped it long before.
+    assert!(
+        syncs.len() < 3000,
+        "{} SYNCs: the motion went on",
+        syncs.len()
+    );
+    // After drive A's last enabled report the run went on long enough to show it stayed off.
+    assert!(syncs_after >= 10, "{syncs_after}");
+    let last = |name: &str| frames.iter().rev().find_map(|f| signal_value(f, name));
+    for name in ["torque_a_nm", "drive_a_torque_nm"] {
+        let t = last(name).expect("a torque after the stop");
+        assert!(t.abs() < SAFE_TORQUE_NM, "{name} {t} N m at the end");
+    }
+    eprintln!(
+        "disk full: {} SYNCs in all, drive A last enabled {syncs_after} SYNCs before the end",
+        syncs.len()
+    );
 }

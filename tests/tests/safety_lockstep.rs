@@ -454,3 +454,56 @@ fn an_angle_past_the_subjects_rom_trips_on_the_first_sample_beyond_it() {
         "tripped before the angle passed the bound"
     );
 }
+
+/// A headless run that cannot start ends after its bounded wait, naming what is missing, with
+/// exit status 6: here no plant answers on the bus at all.
+#[test]
+fn a_run_with_no_machine_answering_ends_after_its_start_timeout() {
+    let root = system_tests::IpcRoot::new("nostart");
+    let started = std::time::Instant::now();
+    let out = root
+        .command("tbm")
+        .unwrap()
+        .args(["run", "--bus", "virtual:nobodyhome", "--lockstep"])
+        .args(["--start-timeout-s", "3", "--out"])
+        .arg(root.path().join("trials"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(6), "{stderr}");
+    assert!(
+        stderr.contains("did not start within 3 s")
+            && stderr.contains("no answer from drive_a, drive_b, sensor"),
+        "{stderr}"
+    );
+    // Three seconds of waiting, then at most one lock-step guard (2 s) to end the loop.
+    assert!(
+        started.elapsed() < system_tests::patience(std::time::Duration::from_secs(30)),
+        "{:?}",
+        started.elapsed()
+    );
+}
+
+/// A ROM that excludes where the subject lies: the supervisor cannot arm (rom_exceeded), the run
+/// ends after its wait and says so.
+#[test]
+fn a_run_whose_rom_excludes_the_current_angle_ends_after_its_start_timeout() {
+    let rig = Rig::start("romnostart", &[]).unwrap();
+    let file = write_file(&rig.out, "p.toml", IDLE);
+    let r = rig
+        .run_tbm(&[
+            file.as_str(),
+            "--subject",
+            "nostart",
+            "--rom-flexion-deg=-10",
+            "--rom-extension-deg=-5",
+            "--start-timeout-s=2",
+        ])
+        .unwrap();
+    assert_eq!(r.code, Some(6), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("the supervisor would not arm") && r.stderr.contains("rom_exceeded"),
+        "{}",
+        r.stderr
+    );
+}

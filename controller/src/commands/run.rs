@@ -14,7 +14,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use controller::{
     control::Control,
-    executor::{Executor, Presence, TrialPlan, TrialSettings},
+    executor::{Executor, ExitCode, Presence, TrialPlan, TrialSettings},
     plant::EmbeddedPlant,
     probe::{ProbeResult, find_machine},
     rt::{CycleLoop, Timing, spawn_rt},
@@ -75,10 +75,54 @@ pub struct RunArgs {
     /// itself, the UI's presence is watched, and tbm runs until interrupted.
     #[arg(long)]
     pub serve: bool,
+    /// Headless: give up when the protocol has not started after this many seconds of wall
+    /// time (no machine answering, a ROM that excludes the current angle, ...), saying what is
+    /// missing; exit status 6.
+    #[arg(long, default_value_t = 10.0, value_parser = start_timeout)]
+    pub start_timeout_s: f64,
     /// Lock-step when no machine is found and the embedded plant is started (what `tbm` alone
     /// does).
     #[arg(skip)]
     pub lockstep_if_simulated: bool,
+}
+
+/// `--start-timeout-s`: a positive, finite number of seconds, at most a day.
+fn start_timeout(text: &str) -> Result<f64, String> {
+    let v: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if v.is_finite() && v > 0.0 && v <= 86_400.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} s: give a time from above 0 to 86400 s"))
+    }
+}
+
+/// Why a headless run has not started, from the controller's last published state.
+fn not_started_reason(s: Option<&LiveState>) -> String {
+    let Some(s) = s else {
+        return "no node answered on the bus (the loop's first cycle is still waiting)".into();
+    };
+    let silent: Vec<&str> = controller::control::HEARTBEAT_NODES
+        .iter()
+        .zip(s.heartbeat_age_ms)
+        .take(3)
+        .filter(|(_, age)| *age == u32::MAX)
+        .map(|(name, _)| *name)
+        .collect();
+    match s.connection {
+        0 if !silent.is_empty() => format!(
+            "the machine's nodes did not come up: no answer from {} (is the machine powered and on this bus?)",
+            silent.join(", ")
+        ),
+        0 => "the machine's nodes did not all send their boot-up".into(),
+        1 => "the nodes' start-up (SDO configuration) did not finish".into(),
+        3 => "a node's start-up failed (see the log above)".into(),
+        _ if !s.start_blocked.as_str().is_empty() => {
+            format!("the supervisor would not arm: {}", s.start_blocked.as_str())
+        }
+        _ => "the supervisor would not arm (see the log above)".into(),
+    }
 }
 
 /// What `tbm` alone runs: `tbm run` with every default, in lock-step when it ends up on the
@@ -216,8 +260,9 @@ fn progress_line(s: &LiveState) -> String {
     )
 }
 
-/// Run the protocol headless and print a summary of the trial.
-pub fn run(args: RunArgs) -> anyhow::Result<()> {
+/// Run the protocol headless and print a summary of the trial; the exit status tells how the
+/// trials ended (`tbm run --help`).
+pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let map = BusMap::builtin();
     let limits = match &args.limits {
         Some(p) => {
@@ -345,10 +390,32 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let monitor = StateSubscriber::attach(&args.instance).ok();
     let mut last_print = Instant::now();
     let mut latest: Option<LiveState> = None;
+    let start_deadline = Instant::now() + Duration::from_secs_f64(args.start_timeout_s);
+    let mut started = false;
+    let mut not_started: Option<String> = None;
     while !rt.is_finished() {
         std::thread::sleep(Duration::from_millis(50));
         if let Some(m) = &monitor {
-            let _ = m.drain(|s| latest = Some(*s));
+            let _ = m.drain(|s| {
+                started |= s.protocol_running == 1;
+                latest = Some(*s);
+            });
+        }
+        // A headless run that cannot start ends: nothing was enabled yet, so the loop stops.
+        // (Only where the published state is seen: without it a start could not be told.)
+        if !args.serve
+            && monitor.is_some()
+            && !started
+            && not_started.is_none()
+            && Instant::now() >= start_deadline
+        {
+            let why = not_started_reason(latest.as_ref());
+            say(&format!(
+                "tbm: the protocol did not start within {} s: {why}",
+                args.start_timeout_s
+            ));
+            not_started = Some(why);
+            loop_stop.store(true, Ordering::Relaxed);
         }
         if last_print.elapsed() >= Duration::from_secs(1)
             && let Some(s) = &latest
@@ -383,18 +450,18 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         for (dir, outcome) in &trials {
             say(&format!("tbm: trial {} — {outcome}", dir.display()));
         }
-        return Ok(());
+        return Ok(ExitCode::Completed);
     }
     if trials.is_empty() {
+        if not_started.is_some() {
+            return Ok(ExitCode::NotStarted);
+        }
         bail!("no trial was run (see the log above)");
     }
-    let mut failed = false;
+    let mut exit = ExitCode::Completed;
     for (dir, outcome) in &trials {
         say(&format!("tbm: trial {} — {outcome}", dir.display()));
-        failed |= !outcome.starts_with("completed");
+        exit = exit.worst(outcome.exit_code());
     }
-    if failed {
-        bail!("the trial did not complete");
-    }
-    Ok(())
+    Ok(exit)
 }

@@ -11,6 +11,7 @@
 
 mod commands;
 mod live;
+mod outcome;
 mod trial;
 
 use firmware_bridge::frame::CanFrame;
@@ -27,6 +28,7 @@ use crate::{
 use ipc::{CommandServer, LiveState, StatePublisher};
 use safety::{CycleInput, DriveCommand, Limits, SafetyState, Supervisor};
 
+pub use outcome::{EXIT_CODES_HELP, ExitCode, TrialOutcome};
 pub use trial::{TrialPlan, TrialSettings};
 
 /// Cycles a headless run goes on after a trip so the drives' quick stop completes (1 s at 50 Hz).
@@ -70,13 +72,13 @@ pub struct Executor {
     live: LiveState,
     last_refusal: Option<String>,
     stop_flag: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
-    close_at: Option<(u64, String)>,
+    close_at: Option<(u64, TrialOutcome)>,
     started_any: bool,
     finished: bool,
     finish_at_cycle: Option<u64>,
     exit_when_done: bool,
-    completed: Vec<(std::path::PathBuf, String)>,
-    closing: Vec<std::thread::JoinHandle<(std::path::PathBuf, String)>>,
+    completed: Vec<(std::path::PathBuf, TrialOutcome)>,
+    closing: Vec<std::thread::JoinHandle<(std::path::PathBuf, TrialOutcome)>>,
 }
 
 impl Executor {
@@ -221,11 +223,13 @@ impl Executor {
                 let why = e.to_string();
                 if self.last_refusal.as_deref() != Some(why.as_str()) {
                     tracing::info!("waiting to start: {why}");
+                    self.live.start_blocked = ipc::Text::new(&why);
                     self.last_refusal = Some(why);
                 }
                 return;
             }
             self.note("start interlock acknowledged by the command line".into());
+            self.live.start_blocked = ipc::Text::default();
         }
         if self.supervisor.is_tripped() {
             return;
@@ -239,7 +243,7 @@ impl Executor {
         if let Err(e) = self.start(plan, sample) {
             tracing::error!("cannot start the protocol: {e}");
             self.completed
-                .push((Default::default(), format!("not started: {e}")));
+                .push((Default::default(), TrialOutcome::NotStarted(e)));
             if self.exit_when_done {
                 self.finished = true;
             }
@@ -294,7 +298,7 @@ impl Executor {
 
     /// End the protocol now; the trial's files are closed on a thread of their own, so the
     /// cycle that ends it (e.g. a trip) sends its commands without waiting for the disk.
-    fn finish_trial(&mut self, outcome: String) {
+    fn finish_trial(&mut self, outcome: TrialOutcome) {
         self.protocol = None;
         self.operator_stop = false;
         self.paused = false;
@@ -304,12 +308,8 @@ impl Executor {
             let handle = std::thread::Builder::new()
                 .name("tbm-trial-close".into())
                 .spawn(move || {
-                    let fault = t.finish(&outcome);
-                    let outcome = match fault {
-                        Some(f) => format!("{outcome}; recorder fault: {f:?}"),
-                        None => outcome,
-                    };
-                    (dir, outcome)
+                    let fault = t.finish(&outcome.to_string());
+                    (dir, outcome.with_recorder_fault(fault))
                 });
             match handle {
                 Ok(h) => self.closing.push(h),
@@ -320,11 +320,11 @@ impl Executor {
 
     /// Wait for every trial being closed (a trial still open is closed now, as interrupted or
     /// with its pending trip outcome); returns (folder, outcome) of every trial so far.
-    pub fn wait_for_trials(&mut self) -> &[(std::path::PathBuf, String)] {
+    pub fn wait_for_trials(&mut self) -> &[(std::path::PathBuf, TrialOutcome)] {
         if self.trial.is_some() {
             let outcome = match self.close_at.take() {
                 Some((_, o)) => o,
-                None => "interrupted: the loop ended".into(),
+                None => TrialOutcome::Interrupted,
             };
             self.finish_trial(outcome);
         }
@@ -440,7 +440,11 @@ impl CycleHandler for Executor {
             if let Some(trip) = self.supervisor.trip(kind) {
                 let (cycle, t_s, cause) =
                     (trip.cycle, trip.sample.t_s, describe_cause(&trip.cause));
-                tracing::warn!(cycle, "further cause: {cause}");
+                if self.trial.is_some() {
+                    tracing::warn!(cycle, "further cause: {cause}");
+                } else {
+                    tracing::debug!(cycle, "further cause: {cause}");
+                }
                 self.record(Record::Event(Event::Cause { cycle, t_s, cause }));
             }
         }
@@ -456,8 +460,10 @@ impl CycleHandler for Executor {
             if self.protocol.take().is_some() {
                 // Keep recording while the drives stop: the rows after a trip are the proof
                 // that torque was removed.
-                self.close_at =
-                    Some((info.cycle + TRIP_RECORD_CYCLES, format!("tripped: {cause}")));
+                self.close_at = Some((
+                    info.cycle + TRIP_RECORD_CYCLES,
+                    TrialOutcome::of_trip(trip.cause),
+                ));
             }
             if self.exit_when_done {
                 // A headless run ends after a trip, once the drives had time to stop (1 s).
@@ -467,7 +473,7 @@ impl CycleHandler for Executor {
         } else if let Some(p) = &self.protocol
             && let Some(outcome) = p.outcome()
         {
-            self.finish_trial(format!("{outcome:?}").to_lowercase());
+            self.finish_trial(TrialOutcome::of_protocol(outcome));
         }
         if let Some((at, _)) = &self.close_at
             && info.cycle >= *at
