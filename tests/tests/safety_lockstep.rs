@@ -278,14 +278,20 @@ fn a_lost_drive_trips() {
 }
 
 /// A drive or the sensor that reboots mid-run lost its settings and its PDOs stop: the run
-/// trips on the first cycle without them.
+/// trips on the first cycle without them (a drive's boot-up names it: not operational).
 #[test]
 fn a_rebooted_drive_or_sensor_trips_on_its_first_missing_cycle() {
     for node in ["drive_a", "sensor"] {
         let fault = format!("reboot:node={node},at=150");
         let dir = tripped_run(&format!("reboot{node}"), &fault, IDLE, &[]);
         let causes = trip_causes(&dir);
-        assert!(causes[0].contains("stale"), "{node}: {causes:?}");
+        // A drive's boot-up says it left NMT Operational, named before its missing PDOs.
+        let expected = if node == "drive_a" {
+            "drive_not_operational"
+        } else {
+            "stale"
+        };
+        assert!(causes[0].contains(expected), "{node}: {causes:?}");
         // The plant's SYNC 150 is the loop's cycle 149: its PDOs are the first missing.
         assert_eq!(trip_cycle(&dir), 149, "{node}: {causes:?}");
     }
@@ -459,6 +465,10 @@ fn an_angle_past_the_subjects_rom_trips_on_the_first_sample_beyond_it() {
 /// exit status 6: here no plant answers on the bus at all.
 #[test]
 fn a_run_with_no_machine_answering_ends_after_its_start_timeout() {
+    if std::env::var_os(system_tests::TEST_BUS_VAR).is_some_and(|v| !v.is_empty()) {
+        eprintln!("SKIPPED no-machine test: the shared test bus has a plant on it");
+        return;
+    }
     let root = system_tests::IpcRoot::new("nostart");
     let started = std::time::Instant::now();
     let out = root
