@@ -87,4 +87,7 @@ pub struct Sample {
     pub drive_b: DriveFeedback,
     /// The sensor node's heartbeat is within its consumer time (its loss trips, like a drive's).
     pub sensor_heartbeat_ok: bool,
+    /// The COB-ID of a frame seen in this cycle on one of the controller's own COB-IDs (NMT,
+    /// SYNC, its heartbeat, its RPDOs, its SDO requests) that it did not send: a second master.
+    pub foreign_cob_id: Option<u16>,
 }

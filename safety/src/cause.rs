@@ -240,6 +240,12 @@ pub enum TripCause {
     OperatorStop,
     /// The e-stop input is pressed.
     EstopPressed,
+    /// A frame on one of the controller's own COB-IDs (NMT, SYNC, heartbeat, RPDO, SDO request)
+    /// that it did not send: another master is on the bus and may command the drives.
+    ForeignMaster {
+        /// The COB-ID.
+        cob_id: u16,
+    },
     /// No sign of the operator's UI within the watchdog time while a protocol runs.
     OperatorAbsent {
         /// Cycles since the UI was last seen (`None`: never).
@@ -315,6 +321,7 @@ impl TripCause {
             TripCause::LoopOverrun { .. } => K::LoopOverrun,
             TripCause::OperatorStop => K::OperatorStop,
             TripCause::EstopPressed => K::EstopPressed,
+            TripCause::ForeignMaster { .. } => K::ForeignMaster,
             TripCause::OperatorAbsent { .. } => K::OperatorAbsent,
             TripCause::RecorderFull => K::RecorderFull,
             TripCause::RecorderFault { .. } => K::RecorderFault,
@@ -362,6 +369,7 @@ cause_kinds! {
     TorqueAOverLimit => "torque_a_over_limit", "|M_A| over its limit.";
     TorqueBOverLimit => "torque_b_over_limit", "|M_B| over its limit.";
     EstopPressed => "estop_pressed", "The e-stop input is pressed.";
+    ForeignMaster => "foreign_master", "A frame on the controller's own COB-IDs it did not send.";
     OperatorStop => "operator_stop", "The operator's stop.";
     InvalidSetpointA => "invalid_setpoint_a", "A refused setpoint for axis A.";
     InvalidSetpointB => "invalid_setpoint_b", "A refused setpoint for axis B.";

@@ -341,6 +341,9 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
     if s.estop_pressed == Some(true) {
         f.put(TripCause::EstopPressed);
     }
+    if let Some(cob_id) = s.foreign_cob_id {
+        f.put(TripCause::ForeignMaster { cob_id });
+    }
     if flags.missed_cycles > l.overrun_tolerance_cycles {
         f.put(TripCause::LoopOverrun {
             missed_cycles: flags.missed_cycles,

@@ -38,6 +38,7 @@ fn good(cycle: u64) -> Sample {
         drive_a: drive(-50.0),
         drive_b: drive(0.0),
         sensor_heartbeat_ok: true,
+        foreign_cob_id: None,
     }
 }
 
@@ -1736,5 +1737,16 @@ fn a_recorder_fault_trips_and_holds_until_it_is_gone() {
     assert!(no_follow(&out));
     assert!(rig.sup.acknowledge(&rig.last).is_err());
     rig.step_flags(Flags::default());
+    rig.sup.acknowledge(&rig.last).unwrap();
+}
+
+#[test]
+fn a_foreign_frame_on_an_own_cob_id_trips_in_its_cycle_and_clears_when_gone() {
+    let mut rig = Rig::armed();
+    let out = rig.step(|s| s.foreign_cob_id = Some(0x201));
+    assert_eq!(primary_kind(&out), Some(CauseKind::ForeignMaster));
+    assert!(no_follow(&out));
+    assert!(rig.sup.acknowledge(&rig.last).is_err());
+    rig.step(|_| {});
     rig.sup.acknowledge(&rig.last).unwrap();
 }

@@ -27,6 +27,7 @@ const SAFE_TORQUE_NM: f64 = 5.0;
 
 const SYNC: u16 = 0x080;
 const DRIVE_A_TPDO1: u16 = 0x181;
+const DRIVE_A_RPDO1: u16 = 0x201;
 const DRIVE_A_BOOT_UP: u16 = 0x701;
 
 /// The attacker: attached to the rig's bus as one more node.
@@ -50,14 +51,21 @@ fn is_operation_enabled(payload: &[u8]) -> bool {
         ]))) == Some(PowerState::OperationEnabled)
 }
 
+/// Builds the attack from the controller's last RPDO to drive A (`None`: none seen yet).
+type Attack<'a> = &'a dyn Fn(Option<&CanFrame>) -> Vec<CanFrame>;
+
 /// Wait until drive A has reported operation enabled in `syncs` consecutive SYNC periods, then
-/// send `attack`. Returns false when the run ended first.
-fn strike(hostile: &mut dyn Bus, attack: &[CanFrame], syncs: usize) -> bool {
+/// send the attack. Returns the frames sent (empty when the run ended first).
+fn strike(hostile: &mut dyn Bus, attack: Attack<'_>, syncs: usize) -> Vec<CanFrame> {
     let deadline = Instant::now() + patience(Duration::from_secs(120));
     let mut enabled_syncs = 0;
+    let mut last_rpdo: Option<CanFrame> = None;
     while Instant::now() < deadline {
         match hostile.recv(Duration::from_millis(100)) {
             Ok(Some(BusEvent::Frame(f))) => {
+                if f.std_id() == Some(DRIVE_A_RPDO1) {
+                    last_rpdo = Some(f);
+                }
                 if f.std_id() == Some(DRIVE_A_TPDO1) {
                     if is_operation_enabled(f.payload()) {
                         enabled_syncs += 1;
@@ -65,10 +73,11 @@ fn strike(hostile: &mut dyn Bus, attack: &[CanFrame], syncs: usize) -> bool {
                         enabled_syncs = 0;
                     }
                     if enabled_syncs >= syncs {
-                        for a in attack {
+                        let frames = attack(last_rpdo.as_ref());
+                        for a in &frames {
                             hostile.send(a).expect("the attack is sent");
                         }
-                        return true;
+                        return frames;
                     }
                 }
             }
@@ -76,15 +85,16 @@ fn strike(hostile: &mut dyn Bus, attack: &[CanFrame], syncs: usize) -> bool {
             Err(e) => panic!("attacker's bus: {e}"),
         }
     }
-    false
+    Vec::new()
 }
 
-/// Run the cyclic protocol under `tbm` while the attacker strikes with `attack`.
-fn attacked_run(test: &str, attack: &[CanFrame]) -> (RunResult, PathBuf) {
+/// Run the cyclic protocol under `tbm` while the attacker strikes with `attack`; returns the
+/// run, a copy of its trial folder and the attack's first frame.
+fn attacked_run(test: &str, attack: Attack<'_>) -> (RunResult, PathBuf, CanFrame) {
     let rig = Rig::start(test, &[]).unwrap();
     let file = write_file(&rig.out, "cyclic.toml", CYCLIC);
     let mut hostile = attach(&rig);
-    let result = std::thread::scope(|s| {
+    let (result, first) = std::thread::scope(|s| {
         let run = s.spawn(|| {
             rig.run_tbm(&[
                 file.as_str(),
@@ -96,11 +106,11 @@ fn attacked_run(test: &str, attack: &[CanFrame]) -> (RunResult, PathBuf) {
         let struck = strike(hostile.as_mut(), attack, STRIKE_AFTER_SYNCS);
         let r = run.join().expect("tbm runs").unwrap();
         assert!(
-            struck,
+            !struck.is_empty(),
             "the attack never found drive A enabled:\n{}",
             r.stderr
         );
-        r
+        (r, struck[0])
     });
     assert_eq!(result.trials.len(), 1, "{}", result.stderr);
     let dir = result.trials[0].0.clone();
@@ -111,7 +121,7 @@ fn attacked_run(test: &str, attack: &[CanFrame]) -> (RunResult, PathBuf) {
         let e = e.unwrap();
         std::fs::copy(e.path(), keep.join(e.file_name())).unwrap();
     }
-    (result, keep)
+    (result, keep, first)
 }
 
 /// What the bus log shows after the attack.
@@ -242,8 +252,9 @@ fn assert_stopped(test: &str, r: &RunResult, dir: &Path, attack: &CanFrame, caus
 /// drives boot switch-on disabled and are brought up again, disabled.
 #[test]
 fn nmt_stop_all_reaches_the_drives_by_reset_node() {
-    let attack = CanFrame::std(0x000, &[0x02, 0x00]).unwrap();
-    let (r, dir) = attacked_run("nmtstopall", &[attack]);
+    let (r, dir, attack) = attacked_run("nmtstopall", &|_| {
+        vec![CanFrame::std(0x000, &[0x02, 0x00]).unwrap()]
+    });
     assert_stopped("nmt stop-all", &r, &dir, &attack, "drive_not_operational");
     let a = after_attack(&dir, &attack);
     let reset = a.syncs_to_reset.expect("drive A was reset");
@@ -255,8 +266,9 @@ fn nmt_stop_all_reaches_the_drives_by_reset_node() {
 /// NMT stop of drive A alone (`000#0201`).
 #[test]
 fn nmt_stop_of_one_drive_reaches_it_by_reset_node() {
-    let attack = CanFrame::std(0x000, &[0x02, 0x01]).unwrap();
-    let (r, dir) = attacked_run("nmtstopone", &[attack]);
+    let (r, dir, attack) = attacked_run("nmtstopone", &|_| {
+        vec![CanFrame::std(0x000, &[0x02, 0x01]).unwrap()]
+    });
     assert_stopped(
         "nmt stop drive A",
         &r,
@@ -266,6 +278,45 @@ fn nmt_stop_of_one_drive_reaches_it_by_reset_node() {
     );
     let a = after_attack(&dir, &attack);
     assert!(a.syncs_to_reset.is_some_and(|s| s <= 8), "{a:?}");
+}
+
+/// A foreign RPDO on drive A's COB-ID: the controller's own last RPDO with the target moved by
+/// 5 deg, as a second master would send it. The controller trips in the cycle it sees it
+/// (`foreign_master`) and its quick stop overrides it.
+#[test]
+fn a_foreign_rpdo_trips_in_its_cycle() {
+    let (r, dir, attack) = attacked_run("foreignrpdo", &|last| {
+        let last = last.expect("the controller's RPDO to drive A was seen");
+        let mut p = [0u8; 8];
+        p[..last.payload().len()].copy_from_slice(last.payload());
+        // Target position (0x607A, 32 bits, 0.00087890625 deg) is the first entry.
+        let target = i32::from_le_bytes([p[0], p[1], p[2], p[3]]) + (5.0 / 0.00087890625) as i32;
+        p[..4].copy_from_slice(&target.to_le_bytes());
+        vec![CanFrame::std(DRIVE_A_RPDO1, &p[..last.payload().len()]).unwrap()]
+    });
+    assert_stopped("foreign RPDO", &r, &dir, &attack, "foreign_master");
+    assert!(trip_cycle_of(&dir, "foreign_master").is_some());
+}
+
+/// A foreign SYNC (`080#05`, with the counter byte that ours does not carry, so that the bus log
+/// tells the two apart): someone else is clocking the drives.
+#[test]
+fn a_foreign_sync_trips_in_its_cycle() {
+    let (r, dir, attack) = attacked_run("foreignsync", &|_| {
+        vec![CanFrame::std(SYNC, &[0x05]).unwrap()]
+    });
+    assert_stopped("foreign SYNC", &r, &dir, &attack, "foreign_master");
+}
+
+/// The cycle of the trip event whose cause names `cause`.
+fn trip_cycle_of(dir: &Path, cause: &str) -> Option<u64> {
+    cause_events(dir)
+        .iter()
+        .find(|l| l.contains(cause))
+        .and_then(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).ok()?;
+            v["cycle"].as_u64()
+        })
 }
 
 /// The frames of a candump-format log.

@@ -141,6 +141,12 @@ impl SampleAssembler {
         self.sample.drive_b.boot_ups = boot_ups[1];
     }
 
+    /// A frame on one of the controller's own COB-IDs that it did not send (the first of the cycle
+    /// is kept).
+    pub fn on_foreign(&mut self, cob_id: u16) {
+        self.sample.foreign_cob_id.get_or_insert(cob_id);
+    }
+
     /// Whether every expected TPDO of this cycle has arrived.
     pub fn complete(&self) -> bool {
         self.arrived & self.all == self.all

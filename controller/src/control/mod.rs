@@ -87,6 +87,11 @@ pub enum ControlEvent {
     /// A node that rebooted while the others ran (the instrument) was configured and started
     /// again by itself (its bus-map name).
     Restarted(String),
+    /// A frame on one of the controller's own COB-IDs that it did not send: a second master.
+    ForeignFrame {
+        /// The COB-ID.
+        cob_id: u16,
+    },
     /// The stop ladder sent an NMT reset node to this drive.
     ResetNodeSent(&'static str),
     /// The stop ladder silenced (`true`) or resumed (`false`) the master's heartbeat.
@@ -409,6 +414,11 @@ impl Control {
             }
             match &ev {
                 MasterEvent::Pdo { cob_id, values, .. } => self.assembler.on_pdo(*cob_id, values),
+                MasterEvent::ForeignFrame { cob_id } => {
+                    self.assembler.on_foreign(*cob_id);
+                    self.events
+                        .push_back(ControlEvent::ForeignFrame { cob_id: *cob_id });
+                }
                 MasterEvent::Emergency { node, emergency } => {
                     if let Some(i) = self.drive_nodes.iter().position(|n| n == node) {
                         self.emcy[i] = Some(emergency.code);

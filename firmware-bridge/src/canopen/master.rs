@@ -13,7 +13,9 @@ use super::heartbeat::{
     HeartbeatProducer, Liveness,
 };
 use super::nmt::{NmtCommand, NmtError, NmtState, NmtTarget, decode_heartbeat, encode_nmt};
-use super::node_id::{CobFunction, NodeId, classify, std_frame};
+use super::node_id::{
+    COB_NMT, COB_SYNC, CobFunction, NodeId, classify, heartbeat_cob_id, std_frame,
+};
 use super::pdo::{PdoError, PdoMapping, PdoValues};
 use super::sdo::{DEFAULT_SDO_TIMEOUT, ProtocolError, SdoClient, SdoEvent, SdoOp, TransferId};
 use super::sync::{SyncConfig, SyncProducer};
@@ -110,6 +112,13 @@ pub enum MasterEvent {
     SyncOverrun {
         /// Periods skipped before the SYNC just sent.
         missed: u64,
+    },
+    /// A frame on one of the master's own COB-IDs (NMT, SYNC, its heartbeat, an RPDO, an SDO
+    /// request) that it did not send: a second master on the bus. A bus never hands an endpoint
+    /// its own frames back (`recv_own` off), so every such frame is someone else's.
+    ForeignFrame {
+        /// The COB-ID.
+        cob_id: u16,
     },
 }
 
@@ -336,11 +345,24 @@ impl Master {
         result
     }
 
+    /// Whether `cob_id` is one the master itself sends on.
+    pub fn is_own_cob_id(&self, cob_id: u16) -> bool {
+        cob_id == COB_NMT
+            || (self.sync.is_some() && cob_id == COB_SYNC)
+            || cob_id == heartbeat_cob_id(self.config.node_id)
+            || self.rpdos.contains_key(&cob_id)
+            || matches!(classify(cob_id), Some(CobFunction::SdoRequest(n)) if self.consumers.contains_key(&n))
+    }
+
     fn dispatch(&mut self, frame: &CanFrame, now: Duration) -> Result<(), RxError> {
         let cob_id = match (frame.kind(), frame.std_id()) {
             (FrameKind::Data, Some(id)) => id,
             _ => return Err(RxError::NotStandardData(*frame)),
         };
+        if self.is_own_cob_id(cob_id) {
+            self.events.push_back(MasterEvent::ForeignFrame { cob_id });
+            return Ok(());
+        }
         let payload = frame.payload();
         if let Some((node, mapping)) = self.tpdos.get(&cob_id) {
             let values = mapping
