@@ -36,13 +36,13 @@ enum Command {
     /// One look at a running controller: plant, safety state, values, protocol.
     Status {
         /// The controller instance.
-        #[arg(long, default_value = "machine")]
+        #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
         instance: String,
     },
     /// The operator's terminal UI, attached to a running `tbm run --serve`.
     Ui {
         /// The controller instance to attach to.
-        #[arg(long, default_value = "machine")]
+        #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
         instance: String,
     },
     /// Fit the passive torque-angle characteristic (eq. 2) of recorded trials and report it.

@@ -41,11 +41,73 @@ pub(crate) fn ipc_err(what: &'static str, e: impl std::fmt::Debug) -> IpcError {
     }
 }
 
+/// Longest instance name.
+pub const INSTANCE_NAME_MAX: usize = 32;
+
+/// Why a name cannot name a controller instance.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum InstanceError {
+    /// Empty.
+    #[error("the instance name is empty: give a plain name such as `machine`")]
+    Empty,
+    /// Longer than [`INSTANCE_NAME_MAX`].
+    #[error("the instance name has {0} characters; at most {INSTANCE_NAME_MAX}")]
+    TooLong(usize),
+    /// A character other than letters, digits, `-` and `_` (a `/` or `..` would leave the IPC
+    /// root).
+    #[error("the instance name {name:?} has {bad:?}: use only letters, digits, `-` and `_`")]
+    Forbidden {
+        /// The name given.
+        name: String,
+        /// The first character refused.
+        bad: char,
+    },
+}
+
+/// A controller instance's name: a plain name (ASCII letters, digits, `-`, `_`), so that the
+/// files named after it stay inside the IPC root.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InstanceName(String);
+
+impl InstanceName {
+    /// Check `name`.
+    pub fn new(name: &str) -> Result<Self, InstanceError> {
+        if name.is_empty() {
+            return Err(InstanceError::Empty);
+        }
+        if name.len() > INSTANCE_NAME_MAX {
+            return Err(InstanceError::TooLong(name.len()));
+        }
+        if let Some(bad) = name
+            .chars()
+            .find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_'))
+        {
+            return Err(InstanceError::Forbidden {
+                name: name.to_string(),
+                bad,
+            });
+        }
+        Ok(Self(name.to_string()))
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+/// `--instance`'s parser: the name, checked.
+pub fn parse_instance(name: &str) -> Result<String, InstanceError> {
+    InstanceName::new(name).map(|n| n.0)
+}
+
 /// Service names of one controller instance.
 pub(crate) fn service_name(
     instance: &str,
     leaf: &str,
 ) -> Result<iceoryx2::prelude::ServiceName, IpcError> {
+    let instance = InstanceName::new(instance).map_err(|e| ipc_err("instance", e))?;
+    let instance = instance.as_str();
     format!("tbm/{instance}/{leaf}")
         .as_str()
         .try_into()
@@ -65,4 +127,20 @@ pub(crate) fn node(
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc_threadsafe::Service>()
         .map_err(|e| ipc_err("node", e))
+}
+
+#[cfg(test)]
+mod instance_tests {
+    use super::*;
+
+    #[test]
+    fn only_plain_names_name_an_instance() {
+        for ok in ["machine", "rig-2", "a_b", "X9"] {
+            assert!(InstanceName::new(ok).is_ok(), "{ok}");
+        }
+        for bad in ["../../evil", "a/b", "..", "a b", "é", ""] {
+            assert!(InstanceName::new(bad).is_err(), "{bad}");
+        }
+        assert!(InstanceName::new(&"x".repeat(33)).is_err());
+    }
 }

@@ -7,6 +7,8 @@ use std::{
     path::PathBuf,
 };
 
+use firmware_bridge::bus::ipc_root;
+
 /// A random 128-bit token.
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub struct SessionToken(pub u128);
@@ -28,15 +30,22 @@ pub enum TokenError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The IPC root is not this user's own.
+    #[error(transparent)]
+    Root(#[from] ipc_root::IpcRootError),
+    /// The instance name is not a plain name.
+    #[error(transparent)]
+    Instance(#[from] crate::InstanceError),
     /// The file does not hold a token.
     #[error("session token {0}: not a token (is another tbm running? start the UI from it)")]
     Malformed(PathBuf),
 }
 
 fn path(instance: &str) -> Result<PathBuf, TokenError> {
-    let root = std::env::var(firmware_bridge::bus::shm::IPC_ROOT_ENV)
-        .unwrap_or_else(|_| firmware_bridge::bus::shm::DEFAULT_IPC_ROOT.into());
-    Ok(PathBuf::from(root).join(format!("{instance}.token")))
+    let instance = crate::InstanceName::new(instance)?;
+    let root = ipc_root::resolve(None);
+    ipc_root::ensure(&root)?;
+    Ok(root.join(format!("{}.token", instance.as_str())))
 }
 
 impl SessionToken {
@@ -53,9 +62,6 @@ impl SessionToken {
             .and_then(|mut f| f.read_exact(&mut raw))
             .map_err(io)?;
         let token = u128::from_le_bytes(raw);
-        if let Some(dir) = p.parent() {
-            fs::create_dir_all(dir).map_err(io)?;
-        }
         let _ = fs::remove_file(&p);
         let mut f = OpenOptions::new()
             .write(true)

@@ -69,7 +69,7 @@ pub struct RunArgs {
     #[arg(long, default_value = "default")]
     pub plant_subject: String,
     /// Name of this controller's IPC services (one per machine).
-    #[arg(long, default_value = "machine")]
+    #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
     pub instance: String,
     /// Serve an operator UI (`tbm ui`) instead of running the protocol: no protocol starts by
     /// itself, the UI's presence is watched, and tbm runs until interrupted.

@@ -15,6 +15,7 @@ use crate::frame::CanFrame;
 
 pub mod exchange;
 pub mod inproc;
+pub mod ipc_root;
 mod queue;
 pub mod shm;
 pub mod socketcan;

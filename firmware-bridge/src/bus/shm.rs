@@ -35,10 +35,9 @@ use crate::frame::{CanFrame, RawFrame};
 pub const MAX_ENDPOINTS: usize = 16;
 /// Largest receive queue an endpoint may ask for (frames).
 pub const MAX_QUEUE_LEN: usize = 65536;
-/// Environment variable naming the folder iceoryx2 keeps its files in.
-pub const IPC_ROOT_ENV: &str = "TBM_IPC_ROOT";
-/// Default of [`IPC_ROOT_ENV`].
-pub const DEFAULT_IPC_ROOT: &str = "/tmp/tbm-ipc/";
+/// Environment variable naming the folder iceoryx2 keeps its files in ([`super::ipc_root`]).
+pub use super::ipc_root::IPC_ROOT_ENV;
+use super::ipc_root::{self, IpcRootError};
 
 /// One frame in shared memory: Linux' `can_frame` layout plus ordering data.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -56,21 +55,23 @@ struct ShmFrame {
 }
 
 /// The iceoryx2 configuration all of this project's processes share: our root folder.
-pub fn ipc_config() -> Result<Config, String> {
+pub fn ipc_config() -> Result<Config, IpcRootError> {
     ipc_config_at(None)
 }
 
-/// [`ipc_config`] with the root named explicitly (`None`: as [`ipc_config`]).
-pub fn ipc_config_at(root: Option<&std::path::Path>) -> Result<Config, String> {
-    let mut root = match root {
-        Some(r) => r.to_string_lossy().into_owned(),
-        None => std::env::var(IPC_ROOT_ENV).unwrap_or_else(|_| DEFAULT_IPC_ROOT.to_string()),
-    };
-    if !root.ends_with('/') {
-        root.push('/');
+/// [`ipc_config`] with the root named explicitly (`None`: as [`ipc_config`]); the root is
+/// created or checked first ([`ipc_root::ensure`]: it must belong to this user alone).
+pub fn ipc_config_at(root: Option<&std::path::Path>) -> Result<Config, IpcRootError> {
+    let root = ipc_root::resolve(root);
+    ipc_root::ensure(&root)?;
+    let mut text = root.to_string_lossy().into_owned();
+    if !text.ends_with('/') {
+        text.push('/');
     }
-    std::fs::create_dir_all(&root).map_err(|e| format!("cannot create IPC root {root}: {e}"))?;
-    let path = Path::new(root.as_bytes()).map_err(|e| format!("bad IPC root {root:?}: {e:?}"))?;
+    let path = Path::new(text.as_bytes()).map_err(|e| IpcRootError::Io {
+        path: root.clone(),
+        source: std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("{e:?}")),
+    })?;
     let mut config = Config::default();
     config.global.set_root_path(&path);
     Ok(config)
@@ -123,8 +124,8 @@ impl ShmBus {
     pub fn attach(name: &str, options: &AttachOptions) -> Result<Self, BusError> {
         let url = format!("virtual:{name}");
         let io = BusErrorKind::Io;
-        let config =
-            ipc_config_at(options.ipc_root.as_deref()).map_err(|e| BusError::new(io, &url, e))?;
+        let config = ipc_config_at(options.ipc_root.as_deref())
+            .map_err(|e| BusError::new(io, &url, e.to_string()))?;
         cleanup_dead_nodes(&config);
 
         let node_name =

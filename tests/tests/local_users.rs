@@ -1,0 +1,109 @@
+//! "No one else": the controller's IPC root belongs to its user, and instance names stay inside
+//! it. A root that another user made, or that others may write, is refused with a message that
+//! says what to do, before anything is started.
+
+use std::process::Output;
+
+use system_tests::{IpcRoot, is_root};
+
+fn tbm_with_root(root: &std::path::Path, args: &[&str]) -> Output {
+    let helper = IpcRoot::new("unused");
+    helper
+        .command("tbm")
+        .unwrap()
+        .env("TBM_IPC_ROOT", root)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("tbm-users-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_file(&d);
+    d
+}
+
+/// A pre-created root with mode 0777 (as `/tmp/tbm-ipc` was): refused, nothing started.
+#[test]
+fn a_root_that_others_may_write_is_refused() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = scratch("open");
+    std::fs::create_dir(&d).unwrap();
+    std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let out = tbm_with_root(&d, &["run", "--serve", "--bus", "virtual:openroot"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("may be written by others") && stderr(&out).contains("chmod 700"),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(
+        std::fs::read_dir(&d).unwrap().count(),
+        0,
+        "nothing was written"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A plain file where the root should be: refused with a message, not a bare "File exists".
+#[test]
+fn a_file_in_place_of_the_root_is_refused() {
+    let f = scratch("file");
+    std::fs::write(&f, "").unwrap();
+    let out = tbm_with_root(&f, &["run", "--serve", "--bus", "virtual:fileroot"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("is not a directory of its own"),
+        "{}",
+        stderr(&out)
+    );
+    let _ = std::fs::remove_file(&f);
+}
+
+/// A root owned by another user (here: made by root, handed to `nobody`), with mode 0700:
+/// refused, naming its owner.
+#[test]
+fn a_root_of_another_user_is_refused() {
+    if !is_root() {
+        eprintln!("SKIPPED another-user root test: chown needs root (CI runs it)");
+        return;
+    }
+    let d = scratch("other");
+    std::fs::create_dir(&d).unwrap();
+    std::os::unix::fs::chown(&d, Some(65534), Some(65534)).unwrap();
+    let out = tbm_with_root(&d, &["run", "--serve", "--bus", "virtual:otherroot"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("belongs to uid 65534"),
+        "{}",
+        stderr(&out)
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// `--instance ../../evil` would name files outside the root: refused by the command line.
+#[test]
+fn an_instance_name_that_leaves_the_root_is_refused() {
+    let root = IpcRoot::new("instance");
+    for cmd in [&["status"][..], &["ui"][..], &["run", "--serve"][..]] {
+        let out = root
+            .command("tbm")
+            .unwrap()
+            .args(cmd)
+            .args(["--instance", "../../evil"])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}: {}", stderr(&out));
+        assert!(
+            stderr(&out).contains("use only letters, digits"),
+            "{cmd:?}: {}",
+            stderr(&out)
+        );
+    }
+    assert!(!std::path::Path::new("/tmp/evil.token").exists());
+}
