@@ -12,6 +12,7 @@
 
 mod codes;
 mod commands;
+mod lock;
 mod state;
 mod text;
 mod token;
@@ -20,6 +21,7 @@ pub use codes::LoopTiming;
 pub use commands::{
     CommandClient, CommandServer, OperatorCommand, OperatorReply, OperatorRequest, RequestKind,
 };
+pub use lock::{InstanceLock, LockError};
 pub use state::{LiveState, NMT_UNKNOWN, StatePublisher, StateSubscriber};
 pub use text::Text;
 pub use token::{SessionToken, TokenError};

@@ -107,3 +107,57 @@ fn an_instance_name_that_leaves_the_root_is_refused() {
     }
     assert!(!std::path::Path::new("/tmp/evil.token").exists());
 }
+
+/// A second controller on the same instance is told which one runs and what to do.
+#[test]
+fn running_twice_on_one_instance_names_the_running_controller() {
+    let root = IpcRoot::new("twice");
+    let first = root
+        .command("tbm")
+        .unwrap()
+        .args([
+            "run",
+            "--serve",
+            "--bus",
+            "virtual:twice",
+            "--instance",
+            "twice",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = system_tests::KillOnDrop(first);
+    let lock = root.path().join("twice.lock");
+    let deadline =
+        std::time::Instant::now() + system_tests::patience(std::time::Duration::from_secs(10));
+    while std::fs::read_to_string(&lock).map_or(true, |t| t.trim().is_empty()) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the first tbm took no lock"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let out = root
+        .command("tbm")
+        .unwrap()
+        .args([
+            "run",
+            "--serve",
+            "--bus",
+            "virtual:twice",
+            "--instance",
+            "twice",
+        ])
+        .output()
+        .unwrap();
+    let pid = first.0.id();
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(&format!(
+            "another tbm (pid {pid}) is running as instance `twice`"
+        )),
+        "{}",
+        stderr(&out)
+    );
+}

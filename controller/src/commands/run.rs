@@ -23,7 +23,7 @@ use firmware_bridge::{
     bus::{self, AttachOptions, BusUrl, socketcan},
     busmap::BusMap,
 };
-use ipc::{CommandServer, LiveState, SessionToken, StatePublisher, StateSubscriber};
+use ipc::{CommandServer, InstanceLock, LiveState, SessionToken, StatePublisher, StateSubscriber};
 use protocols::protocol::{ProtocolSpec, SubjectSetup};
 use safety::{Limits, RomBounds};
 
@@ -311,6 +311,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         sim_columns: controller::bridge::sim_columns(&map),
         timing,
     };
+    // One controller per instance; the lock is held until this process ends.
+    let _instance = InstanceLock::acquire(&args.instance)?;
     let token = SessionToken::create(&args.instance)?;
     let server = CommandServer::create(&args.instance, token)?;
     let publisher = StatePublisher::create(&args.instance)?;
