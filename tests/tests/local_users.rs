@@ -28,25 +28,30 @@ fn scratch(name: &str) -> std::path::PathBuf {
     d
 }
 
-/// A pre-created root with mode 0777 (as `/tmp/tbm-ipc` was): refused, nothing started.
+/// `tbm run --serve` with `TBM_IPC_ROOT` at `root` fails before it starts anything, saying each
+/// of `words`.
+fn assert_root_refused(root: &std::path::Path, bus: &str, words: &[&str]) {
+    let out = tbm_with_root(root, &["run", "--serve", "--bus", bus]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    for w in words {
+        assert!(stderr(&out).contains(w), "{w:?} not in: {}", stderr(&out));
+    }
+}
+
+/// A pre-created root with mode 0777 (as `/tmp/tbm-ipc` was): refused, nothing written there.
 #[test]
 fn a_root_that_others_may_write_is_refused() {
     use std::os::unix::fs::PermissionsExt;
     let d = scratch("open");
     std::fs::create_dir(&d).unwrap();
     std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o777)).unwrap();
-    let out = tbm_with_root(&d, &["run", "--serve", "--bus", "virtual:openroot"]);
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("may be written by others") && stderr(&out).contains("chmod 700"),
-        "{}",
-        stderr(&out)
+    assert_root_refused(
+        &d,
+        "virtual:openroot",
+        &["may be written by others", "chmod 700"],
     );
-    assert_eq!(
-        std::fs::read_dir(&d).unwrap().count(),
-        0,
-        "nothing was written"
-    );
+    let written = std::fs::read_dir(&d).unwrap().count();
+    assert_eq!(written, 0, "nothing was written");
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -55,13 +60,7 @@ fn a_root_that_others_may_write_is_refused() {
 fn a_file_in_place_of_the_root_is_refused() {
     let f = scratch("file");
     std::fs::write(&f, "").unwrap();
-    let out = tbm_with_root(&f, &["run", "--serve", "--bus", "virtual:fileroot"]);
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("is not a directory of its own"),
-        "{}",
-        stderr(&out)
-    );
+    assert_root_refused(&f, "virtual:fileroot", &["is not a directory of its own"]);
     let _ = std::fs::remove_file(&f);
 }
 
@@ -76,13 +75,7 @@ fn a_root_of_another_user_is_refused() {
     let d = scratch("other");
     std::fs::create_dir(&d).unwrap();
     std::os::unix::fs::chown(&d, Some(65534), Some(65534)).unwrap();
-    let out = tbm_with_root(&d, &["run", "--serve", "--bus", "virtual:otherroot"]);
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("belongs to uid 65534"),
-        "{}",
-        stderr(&out)
-    );
+    assert_root_refused(&d, "virtual:otherroot", &["belongs to uid 65534"]);
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -507,7 +507,11 @@ fn a_run_whose_rom_excludes_the_current_angle_ends_after_its_start_timeout() {
             "nostart",
             "--rom-flexion-deg=-10",
             "--rom-extension-deg=-5",
-            "--start-timeout-s=2",
+            // Long enough for the bring-up under emulation (the VM suite), short here.
+            &format!(
+                "--start-timeout-s={}",
+                (2 * system_tests::slowdown()).min(10)
+            ),
         ])
         .unwrap();
     assert_eq!(r.code, Some(6), "{}", r.stderr);
