@@ -103,6 +103,8 @@ impl RunningTrial {
             bus: settings.bus_url.clone(),
             timing: settings.timing.kind().name().into(),
             start_time: timestamp::rfc3339_utc(now),
+            // Replaced atomically at the end: a folder still saying this lost its controller.
+            outcome: Some(TrialMeta::RUNNING.into()),
             ..TrialMeta::default()
         };
         let recorder = Recorder::create(

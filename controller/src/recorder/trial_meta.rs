@@ -29,6 +29,16 @@ pub struct TrialMeta {
     pub sync_pulse_wall_s: Option<f64>,
     /// End, RFC 3339 UTC, once finished.
     pub end_time: Option<String>,
-    /// How it ended (completed, stopped, tripped: cause, recorder fault, ...).
+    /// How it ended (completed, stopped, tripped: cause, recorder fault, ...); [`Self::RUNNING`]
+    /// from the start until then, so that a trial whose controller died says so.
     pub outcome: Option<String>,
+}
+
+impl TrialMeta {
+    /// The outcome written at the start and replaced at the end.
+    pub const RUNNING: &'static str = "running";
+
+    /// What a reader says of a folder whose `trial.json` still says [`Self::RUNNING`] once its
+    /// controller is gone.
+    pub const DIED: &'static str = "ended without an outcome (the controller died)";
 }

@@ -6,7 +6,7 @@ use std::{
     path::{Path, PathBuf},
     sync::{
         Arc,
-        mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError},
+        mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError},
     },
     thread::{self, JoinHandle},
     time::{Duration, Instant},
@@ -240,59 +240,101 @@ fn run(
     flush_every: Duration,
 ) {
     let mut line = String::with_capacity(256);
-    let mut last_flush = Instant::now();
+    let mut last_sync = Instant::now();
     let mut rows = 0u64;
     let mut frames = 0u64;
     let mut failed = false;
-    loop {
-        let rec = match rx.recv_timeout(flush_every) {
+    let mut disconnected = false;
+    while !disconnected {
+        let first = match rx.recv_timeout(flush_every) {
             Ok(r) => Some(r),
             Err(RecvTimeoutError::Timeout) => None,
             Err(RecvTimeoutError::Disconnected) => break,
         };
-        if !failed {
-            let res = match rec {
-                Some(Record::Row(r)) => {
-                    line.clear();
-                    row::format(&mut line, &r, n_extra);
-                    rows += 1;
-                    files.samples.write_all(line.as_bytes())
+        // The batch: what the loop queued since the last one (one cycle's row, frames and
+        // events, or more when the writer fell behind).
+        let mut batch = first
+            .into_iter()
+            .chain(std::iter::from_fn(|| match rx.try_recv() {
+                Ok(r) => Some(r),
+                Err(TryRecvError::Empty) => None,
+                Err(TryRecvError::Disconnected) => {
+                    disconnected = true;
+                    None
                 }
-                Some(Record::Frame(ts, f)) => {
-                    frames += 1;
-                    files.bus.write(ts, &f)
-                }
-                Some(Record::Event(e)) => serde_json::to_string(&e)
-                    .map_err(io::Error::other)
-                    .and_then(|s| {
-                        files.events.write_all(s.as_bytes())?;
-                        files.events.write_all(b"\n")
-                    }),
-                Some(Record::Meta(m)) => write_meta(&files.dir, &m),
-                None => Ok(()),
-            };
-            let res = res.and_then(|_| {
-                if last_flush.elapsed() >= flush_every {
-                    last_flush = Instant::now();
-                    flush_all(&mut files, &health, &mut rows, &mut frames)
-                } else {
-                    Ok(())
-                }
-            });
-            if let Err(e) = res {
-                failed = true;
-                health.set_fault(classify(&e));
-                tracing::error!(error = %e, dir = %files.dir.display(), "recording stopped; what was written is kept");
+            }));
+        if failed {
+            // Drain so that the loop's queue never fills behind a dead disk.
+            batch.for_each(drop);
+            continue;
+        }
+        let mut res = Ok(());
+        for rec in batch.by_ref() {
+            res = write_record(&mut files, &mut line, rec, n_extra, &mut rows, &mut frames);
+            if res.is_err() {
+                break;
             }
         }
+        batch.for_each(drop);
+        // Every batch reaches the kernel at once (one write per file): a SIGKILL loses nothing
+        // already recorded. The disk is synced at most once per `flush_every`, so a power loss
+        // costs at most that much.
+        let res = res.and_then(|_| hand_to_kernel(&mut files, &health, &mut rows, &mut frames));
+        let res = res.and_then(|_| {
+            if last_sync.elapsed() >= flush_every {
+                last_sync = Instant::now();
+                sync_all(&files)
+            } else {
+                Ok(())
+            }
+        });
+        if let Err(e) = res {
+            failed = true;
+            health.set_fault(classify(&e));
+            tracing::error!(error = %e, dir = %files.dir.display(), "recording stopped; what was written is kept");
+        }
     }
-    if !failed && let Err(e) = flush_all(&mut files, &health, &mut rows, &mut frames) {
+    if !failed
+        && let Err(e) = hand_to_kernel(&mut files, &health, &mut rows, &mut frames)
+            .and_then(|_| sync_all(&files))
+    {
         health.set_fault(classify(&e));
     }
 }
 
-/// Hand buffered data to the kernel and sync it, so a crash loses at most one flush period.
-fn flush_all(
+/// Write one record into its file's buffer.
+fn write_record(
+    files: &mut Files,
+    line: &mut String,
+    rec: Record,
+    n_extra: usize,
+    rows: &mut u64,
+    frames: &mut u64,
+) -> io::Result<()> {
+    match rec {
+        Record::Row(r) => {
+            line.clear();
+            row::format(line, &r, n_extra);
+            *rows += 1;
+            files.samples.write_all(line.as_bytes())
+        }
+        Record::Frame(ts, f) => {
+            *frames += 1;
+            files.bus.write(ts, &f)
+        }
+        Record::Event(e) => serde_json::to_string(&e)
+            .map_err(io::Error::other)
+            .and_then(|s| {
+                files.events.write_all(s.as_bytes())?;
+                files.events.write_all(b"\n")
+            }),
+        Record::Meta(m) => write_meta(&files.dir, &m),
+    }
+}
+
+/// Hand the buffered data to the kernel (no sync): from here a crash of the process loses none
+/// of it.
+fn hand_to_kernel(
     files: &mut Files,
     health: &RecorderHealth,
     rows: &mut u64,
@@ -301,11 +343,16 @@ fn flush_all(
     files.samples.flush()?;
     files.events.flush()?;
     files.bus.flush()?;
-    files.samples.get_ref().sync_data()?;
-    files.events.get_ref().sync_data()?;
     health.add_rows(std::mem::take(rows));
     health.add_frames(std::mem::take(frames));
     Ok(())
+}
+
+/// Sync the files to the disk (what a power loss would otherwise take).
+fn sync_all(files: &Files) -> io::Result<()> {
+    files.samples.get_ref().sync_data()?;
+    files.events.get_ref().sync_data()?;
+    files.bus.get_ref().get_ref().sync_data()
 }
 
 #[cfg(test)]

@@ -231,6 +231,11 @@ impl<W: Write> LogWriter<W> {
         self.out.flush()
     }
 
+    /// The underlying writer, borrowed (e.g. to sync its file).
+    pub fn get_ref(&self) -> &W {
+        &self.out
+    }
+
     /// The underlying writer.
     pub fn into_inner(self) -> W {
         self.out

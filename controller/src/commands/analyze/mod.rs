@@ -19,6 +19,7 @@ use analysis::{
 };
 use anyhow::{Context, bail};
 use clap::Args;
+use controller::recorder::TrialMeta;
 
 /// Arguments of `tbm analyze`.
 #[derive(Debug, Args)]
@@ -92,6 +93,13 @@ fn subject_of(dir: &Path) -> Result<String, String> {
         .filter(|s| !s.is_empty())
         .map(String::from)
         .ok_or_else(|| format!("{} names no subject", path.display()))
+}
+
+/// The outcome in `trial.json`, if it names one.
+fn outcome_of(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join("trial.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v.get("outcome")?.as_str().map(String::from)
 }
 
 /// The sync-pulse time of a trial (`events.jsonl`, the clock of `samples.csv`).
@@ -182,6 +190,12 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
             ));
             name.clone()
         });
+        if outcome_of(dir).as_deref() == Some(TrialMeta::RUNNING) {
+            subject_notes.push((
+                name.clone(),
+                format!("{}: its last cycles may be missing", TrialMeta::DIED),
+            ));
+        }
         let (torque_nm, analysis) = match (&args.markers, &args.geometry) {
             (Some(markers), Some(geometry)) => {
                 let torque = joint_torque(dir, &samples, markers, geometry)?;

@@ -1,0 +1,134 @@
+//! "Nothing lost": `tbm` killed with SIGKILL mid-trial loses nothing it had recorded. A second
+//! client on the bus counts the controller's SYNCs and kills it mid-flexion; afterwards every
+//! cycle the controller began has its row in `samples.csv` (the last at most excepted: it was
+//! being decided), `events.jsonl` holds the events before the kill, `trial.json` still says
+//! `running`, and `tbm analyze` reports the trial as ended without an outcome.
+
+use std::time::{Duration, Instant};
+
+use firmware_bridge::bus::{self, AttachOptions, BusEvent};
+use system_tests::{KillOnDrop, Rig, patience, write_file};
+
+const SYNC: u16 = 0x080;
+/// SYNCs before the kill (the protocol starts within a few dozen).
+const KILL_AFTER_SYNCS: u64 = 300;
+
+#[test]
+fn a_sigkill_loses_no_recorded_row_or_event() {
+    let rig = Rig::start("crashsafe", &[]).unwrap();
+    let file = write_file(
+        &rig.out,
+        "cyclic.toml",
+        "protocol = \"cyclic_flexion\"\nrepetitions = 20\n",
+    );
+    let mut listener = bus::open(
+        &rig.bus,
+        &AttachOptions {
+            node_name: "listener".into(),
+            queue_len: 1 << 16,
+            ipc_root: Some(rig.root.path().to_path_buf()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let trials = rig.out.join("trials");
+    let tbm = rig
+        .root
+        .command("tbm")
+        .unwrap()
+        .args(["run", "--bus", &rig.bus, "--lockstep", "--out"])
+        .arg(&trials)
+        .args([file.as_str(), "--subject", "crash", "--rom-flexion-deg=-25"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut tbm = KillOnDrop(tbm);
+    let deadline = Instant::now() + patience(Duration::from_secs(60));
+    let mut syncs = 0u64;
+    while syncs < KILL_AFTER_SYNCS {
+        assert!(Instant::now() < deadline, "only {syncs} SYNCs seen");
+        if let Ok(Some(BusEvent::Frame(f))) = listener.recv(Duration::from_millis(100))
+            && f.std_id() == Some(SYNC)
+        {
+            syncs += 1;
+        }
+    }
+    tbm.0.kill().unwrap();
+    tbm.0.wait().unwrap();
+    // What was still on its way when the process died.
+    while let Ok(Some(e)) = listener.recv(Duration::from_millis(200)) {
+        if let BusEvent::Frame(f) = e
+            && f.std_id() == Some(SYNC)
+        {
+            syncs += 1;
+        }
+    }
+    let dir = std::fs::read_dir(&trials)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find(|e| e.path().is_dir())
+        .expect("a trial folder")
+        .path();
+    let samples = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    // The loop's cycle is column 11 (after the paper's ten).
+    let cycles: Vec<u64> = samples
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(10)?.parse().ok())
+        .collect();
+    let (first, last) = (cycles[0], *cycles.last().expect("rows were recorded"));
+    // The trial's bus.log begins after the SYNC of its first cycle: its n-th SYNC began cycle
+    // first + n. The writer hands each batch to the kernel in order (rows before frames), so
+    // every cycle whose SYNC reached bus.log has its row, but the one being decided at the kill.
+    let log_syncs = std::fs::read_to_string(dir.join("bus.log"))
+        .unwrap()
+        .lines()
+        .filter(|l| {
+            l.split_whitespace()
+                .nth(2)
+                .is_some_and(|f| f.starts_with("080#"))
+        })
+        .count() as u64;
+    eprintln!(
+        "{syncs} SYNCs on the bus, {log_syncs} in bus.log, {} rows (cycles {first}..={last})",
+        cycles.len()
+    );
+    assert!(
+        last + 1 >= first + log_syncs,
+        "bus.log has the SYNC of cycle {} but the last row is cycle {last}",
+        first + log_syncs
+    );
+    // Against the bus itself: at most the cycles in flight at the kill are missing (the SYNC
+    // the controller sent last began cycle syncs - 1).
+    assert!(
+        last + 3 >= syncs,
+        "{syncs} SYNCs on the bus but the last row is cycle {last}"
+    );
+    let gaps = cycles.windows(2).filter(|w| w[1] != w[0] + 1).count();
+    assert_eq!(gaps, 0, "rows missing in between");
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    for e in [
+        "\"text\":\"start\"",
+        "\"phase\":\"flexion\"",
+        "\"event\":\"sync_pulse\"",
+    ] {
+        assert!(events.contains(e), "{e} not in events.jsonl:\n{events}");
+    }
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("trial.json")).unwrap()).unwrap();
+    assert_eq!(meta["outcome"], "running");
+    let analyzed = rig
+        .root
+        .command("tbm")
+        .unwrap()
+        .arg("analyze")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&analyzed.stdout);
+    assert!(
+        text.contains("ended without an outcome (the controller died)"),
+        "{text}\n{}",
+        String::from_utf8_lossy(&analyzed.stderr)
+    );
+}
