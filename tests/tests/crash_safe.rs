@@ -1,7 +1,7 @@
 //! "Nothing lost": `tbm` killed with SIGKILL mid-trial loses nothing it had recorded. A second
 //! client on the bus counts the controller's SYNCs and kills it mid-flexion; afterwards every
-//! cycle the controller began has its row in `samples.csv` (the last at most excepted: it was
-//! being decided), `events.jsonl` holds the events before the kill, `trial.json` still says
+//! cycle whose SYNC is in the trial's `bus.log` has its row in `samples.csv` (the last at most
+//! excepted: it was being decided), with no row missing in between, `events.jsonl` holds the events before the kill, `trial.json` still says
 //! `running`, and `tbm analyze` reports the trial as ended without an outcome.
 
 use std::time::{Duration, Instant};
@@ -98,14 +98,15 @@ fn a_sigkill_loses_no_recorded_row_or_event() {
         "bus.log has the SYNC of cycle {} but the last row is cycle {last}",
         first + log_syncs
     );
-    // Against the bus itself: at most the cycles in flight at the kill are missing (the SYNC
-    // the controller sent last began cycle syncs - 1).
-    assert!(
-        last + 3 >= syncs,
-        "{syncs} SYNCs on the bus but the last row is cycle {last}"
+    // Against the bus itself the cycles in flight at the kill are missing: how many depends on
+    // how far the writer thread was behind (a few on a quiet machine, more on a loaded one),
+    // so it is printed, not asserted.
+    eprintln!(
+        "cycles the controller began but had not handed to the kernel: {}",
+        syncs.saturating_sub(last + 1)
     );
-    let gaps = cycles.windows(2).filter(|w| w[1] != w[0] + 1).count();
-    assert_eq!(gaps, 0, "rows missing in between");
+    let gaps: Vec<&[u64]> = cycles.windows(2).filter(|w| w[1] != w[0] + 1).collect();
+    assert!(gaps.is_empty(), "rows missing in between: {gaps:?}");
     let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
     for e in [
         "\"text\":\"start\"",

@@ -253,7 +253,7 @@ fn run(
         };
         // The batch: what the loop queued since the last one (one cycle's row, frames and
         // events, or more when the writer fell behind).
-        let mut batch = first
+        let batch = first
             .into_iter()
             .chain(std::iter::from_fn(|| match rx.try_recv() {
                 Ok(r) => Some(r),
@@ -268,14 +268,16 @@ fn run(
             batch.for_each(drop);
             continue;
         }
+        // Stop at the first error; what is left is drained by the next rounds (`failed`).
+        // The queue is not asked again once it said empty: a record arriving now belongs to the
+        // next batch (asking again here once dropped it).
         let mut res = Ok(());
-        for rec in batch.by_ref() {
+        for rec in batch {
             res = write_record(&mut files, &mut line, rec, n_extra, &mut rows, &mut frames);
             if res.is_err() {
                 break;
             }
         }
-        batch.for_each(drop);
         // Every batch reaches the kernel at once (one write per file): a SIGKILL loses nothing
         // already recorded. The disk is synced at most once per `flush_every`, so a power loss
         // costs at most that much.
