@@ -1,6 +1,6 @@
 //! The operator's terminal UI: a separate process from the real-time loop, talking to it over
-//! the controller's IPC ([`crate::ipc`]): it shows the [`LiveState`](ipc::LiveState)s and
-//! sends operator commands with the session token.
+//! the controller's IPC (the [`ipc`] crate): it shows the [`LiveState`](ipc::LiveState)s and
+//! sends operator commands with the session token. The only crate that depends on ratatui.
 //!
 //! Pure core, thin shell: [`app`] is the state machine (keys, live states and replies in,
 //! [`UiAction`]s out), [`view`] renders it into a ratatui frame, [`shell`] owns the terminal,

@@ -1,7 +1,7 @@
 //! The trial list: every trial folder under a directory, read with
-//! [`read_trial_dir`](analysis::trial::read_trial_dir), analysed with
-//! [`analyze`](analysis::characteristic::analyze) and summarised with
-//! [`summarize`](analysis::summary::summarize). A folder that cannot be read or
+//! [`analysis::trial::read_trial_dir`], analysed with
+//! [`analysis::characteristic::analyze`] and summarised with
+//! [`analysis::summary::summarize`]. A folder that cannot be read or
 //! analysed keeps the reason. Reading is the only I/O here; the shell runs it off the UI loop.
 
 use std::path::{Path, PathBuf};

@@ -1,6 +1,6 @@
 //! The control core for one machine: the CANopen master, both drive links and the sample
 //! assembler, driven by frames and `now` (sans-IO). The loop shell feeds it frames, calls
-//! [`Control::begin_cycle`] at each deadline and [`Control::end_cycle`] once the cycle's PDOs are
+//! [`Control::begin_cycle`] at each deadline and [`Control::close_cycle`] once the cycle's PDOs are
 //! in, and sends what [`Control::poll_transmit`] returns.
 //!
 //! Bring-up: NMT reset communication → boot-ups → each drive's start-up (writes and reads back
