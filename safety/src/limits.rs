@@ -21,8 +21,10 @@ use thiserror::Error;
 
 /// Hard maximum and default of the torque limit of axis A, N m: "the machine resistance
 /// measured as the torque M_A around the machine axis A [...] was set to maximally 80 Nm"
-/// (paper sect. 3.1.1; DESIGN.md "What the machine is").
-pub const TORQUE_A_HARD_MAX_NM: f64 = 80.0;
+/// (paper sect. 3.1.1; DESIGN.md "What the machine is"). The one source is the protocols'
+/// [`TORQUE_LIMIT_A_NM`](protocols::protocol::limits::TORQUE_LIMIT_A_NM); a controller test ties
+/// the bus map's drive limit (0x6072 per mille) to it.
+pub const TORQUE_A_HARD_MAX_NM: f64 = protocols::protocol::limits::TORQUE_LIMIT_A_NM;
 
 /// Default torque limit of axis B, N m (length adjustment needs far less than flexion).
 pub const TORQUE_B_DEFAULT_NM: f64 = 40.0;

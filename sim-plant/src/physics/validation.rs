@@ -5,7 +5,7 @@ use super::model::{DriveCommand, DriveCommands, DriveMode, LIGAMENT_GROUPS, Plan
 use super::params::PlantParams;
 
 /// Sample period of the recorded trial, s (the machine's 50 Hz, sect. 2.3.1).
-pub const SAMPLE_PERIOD_S: f64 = 0.02;
+pub use protocols::sample::SAMPLE_PERIOD_S;
 /// Settling time with M_A = 0, s (sect. 2.5.12).
 pub const SETTLE_S: f64 = 2.0;
 /// Duration of the torque ramp, s (sect. 2.5.12).
