@@ -244,6 +244,20 @@ fn babbling_node_floods_the_bus() {
     assert_eq!(b.frames_with_id(0x001, c, c + 10).len(), 5 * 200);
 }
 
+/// The `lag` fault is the runner's to apply (the machine has no wall clock): the machine names
+/// the lag while the fault lasts and none after.
+#[test]
+fn lag_is_named_while_it_lasts() {
+    let mut b = running();
+    let c = b.cycle;
+    b.inject(&format!("lag:ms=150,at={},for=3", c + 1));
+    assert_eq!(b.machine.answer_lag(), std::time::Duration::ZERO);
+    b.cycles(1);
+    assert_eq!(b.machine.answer_lag().as_millis(), 150);
+    b.cycles(5);
+    assert_eq!(b.machine.answer_lag(), std::time::Duration::ZERO);
+}
+
 #[test]
 fn estop_pressed() {
     let mut b = running();

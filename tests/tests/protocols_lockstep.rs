@@ -202,6 +202,36 @@ fn bus_noise_and_a_silent_instrument_do_not_stop_a_run() {
     }
 }
 
+/// A slow plant right after a silent instrument (what a loaded CI machine does to the bus-noise
+/// run above): the instrument misses cycle 40, then the plant answers 150 ms late for 3 cycles
+/// (three times the short wait for a node that was missing). Lock-step waits for every node that
+/// still answers: the run completes untripped and only the instrument's one cycle is empty.
+#[test]
+fn a_slow_plant_after_a_silent_instrument_is_waited_for() {
+    let rig = Rig::start(
+        "lag",
+        &[
+            "--fault",
+            "stale:node=instrument,at=40,for=1",
+            "--fault",
+            "lag:ms=150,at=41,for=3",
+        ],
+    )
+    .unwrap();
+    let file = write_file(
+        &rig.out,
+        "protocol.toml",
+        "protocol = \"idle\"\nduration_s = 1.5\n",
+    );
+    let r = rig.run_tbm(&[file.as_str(), "--subject", "s01"]).unwrap();
+    assert!(r.success, "tbm run failed:\n{}", r.stderr);
+    assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
+    let s = check_folder(&r.trials[0].0, "idle");
+    assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    let empty = s.lumbar_deg.iter().filter(|v| v.is_nan()).count();
+    assert_eq!(empty, 1, "one cycle without the instrument");
+}
+
 /// `--paced` (how `tbm` in a terminal runs the simulated plant) is the lock-step run at the
 /// operator's pace: the same trial, row for row, and no faster than one SYNC period of wall time
 /// per cycle (a lower bound, which a busy machine cannot break).

@@ -152,6 +152,21 @@ impl SampleAssembler {
         self.arrived & self.all == self.all
     }
 
+    /// The expected TPDOs that arrived this cycle (bit i: `signals.expected_tpdos[i]`).
+    pub fn arrived(&self) -> u64 {
+        self.arrived
+    }
+
+    /// Every expected TPDO (the mask [`Self::arrived`] reaches in a complete cycle).
+    pub fn all(&self) -> u64 {
+        self.all
+    }
+
+    /// Whether every TPDO of `mask` arrived this cycle.
+    pub fn arrived_all_of(&self, mask: u64) -> bool {
+        self.arrived & mask == mask
+    }
+
     /// The sample so far.
     pub fn sample(&self) -> &Sample {
         &self.sample

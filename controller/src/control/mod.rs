@@ -153,6 +153,9 @@ pub struct Control {
     started: bool,
     /// The cycle's SYNC went out with the nodes operational, so its PDOs are due.
     awaiting_pdos: bool,
+    /// The expected TPDOs that answered the previous cycle that awaited PDOs (all of them
+    /// before the first): a TPDO missing there is waited for only briefly in lock-step.
+    answered_last: u64,
     /// Frames not understood: since the start, as of the last report, and the cycle of that.
     unknown_total: u64,
     unknown_reported: u64,
@@ -203,6 +206,7 @@ impl Control {
             rpdo,
             started: false,
             awaiting_pdos: false,
+            answered_last: u64::MAX,
             unknown_total: 0,
             unknown_reported: 0,
             unknown_report_cycle: 0,
@@ -264,6 +268,11 @@ impl Control {
         }
         self.master.handle_timeout(now);
         self.process(now);
+        self.answered_last = if self.awaiting_pdos {
+            self.assembler.arrived()
+        } else {
+            self.assembler.all()
+        };
         self.assembler.begin(cycle, now.as_secs_f64());
         self.emcy = [None; 2];
         self.awaiting_pdos = self.connection == Connection::Ready;
@@ -281,6 +290,23 @@ impl Control {
             Connection::Ready => sdo_idle,
             Connection::Failed => true,
             Connection::Booting | Connection::Configuring => false,
+        }
+    }
+
+    /// Whether the cycle has what it can still expect: every TPDO that answered the previous
+    /// cycle arrived and no SDO access is in flight. Only the TPDOs of a node that fell silent
+    /// are still missing; lock-step waits for them only briefly (the supervisor has tripped on
+    /// their first missing cycle, or they are simulation-only).
+    pub fn cycle_settled(&self) -> bool {
+        match self.connection {
+            Connection::Ready if self.awaiting_pdos => {
+                self.cycle_complete() || {
+                    let sdo_idle = !self.drives.iter().any(DriveLink::sdo_in_flight)
+                        && !self.others.iter().any(|(_, l)| l.sdo_in_flight());
+                    sdo_idle && self.assembler.arrived_all_of(self.answered_last)
+                }
+            }
+            _ => self.cycle_complete(),
         }
     }
 

@@ -31,8 +31,9 @@ use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 use ipc::LoopTiming;
 use safety::LadderActions;
 
-/// Lock-step guard once a cycle closed incomplete (a silent node): short, so a tripped run
-/// still ends promptly.
+/// Lock-step: how long after SYNC a TPDO that was missing in the previous cycle is still waited
+/// for once everything else has arrived (a silent node must not cost the full guard every
+/// cycle; the nodes that do answer are always waited for in full).
 const DEGRADED_GUARD: Duration = Duration::from_millis(50);
 
 /// How the loop keeps time.
@@ -188,7 +189,6 @@ impl CycleLoop {
         let mut pacer = Pacer::new(self.period, clock.now());
         let mut report = LoopReport::default();
         let mut cycle: u64 = 0;
-        let mut degraded = false;
         let lockstep = self.timing.is_lockstep();
         let virtual_now = |k: u64| self.period * (k as u32);
         control.start(if lockstep {
@@ -218,20 +218,37 @@ impl CycleLoop {
             Self::flush(control, bus, handler)?;
             // 3. Collect the cycle's PDOs.
             // Lock-step: a node that stopped answering is not waited for in full every cycle
-            // (the supervisor has tripped on the first incomplete cycle already).
-            let window_end = Instant::now()
+            // (the supervisor has tripped on its first missing cycle already), but the nodes
+            // that still answer are: a slow plant never turns into a stale trip.
+            let sync_at = Instant::now();
+            let window_end = sync_at
                 + match self.timing {
                     Timing::RealTime { collect } => collect,
-                    Timing::LockStep { guard, .. } if degraded => guard.min(DEGRADED_GUARD),
                     Timing::LockStep { guard, .. } => guard,
                 };
+            let settled_end = match self.timing {
+                Timing::RealTime { .. } => window_end,
+                Timing::LockStep { guard, .. } => sync_at + guard.min(DEGRADED_GUARD),
+            };
             let mut last_pdo: Option<Instant> = None;
             while !control.cycle_complete() {
-                let left = window_end.saturating_duration_since(Instant::now());
-                if left.is_zero() {
+                let now_wall = Instant::now();
+                if now_wall >= window_end {
                     break;
                 }
-                match bus.recv(left)? {
+                let end = if control.cycle_settled() {
+                    settled_end
+                } else {
+                    window_end
+                };
+                // Past the short wait, what is already queued is still taken (the late node's
+                // frame may be right behind the others'), but nothing more is waited for.
+                let left = end.saturating_duration_since(now_wall);
+                let event = bus.recv(left)?;
+                if left.is_zero() && event.is_none() {
+                    break;
+                }
+                match event {
                     Some(BusEvent::Frame(f)) | Some(BusEvent::Error(_, f)) => {
                         handler.on_frame(wall_now(), &f);
                         let t = if lockstep { now } else { clock.now() };
@@ -247,7 +264,6 @@ impl CycleLoop {
                 }
             }
             let complete = control.cycle_complete();
-            degraded = !complete && control.connection() == Connection::Ready;
             if !complete {
                 tracing::debug!(cycle, "collect window closed: {}", control.pending());
             }

@@ -181,6 +181,12 @@ pub enum Fault {
         /// Delay, SYNC cycles.
         delay: u32,
     },
+    /// The plant answers each SYNC this much later in wall time (lock-step: a loaded host or a
+    /// slow plant computer; the plant's own time is unchanged).
+    Lag {
+        /// Wall-clock delay of the answers, ms.
+        ms: u32,
+    },
     /// A babbling node floods the bus with a high-priority COB-ID every cycle.
     Babble {
         /// The COB-ID it sends (default 0x001).
@@ -220,6 +226,7 @@ impl Fault {
             Self::Unknown { .. } => "unknown",
             Self::DelayPdo { .. } => "delay-pdo",
             Self::Babble { .. } => "babble",
+            Self::Lag { .. } => "lag",
             Self::Estop { .. } => "estop",
             Self::Reboot { .. } => "reboot",
         }
@@ -344,6 +351,7 @@ pub fn parse_spec(spec: &str) -> Result<ScheduledFault, FaultError> {
                 "tpdo",
                 "code",
                 "delay",
+                "ms",
             ] {
                 if let Some(toml::Value::Float(f)) = table.get(key).cloned() {
                     table.insert(key.into(), toml::Value::Integer(f as i64));

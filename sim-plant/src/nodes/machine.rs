@@ -113,6 +113,7 @@ struct Effects {
     stale: BTreeMap<u16, u32>,
     delay: BTreeMap<NodeRef, u32>,
     babble: Vec<(u16, u32)>,
+    lag_ms: Vec<u32>,
     spike_nm: [Option<f64>; 2],
     spastic: Option<Spasticity>,
 }
@@ -250,6 +251,13 @@ impl SimMachine {
     /// The SYNC period of the bus map: what one lock-step advance covers.
     pub fn sync_period(&self) -> Duration {
         self.sync_period
+    }
+
+    /// How much later in wall time than it could the plant answers a SYNC (the `lag` fault;
+    /// for the runner, which alone knows the wall clock).
+    pub fn answer_lag(&self) -> Duration {
+        let ms = self.effects.lag_ms.iter().copied().max().unwrap_or(0);
+        Duration::from_millis(u64::from(ms))
     }
 
     /// SYNCs received so far.
@@ -694,6 +702,7 @@ impl SimMachine {
             Fault::Babble { cob_id, per_cycle } => {
                 self.effects.babble.push((*cob_id, *per_cycle));
             }
+            Fault::Lag { ms } => self.effects.lag_ms.push(*ms),
             Fault::Estop { pressed } => {
                 let p = *pressed;
                 self.sensor.with_app(now, |app, _| app.set_estop(p));
@@ -773,6 +782,11 @@ impl SimMachine {
                     .position(|b| *b == (*cob_id, *per_cycle))
                 {
                     self.effects.babble.remove(i);
+                }
+            }
+            Fault::Lag { ms } => {
+                if let Some(i) = self.effects.lag_ms.iter().position(|m| m == ms) {
+                    self.effects.lag_ms.remove(i);
                 }
             }
             Fault::Estop { pressed } => {

@@ -185,6 +185,10 @@ impl<'a> Runner<'a> {
                         if free_since.take().is_some() {
                             tracing::info!("SYNC again: lock-step resumes");
                         }
+                        let lag = self.machine.answer_lag();
+                        if !lag.is_zero() {
+                            std::thread::sleep(lag);
+                        }
                         self.flush(now)?;
                         now += period;
                         self.machine.advance(period, now);
