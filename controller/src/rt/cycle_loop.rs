@@ -31,9 +31,9 @@ use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 use ipc::LoopTiming;
 use safety::LadderActions;
 
-/// Lock-step: how long after SYNC a TPDO that was missing in the previous cycle is still waited
-/// for once everything else has arrived (a silent node must not cost the full guard every
-/// cycle; the nodes that do answer are always waited for in full).
+/// Lock-step: how long a TPDO that was missing in the previous cycle is still waited for once
+/// everything else has arrived (a silent node must not cost the full guard every cycle; the
+/// nodes that do answer are always waited for in full).
 const DEGRADED_GUARD: Duration = Duration::from_millis(50);
 
 /// How the loop keeps time.
@@ -220,26 +220,29 @@ impl CycleLoop {
             // Lock-step: a node that stopped answering is not waited for in full every cycle
             // (the supervisor has tripped on its first missing cycle already), but the nodes
             // that still answer are: a slow plant never turns into a stale trip.
-            let sync_at = Instant::now();
-            let window_end = sync_at
+            let window_end = Instant::now()
                 + match self.timing {
                     Timing::RealTime { collect } => collect,
                     Timing::LockStep { guard, .. } => guard,
                 };
-            let settled_end = match self.timing {
-                Timing::RealTime { .. } => window_end,
-                Timing::LockStep { guard, .. } => sync_at + guard.min(DEGRADED_GUARD),
+            // Lock-step: once everything else is in, how long a late node is still waited for.
+            let grace = match self.timing {
+                Timing::RealTime { .. } => None,
+                Timing::LockStep { guard, .. } => Some(guard.min(DEGRADED_GUARD)),
             };
+            let mut settled_at: Option<Instant> = None;
             let mut last_pdo: Option<Instant> = None;
             while !control.cycle_complete() {
                 let now_wall = Instant::now();
                 if now_wall >= window_end {
                     break;
                 }
-                let end = if control.cycle_settled() {
-                    settled_end
-                } else {
-                    window_end
+                if settled_at.is_none() && control.cycle_settled() {
+                    settled_at = Some(now_wall);
+                }
+                let end = match (grace, settled_at) {
+                    (Some(g), Some(at)) => (at + g).min(window_end),
+                    _ => window_end,
                 };
                 // Past the short wait, what is already queued is still taken (the late node's
                 // frame may be right behind the others'), but nothing more is waited for.
