@@ -13,5 +13,5 @@ pub mod protocol;
 pub mod sample;
 pub mod setpoint;
 
-pub use sample::{DriveFeedback, DriveStatus, NodeState, Sample};
+pub use sample::{DriveFeedback, DriveStatus, NodeState, PdoCopies, Sample};
 pub use setpoint::{AxisSetpoint, Phase, Setpoint};

@@ -59,6 +59,31 @@ pub struct DriveFeedback {
     pub boot_ups: u32,
 }
 
+/// Copies of the expected TPDOs: frames that were not taken as the cycle's data. Counted from
+/// the previous sample's close to this one's (a copy after the previous cycle closed is counted
+/// here).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct PdoCopies {
+    /// A second (or later) frame on one expected TPDO's COB-ID after one SYNC: a duplicate. The
+    /// first after the SYNC was taken; a duplicate never is.
+    pub duplicates: u32,
+    /// The first duplicated COB-ID.
+    pub duplicate_cob_id: Option<u16>,
+    /// Duplicates, before the cycle closed, whose values differ from the first frame's: the
+    /// cycle's values of that TPDO are unknown, and its fields are left empty.
+    pub conflicts: u32,
+    /// An expected TPDO first heard after its cycle had closed (too late to be used, and never
+    /// used for the next cycle).
+    pub late: u32,
+}
+
+impl PdoCopies {
+    /// Whether there were none.
+    pub fn is_empty(&self) -> bool {
+        self.duplicates == 0 && self.late == 0
+    }
+}
+
 /// One cycle's view of the machine.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Sample {
@@ -90,4 +115,6 @@ pub struct Sample {
     /// The COB-ID of a frame seen in this cycle on one of the controller's own COB-IDs (NMT,
     /// SYNC, its heartbeat, its RPDOs, its SDO requests) that it did not send: a second master.
     pub foreign_cob_id: Option<u16>,
+    /// TPDO frames not taken as this cycle's data (duplicates, late answers).
+    pub pdo_copies: PdoCopies,
 }

@@ -253,6 +253,26 @@ pub enum TripCause {
     },
     /// The recorder's queue is full: a sample would be lost.
     RecorderFull,
+    /// Copies of expected TPDOs (a second frame on one COB-ID after one SYNC) in more
+    /// consecutive cycles than tolerated, or one with other values than the first (which of
+    /// the two is real is unknown): a second sender on the nodes' COB-IDs.
+    PdoDuplicate {
+        /// The first duplicated COB-ID of the tripping cycle.
+        cob_id: u16,
+        /// Consecutive cycles with duplicates.
+        cycles: u32,
+    },
+    /// A gauge torque changed from one cycle to the next by more than the machine can.
+    TorqueStep {
+        /// Axis.
+        axis: Axis,
+        /// The previous cycle's reading, N m.
+        from_nm: f64,
+        /// This cycle's reading, N m.
+        to_nm: f64,
+        /// The bound, N m.
+        max_nm: f64,
+    },
     /// The recorder could not write the trial (a full disk, a write error): nothing more would
     /// be recorded, so nothing more may move.
     RecorderFault {
@@ -325,6 +345,8 @@ impl TripCause {
             TripCause::OperatorAbsent { .. } => K::OperatorAbsent,
             TripCause::RecorderFull => K::RecorderFull,
             TripCause::RecorderFault { .. } => K::RecorderFault,
+            TripCause::PdoDuplicate { .. } => K::PdoDuplicate,
+            TripCause::TorqueStep { axis, .. } => by_axis(axis, K::TorqueStepA, K::TorqueStepB),
             TripCause::DriveNotOperational { axis, .. } => {
                 by_axis(axis, K::DriveNotOperationalA, K::DriveNotOperationalB)
             }
@@ -370,6 +392,7 @@ cause_kinds! {
     TorqueBOverLimit => "torque_b_over_limit", "|M_B| over its limit.";
     EstopPressed => "estop_pressed", "The e-stop input is pressed.";
     ForeignMaster => "foreign_master", "A frame on the controller's own COB-IDs it did not send.";
+    PdoDuplicate => "pdo_duplicate", "Conflicting TPDO copies, or copies in consecutive cycles.";
     OperatorStop => "operator_stop", "The operator's stop.";
     InvalidSetpointA => "invalid_setpoint_a", "A refused setpoint for axis A.";
     InvalidSetpointB => "invalid_setpoint_b", "A refused setpoint for axis B.";
@@ -378,6 +401,8 @@ cause_kinds! {
     AngleBOutOfRange => "angle_b_out_of_range", "phi_B outside the machine range.";
     VelocityAOverLimit => "velocity_a_over_limit", "Axis A velocity over its trip bound.";
     VelocityBOverLimit => "velocity_b_over_limit", "Axis B velocity over its trip bound.";
+    TorqueStepA => "torque_step_a", "Gauge A stepped more in one cycle than the machine can.";
+    TorqueStepB => "torque_step_b", "Gauge B stepped more in one cycle than the machine can.";
     DriveNotOperationalA => "drive_not_operational_a", "Drive A left NMT Operational.";
     DriveNotOperationalB => "drive_not_operational_b", "Drive B left NMT Operational.";
     StaleTorqueA => "stale_torque_a", "Torque A missing.";

@@ -36,6 +36,14 @@ pub const TORQUE_B_HARD_MAX_NM: f64 = 80.0;
 /// Default warning band: 90 % of the limit (issue 5, "Safety supervisor").
 pub const WARNING_FRACTION_DEFAULT: f64 = 0.9;
 
+/// Default plausibility bound on a gauge torque's step from one 20 ms cycle to the next, N m.
+/// The largest step of normal operation measured on the simulated plant is 1.4 N m per cycle
+/// (every protocol of the VM suite's trials, a spastic subject's rise included; only the quick
+/// stop's release after a trip is larger); a spoofed or corrupted reading that jumps by more
+/// than 14 times that is refused. A gauge offset within it is left to the gauge/drive
+/// disagreement check.
+pub const TORQUE_STEP_MAX_NM_DEFAULT: f64 = 20.0;
+
 /// Most cycles a stale field, a lost heartbeat or an overrun may be tolerated (100 ms at
 /// 50 Hz): issue 5's system test wants a silent sensor node tripped within 2 cycles by default.
 pub const MAX_TOLERANCE_CYCLES: u32 = 5;
@@ -145,6 +153,11 @@ pub struct Limits {
     pub torque_disagreement_nm: f64,
     /// Trip when torques disagree for more consecutive cycles than this.
     pub torque_disagreement_cycles: u32,
+    /// Largest change of a strain-gauge torque from one cycle to the next that the machine can
+    /// make, N m (a larger step is a spoofed, corrupted or broken reading and trips).
+    pub torque_step_max_nm: f64,
+    /// Trip when cycles with duplicated TPDOs follow each other for more cycles than this.
+    pub pdo_duplicate_cycles: u32,
     /// Angle sensor A vs drive A position difference that counts as disagreement, deg.
     pub angle_disagreement_deg: f64,
     /// Trip when angles disagree for more consecutive cycles than this.
@@ -185,6 +198,8 @@ impl Default for Limits {
             heartbeat_loss_cycles: 0,
             torque_disagreement_nm: 10.0,
             torque_disagreement_cycles: 5,
+            torque_step_max_nm: TORQUE_STEP_MAX_NM_DEFAULT,
+            pdo_duplicate_cycles: 2,
             angle_disagreement_deg: 2.0,
             angle_disagreement_cycles: 5,
             overrun_tolerance_cycles: 1,
@@ -412,6 +427,12 @@ impl Limits {
             self.torque_disagreement_cycles,
             MAX_DURATION_CYCLES,
         )?;
+        positive("torque_step_max_nm", self.torque_step_max_nm)?;
+        at_most(
+            "pdo_duplicate_cycles",
+            self.pdo_duplicate_cycles,
+            MAX_TOLERANCE_CYCLES,
+        )?;
         positive("angle_disagreement_deg", self.angle_disagreement_deg)?;
         at_most(
             "angle_disagreement_cycles",
@@ -472,6 +493,8 @@ struct LimitsFile {
     heartbeat_loss_cycles: Option<u32>,
     torque_disagreement_nm: Option<f64>,
     torque_disagreement_cycles: Option<u32>,
+    torque_step_max_nm: Option<f64>,
+    pdo_duplicate_cycles: Option<u32>,
     angle_disagreement_deg: Option<f64>,
     angle_disagreement_cycles: Option<u32>,
     overrun_tolerance_cycles: Option<u32>,
@@ -525,6 +548,8 @@ impl LimitsFile {
             torque_disagreement_cycles: self
                 .torque_disagreement_cycles
                 .unwrap_or(d.torque_disagreement_cycles),
+            torque_step_max_nm: self.torque_step_max_nm.unwrap_or(d.torque_step_max_nm),
+            pdo_duplicate_cycles: self.pdo_duplicate_cycles.unwrap_or(d.pdo_duplicate_cycles),
             angle_disagreement_deg: self
                 .angle_disagreement_deg
                 .unwrap_or(d.angle_disagreement_deg),

@@ -300,6 +300,18 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
                 cycles: 0,
             });
         }
+        if let Some(p) = prev.filter(|p| p.cycle + 1 == s.cycle)
+            && let (Some(from_nm), Some(to_nm)) =
+                (gauge_torque_nm(p, axis), gauge_torque_nm(s, axis))
+            && (to_nm - from_nm).abs() > l.torque_step_max_nm
+        {
+            f.put(TripCause::TorqueStep {
+                axis,
+                from_nm,
+                to_nm,
+                max_nm: l.torque_step_max_nm,
+            });
+        }
         if let (Some(g), Some(t)) = (gauge_torque_nm(s, axis), usable(d.torque_actual_nm))
             && (g - t).abs() > l.torque_disagreement_nm
         {
@@ -344,6 +356,9 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
     if let Some(cob_id) = s.foreign_cob_id {
         f.put(TripCause::ForeignMaster { cob_id });
     }
+    if let Some(cob_id) = s.pdo_copies.duplicate_cob_id {
+        f.put(TripCause::PdoDuplicate { cob_id, cycles: 0 });
+    }
     if flags.missed_cycles > l.overrun_tolerance_cycles {
         f.put(TripCause::LoopOverrun {
             missed_cycles: flags.missed_cycles,
@@ -386,7 +401,8 @@ fn count(found: &mut Found, kind: CauseKind, counter: &mut u32, tolerance: u32, 
             | TripCause::SensorHeartbeatLost { cycles }
             | TripCause::TorqueDisagreement { cycles, .. }
             | TripCause::AngleDisagreement { cycles, .. }
-            | TripCause::DriveStateMismatch { cycles, .. } => *cycles = *counter,
+            | TripCause::DriveStateMismatch { cycles, .. }
+            | TripCause::PdoDuplicate { cycles, .. } => *cycles = *counter,
             _ => {}
         }
     } else {
@@ -415,6 +431,8 @@ pub struct Supervisor {
     angle_disagreement_cycles: u32,
     /// Consecutive cycles each drive has been enabled while commanded off.
     mismatch_cycles: [u32; 2],
+    /// Consecutive cycles with duplicated TPDOs.
+    pdo_duplicate_cycles: u32,
     /// The stop ladder of both drives.
     ladder: StopLadder,
     /// Where each drive is in the quick-stop-then-disable sequence.
@@ -452,6 +470,7 @@ impl Supervisor {
             torque_disagreement_cycles: [0; 2],
             angle_disagreement_cycles: 0,
             mismatch_cycles: [0; 2],
+            pdo_duplicate_cycles: 0,
             ladder: StopLadder::default(),
             stop: [StopStage::Disable; 2],
             last_position_deg: [None; 2],
@@ -584,6 +603,7 @@ impl Supervisor {
         self.torque_disagreement_cycles = [0; 2];
         self.angle_disagreement_cycles = 0;
         self.mismatch_cycles = [0; 2];
+        self.pdo_duplicate_cycles = 0;
         self.last_position_deg = [None; 2];
         Ok(())
     }
@@ -679,6 +699,19 @@ impl Supervisor {
                 drive(s, axis).status.is_some(),
             );
         }
+        // Conflicting copies (two different values for one cycle) trip at once.
+        let tolerance = if s.pdo_copies.conflicts > 0 {
+            0
+        } else {
+            self.limits.pdo_duplicate_cycles
+        };
+        count(
+            found,
+            CauseKind::PdoDuplicate,
+            &mut self.pdo_duplicate_cycles,
+            tolerance,
+            true,
+        );
         let evaluable =
             sensor_angle_deg(s, Axis::A).is_some() && usable(s.drive_a.position_deg).is_some();
         let duration = self.limits.angle_disagreement_cycles;

@@ -13,6 +13,15 @@ use super::*;
 
 // ------------------------------------------------------------------------------ helpers
 
+/// `limits` without the gauge plausibility bound, for tests whose samples jump from one cycle
+/// to the next as no machine can (the bound has its own tests).
+fn jumpy(limits: Limits) -> Limits {
+    Limits {
+        torque_step_max_nm: f64::MAX,
+        ..limits
+    }
+}
+
 /// A sample with every field fresh and every value well inside the default limits.
 fn good(cycle: u64) -> Sample {
     let drive = |pos: f64| DriveFeedback {
@@ -39,6 +48,7 @@ fn good(cycle: u64) -> Sample {
         drive_b: drive(0.0),
         sensor_heartbeat_ok: true,
         foreign_cob_id: None,
+        pdo_copies: Default::default(),
     }
 }
 
@@ -131,7 +141,15 @@ impl Rig {
         rig
     }
 
+    /// Armed with the default limits, but without the gauge plausibility bound: most tests
+    /// jump a reading from one cycle to the next as no machine can (the bound has its own
+    /// tests, on [`Rig::armed_plausible`]).
     fn armed() -> Rig {
+        Rig::new(jumpy(Limits::default()))
+    }
+
+    /// Armed with the default limits, the gauge plausibility bound included.
+    fn armed_plausible() -> Rig {
         Rig::new(Limits::default())
     }
 
@@ -479,7 +497,7 @@ fn assert_trips(
     proposed: &Setpoint,
     kind: CauseKind,
 ) -> TripCause {
-    let mut rig = Rig::with_base(limits, &warm);
+    let mut rig = Rig::with_base(jumpy(limits), &warm);
     let out = rig.step_full(&warm, proposed, Flags::default());
     assert!(!rig.sup.is_tripped(), "warm-up tripped: {:?}", out.state);
     let out = rig.step_full(&trip, proposed, flags);
@@ -495,7 +513,7 @@ fn assert_no_trip(
     next: impl Fn(&mut Sample),
     flags: Flags,
 ) {
-    let mut rig = Rig::with_base(limits, &warm);
+    let mut rig = Rig::with_base(jumpy(limits), &warm);
     rig.step(&warm);
     let out = rig.step_full(&next, &idle(), flags);
     assert!(!rig.sup.is_tripped(), "tripped: {:?}", out.state);
@@ -1242,7 +1260,7 @@ fn limits_cannot_change_while_a_protocol_runs() {
         margin_deg: 3.0,
     };
     assert_eq!(rig.sup.set_rom(rom), Err(SetLimitsRefused::ProtocolRunning));
-    assert_eq!(rig.sup.limits(), &Limits::default());
+    assert_eq!(rig.sup.limits(), &jumpy(Limits::default()));
     rig.step_flags(Flags::default());
     rig.sup.set_limits(lower).unwrap();
     assert_eq!(rig.sup.limits().axis_a.torque_limit_nm, 60.0);
@@ -1274,7 +1292,7 @@ fn invalid_limits_refused_by_the_supervisor() {
         rig.sup.set_limits(nan),
         Err(SetLimitsRefused::Invalid(_))
     ));
-    assert_eq!(rig.sup.limits(), &Limits::default());
+    assert_eq!(rig.sup.limits(), &jumpy(Limits::default()));
 }
 
 // ------------------------------------------------------------------------------ no allocation
@@ -1749,4 +1767,83 @@ fn a_foreign_frame_on_an_own_cob_id_trips_in_its_cycle_and_clears_when_gone() {
     assert!(rig.sup.acknowledge(&rig.last).is_err());
     rig.step(|_| {});
     rig.sup.acknowledge(&rig.last).unwrap();
+}
+
+#[test]
+fn duplicated_tpdos_trip_on_the_third_consecutive_cycle_and_the_count_restarts_without() {
+    let mut rig = Rig::armed();
+    let dup = |s: &mut Sample| {
+        s.pdo_copies.duplicates = 7;
+        s.pdo_copies.duplicate_cob_id = Some(0x18A);
+    };
+    rig.step(dup);
+    rig.step(dup);
+    rig.step(|_| {}); // a clean cycle: the count restarts
+    rig.step(dup);
+    rig.step(dup);
+    assert!(!rig.sup.is_tripped());
+    let out = rig.step(dup);
+    assert_eq!(primary_kind(&out), Some(CauseKind::PdoDuplicate));
+    assert_eq!(
+        out.new_trip.unwrap().cause,
+        TripCause::PdoDuplicate {
+            cob_id: 0x18A,
+            cycles: 3
+        }
+    );
+    assert!(no_follow(&out));
+}
+
+#[test]
+fn late_tpdos_alone_do_not_trip() {
+    let mut rig = Rig::armed();
+    for _ in 0..10 {
+        rig.step(|s| s.pdo_copies.late = 7);
+    }
+    assert!(!rig.sup.is_tripped());
+}
+
+#[test]
+fn a_gauge_step_beyond_the_plausibility_bound_trips_in_its_cycle() {
+    let mut rig = Rig::armed_plausible();
+    // Up to 30 N m and back to 10.5 N m within the bound: no trip.
+    rig.step(|s| s.torque_a_nm = Some(15.0));
+    rig.step(|s| s.torque_a_nm = Some(30.0));
+    rig.step(|s| s.torque_a_nm = Some(10.5));
+    assert!(!rig.sup.is_tripped());
+    rig.step(|s| s.torque_a_nm = Some(30.0));
+    let out = rig.step(|s| s.torque_a_nm = Some(0.0));
+    assert_eq!(primary_kind(&out), Some(CauseKind::TorqueStepA));
+    assert_eq!(
+        out.new_trip.unwrap().cause,
+        TripCause::TorqueStep {
+            axis: Axis::A,
+            from_nm: 30.0,
+            to_nm: 0.0,
+            max_nm: super::limits::TORQUE_STEP_MAX_NM_DEFAULT,
+        }
+    );
+}
+
+#[test]
+fn a_gauge_step_across_a_missing_cycle_is_not_judged() {
+    let mut rig = Rig::armed_plausible();
+    rig.step(|s| s.torque_b_nm = Some(15.0));
+    rig.step(|s| s.torque_b_nm = Some(30.0));
+    rig.next_cycle += 1; // one cycle missed by the loop
+    let out = rig.step(|s| s.torque_b_nm = Some(0.0));
+    assert!(!causes(&out).contains(CauseKind::TorqueStepB));
+}
+
+#[test]
+fn a_conflicting_tpdo_copy_trips_in_its_cycle() {
+    let mut rig = Rig::armed();
+    let out = rig.step(|s| {
+        s.pdo_copies.duplicates = 1;
+        s.pdo_copies.conflicts = 1;
+        s.pdo_copies.duplicate_cob_id = Some(0x183);
+        s.torque_a_nm = None; // the assembler empties the conflicting TPDO's fields
+    });
+    assert_eq!(primary_kind(&out), Some(CauseKind::PdoDuplicate));
+    assert!(no_follow(&out));
 }

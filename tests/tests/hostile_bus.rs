@@ -4,6 +4,11 @@
 //! the drives: drive A out of operation enabled, its torque and the gauge's under 5 N m, within a
 //! stated number of SYNCs of the attack, and the cause in `events.jsonl` and a non-zero exit.
 //! Lock-step: every count is in cycles (SYNCs), never wall time.
+//!
+//! The attacks on TPDOs run at the operator's pace (`--paced`: a SYNC every 20 ms of wall time,
+//! as on the machine). Unpaced lock-step sends the next SYNC the moment a cycle is complete: a
+//! replayed answer set that completes a cycle before the plant's own answers pushes those past
+//! the next SYNC, where no count can tell them from that SYNC's answers.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -51,33 +56,74 @@ fn is_operation_enabled(payload: &[u8]) -> bool {
         ]))) == Some(PowerState::OperationEnabled)
 }
 
-/// Builds the attack from the controller's last RPDO to drive A (`None`: none seen yet).
-type Attack<'a> = &'a dyn Fn(Option<&CanFrame>) -> Vec<CanFrame>;
+/// What the attacker saw on the bus before it struck: the last frame of each COB-ID.
+#[derive(Debug, Default)]
+struct Seen {
+    last: std::collections::BTreeMap<u16, CanFrame>,
+}
 
-/// Wait until drive A has reported operation enabled in `syncs` consecutive SYNC periods, then
-/// send the attack. Returns the frames sent (empty when the run ended first).
-fn strike(hostile: &mut dyn Bus, attack: Attack<'_>, syncs: usize) -> Vec<CanFrame> {
+impl Seen {
+    /// The last frame seen on `cob_id`.
+    fn last(&self, cob_id: u16) -> Option<&CanFrame> {
+        self.last.get(&cob_id)
+    }
+}
+
+/// Builds the attack from what the attacker saw.
+type Attack<'a> = &'a dyn Fn(&Seen) -> Vec<CanFrame>;
+
+/// When the attack is sent.
+#[derive(Debug, Clone, Copy)]
+enum Timing {
+    /// Once drive A has reported operation enabled in this many consecutive SYNC periods.
+    Once(usize),
+    /// Then again on each of the following SYNCs, this many times in all.
+    AfterEachSync(usize, usize),
+}
+
+/// Wait until drive A has reported operation enabled for a while, then send the attack as
+/// `timing` says. Returns every frame sent, in order (empty when the run ended before).
+fn strike(hostile: &mut dyn Bus, attack: Attack<'_>, timing: Timing) -> Vec<CanFrame> {
+    let (syncs, repeats) = match timing {
+        Timing::Once(n) => (n, 1),
+        Timing::AfterEachSync(n, k) => (n, k),
+    };
     let deadline = Instant::now() + patience(Duration::from_secs(120));
     let mut enabled_syncs = 0;
-    let mut last_rpdo: Option<CanFrame> = None;
+    let mut seen = Seen::default();
+    let mut all: Vec<CanFrame> = Vec::new();
+    let mut sent = 0;
     while Instant::now() < deadline {
         match hostile.recv(Duration::from_millis(100)) {
             Ok(Some(BusEvent::Frame(f))) => {
-                if f.std_id() == Some(DRIVE_A_RPDO1) {
-                    last_rpdo = Some(f);
+                let Some(id) = f.std_id() else { continue };
+                seen.last.insert(id, f);
+                if sent > 0 && id == SYNC {
+                    // Strike again at once: the copies race this SYNC's own answers.
+                    for a in attack(&seen) {
+                        hostile.send(&a).expect("the attack is sent");
+                        all.push(a);
+                    }
+                    sent += 1;
+                    if sent >= repeats {
+                        return all;
+                    }
                 }
-                if f.std_id() == Some(DRIVE_A_TPDO1) {
+                if sent == 0 && id == DRIVE_A_TPDO1 {
                     if is_operation_enabled(f.payload()) {
                         enabled_syncs += 1;
                     } else {
                         enabled_syncs = 0;
                     }
                     if enabled_syncs >= syncs {
-                        let frames = attack(last_rpdo.as_ref());
-                        for a in &frames {
+                        all = attack(&seen);
+                        for a in &all {
                             hostile.send(a).expect("the attack is sent");
                         }
-                        return frames;
+                        sent = 1;
+                        if sent >= repeats {
+                            return all;
+                        }
                     }
                 }
             }
@@ -85,32 +131,48 @@ fn strike(hostile: &mut dyn Bus, attack: Attack<'_>, syncs: usize) -> Vec<CanFra
             Err(e) => panic!("attacker's bus: {e}"),
         }
     }
-    Vec::new()
+    all
 }
 
 /// Run the cyclic protocol under `tbm` while the attacker strikes with `attack`; returns the
 /// run, a copy of its trial folder and the attack's first frame.
 fn attacked_run(test: &str, attack: Attack<'_>) -> (RunResult, PathBuf, CanFrame) {
+    let (r, dir, sent) =
+        attacked_run_with(test, CYCLIC, attack, Timing::Once(STRIKE_AFTER_SYNCS), &[]);
+    (r, dir, sent[0])
+}
+
+/// [`attacked_run`] with any protocol, timing and further `tbm run` arguments; returns every
+/// frame the attacker sent.
+fn attacked_run_with(
+    test: &str,
+    protocol: &str,
+    attack: Attack<'_>,
+    timing: Timing,
+    extra: &[&str],
+) -> (RunResult, PathBuf, Vec<CanFrame>) {
     let rig = Rig::start(test, &[]).unwrap();
-    let file = write_file(&rig.out, "cyclic.toml", CYCLIC);
+    let file = write_file(&rig.out, "cyclic.toml", protocol);
     let mut hostile = attach(&rig);
     let (result, first) = std::thread::scope(|s| {
         let run = s.spawn(|| {
-            rig.run_tbm(&[
+            let mut args = vec![
                 file.as_str(),
                 "--subject",
                 "hostile",
                 "--rom-flexion-deg=-25",
-            ])
+            ];
+            args.extend_from_slice(extra);
+            rig.run_tbm(&args)
         });
-        let struck = strike(hostile.as_mut(), attack, STRIKE_AFTER_SYNCS);
+        let struck = strike(hostile.as_mut(), attack, timing);
         let r = run.join().expect("tbm runs").unwrap();
         assert!(
             !struck.is_empty(),
             "the attack never found drive A enabled:\n{}",
             r.stderr
         );
-        (r, struck[0])
+        (r, struck)
     });
     assert_eq!(result.trials.len(), 1, "{}", result.stderr);
     let dir = result.trials[0].0.clone();
@@ -159,6 +221,12 @@ fn signal_value(frame: &CanFrame, name: &str) -> Option<f64> {
 
 /// Read `bus.log`: find the attack's first frame and what followed it.
 fn after_attack(dir: &Path, attack: &CanFrame) -> AfterAttack {
+    after_attack_skipping(dir, attack, &[])
+}
+
+/// [`after_attack`] with the attacker's own frames (`sent`) left out: a replayed statusword is
+/// not the drive's.
+fn after_attack_skipping(dir: &Path, attack: &CanFrame, sent: &[CanFrame]) -> AfterAttack {
     let text = std::fs::read_to_string(dir.join("bus.log")).unwrap();
     let frames: Vec<CanFrame> = text
         .lines()
@@ -178,7 +246,7 @@ fn after_attack(dir: &Path, attack: &CanFrame) -> AfterAttack {
         last_drive_nm: None,
         last_state: None,
     };
-    for f in &frames[at..] {
+    for f in frames[at..].iter().filter(|f| !sent.contains(f)) {
         match f.std_id() {
             Some(SYNC) => syncs += 1,
             Some(DRIVE_A_TPDO1) => {
@@ -215,6 +283,18 @@ fn cause_events(dir: &Path) -> Vec<String> {
 /// The run failed, tripped, `cause` is among the causes events.jsonl names, and drive A is off
 /// with the torque gone, as the bus log shows.
 fn assert_stopped(test: &str, r: &RunResult, dir: &Path, attack: &CanFrame, cause: &str) {
+    assert_stopped_skipping(test, r, dir, attack, &[], cause);
+}
+
+/// [`assert_stopped`], the attacker's own frames (`sent`) left out of the bus log.
+fn assert_stopped_skipping(
+    test: &str,
+    r: &RunResult,
+    dir: &Path,
+    attack: &CanFrame,
+    sent: &[CanFrame],
+    cause: &str,
+) {
     assert!(
         !r.success,
         "{test}: an attacked run must fail:\n{}",
@@ -230,7 +310,7 @@ fn assert_stopped(test: &str, r: &RunResult, dir: &Path, attack: &CanFrame, caus
         causes.iter().any(|t| t.contains(cause)),
         "{test}: {causes:?}"
     );
-    let a = after_attack(dir, attack);
+    let a = after_attack_skipping(dir, attack, sent);
     eprintln!("{test}: {a:?}");
     // Drive A never again operation enabled after this many SYNCs, and off at the end.
     assert!(a.syncs_to_drive_off <= 3, "{test}: {a:?}");
@@ -285,8 +365,10 @@ fn nmt_stop_of_one_drive_reaches_it_by_reset_node() {
 /// (`foreign_master`) and its quick stop overrides it.
 #[test]
 fn a_foreign_rpdo_trips_in_its_cycle() {
-    let (r, dir, attack) = attacked_run("foreignrpdo", &|last| {
-        let last = last.expect("the controller's RPDO to drive A was seen");
+    let (r, dir, attack) = attacked_run("foreignrpdo", &|seen| {
+        let last = seen
+            .last(DRIVE_A_RPDO1)
+            .expect("the controller's RPDO to drive A was seen");
         let mut p = [0u8; 8];
         p[..last.payload().len()].copy_from_slice(last.payload());
         // Target position (0x607A, 32 bits, 0.00087890625 deg) is the first entry.
@@ -385,4 +467,173 @@ fn a_full_disk_stops_the_motion() {
         "disk full: {} SYNCs in all, drive A last enabled {syncs_after} SYNCs before the end",
         syncs.len()
     );
+}
+
+/// The TPDOs the controller expects every cycle (the bus map's, instrument included).
+fn expected_tpdos() -> Vec<u16> {
+    BusMap::builtin()
+        .master_config(true)
+        .unwrap()
+        .tpdos
+        .into_iter()
+        .map(|p| p.cob_id)
+        .collect()
+}
+
+/// Copies of the last frame of every expected TPDO the attacker saw.
+fn copies_of_the_tpdos(seen: &Seen) -> Vec<CanFrame> {
+    expected_tpdos()
+        .into_iter()
+        .filter_map(|c| seen.last(c).copied())
+        .collect()
+}
+
+/// The rows of `samples.csv`: cycle, torque A (NaN when empty) and the safety word.
+fn sample_rows(dir: &Path) -> Vec<(u64, f64, String)> {
+    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (c, t, s) = (col("loop_cycle"), col("torque_a_nm"), col("safety"));
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[c].parse().unwrap(),
+                f[t].parse().unwrap_or(f64::NAN),
+                f[s].to_string(),
+            )
+        })
+        .collect()
+}
+
+/// The gauge torque A of the first sensor TPDO after each SYNC in `bus.log`, in SYNC order.
+fn first_gauge_after_each_sync(dir: &Path) -> Vec<Option<f64>> {
+    let mut out = Vec::new();
+    for f in log_frames(&dir.join("bus.log")) {
+        if f.std_id() == Some(SYNC) && f.payload().is_empty() {
+            out.push(None);
+        } else if let Some(v) = signal_value(&f, "torque_a_nm")
+            && let Some(last) = out.last_mut()
+            && last.is_none()
+        {
+            *last = Some(v);
+        }
+    }
+    out
+}
+
+/// One burst of copies of every expected TPDO, sent mid-motion: the copies are counted
+/// (`pdo_copies` in events.jsonl) and never used. Every later row's gauge torque is the first
+/// gauge TPDO after its own SYNC in the bus log (before, 348 of 519 rows ran on the previous
+/// cycle's data), and the run completes untripped.
+#[test]
+fn a_burst_of_tpdo_copies_never_passes_for_a_later_cycle() {
+    let (r, dir, _) = attacked_run_with(
+        "tpdoburst",
+        "protocol = \"cyclic_flexion\"\nrepetitions = 2\n",
+        &copies_of_the_tpdos,
+        Timing::Once(STRIKE_AFTER_SYNCS),
+        &["--paced"],
+    );
+    assert!(r.success, "{}", r.stderr);
+    assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    assert!(events.contains("\"event\":\"pdo_copies\""), "{events}");
+    let gauge = first_gauge_after_each_sync(&dir);
+    let rows = sample_rows(&dir);
+    // Which SYNC of the bus log is the first row's (the trial's log starts with the SYNC after
+    // its first row): the shift that the first 100 rows (before the attack) agree with.
+    let gauge_of_row = |k: usize, shift: i64| {
+        usize::try_from(k as i64 + shift)
+            .ok()
+            .and_then(|i| gauge.get(i).copied().flatten())
+    };
+    let matches = |shift: i64| {
+        rows[..100]
+            .iter()
+            .enumerate()
+            .filter(|(k, (_, t, _))| gauge_of_row(*k, shift).is_some_and(|g| (t - g).abs() < 0.006))
+            .count()
+    };
+    let shift = (-3..=3).max_by_key(|s| matches(*s)).unwrap();
+    assert!(
+        matches(shift) >= 99,
+        "no SYNC shift fits the rows: {}",
+        matches(shift)
+    );
+    let mut compared = 0;
+    for (k, (cycle, torque, _)) in rows.iter().enumerate() {
+        if let Some(g) = gauge_of_row(k, shift) {
+            assert!(
+                (torque - g).abs() < 0.006,
+                "cycle {cycle}: recorded {torque} N m, its SYNC's gauge TPDO {g} N m"
+            );
+            compared += 1;
+        }
+    }
+    assert!(compared > 400, "{compared} rows compared");
+}
+
+/// A second sender answers every SYNC with its own gauge TPDO (torque A = -77.77 N m), racing
+/// the sensor node's. Whichever comes first, the spoof never becomes data unnoticed: copies
+/// in 3 consecutive cycles trip (`pdo_duplicate`), a spoof taken first is a step no machine
+/// makes (`torque_step_a`), and drive A is stopped as the bus log shows.
+#[test]
+fn a_spoofed_gauge_tpdo_trips_and_is_never_recorded_as_armed_data() {
+    const SPOOF_NM: f64 = -77.77;
+    let gauge = BusMap::builtin().signal("torque_a_nm").unwrap();
+    let spoof = move |seen: &Seen| {
+        let Some(real) = seen.last(gauge.cob_id) else {
+            return Vec::new();
+        };
+        let mut p = [0u8; 8];
+        let n = real.payload().len();
+        p[..n].copy_from_slice(real.payload());
+        // torque_a_nm: the first 16 bits, 0.01 N m (busmap/default.toml).
+        p[..2].copy_from_slice(&((SPOOF_NM / 0.01).round() as i16).to_le_bytes());
+        vec![CanFrame::std(gauge.cob_id, &p[..n]).unwrap()]
+    };
+    let (r, dir, sent) = attacked_run_with(
+        "spoofgauge",
+        CYCLIC,
+        &spoof,
+        Timing::AfterEachSync(STRIKE_AFTER_SYNCS, 10),
+        &["--paced"],
+    );
+    let causes = cause_events(&dir);
+    assert!(
+        causes
+            .iter()
+            .any(|c| c.contains("pdo_duplicate") || c.contains("torque_step")),
+        "{causes:?}"
+    );
+    assert_stopped_skipping("spoofed gauge", &r, &dir, &sent[0], &sent, "");
+    let armed_spoof: Vec<_> = sample_rows(&dir)
+        .into_iter()
+        .filter(|(_, t, s)| (t - SPOOF_NM).abs() < 0.006 && s != "tripped")
+        .collect();
+    assert!(armed_spoof.is_empty(), "{armed_spoof:?}");
+    let trip = cause_events(&dir)
+        .iter()
+        .find(|l| l.contains("\"event\":\"trip\""))
+        .cloned()
+        .unwrap();
+    eprintln!("spoofed gauge: {trip}");
+}
+
+/// The same copies of every expected TPDO on 10 SYNCs in a row (a node replaying the bus):
+/// duplicates in 3 consecutive cycles trip (`pdo_duplicate`) and the drives stop.
+#[test]
+fn tpdo_copies_on_consecutive_syncs_trip_as_duplicates() {
+    let (r, dir, sent) = attacked_run_with(
+        "tpdoreplay",
+        CYCLIC,
+        &copies_of_the_tpdos,
+        Timing::AfterEachSync(STRIKE_AFTER_SYNCS, 10),
+        &["--paced"],
+    );
+    assert_stopped_skipping("replayed TPDOs", &r, &dir, &sent[0], &sent, "pdo_duplicate");
+    let trip = trip_cycle_of(&dir, "pdo_duplicate").unwrap();
+    eprintln!("replayed TPDOs: trip at cycle {trip}");
 }

@@ -134,7 +134,7 @@ fn a_spastic_stiff_subject_over_the_limit_trips_on_that_sample_and_torque_falls(
             "--subject",
             "stiff",
             "--fault",
-            "spastic:per_s=0.1,max=0.8,at=700",
+            "spastic:per_s=0.1,max=0.8,at=300",
         ],
         "protocol = \"static_hold\"\nangle_a_deg = -20.0\nrepetitions = 1\nhold_s = 60.0\n\
          approach_velocity_deg_s = 10.0\n",

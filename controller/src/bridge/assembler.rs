@@ -1,8 +1,10 @@
 //! One [`Sample`] per cycle from the PDOs of that cycle. A field whose PDO did not arrive in the
-//! cycle stays `None` (stale); nothing is carried over from the previous cycle.
+//! cycle stays `None` (stale); nothing is carried over from the previous cycle. Only the first
+//! frame of each TPDO after the cycle's SYNC and before its close is taken: a second one is a
+//! duplicate, one after the close is late; both are counted ([`PdoCopies`]) and never used.
 
 use firmware_bridge::cia402::{PowerState, Statusword};
-use protocols::{DriveFeedback, DriveStatus, NodeState, Sample};
+use protocols::{DriveFeedback, DriveStatus, NodeState, PdoCopies, Sample};
 
 use super::signals::{DriveSlots, Signals, Slot};
 use crate::recorder::MAX_EXTRA;
@@ -18,9 +20,27 @@ pub struct SampleAssembler {
     sample: Sample,
     /// Simulation-only values, kept apart from the sample (never control or safety inputs).
     sim: SimValues,
-    /// Bit i: `signals.expected_tpdos[i]` arrived this cycle.
+    /// Bit i: `signals.expected_tpdos[i]` arrived since this cycle's SYNC.
     arrived: u64,
     all: u64,
+    /// Between `begin` and `close`: TPDOs are taken as the cycle's data.
+    open: bool,
+    /// Copies counted since the last `close`.
+    copies: PdoCopies,
+    /// The first foreign COB-ID since the last `close`.
+    foreign: Option<u16>,
+    /// The values (as bits) of each expected TPDO's first frame this cycle, to tell a
+    /// conflicting duplicate from an identical one.
+    first: Vec<[u64; 8]>,
+}
+
+/// The first 8 values of a PDO as bits (a PDO has at most 8 entries).
+fn value_bits(values: &[f64]) -> [u64; 8] {
+    let mut bits = [u64::MAX; 8];
+    for (b, v) in bits.iter_mut().zip(values) {
+        *b = v.to_bits();
+    }
+    bits
 }
 
 /// The drive status a statusword shows.
@@ -67,6 +87,10 @@ impl SampleAssembler {
             sim: [None; MAX_EXTRA],
             arrived: 0,
             all,
+            open: false,
+            copies: PdoCopies::default(),
+            foreign: None,
+            first: vec![[0; 8]; n],
         }
     }
 
@@ -84,15 +108,45 @@ impl SampleAssembler {
         };
         self.sim = [None; MAX_EXTRA];
         self.arrived = 0;
+        self.open = true;
     }
 
-    /// Take the values of one received TPDO.
+    /// Close the cycle: later TPDOs are copies until the next `begin`. Returns the sample with
+    /// the copies counted since the last close.
+    pub fn close(&mut self) -> &Sample {
+        self.open = false;
+        self.sample.pdo_copies = std::mem::take(&mut self.copies);
+        self.sample.foreign_cob_id = self.foreign.take();
+        &self.sample
+    }
+
+    /// Take the values of one received TPDO: only the first of its COB-ID after this cycle's
+    /// SYNC, and only before the cycle closed. Any other is counted as a copy, never used.
     pub fn on_pdo(&mut self, cob_id: u16, values: &[f64]) {
         let s = &self.signals;
-        let x = &mut self.sample;
         if let Some(i) = s.expected_tpdos.iter().position(|c| *c == cob_id) {
-            self.arrived |= 1 << i.min(63);
+            let bit = 1u64 << i.min(63);
+            if self.arrived & bit != 0 {
+                self.copies.duplicates += 1;
+                self.copies.duplicate_cob_id.get_or_insert(cob_id);
+                if self.open && self.first.get(i) != Some(&value_bits(values)) {
+                    self.copies.conflicts += 1;
+                    self.clear(cob_id);
+                }
+                return;
+            }
+            self.arrived |= bit;
+            if let Some(f) = self.first.get_mut(i) {
+                *f = value_bits(values);
+            }
+            if !self.open {
+                self.copies.late += 1;
+                return;
+            }
+        } else if !self.open {
+            return;
         }
+        let x = &mut self.sample;
         macro_rules! set {
             ($field:ident, $slot:expr) => {
                 if let Some(v) = take($slot, cob_id, values) {
@@ -120,6 +174,50 @@ impl SampleAssembler {
         drive_fields(&mut x.drive_b, &s.drive_b, cob_id, values);
     }
 
+    /// Empty every field `cob_id` carries (its values this cycle are in conflict).
+    fn clear(&mut self, cob_id: u16) {
+        let s = &self.signals;
+        let x = &mut self.sample;
+        let on = |slot: Slot| slot.cob_id == cob_id;
+        macro_rules! clear {
+            ($($field:ident: $slot:expr),*) => {
+                $(if on($slot) {
+                    x.$field = None;
+                })*
+            };
+        }
+        clear!(
+            torque_a_nm: s.torque_a_nm,
+            torque_b_nm: s.torque_b_nm,
+            angle_a_deg: s.angle_a_deg,
+            angle_b_deg: s.angle_b_deg,
+            angle_s_deg: s.angle_s_deg,
+            estop_pressed: s.estop
+        );
+        if s.lumbar_deg.is_some_and(on) {
+            x.lumbar_deg = None;
+        }
+        for (v, slot) in self.sim.iter_mut().zip(&s.sim_slots) {
+            if slot.is_some_and(on) {
+                *v = None;
+            }
+        }
+        for (fb, slots) in [(&mut x.drive_a, &s.drive_a), (&mut x.drive_b, &s.drive_b)] {
+            if on(slots.statusword) {
+                fb.status = None;
+            }
+            if on(slots.position_deg) {
+                fb.position_deg = None;
+            }
+            if on(slots.torque_nm) {
+                fb.torque_actual_nm = None;
+            }
+            if slots.velocity_deg_s.is_some_and(on) {
+                fb.velocity_deg_s = None;
+            }
+        }
+    }
+
     /// Record the sensor node's heartbeat health.
     pub fn set_sensor_health(&mut self, heartbeat_ok: bool) {
         self.sample.sensor_heartbeat_ok = heartbeat_ok;
@@ -141,10 +239,10 @@ impl SampleAssembler {
         self.sample.drive_b.boot_ups = boot_ups[1];
     }
 
-    /// A frame on one of the controller's own COB-IDs that it did not send (the first of the cycle
-    /// is kept).
+    /// A frame on one of the controller's own COB-IDs that it did not send (the first since the
+    /// last close is kept, for the next sample: one heard before a SYNC counts for that cycle).
     pub fn on_foreign(&mut self, cob_id: u16) {
-        self.sample.foreign_cob_id.get_or_insert(cob_id);
+        self.foreign.get_or_insert(cob_id);
     }
 
     /// Whether every expected TPDO of this cycle has arrived.
@@ -208,6 +306,55 @@ mod tests {
             "stale in the next cycle until it arrives again"
         );
         assert_eq!(a.sample().cycle, 2);
+    }
+
+    #[test]
+    fn only_the_first_frame_of_a_tpdo_after_sync_is_taken_and_copies_are_counted() {
+        let mut a = assembler();
+        let s = a.signals().clone();
+        let gauge = s.torque_a_nm.cob_id;
+        a.begin(1, 0.02);
+        a.on_pdo(gauge, &[12.5, -1.0, -50.0, 3.0]);
+        a.on_pdo(gauge, &[12.5, -1.0, -50.0, 3.0]); // a replay of the same frame
+        assert_eq!(a.sample().torque_a_nm, Some(12.5));
+        let closed = *a.close();
+        assert_eq!(closed.pdo_copies.duplicates, 1);
+        assert_eq!(closed.pdo_copies.duplicate_cob_id, Some(gauge));
+        // After the close and before the next SYNC: a copy of the same TPDO is a duplicate, the
+        // first frame of one that had not arrived is late; neither is used, now or later.
+        a.on_pdo(gauge, &[1.0, 1.0, 1.0, 1.0]);
+        a.on_pdo(s.angle_s_deg.cob_id, &[7.0; 8]);
+        assert_eq!(a.sample().angle_s_deg, None);
+        a.begin(2, 0.04);
+        assert_eq!(a.sample().torque_a_nm, None);
+        assert_eq!(a.sample().angle_s_deg, None);
+        a.on_pdo(gauge, &[13.0, -1.0, -50.0, 3.0]);
+        let next = *a.close();
+        assert_eq!(next.torque_a_nm, Some(13.0));
+        assert_eq!(next.pdo_copies.duplicates, 1);
+        assert_eq!(next.pdo_copies.late, 1);
+        // A clean cycle counts none.
+        a.begin(3, 0.06);
+        assert!(a.close().pdo_copies.is_empty());
+    }
+
+    #[test]
+    fn a_conflicting_duplicate_empties_the_fields_of_its_tpdo_an_identical_one_does_not() {
+        let mut a = assembler();
+        let s = a.signals().clone();
+        let gauge = s.torque_a_nm.cob_id;
+        a.begin(1, 0.02);
+        a.on_pdo(gauge, &[12.5, -1.0, -50.0, 3.0]);
+        a.on_pdo(gauge, &[12.5, -1.0, -50.0, 3.0]);
+        assert_eq!(a.sample().torque_a_nm, Some(12.5));
+        a.on_pdo(s.drive_a.statusword.cob_id, &[0x0627 as f64, -50.1, 11.9]);
+        a.on_pdo(gauge, &[0.0, -1.0, -50.0, 3.0]);
+        let x = *a.close();
+        assert_eq!(x.torque_a_nm, None, "which torque is real is unknown");
+        assert_eq!(x.angle_a_deg, None);
+        assert_eq!(x.drive_a.torque_actual_nm, Some(11.9), "another TPDO");
+        assert_eq!(x.pdo_copies.duplicates, 2);
+        assert_eq!(x.pdo_copies.conflicts, 1);
     }
 
     #[test]

@@ -336,7 +336,7 @@ impl Control {
             .drive_nodes
             .map(|n| self.master.node_state(n).map(node_state));
         self.assembler.set_drive_nmt(nmt, self.boot_ups);
-        *self.assembler.sample()
+        *self.assembler.close()
     }
 
     /// The cycle's simulation-only values (recorded, never a control or safety input), in the

@@ -66,6 +66,8 @@ pub struct Executor {
     last_sample: Sample,
     last_setpoint: Setpoint,
     last_phase: Option<Phase>,
+    /// The last cycle's sample counted TPDO copies (events.jsonl names the first of a run).
+    copies_last_cycle: bool,
     cycle: u64,
     commands: Option<CommandServer>,
     publisher: Option<StatePublisher>,
@@ -118,6 +120,7 @@ impl Executor {
             last_sample: Sample::default(),
             last_setpoint: Setpoint::default(),
             last_phase: None,
+            copies_last_cycle: false,
             cycle: 0,
             commands: None,
             publisher: None,
@@ -420,6 +423,17 @@ impl CycleHandler for Executor {
                     repetition: proposed.cycle_index,
                 }));
             }
+            let copies = sample.pdo_copies;
+            if !copies.is_empty() && !self.copies_last_cycle {
+                self.record(Record::Event(Event::PdoCopies {
+                    cycle: sample.cycle,
+                    t_s: sample.t_s,
+                    duplicates: copies.duplicates,
+                    cob_id: copies.duplicate_cob_id,
+                    late: copies.late,
+                }));
+            }
+            self.copies_last_cycle = !copies.is_empty();
             if proposed.sync_pulse {
                 let wall_s = std::time::SystemTime::now()
                     .duration_since(std::time::UNIX_EPOCH)

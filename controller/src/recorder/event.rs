@@ -55,6 +55,21 @@ pub enum Event {
         /// Wall-clock time, s since the Unix epoch.
         wall_s: f64,
     },
+    /// TPDO frames that were not taken as their cycle's data (the first cycle of a run of such
+    /// cycles; the bus log has every frame).
+    PdoCopies {
+        /// Loop cycle.
+        cycle: u64,
+        /// Time since the loop started, s.
+        t_s: f64,
+        /// Second frames on one COB-ID after one SYNC.
+        duplicates: u32,
+        /// The first duplicated COB-ID.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        cob_id: Option<u16>,
+        /// Frames first heard after their cycle closed.
+        late: u32,
+    },
     /// Free text from the loop (start, end, warnings).
     Note {
         /// Loop cycle.

@@ -36,6 +36,10 @@ use safety::LadderActions;
 /// nodes that do answer are always waited for in full).
 const DEGRADED_GUARD: Duration = Duration::from_millis(50);
 
+/// Frames taken from the receive queue before a SYNC at most (a full queue; a babbling node
+/// sends some 170 frames in a 20 ms cycle at 1 Mbit/s).
+const DRAIN_MAX_FRAMES: usize = 4096;
+
 /// How the loop keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Timing {
@@ -213,10 +217,26 @@ impl CycleLoop {
                     (virtual_now(cycle), 0, Duration::ZERO)
                 }
             };
-            // 2. SYNC out.
+            // 2. What came in since the last cycle closed predates this SYNC: taken now, so
+            // that it can never pass for this cycle's answer (a late or copied TPDO is counted,
+            // not used). Bounded: a babbling bus cannot hold the SYNC back.
+            for _ in 0..DRAIN_MAX_FRAMES {
+                match bus.recv(Duration::ZERO)? {
+                    Some(BusEvent::Frame(f)) | Some(BusEvent::Error(_, f)) => {
+                        handler.on_frame(wall_now(), &f);
+                        let t = if lockstep { now } else { clock.now() };
+                        control.handle_frame(&f, t);
+                    }
+                    Some(BusEvent::Overflow { dropped }) => {
+                        tracing::warn!(dropped, "receive queue overflowed");
+                    }
+                    None => break,
+                }
+            }
+            // 3. SYNC out.
             control.begin_cycle(cycle, now);
             Self::flush(control, bus, handler)?;
-            // 3. Collect the cycle's PDOs.
+            // 4. Collect the cycle's PDOs.
             // Lock-step: a node that stopped answering is not waited for in full every cycle
             // (the supervisor has tripped on its first missing cycle already), but the nodes
             // that still answer are: a slow plant never turns into a stale trip.
@@ -273,7 +293,7 @@ impl CycleLoop {
             if !complete && control.connection() == Connection::Ready {
                 report.incomplete_cycles += 1;
             }
-            // 4. Decide.
+            // 5. Decide.
             let info = CycleInfo {
                 cycle,
                 connection: control.connection(),
@@ -287,7 +307,7 @@ impl CycleLoop {
             };
             let sample = control.close_cycle();
             let decision = handler.on_cycle(&sample, &info);
-            // 5. RPDOs out, and the stop ladder's NMT commands.
+            // 6. RPDOs out, and the stop ladder's NMT commands.
             control.apply_ladder(&decision.ladder, now);
             control.send_commands(now, &decision.commands, decision.sync_pulse);
             Self::flush(control, bus, handler)?;
