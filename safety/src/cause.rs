@@ -134,6 +134,23 @@ pub enum RecorderFault {
     WriteFailed,
 }
 
+/// What went wrong on the CAN bus in a cycle, as the loop saw it (the loop reports it; the
+/// supervisor trips on it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BusFault {
+    /// The CAN controller is bus-off, or the interface is down: nothing can be sent.
+    BusOff,
+    /// The CAN controller is error-passive: its frames may no longer reach the others.
+    ErrorPassive,
+    /// The transmit queue stayed full through the cycle's retries: a frame was not sent.
+    TxQueueFull,
+    /// The other side of the bus is gone (a shared-memory peer, a closed socket).
+    PeerGone,
+    /// Any other failure to send or receive.
+    Io,
+}
+
 /// Why the supervisor tripped, with the values that caused it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "cause")]
@@ -273,6 +290,11 @@ pub enum TripCause {
         /// The bound, N m.
         max_nm: f64,
     },
+    /// The CAN bus failed in this cycle: a command may not have reached the drives.
+    BusFault {
+        /// What failed.
+        fault: BusFault,
+    },
     /// The recorder could not write the trial (a full disk, a write error): nothing more would
     /// be recorded, so nothing more may move.
     RecorderFault {
@@ -346,6 +368,7 @@ impl TripCause {
             TripCause::RecorderFull => K::RecorderFull,
             TripCause::RecorderFault { .. } => K::RecorderFault,
             TripCause::PdoDuplicate { .. } => K::PdoDuplicate,
+            TripCause::BusFault { .. } => K::BusFault,
             TripCause::TorqueStep { axis, .. } => by_axis(axis, K::TorqueStepA, K::TorqueStepB),
             TripCause::DriveNotOperational { axis, .. } => {
                 by_axis(axis, K::DriveNotOperationalA, K::DriveNotOperationalB)
@@ -392,6 +415,7 @@ cause_kinds! {
     TorqueBOverLimit => "torque_b_over_limit", "|M_B| over its limit.";
     EstopPressed => "estop_pressed", "The e-stop input is pressed.";
     ForeignMaster => "foreign_master", "A frame on the controller's own COB-IDs it did not send.";
+    BusFault => "bus_fault", "The CAN bus failed (bus-off, error-passive, a frame not sent).";
     PdoDuplicate => "pdo_duplicate", "Conflicting TPDO copies, or copies in consecutive cycles.";
     OperatorStop => "operator_stop", "The operator's stop.";
     InvalidSetpointA => "invalid_setpoint_a", "A refused setpoint for axis A.";

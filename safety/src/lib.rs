@@ -16,7 +16,7 @@
 //!
 //! ```text
 //! let out = supervisor.cycle(&CycleInput { sample: &sample, proposed: &setpoint,
-//!     missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, recorder_fault,
+//!     missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, recorder_fault, bus_fault,
 //!     protocol_running });
 //! drive_a <- out.commands[0]; drive_b <- out.commands[1]   // Follow / QuickStop / Disable
 //! bus <- out.ladder              // NMT reset node of an unconfirmed drive, heartbeat silence
@@ -44,7 +44,9 @@ mod supervisor;
 #[cfg(test)]
 mod tests;
 
-pub use cause::{Axis, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip, TripCause};
+pub use cause::{
+    Axis, BusFault, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip, TripCause,
+};
 pub use filter::DriveCommand;
 pub use ladder::{CONFIRM_CYCLES, LadderActions, RESET_REPEAT_CYCLES, Rung, StopLadder};
 pub use limits::{Limits, LimitsError, ROM_MARGIN_DEG_DEFAULT, RomBounds, TORQUE_A_HARD_MAX_NM};

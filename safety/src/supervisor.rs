@@ -16,8 +16,8 @@ use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, NodeState, Sample, Set
 use thiserror::Error;
 
 use super::cause::{
-    Axis, CAUSE_KINDS, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip, TripCause,
-    VelocitySource,
+    Axis, BusFault, CAUSE_KINDS, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip,
+    TripCause, VelocitySource,
 };
 
 /// Cycles a drive may report operation enabled while commanded off before it trips
@@ -46,6 +46,8 @@ pub struct CycleInput<'a> {
     pub recorder_full: bool,
     /// The recorder reported that it cannot write any more.
     pub recorder_fault: Option<RecorderFault>,
+    /// The bus failed in this cycle (the worst fault the loop saw).
+    pub bus_fault: Option<BusFault>,
     /// A protocol is running (limits are frozen, the operator watchdog is armed).
     pub protocol_running: bool,
 }
@@ -133,6 +135,8 @@ struct Flags {
     recorder_full: bool,
     /// [`CycleInput::recorder_fault`].
     recorder_fault: Option<RecorderFault>,
+    /// [`CycleInput::bus_fault`].
+    bus_fault: Option<BusFault>,
     /// [`CycleInput::protocol_running`].
     protocol_running: bool,
     /// The last cycle's command of each drive was not to follow (quick stop or disable).
@@ -378,6 +382,9 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
     if flags.recorder_full {
         f.put(TripCause::RecorderFull);
     }
+    if let Some(fault) = flags.bus_fault {
+        f.put(TripCause::BusFault { fault });
+    }
     if let Some(fault) = flags.recorder_fault {
         f.put(TripCause::RecorderFault { fault });
     }
@@ -520,6 +527,7 @@ impl Supervisor {
             ui_alive_cycles_ago: input.ui_alive_cycles_ago,
             recorder_full: input.recorder_full,
             recorder_fault: input.recorder_fault,
+            bus_fault: input.bus_fault,
             protocol_running: input.protocol_running,
             commanded_off: self.flags.commanded_off,
         };

@@ -82,6 +82,7 @@ struct Flags {
     ui_alive_cycles_ago: Option<u32>,
     recorder_full: bool,
     recorder_fault: Option<RecorderFault>,
+    bus_fault: Option<BusFault>,
     protocol_running: bool,
 }
 
@@ -93,6 +94,7 @@ impl Default for Flags {
             ui_alive_cycles_ago: Some(0),
             recorder_full: false,
             recorder_fault: None,
+            bus_fault: None,
             protocol_running: false,
         }
     }
@@ -107,6 +109,7 @@ fn input<'a>(sample: &'a Sample, proposed: &'a Setpoint, f: Flags) -> CycleInput
         ui_alive_cycles_ago: f.ui_alive_cycles_ago,
         recorder_full: f.recorder_full,
         recorder_fault: f.recorder_fault,
+        bus_fault: f.bus_fault,
         protocol_running: f.protocol_running,
     }
 }
@@ -1456,7 +1459,7 @@ mod property {
             recorder_full in prop::bool::weighted(0.01),
             protocol_running in prop::bool::weighted(0.5),
         ) -> (Option<bool>, [Option<DriveStatus>; 2], [bool; 2], [Option<u16>; 2], Flags) {
-            (estop, status, heartbeat, emcy, Flags { missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, recorder_fault: None, protocol_running })
+            (estop, status, heartbeat, emcy, Flags { missed_cycles, operator_stop, ui_alive_cycles_ago, recorder_full, recorder_fault: None, bus_fault: None, protocol_running })
         }
     }
 
@@ -1502,6 +1505,7 @@ mod property {
             ui_alive_cycles_ago: Some(st.flags.ui_alive_cycles_ago.unwrap_or(0).min(10)),
             recorder_full: false,
             recorder_fault: None,
+            bus_fault: None,
             protocol_running: st.flags.protocol_running,
         };
         let fix = |sp: AxisSetpoint| {
@@ -1846,4 +1850,26 @@ fn a_conflicting_tpdo_copy_trips_in_its_cycle() {
     });
     assert_eq!(primary_kind(&out), Some(CauseKind::PdoDuplicate));
     assert!(no_follow(&out));
+}
+
+#[test]
+fn a_bus_fault_trips_in_its_cycle_and_clears_when_gone() {
+    let mut rig = Rig::armed();
+    for fault in [BusFault::BusOff, BusFault::TxQueueFull, BusFault::PeerGone] {
+        let out = rig.step_flags(Flags {
+            bus_fault: Some(fault),
+            ..Flags::default()
+        });
+        if out.new_trip.is_some() {
+            assert_eq!(primary_kind(&out), Some(CauseKind::BusFault));
+            assert!(no_follow(&out));
+        }
+        assert!(rig.sup.is_tripped());
+        assert!(
+            rig.sup.acknowledge(&rig.last).is_err(),
+            "{fault:?} still present"
+        );
+    }
+    rig.step_flags(Flags::default());
+    rig.sup.acknowledge(&rig.last).unwrap();
 }

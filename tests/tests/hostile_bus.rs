@@ -69,6 +69,37 @@ impl Seen {
     }
 }
 
+/// The interface to attack through can-utils' `cansend` (`TBM_TEST_HOSTILE_CANSEND`, set by the
+/// VM suite): every attack frame is then sent by a process of its own, as an intruder would.
+fn cansend_iface() -> Option<String> {
+    std::env::var("TBM_TEST_HOSTILE_CANSEND")
+        .ok()
+        .filter(|v| !v.is_empty())
+}
+
+/// `frame` in cansend's notation (`123#DEADBEEF`).
+fn cansend_arg(frame: &CanFrame) -> String {
+    let id = frame.std_id().expect("the attacks use standard ids");
+    let data: String = frame.payload().iter().map(|b| format!("{b:02X}")).collect();
+    format!("{id:03X}#{data}")
+}
+
+/// Send one attack frame: through `cansend` where the VM suite asks for it, else on the
+/// attacker's own endpoint.
+fn send_attack(hostile: &mut dyn Bus, frame: &CanFrame) {
+    match cansend_iface() {
+        Some(iface) => {
+            let status = std::process::Command::new("cansend")
+                .arg(&iface)
+                .arg(cansend_arg(frame))
+                .status()
+                .expect("cansend runs");
+            assert!(status.success(), "cansend {iface} {}", cansend_arg(frame));
+        }
+        None => hostile.send(frame).expect("the attack is sent"),
+    }
+}
+
 /// Builds the attack from what the attacker saw.
 type Attack<'a> = &'a dyn Fn(&Seen) -> Vec<CanFrame>;
 
@@ -101,7 +132,7 @@ fn strike(hostile: &mut dyn Bus, attack: Attack<'_>, timing: Timing) -> Vec<CanF
                 if sent > 0 && id == SYNC {
                     // Strike again at once: the copies race this SYNC's own answers.
                     for a in attack(&seen) {
-                        hostile.send(&a).expect("the attack is sent");
+                        send_attack(hostile, &a);
                         all.push(a);
                     }
                     sent += 1;
@@ -118,7 +149,7 @@ fn strike(hostile: &mut dyn Bus, attack: Attack<'_>, timing: Timing) -> Vec<CanF
                     if enabled_syncs >= syncs {
                         all = attack(&seen);
                         for a in &all {
-                            hostile.send(a).expect("the attack is sent");
+                            send_attack(hostile, a);
                         }
                         sent = 1;
                         if sent >= repeats {

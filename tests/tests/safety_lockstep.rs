@@ -378,7 +378,12 @@ fn killed_controller_makes_the_drives_quick_stop() {
         .args(["run", "--bus", &rig.bus, "--lockstep", "--out"])
         .arg(&trials)
         .args([file.as_str(), "--subject", "kill", "--rom-flexion-deg=-25"])
-        .stderr(std::process::Stdio::null())
+        // The bring-up may take longer than the default 10 s under emulation (the VM suite).
+        .arg(format!(
+            "--start-timeout-s={}",
+            system_tests::patience(std::time::Duration::from_secs(10)).as_secs_f64()
+        ))
+        .stderr(std::fs::File::create(rig.out.join("tbm.stderr")).unwrap())
         .spawn()
         .unwrap();
     let mut tbm = system_tests::KillOnDrop(tbm);
@@ -386,6 +391,10 @@ fn killed_controller_makes_the_drives_quick_stop() {
     let mut flexing = false;
     for _ in 0..400 * system_tests::slowdown() {
         std::thread::sleep(std::time::Duration::from_millis(25));
+        if let Ok(Some(status)) = tbm.0.try_wait() {
+            let stderr = std::fs::read_to_string(rig.out.join("tbm.stderr")).unwrap_or_default();
+            panic!("tbm ended before the flexion ({status}):\n{stderr}");
+        }
         let Some(dir) = std::fs::read_dir(&trials)
             .ok()
             .and_then(|mut d| d.next())

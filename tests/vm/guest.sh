@@ -57,6 +57,13 @@ mkdir -p /out/system
 step protocols_lockstep /t/deps/protocols_lockstep --test-threads=1
 step safety_lockstep /t/deps/safety_lockstep --test-threads=1
 step command_bounds /t/deps/command_bounds --test-threads=1
+# The hostile second client, now can-utils' cansend on vcan0 (a process per frame): NMT stop-all
+# and of one drive, a foreign RPDO and SYNC, a spoofed gauge TPDO, a burst of TPDO copies and a
+# full disk. The replay of every TPDO on 10 SYNCs in a row needs 7 frames per SYNC, more than a
+# process per frame keeps up with under emulation: it runs over virtual: only.
+export TBM_TEST_HOSTILE_CANSEND=vcan0
+step hostile_bus /t/deps/hostile_bus --test-threads=1 \
+  --skip tpdo_copies_on_consecutive_syncs_trip_as_duplicates
 
 if kill -INT "$CANDUMP" 2>/dev/null; then
   wait "$CANDUMP"

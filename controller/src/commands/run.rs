@@ -432,10 +432,30 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let (report, mut executor) = rt
         .join()
         .map_err(|_| anyhow::anyhow!("the real-time thread panicked"))?;
-    let report = report?;
     if let Some(p) = plant.embedded {
         let _ = p.stop();
     }
+    // A bus that failed for good ended the loop (after a second of sending the stop): the
+    // trials say how they ended, the exit status is theirs, or the bus error's without one.
+    let report = match report {
+        Ok(r) => r,
+        Err(e) => {
+            say(&format!("tbm: the loop ended: the bus failed: {e}"));
+            let trials = executor.wait_for_trials().to_vec();
+            if trials.is_empty() {
+                return Err(e.into());
+            }
+            let mut exit = ExitCode::Completed;
+            for (dir, outcome) in &trials {
+                say(&format!("tbm: trial {} — {outcome}", dir.display()));
+                exit = exit.worst(outcome.exit_code());
+            }
+            if exit == ExitCode::Completed {
+                return Err(e.into());
+            }
+            return Ok(exit);
+        }
+    };
     if paced {
         say(&format!(
             "tbm: {} cycles, {} incomplete, paced lock-step: {} cycles started a period or more late",

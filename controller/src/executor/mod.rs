@@ -390,6 +390,7 @@ impl CycleHandler for Executor {
             ui_alive_cycles_ago: self.ui_alive_cycles_ago(),
             recorder_full: std::mem::take(&mut self.recorder_full),
             recorder_fault: self.trial.as_ref().and_then(|t| t.recorder.fault()),
+            bus_fault: info.bus_fault,
             protocol_running,
         });
         self.warning = out.warning;

@@ -19,17 +19,18 @@ use std::{
 };
 
 use firmware_bridge::{
-    bus::{Bus, BusError, BusEvent},
+    bus::{Bus, BusError, BusErrorKind, BusEvent},
     canopen::nmt::NmtState,
     frame::CanFrame,
 };
 use protocols::Sample;
 
+use super::bus_watch::{BusWatch, GIVE_UP_AFTER_CYCLES};
 use super::{Clock, MonotonicClock, Pacer, Wake};
 use crate::bridge::SimValues;
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 use ipc::LoopTiming;
-use safety::LadderActions;
+use safety::{BusFault, LadderActions};
 
 /// Lock-step: how long a TPDO that was missing in the previous cycle is still waited for once
 /// everything else has arrived (a silent node must not cost the full guard every cycle; the
@@ -96,6 +97,9 @@ pub struct CycleInfo {
     pub heartbeat_age: [Option<Duration>; 4],
     /// The NMT state each node (same order) last announced in its heartbeat; `None`: unknown.
     pub nmt_state: [Option<NmtState>; 4],
+    /// The worst bus fault since the last decision (a failed send of the last cycle's commands,
+    /// this cycle's failed receives and error frames); `None`: the bus is healthy.
+    pub bus_fault: Option<BusFault>,
 }
 
 /// The cycle's decision: the safety supervisor and the protocol live behind this.
@@ -165,20 +169,81 @@ pub struct CycleLoop {
     pub timing: Timing,
 }
 
+/// How long a frame is retried within the cycle while the transmit queue is full.
+const TX_RETRY: Duration = Duration::from_millis(2);
+
+/// Send `frame`, retrying a full transmit queue for up to [`TX_RETRY`].
+fn send_retrying(bus: &mut dyn Bus, frame: &CanFrame) -> Result<(), BusError> {
+    let until = Instant::now() + TX_RETRY;
+    loop {
+        match bus.send(frame) {
+            Err(e) if e.kind == BusErrorKind::TxQueueFull && Instant::now() < until => {
+                std::thread::yield_now();
+            }
+            other => return other,
+        }
+    }
+}
+
+/// Receive, a failure noted in `watch` (and seen as nothing received).
+fn recv_watched(bus: &mut dyn Bus, timeout: Duration, watch: &mut BusWatch) -> Option<BusEvent> {
+    match bus.recv(timeout) {
+        Ok(event) => event,
+        Err(e) => {
+            watch.failed(e);
+            None
+        }
+    }
+}
+
 impl CycleLoop {
+    /// Send what the core has to send and pass on its events. A frame that cannot be sent is
+    /// noted in `watch` (the supervisor trips on it) and the rest are still tried.
     fn flush(
         control: &mut Control,
         bus: &mut dyn Bus,
         handler: &mut dyn CycleHandler,
-    ) -> Result<(), BusError> {
+        watch: &mut BusWatch,
+    ) {
         while let Some(f) = control.poll_transmit() {
-            bus.send(&f)?;
-            handler.on_frame(wall_now(), &f);
+            match send_retrying(bus, &f) {
+                Ok(()) => handler.on_frame(wall_now(), &f),
+                Err(e) => watch.failed(e),
+            }
         }
         while let Some(e) = control.poll_event() {
             handler.on_event(&e);
         }
-        Ok(())
+        if let Some(e) = watch.take_unlogged() {
+            tracing::error!("bus failure: {e}");
+        }
+    }
+
+    /// One frame or event from the bus, handed to the handler and the core.
+    fn take(
+        event: BusEvent,
+        t: Duration,
+        control: &mut Control,
+        handler: &mut dyn CycleHandler,
+        watch: &mut BusWatch,
+    ) -> bool {
+        match event {
+            BusEvent::Frame(f) => {
+                handler.on_frame(wall_now(), &f);
+                control.handle_frame(&f, t);
+                true
+            }
+            BusEvent::Error(kind, f) => {
+                handler.on_frame(wall_now(), &f);
+                watch.error_frame(kind);
+                control.handle_frame(&f, t);
+                true
+            }
+            BusEvent::Overflow { dropped } => {
+                tracing::warn!(dropped, "receive queue overflowed");
+                false
+            }
+        }
     }
 
     /// Run until `stop` is set or the handler is finished.
@@ -192,6 +257,8 @@ impl CycleLoop {
         let clock = MonotonicClock::new();
         let mut pacer = Pacer::new(self.period, clock.now());
         let mut report = LoopReport::default();
+        let mut watch = BusWatch::default();
+        let mut pending_fault: Option<BusFault> = None;
         let mut cycle: u64 = 0;
         let lockstep = self.timing.is_lockstep();
         let virtual_now = |k: u64| self.period * (k as u32);
@@ -200,7 +267,7 @@ impl CycleLoop {
         } else {
             clock.now()
         });
-        Self::flush(control, bus, handler)?;
+        Self::flush(control, bus, handler, &mut watch);
         while !stop.load(Ordering::Relaxed) && !handler.finished() {
             // 1. Wake at the deadline.
             let (now, missed, lateness) = match self.timing {
@@ -221,21 +288,15 @@ impl CycleLoop {
             // that it can never pass for this cycle's answer (a late or copied TPDO is counted,
             // not used). Bounded: a babbling bus cannot hold the SYNC back.
             for _ in 0..DRAIN_MAX_FRAMES {
-                match bus.recv(Duration::ZERO)? {
-                    Some(BusEvent::Frame(f)) | Some(BusEvent::Error(_, f)) => {
-                        handler.on_frame(wall_now(), &f);
-                        let t = if lockstep { now } else { clock.now() };
-                        control.handle_frame(&f, t);
-                    }
-                    Some(BusEvent::Overflow { dropped }) => {
-                        tracing::warn!(dropped, "receive queue overflowed");
-                    }
-                    None => break,
-                }
+                let Some(event) = recv_watched(bus, Duration::ZERO, &mut watch) else {
+                    break;
+                };
+                let t = if lockstep { now } else { clock.now() };
+                Self::take(event, t, control, handler, &mut watch);
             }
             // 3. SYNC out.
             control.begin_cycle(cycle, now);
-            Self::flush(control, bus, handler)?;
+            Self::flush(control, bus, handler, &mut watch);
             // 4. Collect the cycle's PDOs.
             // Lock-step: a node that stopped answering is not waited for in full every cycle
             // (the supervisor has tripped on its first missing cycle already), but the nodes
@@ -267,23 +328,23 @@ impl CycleLoop {
                 // Past the short wait, what is already queued is still taken (the late node's
                 // frame may be right behind the others'), but nothing more is waited for.
                 let left = end.saturating_duration_since(now_wall);
-                let event = bus.recv(left)?;
-                if left.is_zero() && event.is_none() {
+                let failures_before = watch.failures();
+                let event = recv_watched(bus, left, &mut watch);
+                if watch.failures() != failures_before {
+                    // The bus cannot be read: nothing more will arrive in this cycle.
                     break;
                 }
-                match event {
-                    Some(BusEvent::Frame(f)) | Some(BusEvent::Error(_, f)) => {
-                        handler.on_frame(wall_now(), &f);
-                        let t = if lockstep { now } else { clock.now() };
-                        control.handle_frame(&f, t);
-                        last_pdo = Some(Instant::now());
-                        // Answers (SDO segments, the next start-up step) go out at once.
-                        Self::flush(control, bus, handler)?;
+                let Some(event) = event else {
+                    if left.is_zero() {
+                        break;
                     }
-                    Some(BusEvent::Overflow { dropped }) => {
-                        tracing::warn!(dropped, "receive queue overflowed");
-                    }
-                    None => {}
+                    continue;
+                };
+                let t = if lockstep { now } else { clock.now() };
+                if Self::take(event, t, control, handler, &mut watch) {
+                    last_pdo = Some(Instant::now());
+                    // Answers (SDO segments, the next start-up step) go out at once.
+                    Self::flush(control, bus, handler, &mut watch);
                 }
             }
             let complete = control.cycle_complete();
@@ -304,15 +365,23 @@ impl CycleLoop {
                 sim_values: control.sim_values(),
                 heartbeat_age: control.heartbeat_ages(now),
                 nmt_state: control.nmt_states(),
+                bus_fault: pending_fault.or(watch.cycle_fault()),
             };
             let sample = control.close_cycle();
             let decision = handler.on_cycle(&sample, &info);
             // 6. RPDOs out, and the stop ladder's NMT commands.
             control.apply_ladder(&decision.ladder, now);
             control.send_commands(now, &decision.commands, decision.sync_pulse);
-            Self::flush(control, bus, handler)?;
+            Self::flush(control, bus, handler, &mut watch);
             handler.on_rpdos_sent(last_pdo.map(|t| t.elapsed()), &info);
+            // A failed send of this cycle's commands counts for the next cycle's decision.
+            pending_fault = watch.end_cycle();
             cycle += 1;
+            // A bus that stays broken ends the loop, after a second of trying to send the stop.
+            if let Some(e) = watch.gave_up() {
+                tracing::error!("the bus failed for {GIVE_UP_AFTER_CYCLES} cycles in a row: {e}");
+                return Err(e.clone());
+            }
         }
         report.cycles = cycle;
         if !lockstep {

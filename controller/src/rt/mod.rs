@@ -1,6 +1,7 @@
 //! Keeping time: absolute deadlines, overrun counting, and a real-time thread where the system
 //! permits. The cycle logic itself never reads a clock; it is handed `now`.
 
+pub mod bus_watch;
 mod clock;
 mod cycle_loop;
 mod pacer;
