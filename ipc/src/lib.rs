@@ -121,7 +121,11 @@ pub(crate) fn node(
     name: &str,
 ) -> Result<iceoryx2::prelude::Node<iceoryx2::prelude::ipc_threadsafe::Service>, IpcError> {
     use iceoryx2::prelude::*;
-    let config = firmware_bridge::bus::shm::ipc_config().map_err(|e| ipc_err("config", e))?;
+    // The root's refusal is already in the operator's words: kept as written.
+    let config = firmware_bridge::bus::shm::ipc_config().map_err(|e| IpcError {
+        what: "root",
+        detail: e.to_string(),
+    })?;
     firmware_bridge::bus::shm::cleanup_dead_nodes(&config);
     NodeBuilder::new()
         .name(&NodeName::new(name).map_err(|e| ipc_err("node name", e))?)

@@ -257,10 +257,20 @@ pub fn write_file(dir: &std::path::Path, name: &str, text: &str) -> String {
 /// Start `tbm bus gateway` for `bus` on a free loopback port; returns the process and the port.
 /// The gateway's log pipe is closed after its first line: it must go on serving regardless.
 pub fn spawn_gateway(root: &IpcRoot, bus: &str) -> Result<(KillOnDrop, u16), String> {
+    spawn_gateway_with(root, bus, &[])
+}
+
+/// [`spawn_gateway`] with further `tbm bus gateway` arguments.
+pub fn spawn_gateway_with(
+    root: &IpcRoot,
+    bus: &str,
+    args: &[&str],
+) -> Result<(KillOnDrop, u16), String> {
     use std::io::{BufRead, BufReader};
     let mut gw = root
         .command("tbm")?
         .args(["bus", "gateway", "--bus", bus, "--listen", "127.0.0.1:0"])
+        .args(args)
         .stderr(std::process::Stdio::piped())
         .spawn()
         .map_err(|e| e.to_string())?;

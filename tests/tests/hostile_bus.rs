@@ -555,9 +555,9 @@ fn first_gauge_after_each_sync(dir: &Path) -> Vec<Option<f64>> {
 }
 
 /// One burst of copies of every expected TPDO, sent mid-motion: the copies are counted
-/// (`pdo_copies` in events.jsonl) and never used. Every later row's gauge torque is the first
+/// (`pdo_copies` in events.jsonl) and never used. Every row's gauge torque is empty or the first
 /// gauge TPDO after its own SYNC in the bus log (before, 348 of 519 rows ran on the previous
-/// cycle's data), and the run completes untripped.
+/// cycle's data); the run completes, or trips on the conflict (`pdo_duplicate`).
 #[test]
 fn a_burst_of_tpdo_copies_never_passes_for_a_later_cycle() {
     let (r, dir, _) = attacked_run_with(
@@ -567,8 +567,15 @@ fn a_burst_of_tpdo_copies_never_passes_for_a_later_cycle() {
         Timing::Once(STRIKE_AFTER_SYNCS),
         &["--paced"],
     );
-    assert!(r.success, "{}", r.stderr);
-    assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
+    // Copies heard after their cycle closed are counted and the run goes on; copies that land
+    // in a later cycle's window (a slow sender: cansend in the VM suite) conflict with that
+    // cycle's own frames, whose fields are then left empty, and trip at once.
+    let outcome = &r.trials[0].1;
+    assert!(
+        outcome == "completed" || outcome.starts_with("tripped: {\"cause\":\"pdo_duplicate\""),
+        "{outcome}\n{}",
+        r.stderr
+    );
     let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
     assert!(events.contains("\"event\":\"pdo_copies\""), "{events}");
     let gauge = first_gauge_after_each_sync(&dir);
@@ -595,6 +602,10 @@ fn a_burst_of_tpdo_copies_never_passes_for_a_later_cycle() {
     );
     let mut compared = 0;
     for (k, (cycle, torque, _)) in rows.iter().enumerate() {
+        // An empty cell is allowed (a conflict, or missing); another SYNC's value never is.
+        if torque.is_nan() {
+            continue;
+        }
         if let Some(g) = gauge_of_row(k, shift) {
             assert!(
                 (torque - g).abs() < 0.006,

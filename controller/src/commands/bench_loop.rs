@@ -165,5 +165,28 @@ pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
         "  overruns {} ({} cycles missed), incomplete cycles {}",
         report.overruns, report.missed_cycles, report.incomplete_cycles
     );
+    // The standard tool at the same period and priority, after the loop (not beside it).
+    let priority = setup.fifo_priority.and_then(|p| u8::try_from(p).ok());
+    match super::cyclictest::run(report.cycles, priority) {
+        Ok(c) => {
+            println!(
+                "  cyclictest (rt-tests) p50 {:8.1} us  p99 {:8.1} us  max {:8.1} us   ({} wake-ups at 20 ms, {}, run after the loop)",
+                c.p50_us,
+                c.p99_us,
+                c.max_us,
+                c.samples,
+                match priority {
+                    Some(p) => format!("SCHED_FIFO {p}"),
+                    None => "normal scheduling".into(),
+                }
+            );
+            println!(
+                "  wake-up lateness tbm / cyclictest: p50 {:.2}  p99 {:.2}   (aim p99 at most 1.5)",
+                l50 / c.p50_us,
+                l99 / c.p99_us
+            );
+        }
+        Err(e) => println!("  no cyclictest reference: {e}"),
+    }
     Ok(())
 }

@@ -30,6 +30,13 @@ macro_rules! say {
 #[derive(Debug, Subcommand)]
 pub enum BusCommand {
     /// Serve a bus to socketcand clients (python-can `interface="socketcand"`), raw mode.
+    ///
+    /// Loopback only, and only to clients of this user: the owner of each connecting socket is
+    /// looked up in the kernel's socket table (/proc/net/tcp, tcp6), and any other user is sent
+    /// `< error connection refused ... >` and logged, unless named by --allow-uid. A client opens
+    /// the channel named after the bus: NAME for `virtual:NAME`, IFACE for `socketcan:IFACE`
+    /// (python-can: `channel="NAME"`).
+    #[command(verbatim_doc_comment)]
     Gateway {
         /// The bus to bridge (`virtual:NAME`, `socketcan:IFACE`).
         #[arg(long)]
@@ -43,6 +50,9 @@ pub enum BusCommand {
         /// Also let clients send onto a hardware bus (bypasses the controller's safety layers).
         #[arg(long, requires = "allow_hardware")]
         allow_hardware_send: bool,
+        /// Also serve the clients of this user (a uid; repeat for more).
+        #[arg(long = "allow-uid", value_name = "UID")]
+        allow_uids: Vec<u32>,
     },
     /// Print every frame of a bus as candump -l lines.
     Dump {
@@ -90,6 +100,7 @@ pub fn run(cmd: BusCommand) -> anyhow::Result<()> {
             listen,
             allow_hardware,
             allow_hardware_send,
+            allow_uids,
         } => {
             let gw = Gateway::bind(GatewayConfig {
                 bus_url: bus.clone(),
@@ -97,6 +108,7 @@ pub fn run(cmd: BusCommand) -> anyhow::Result<()> {
                 allow_hardware,
                 allow_hardware_send,
                 max_clients: 8,
+                allowed_uids: allow_uids,
             })?;
             let mode = if gw.is_listen_only() {
                 "listen-only"

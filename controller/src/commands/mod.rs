@@ -5,6 +5,7 @@ pub mod bench;
 mod bench_loop;
 mod bench_machine;
 pub mod bus;
+mod cyclictest;
 pub mod operator;
 pub mod run;
 mod signals;

@@ -15,6 +15,7 @@ use std::{
     time::{Duration, SystemTime, UNIX_EPOCH},
 };
 
+use super::peer;
 use super::protocol::{ClientMsg, MessageSplitter, format_frame, parse_client};
 use crate::bus::{self, AttachOptions, BusEvent, BusUrl};
 
@@ -31,6 +32,8 @@ pub struct GatewayConfig {
     pub allow_hardware_send: bool,
     /// Most clients at once.
     pub max_clients: usize,
+    /// Users besides the gateway's own whose clients are served (uids).
+    pub allowed_uids: Vec<u32>,
 }
 
 /// Why the gateway would not start.
@@ -108,6 +111,26 @@ impl Gateway {
         self.listen_only
     }
 
+    /// Whether the client at `peer` may be served: its socket must belong to this gateway's
+    /// user or to one of [`GatewayConfig::allowed_uids`]. The reason in words when not.
+    fn admit(&self, peer: SocketAddr) -> Result<(), String> {
+        let own = peer::own_uid();
+        let server = self
+            .listener
+            .local_addr()
+            .map_err(|e| format!("cannot tell who connected: {e}"))?;
+        match peer::peer_uid(peer, server) {
+            Ok(Some(uid)) if uid == own || self.cfg.allowed_uids.contains(&uid) => Ok(()),
+            Ok(Some(uid)) => Err(format!(
+                "connection refused: uid {uid} may not use this gateway (it serves uid {own}; see --allow-uid)"
+            )),
+            Ok(None) => {
+                Err("connection refused: the connecting socket is not listed by the kernel".into())
+            }
+            Err(e) => Err(format!("cannot tell who connected: {e}")),
+        }
+    }
+
     /// Serve clients until `stop` is set.
     pub fn serve(self, stop: Arc<AtomicBool>) -> std::io::Result<()> {
         self.listener.set_nonblocking(true)?;
@@ -121,6 +144,12 @@ impl Gateway {
         while !stop.load(Ordering::Relaxed) {
             match self.listener.accept() {
                 Ok((stream, peer)) => {
+                    if let Err(why) = self.admit(peer) {
+                        tracing::warn!(%peer, "gateway client refused: {why}");
+                        let mut s = stream;
+                        let _ = s.write_all(format!("< error {why} >").as_bytes());
+                        continue;
+                    }
                     if clients.load(Ordering::Relaxed) >= self.cfg.max_clients {
                         tracing::warn!(%peer, "gateway full, client refused");
                         let mut s = stream;
@@ -305,6 +334,7 @@ mod tests {
             allow_hardware: false,
             allow_hardware_send: false,
             max_clients: 4,
+            allowed_uids: Vec::new(),
         }
     }
 
