@@ -27,6 +27,15 @@ fn ipc_root() -> String {
         .into_owned()
 }
 
+/// Attach options for this process's endpoints in `root` (the children get theirs through
+/// their environment).
+fn in_root(root: &str) -> AttachOptions {
+    AttachOptions {
+        ipc_root: Some(root.into()),
+        ..Default::default()
+    }
+}
+
 /// Entry point of the child process; does nothing in a normal test run.
 #[test]
 fn child_role() {
@@ -90,10 +99,8 @@ fn spawn(
 /// Run a receiver child on `bus`, `send` from this process, and return the child's report.
 fn exchange(bus: &str, send: impl FnOnce(&mut ShmBus)) -> ExchangeReport {
     let root = ipc_root();
-    // SAFETY: set before this process attaches; the child gets it explicitly.
-    unsafe { std::env::set_var(IPC_ROOT_ENV, &root) };
     let (mut child, mut out) = spawn("receiver", bus, &root);
-    let mut tx = ShmBus::attach(bus, &AttachOptions::default()).unwrap();
+    let mut tx = ShmBus::attach(bus, &in_root(&root)).unwrap();
     send(&mut tx);
     let mut report = None;
     let mut line = String::new();
@@ -164,8 +171,6 @@ fn a_full_speed_flood_loses_no_frame_uncounted() {
 #[test]
 fn sigkilled_process_does_not_block_the_next() {
     let root = ipc_root();
-    // SAFETY: as above.
-    unsafe { std::env::set_var(IPC_ROOT_ENV, &root) };
     // Fill every endpoint slot but one with processes, kill them all with SIGKILL.
     let mut children = Vec::new();
     for _ in 0..3 {
@@ -177,8 +182,8 @@ fn sigkilled_process_does_not_block_the_next() {
     }
     // Repeatedly attaching must keep working: stale slots are reclaimed.
     for _ in 0..(firmware_bridge::bus::shm::MAX_ENDPOINTS + 2) {
-        let mut a = ShmBus::attach("it-kill", &AttachOptions::default()).unwrap();
-        let mut b = ShmBus::attach("it-kill", &AttachOptions::default()).unwrap();
+        let mut a = ShmBus::attach("it-kill", &in_root(&root)).unwrap();
+        let mut b = ShmBus::attach("it-kill", &in_root(&root)).unwrap();
         let f = firmware_bridge::frame::CanFrame::std(0x123, &[1]).unwrap();
         a.send(&f).unwrap();
         assert_eq!(
@@ -186,7 +191,8 @@ fn sigkilled_process_does_not_block_the_next() {
             Some(BusEvent::Frame(f))
         );
     }
-    let config = firmware_bridge::bus::shm::ipc_config().unwrap();
+    let config =
+        firmware_bridge::bus::shm::ipc_config_at(Some(std::path::Path::new(&root))).unwrap();
     assert_eq!(
         firmware_bridge::bus::shm::cleanup_dead_nodes(&config),
         0,

@@ -48,12 +48,17 @@ fn tbm_sim_on_a_virtual_bus() {
     let root = std::env::temp_dir().join(format!("tbm-sim-bin-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&root).unwrap();
-    // SAFETY: this test binary has this one test; no other thread reads the environment yet.
-    unsafe { std::env::set_var("TBM_IPC_ROOT", &root) };
     let sock = root.join("control.sock");
     let name = format!("sim{}", std::process::id() % 100_000);
     let url = format!("virtual:{name}");
-    let mut master = bus::open(&url, &AttachOptions::default()).expect("attach");
+    let mut master = bus::open(
+        &url,
+        &AttachOptions {
+            ipc_root: Some(root.clone()),
+            ..Default::default()
+        },
+    )
+    .expect("attach");
     let exe = env!("CARGO_BIN_EXE_tbm-sim");
     let child = Command::new(exe)
         .args(["run", "--bus", &url, "--lockstep", "--cycles", "40"])

@@ -119,10 +119,17 @@ pub fn start_plant(root: &IpcRoot, bus: &str, args: &[&str]) -> Result<KillOnDro
     let stderr = sim.stderr.take().ok_or("tbm-sim stderr not piped")?;
     let sim = KillOnDrop(sim);
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    // The plant's log is kept beside the test's folders (`plant.stderr`), for the VM suite's
+    // post-mortems.
+    let mut keep = std::fs::File::create(root.path().join("plant.stderr")).ok();
     std::thread::spawn(move || {
+        use std::io::Write;
         let mut ready = Some(ready_tx);
         for line in BufReader::new(stderr).lines() {
             let Ok(line) = line else { break };
+            if let Some(f) = &mut keep {
+                let _ = writeln!(f, "{line}");
+            }
             if line.contains("plant on the bus")
                 && let Some(tx) = ready.take()
             {

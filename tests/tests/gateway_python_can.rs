@@ -24,9 +24,14 @@ fn python_can_client_talks_to_a_virtual_bus_through_the_gateway() {
     }
     let root = IpcRoot::new("gw-py");
     let (_gw, port) = spawn_gateway(&root, "virtual:gwpy").unwrap();
-    // SAFETY: set before this process attaches to the bus; no other thread reads it yet.
-    unsafe { std::env::set_var("TBM_IPC_ROOT", root.path()) };
-    let mut node = ShmBus::attach("gwpy", &AttachOptions::default()).unwrap();
+    let mut node = ShmBus::attach(
+        "gwpy",
+        &AttachOptions {
+            ipc_root: Some(root.path().to_path_buf()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/interop/python_can_gateway.py");
     let py = Command::new("python3")
         .args([script, "127.0.0.1", &port.to_string(), "gwpy"])

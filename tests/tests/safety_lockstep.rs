@@ -411,9 +411,14 @@ fn killed_controller_makes_the_drives_quick_stop() {
     }
     assert!(flexing, "the flexion never started");
     // Watch the bus from here (the plant's own log is buffered in a process we kill later).
-    // SAFETY: only this test sets the variable, before it attaches; children get theirs explicitly.
-    unsafe { std::env::set_var("TBM_IPC_ROOT", rig.root.path()) };
-    let mut watch = firmware_bridge::bus::open(&rig.bus, &Default::default()).unwrap();
+    let mut watch = firmware_bridge::bus::open(
+        &rig.bus,
+        &firmware_bridge::bus::AttachOptions {
+            ipc_root: Some(rig.root.path().to_path_buf()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     tbm.0.kill().unwrap(); // SIGKILL
     tbm.0.wait().unwrap();
     // Plant time runs on the wall clock 200 ms after the last SYNC; the consumer time is 300 ms.

@@ -29,7 +29,8 @@ use firmware_bridge::log::LogWriter;
 use crate::nodes::SimMachine;
 use control::{ControlRequest, answer};
 
-/// Most ticks a late real-time runner steps at once to catch up; the rest are skipped.
+/// Most ticks a late runner (real time, or lock-step without SYNC) steps at once to catch up;
+/// the rest are skipped.
 pub const MAX_CATCH_UP_TICKS: u32 = 5;
 /// Lock-step: without a SYNC for this long (wall time), plant time runs on with the wall clock.
 pub const DEFAULT_LOCKSTEP_IDLE: Duration = Duration::from_secs(5);
@@ -172,6 +173,7 @@ impl<'a> Runner<'a> {
         self.flush(now)?;
         let mut last_sync = Instant::now();
         let mut free_since: Option<Instant> = None;
+        let mut warned_behind = false;
         while !self.done(stop) {
             self.serve_control(now);
             self.flush(now)?;
@@ -215,11 +217,27 @@ impl<'a> Runner<'a> {
                     );
                     Instant::now()
                 });
-                while mark.elapsed() >= period {
+                // Within the catch-up limit: where a period of physics costs more than a period
+                // of wall time (a slow or emulated machine), plant time falls behind rather than
+                // the plant stop serving the bus.
+                let mut steps = 0;
+                while mark.elapsed() >= period && steps < MAX_CATCH_UP_TICKS {
                     *mark += period;
                     now += period;
                     self.machine.advance(period, now);
                     self.machine.handle_timeout(now);
+                    steps += 1;
+                }
+                if mark.elapsed() >= period {
+                    let behind = mark.elapsed();
+                    *mark = Instant::now();
+                    if !warned_behind {
+                        warned_behind = true;
+                        tracing::warn!(
+                            behind_s = behind.as_secs_f64(),
+                            "plant time falls behind the wall clock (physics slower than real time)"
+                        );
+                    }
                 }
                 self.flush(now)?;
             }
