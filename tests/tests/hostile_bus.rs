@@ -614,7 +614,12 @@ fn a_burst_of_tpdo_copies_never_passes_for_a_later_cycle() {
             compared += 1;
         }
     }
-    assert!(compared > 400, "{compared} rows compared");
+    // Every row up to the attack at least (a run tripped on the conflict ends soon after it).
+    assert!(
+        compared >= STRIKE_AFTER_SYNCS,
+        "{compared} rows compared of {}",
+        rows.len()
+    );
 }
 
 /// A second sender answers every SYNC with its own gauge TPDO (torque A = -77.77 N m), racing
