@@ -282,8 +282,7 @@ impl Control {
     /// flight (so that, in lock-step, SDO traffic never races the SYNCs). Before the nodes are
     /// operational, never: the loop's guard time decides.
     pub fn cycle_complete(&self) -> bool {
-        let sdo_idle = !self.drives.iter().any(DriveLink::sdo_in_flight)
-            && !self.others.iter().any(|(_, l)| l.sdo_in_flight());
+        let sdo_idle = self.sdo_idle();
         match self.connection {
             // PDOs flow only after the NMT start: a cycle that began before it waits for none.
             Connection::Ready if self.awaiting_pdos => self.assembler.complete() && sdo_idle,
@@ -300,14 +299,17 @@ impl Control {
     pub fn cycle_settled(&self) -> bool {
         match self.connection {
             Connection::Ready if self.awaiting_pdos => {
-                self.cycle_complete() || {
-                    let sdo_idle = !self.drives.iter().any(DriveLink::sdo_in_flight)
-                        && !self.others.iter().any(|(_, l)| l.sdo_in_flight());
-                    sdo_idle && self.assembler.arrived_all_of(self.answered_last)
-                }
+                self.cycle_complete()
+                    || (self.sdo_idle() && self.assembler.arrived_all_of(self.answered_last))
             }
             _ => self.cycle_complete(),
         }
+    }
+
+    /// No SDO access of any node is in flight.
+    fn sdo_idle(&self) -> bool {
+        !self.drives.iter().any(DriveLink::sdo_in_flight)
+            && !self.others.iter().any(|(_, l)| l.sdo_in_flight())
     }
 
     /// Why the cycle is not complete (for the log when a collect window closes early).
