@@ -1,9 +1,13 @@
 //! From a recorded trial to one eq. (2) fit and its figures per branch.
 //!
-//! The whole angle and torque series are smoothed first (sect. 2.3.3: first-order Savitzky-Golay,
-//! 51 / 21 samples; each finite run separately, [`savgol::smooth_finite_runs`]), then cut into
-//! branches ([`split_branches`]) and fitted ([`fit_branch_with`]). Every branch gets either a fit or
-//! a reason, never a silent zero.
+//! The trial is cut into branches first ([`split_branches`]); then each branch's angle and torque
+//! are smoothed **on their own** (sect. 2.3.3: first-order Savitzky-Golay, 51 / 21 samples, with the
+//! filter polynomial's own fit at the branch's first and last half window; every finite run
+//! separately, [`savgol::smooth_finite_runs`]) and fitted ([`fit_branch_with`]). A filter window
+//! never reaches across a flexion/extension reversal: smoothing the whole series rounds the
+//! triangle wave of the angle at each reversal and shifts the ends of every branch by degrees
+//! (issue 15: extension fits on the `C` bound, `k_TP+15` 2.8x the truth). Every branch gets either
+//! a fit or a reason, never a silent zero.
 //!
 //! The torque is the machine torque `M_A` (`torque_a_nm`, [`analyze`], labelled
 //! [`TorqueSource::MachineA`]) unless the caller has `M_L4/5` from the inverse statics of eq. (1),
@@ -60,6 +64,26 @@ impl Default for AnalysisOptions {
     }
 }
 
+/// How the samples were smoothed before the fit; reported with every trial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Smoothing {
+    /// Savitzky-Golay window of the angle, samples.
+    pub angle_window: usize,
+    /// Savitzky-Golay window of the torque, samples.
+    pub torque_window: usize,
+}
+
+impl std::fmt::Display for Smoothing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "first-order Savitzky-Golay, angle {} / torque {} samples, each branch on its own \
+             (no window crosses a reversal; the filter's own line at the branch ends)",
+            self.angle_window, self.torque_window
+        )
+    }
+}
+
 /// Why a branch has no fit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BranchFailure {
@@ -110,6 +134,8 @@ pub struct TrialAnalysis {
     pub angle: AngleSource,
     /// The torque used.
     pub torque: TorqueSource,
+    /// The smoothing applied before the fit.
+    pub smoothing: Smoothing,
     /// Every branch in time order.
     pub branches: Vec<BranchAnalysis>,
 }
@@ -141,10 +167,11 @@ pub fn analyze_torque(
         AngleSource::Lumbar => &samples.lumbar_deg,
         AngleSource::MachineA => &samples.angle_a_deg,
     };
-    let phi = savgol::smooth_finite_runs(raw_angle, options.angle_window);
-    let torque = savgol::smooth_finite_runs(torque_nm, options.torque_window);
-    let n = phi.len().min(torque.len());
-    let branches = split_branches(&samples.cycle, &samples.phase)
+    let n = raw_angle.len().min(torque_nm.len());
+    let branches = split_branches(&samples.cycle, &samples.phase);
+    let phi = smooth_by_branch(&raw_angle[..n], &branches, options.angle_window);
+    let torque = smooth_by_branch(&torque_nm[..n], &branches, options.torque_window);
+    let branches = branches
         .into_iter()
         .map(|branch| {
             let rows = branch.rows.start.min(n)..branch.rows.end.min(n);
@@ -171,8 +198,23 @@ pub fn analyze_torque(
     TrialAnalysis {
         angle,
         torque: source,
+        smoothing: Smoothing {
+            angle_window: options.angle_window,
+            torque_window: options.torque_window,
+        },
         branches,
     }
+}
+
+/// `x` smoothed with `window` inside each branch on its own ([`savgol::smooth_finite_runs`] on the
+/// branch's rows); NaN outside every branch. The filter never reaches across a branch boundary.
+pub fn smooth_by_branch(x: &[f64], branches: &[Branch], window: usize) -> Vec<f64> {
+    let mut y = vec![f64::NAN; x.len()];
+    for b in branches {
+        let rows = b.rows.start.min(x.len())..b.rows.end.min(x.len());
+        y[rows.clone()].copy_from_slice(&savgol::smooth_finite_runs(&x[rows], window));
+    }
+    y
 }
 
 #[cfg(test)]

@@ -10,9 +10,8 @@ use std::sync::Once;
 
 use crate::{
     branches::BranchKind,
-    characteristic::{AnalysisOptions, AngleSource, TorqueSource, TrialAnalysis},
+    characteristic::{AnalysisOptions, AngleSource, TorqueSource, TrialAnalysis, smooth_by_branch},
     report::{angle_label, kind_word},
-    savgol,
     trial::Samples,
 };
 use plotters::coord::Shift;
@@ -290,6 +289,7 @@ pub fn write_trial(
         AngleSource::Lumbar => &samples.lumbar_deg,
         AngleSource::MachineA => &samples.angle_a_deg,
     };
+    let branches: Vec<_> = analysis.branches.iter().map(|b| b.branch.clone()).collect();
     let data = PlotData {
         title: format!("{name}: {}", angle_label(analysis.angle)),
         angle_axis: match analysis.angle {
@@ -303,8 +303,8 @@ pub fn write_trial(
         t_s: &samples.t_s,
         phi_raw,
         torque_raw: torque_nm,
-        phi: savgol::smooth_finite_runs(phi_raw, options.angle_window),
-        torque: savgol::smooth_finite_runs(torque_nm, options.torque_window),
+        phi: smooth_by_branch(phi_raw, &branches, options.angle_window),
+        torque: smooth_by_branch(torque_nm, &branches, options.torque_window),
         analysis,
     };
     let safe: String = name

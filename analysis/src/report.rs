@@ -169,6 +169,8 @@ pub struct TrialReport {
     pub torque: &'static str,
     /// What the angle is ([`angle_label`]).
     pub angle: &'static str,
+    /// How angle and torque were smoothed before the fit.
+    pub smoothing: String,
     /// Samples read.
     pub samples: usize,
     /// Remarks on the input: torn last line, missing values, no branches.
@@ -393,6 +395,7 @@ pub fn trial_report(input: &TrialInput<'_>) -> TrialReport {
         subject: input.subject.to_string(),
         torque: torque_label(input.analysis.torque),
         angle: angle_label(input.analysis.angle),
+        smoothing: input.analysis.smoothing.to_string(),
         samples: s.len(),
         notes,
         branches: input.analysis.branches.iter().map(BranchRow::of).collect(),
@@ -571,6 +574,7 @@ pub fn render_text(report: &Report) -> String {
         );
         let _ = writeln!(o, "  torque: {}", t.torque);
         let _ = writeln!(o, "  angle:  {}", t.angle);
+        let _ = writeln!(o, "  smoothing: {}", t.smoothing);
         for n in &t.notes {
             let _ = writeln!(o, "  note: {n}");
         }

@@ -16,10 +16,11 @@
 //! It also prints the time per fit of both (Octave's measured with tic/toc inside Octave, so its
 //! start-up is excluded); timing is printed, never asserted.
 
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+
 use std::time::Instant;
+
+use common::{OctaveRun, fit_with_octave, octave_ready};
 
 use analysis::eq2::Eq2Params;
 use analysis::fit::{BranchRanges, FitOptions, Starts, first_run_bounds, fit_branch_with};
@@ -143,36 +144,6 @@ fn cases() -> Vec<Case> {
     v
 }
 
-fn octave_ready() -> bool {
-    let ok = Command::new("octave-cli")
-        .args([
-            "-q",
-            "--no-gui",
-            "--norc",
-            "--eval",
-            "pkg load optim; exit(!exist('lsqcurvefit'))",
-        ])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(
-        ok || std::env::var_os("TBM_REQUIRE_OCTAVE").is_none(),
-        "octave-cli with the optim package is required here (TBM_REQUIRE_OCTAVE is set) but not usable"
-    );
-    ok
-}
-
-fn script() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/eq2_lsqcurvefit.m")
-}
-
-struct OctaveFit {
-    p: [f64; 5],
-    sum_sq: f64,
-    converged: bool,
-    second_run: bool,
-}
-
 fn bounds_of(phi: &[f64], m: &[f64]) -> analysis::lm::Bounds<5> {
     let line = Line::fit(phi, m).unwrap();
     let min_max = |v: &[f64]| {
@@ -208,47 +179,10 @@ fn our_fit_matches_octave_lsqcurvefit() {
         .iter()
         .map(|c| branch(&c.p, c.phi_deg.0, c.phi_deg.1, N, c.noise_nm, &mut noise))
         .collect();
-    let dir = std::env::temp_dir().join(format!("tbm-octave-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let (input, output) = (dir.join("in.csv"), dir.join("out.csv"));
-    let mut text = String::new();
-    for (id, (phi, m)) in data.iter().enumerate() {
-        for (x, y) in phi.iter().zip(m) {
-            let _ = writeln!(text, "{id},{x:e},{y:e}");
-        }
-    }
-    std::fs::write(&input, text).unwrap();
-    let run = Command::new("octave-cli")
-        .args(["-q", "--no-gui", "--norc"])
-        .arg(script())
-        .arg(&input)
-        .arg(&output)
-        .args(["0", &OCTAVE_REPS.to_string()])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "octave failed:\n{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let out = std::fs::read_to_string(&output).unwrap();
-    let _ = std::fs::remove_dir_all(&dir);
-    let mut octave = Vec::new();
-    let mut octave_s_per_fit = f64::NAN;
-    for line in out.lines() {
-        let f: Vec<f64> = line.split(',').map(|v| v.trim().parse().unwrap()).collect();
-        if f[0] < 0.0 {
-            octave_s_per_fit = f[1];
-        } else {
-            octave.push(OctaveFit {
-                p: [f[1], f[2], f[3], f[4], f[5]],
-                sum_sq: f[6],
-                converged: f[7] > 0.0,
-                second_run: f[8] > 0.0,
-            });
-        }
-    }
-    assert_eq!(octave.len(), cases.len());
+    let OctaveRun {
+        fits: octave,
+        s_per_fit: octave_s_per_fit,
+    } = fit_with_octave("crosscheck", &data, 0, OCTAVE_REPS);
 
     let mut failures = Vec::new();
     let (mut same, mut second_runs) = (0, 0);

@@ -78,9 +78,8 @@ fn a_synthetic_trial_is_fitted_branch_by_branch() {
             BranchKind::Flexion => FLEX,
             BranchKind::Extension => EXT,
         };
-        // Smoothing the turning points of the triangle wave distorts the ends of each branch, so
-        // compare the curves away from the ends.
-        for phi in [-25.0, -15.0, -5.0] {
+        // Each branch is smoothed on its own, so the curve holds up to the reversals.
+        for phi in [-35.0, -25.0, -15.0, -5.0, 5.0] {
             assert!(
                 (fit.eval(phi) - truth.eval(phi)).abs() < 0.25,
                 "{phi}: {b:?}"

@@ -1,0 +1,106 @@
+//! Running GNU Octave's `lsqcurvefit` (optim package) on branches: the independent reference of the
+//! analysis tests. The script is `analysis/octave/eq2_lsqcurvefit.m` (sect. 2.4.1's procedure).
+//! Each test crate that includes it uses part of it.
+#![allow(dead_code)]
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// One branch as Octave fitted it.
+#[derive(Debug, Clone)]
+pub struct OctaveFit {
+    /// `C, phi_TP, nu, k_TP, M_TP`.
+    pub p: [f64; 5],
+    /// Summed squared residual, N² m².
+    pub sum_sq: f64,
+    /// `lsqcurvefit`'s exit flag was positive.
+    pub converged: bool,
+    /// The widened second run was made.
+    pub second_run: bool,
+}
+
+/// Octave's fits and its time per fit of the timing branch (start-up excluded).
+pub struct OctaveRun {
+    /// One fit per input branch, in order.
+    pub fits: Vec<OctaveFit>,
+    /// Seconds per fit of the timing branch.
+    pub s_per_fit: f64,
+}
+
+/// Whether `octave-cli` with `lsqcurvefit` is usable; with `TBM_REQUIRE_OCTAVE` set (CI) a missing
+/// Octave fails the test instead.
+pub fn octave_ready() -> bool {
+    let ok = Command::new("octave-cli")
+        .args([
+            "-q",
+            "--no-gui",
+            "--norc",
+            "--eval",
+            "pkg load optim; exit(!exist('lsqcurvefit'))",
+        ])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok || std::env::var_os("TBM_REQUIRE_OCTAVE").is_none(),
+        "octave-cli with the optim package is required here (TBM_REQUIRE_OCTAVE is set) but not usable"
+    );
+    ok
+}
+
+fn script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/eq2_lsqcurvefit.m")
+}
+
+/// Fits every `(phi_deg, torque_nm)` branch with Octave; branch `timing` is also fitted `reps`
+/// times for the time per fit. `tag` names the scratch folder.
+pub fn fit_with_octave(
+    tag: &str,
+    branches: &[(Vec<f64>, Vec<f64>)],
+    timing: usize,
+    reps: usize,
+) -> OctaveRun {
+    let dir = std::env::temp_dir().join(format!("tbm-octave-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (input, output) = (dir.join("in.csv"), dir.join("out.csv"));
+    let mut text = String::new();
+    for (id, (phi, m)) in branches.iter().enumerate() {
+        for (x, y) in phi.iter().zip(m) {
+            let _ = writeln!(text, "{id},{x:e},{y:e}");
+        }
+    }
+    std::fs::write(&input, text).unwrap();
+    let run = Command::new("octave-cli")
+        .args(["-q", "--no-gui", "--norc"])
+        .arg(script())
+        .arg(&input)
+        .arg(&output)
+        .args([timing.to_string(), reps.to_string()])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "octave failed:\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let out = std::fs::read_to_string(&output).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut fits = Vec::new();
+    let mut s_per_fit = f64::NAN;
+    for line in out.lines() {
+        let f: Vec<f64> = line.split(',').map(|v| v.trim().parse().unwrap()).collect();
+        if f[0] < 0.0 {
+            s_per_fit = f[1];
+        } else {
+            fits.push(OctaveFit {
+                p: [f[1], f[2], f[3], f[4], f[5]],
+                sum_sq: f[6],
+                converged: f[7] > 0.0,
+                second_run: f[8] > 0.0,
+            });
+        }
+    }
+    assert_eq!(fits.len(), branches.len(), "one Octave fit per branch");
+    OctaveRun { fits, s_per_fit }
+}
