@@ -15,10 +15,12 @@
 //! with [`TorqueSource::JointL45`]). The angle is the lumbar angle when the
 //! trial has one, else the machine angle `phi_A` ([`AngleSource`]).
 
-use super::branches::{Branch, split_branches};
+use super::branches::{Branch, BranchKind, split_branches};
 use super::figures::Figures;
 use super::fit::{Eq2Fit, FitError, FitOptions, fit_branch_with};
 use super::savgol::{self, ANGLE_WINDOW, TORQUE_WINDOW};
+use super::stats::quantiles::median;
+use super::trial::Phase;
 use super::trial::Samples;
 
 /// Which angle the characteristic is plotted against.
@@ -97,10 +99,67 @@ pub enum BranchFailure {
         /// Row of the first one.
         first_row: usize,
     },
+    /// The branch is not a whole half-cycle: something ended it early.
+    #[error("cut short by {0}")]
+    CutShort(CutShort),
+    /// The branch covers less than [`MIN_SPAN_SHARE`] of the trial's reference span.
+    #[error(
+        "covers {span_deg:.1} deg of axis A, less than {:.0} % of the {reference_deg:.1} deg of the trial's whole branches",
+        MIN_SPAN_SHARE * 100.0
+    )]
+    TooShort {
+        /// The branch's span of the machine angle `phi_A`, deg.
+        span_deg: f64,
+        /// The median span of the trial's branches of the same kind that were not cut short, deg.
+        reference_deg: f64,
+    },
     /// The fit failed.
     #[error("fit: {0}")]
     Fit(FitError),
 }
+
+impl BranchFailure {
+    /// Whether the branch was left out on purpose (cut short or too short) rather than failing:
+    /// the report calls it *rejected*.
+    pub fn is_rejection(&self) -> bool {
+        matches!(self, Self::CutShort(_) | Self::TooShort { .. })
+    }
+}
+
+/// What ended a branch early.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum CutShort {
+    /// The safety supervisor tripped inside the branch or on the sample after it.
+    #[error("a trip (safety tripped at row {row})")]
+    Trip {
+        /// First tripped row.
+        row: usize,
+    },
+    /// The protocol stopped (operator stop) before the branch reached its reversal.
+    #[error("a stop (phase stop from row {row})")]
+    Stop {
+        /// First row after the branch.
+        row: usize,
+    },
+    /// The protocol paused (warning or operator pause) inside the branch.
+    #[error("a pause (phase hold from row {row})")]
+    Pause {
+        /// First row after the branch.
+        row: usize,
+    },
+    /// The record ends inside the branch (the controller died, or the file is torn).
+    #[error("the end of the record (the controller died or the file is torn)")]
+    EndOfRecord,
+}
+
+/// Least share of the trial's reference span a branch must cover (of the machine angle `phi_A`,
+/// whichever angle is fitted): a reversal forced early by a warning, or a branch whose start
+/// or end is missing, is not the protocol's characteristic.
+pub const MIN_SPAN_SHARE: f64 = 0.9;
+
+/// Least share of the peak torque that counts as loaded when a torque ramp is cut into its rise
+/// and release (the settling before and the rest after carry no characteristic).
+pub const RAMP_LOADED_SHARE: f64 = 0.02;
 
 /// A fitted branch and its figures.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,6 +168,10 @@ pub struct BranchFit {
     pub fit: Eq2Fit,
     /// Its figures (sect. 3.1.2).
     pub figures: Figures,
+    /// `R` on the raw (unsmoothed) samples of the branch: the median absolute residual of the
+    /// fitted curve, N m ([`Eq2Fit::residual_median_nm`] is on the smoothed data that were fitted,
+    /// as sect. 2.4.1).
+    pub residual_median_raw_nm: f64,
 }
 
 /// One branch and what became of it.
@@ -168,27 +231,73 @@ pub fn analyze_torque(
         AngleSource::MachineA => &samples.angle_a_deg,
     };
     let n = raw_angle.len().min(torque_nm.len());
-    let branches = split_branches(&samples.cycle, &samples.phase);
+    let mut branches = split_branches(&samples.cycle[..n.min(samples.cycle.len())], &samples.phase);
+    branches.extend(ramp_branches(&samples.phase, &torque_nm[..n]));
+    branches.sort_by_key(|b| b.rows.start);
     let phi = smooth_by_branch(&raw_angle[..n], &branches, options.angle_window);
     let torque = smooth_by_branch(&torque_nm[..n], &branches, options.torque_window);
+    let cuts: Vec<Option<CutShort>> = branches.iter().map(|b| cut_short(samples, b, n)).collect();
+    let span_a = |b: &Branch| {
+        let (lo, hi) = samples.angle_a_deg[b.rows.clone()]
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(*v), hi.max(*v))
+            });
+        hi - lo
+    };
+    let reference_deg = |kind| {
+        let spans: Vec<f64> = branches
+            .iter()
+            .zip(&cuts)
+            .filter(|(b, cut)| b.kind == kind && cut.is_none())
+            .map(|(b, _)| span_a(b))
+            .filter(|v| v.is_finite())
+            .collect();
+        median(&spans)
+    };
+    let reference = [
+        reference_deg(BranchKind::Flexion),
+        reference_deg(BranchKind::Extension),
+    ];
     let branches = branches
         .into_iter()
-        .map(|branch| {
+        .zip(cuts)
+        .map(|(branch, cut)| {
             let rows = branch.rows.start.min(n)..branch.rows.end.min(n);
             let bad: Vec<usize> = rows
                 .clone()
                 .filter(|&i| !phi[i].is_finite() || !torque[i].is_finite())
                 .collect();
-            let outcome = if let Some(&first_row) = bad.first() {
+            let span_deg = span_a(&branch);
+            let reference_deg = reference[(branch.kind == BranchKind::Extension) as usize];
+            let outcome = if let Some(cut) = cut {
+                Err(BranchFailure::CutShort(cut))
+            } else if let Some(reference_deg) =
+                reference_deg.filter(|r| span_deg < MIN_SPAN_SHARE * r)
+            {
+                Err(BranchFailure::TooShort {
+                    span_deg,
+                    reference_deg,
+                })
+            } else if let Some(&first_row) = bad.first() {
                 Err(BranchFailure::MissingSamples {
                     count: bad.len(),
                     first_row,
                 })
             } else {
-                fit_branch_with(&phi[rows.clone()], &torque[rows], &options.fit)
-                    .map(|fit| BranchFit {
-                        figures: fit.figures(),
-                        fit,
+                fit_branch_with(&phi[rows.clone()], &torque[rows.clone()], &options.fit)
+                    .map(|fit| {
+                        let abs_raw: Vec<f64> = rows
+                            .clone()
+                            .filter(|&i| raw_angle[i].is_finite() && torque_nm[i].is_finite())
+                            .map(|i| (fit.eval(raw_angle[i]) - torque_nm[i]).abs())
+                            .collect();
+                        BranchFit {
+                            figures: fit.figures(),
+                            residual_median_raw_nm: median(&abs_raw).unwrap_or(f64::NAN),
+                            fit,
+                        }
                     })
                     .map_err(BranchFailure::Fit)
             };
@@ -204,6 +313,87 @@ pub fn analyze_torque(
         },
         branches,
     }
+}
+
+/// What ended `branch` early, if anything: a trip in it or on the sample after it, a record that
+/// ends inside it, and for the half-cycles of a cyclic protocol the phase that follows (a flexion
+/// must reverse into the extension of its cycle; a hold is a pause; a flexion followed by a stop
+/// was stopped). An extension followed by a stop is the protocol's normal end; one stopped early
+/// is caught by its span ([`MIN_SPAN_SHARE`]).
+fn cut_short(samples: &Samples, branch: &Branch, n: usize) -> Option<CutShort> {
+    let end = branch.rows.end.min(n);
+    let tripped = (branch.rows.start..(end + 1).min(n))
+        .find(|&i| samples.safety.get(i).map(String::as_str) == Some(TRIPPED));
+    if let Some(row) = tripped {
+        return Some(CutShort::Trip { row });
+    }
+    if end >= n {
+        return Some(CutShort::EndOfRecord);
+    }
+    let (next_phase, next_cycle) = (samples.phase[end], samples.cycle[end]);
+    match (branch.kind, next_phase) {
+        (_, Phase::Hold) if samples.phase[branch.rows.start] != Phase::Ramp => {
+            Some(CutShort::Pause { row: end })
+        }
+        (BranchKind::Flexion, Phase::Stop) if samples.phase[branch.rows.start] != Phase::Ramp => {
+            Some(CutShort::Stop { row: end })
+        }
+        (BranchKind::Flexion, Phase::Extension) if next_cycle == branch.cycle => None,
+        (BranchKind::Flexion, Phase::Flexion) => Some(CutShort::Pause { row: end }),
+        _ => None,
+    }
+}
+
+/// The `safety` word of a tripped sample (`samples.csv`).
+const TRIPPED: &str = "tripped";
+
+/// The branches of the torque ramps of a trial (phase `ramp`, sect. 2.5.12): in each maximal run
+/// of ramp samples, the rise from the first loaded sample (|M| at least [`RAMP_LOADED_SHARE`] of
+/// the run's peak) to the peak is a flexion branch, and the release from the peak to the last
+/// loaded sample an extension branch, both of cycle 1. A release of fewer than two samples is
+/// left out.
+pub fn ramp_branches(phase: &[Phase], torque_nm: &[f64]) -> Vec<Branch> {
+    let n = phase.len().min(torque_nm.len());
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < n {
+        if phase[i] != Phase::Ramp {
+            i += 1;
+            continue;
+        }
+        let mut j = i;
+        while j < n && phase[j] == Phase::Ramp {
+            j += 1;
+        }
+        let run = i..j;
+        i = j;
+        let Some((peak, peak_nm)) = run
+            .clone()
+            .filter(|&k| torque_nm[k].is_finite())
+            .map(|k| (k, torque_nm[k].abs()))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            continue;
+        };
+        let loaded = |k: &usize| torque_nm[*k].abs() >= RAMP_LOADED_SHARE * peak_nm;
+        let Some(first) = run.clone().find(loaded) else {
+            continue;
+        };
+        let last = run.clone().rev().find(loaded).unwrap_or(peak);
+        out.push(Branch {
+            cycle: 1,
+            kind: BranchKind::Flexion,
+            rows: first..peak + 1,
+        });
+        if last > peak + 1 {
+            out.push(Branch {
+                cycle: 1,
+                kind: BranchKind::Extension,
+                rows: peak + 1..last + 1,
+            });
+        }
+    }
+    out
 }
 
 /// `x` smoothed with `window` inside each branch on its own ([`savgol::smooth_finite_runs`] on the

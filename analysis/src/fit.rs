@@ -20,7 +20,8 @@ use super::lm::{self, Bounds, LeastSquares, LmOptions, LmStop};
 use super::regression::{Line, RegressionError};
 use super::stats::quantiles::median;
 
-/// Convergence tolerance on parameter and summed-residual changes (sect. 2.4.1).
+/// Convergence tolerance on the relative reduction of the summed squared residuals and on the
+/// relative parameter step (`TolFun`, `TolX`, sect. 2.4.1).
 pub const TOLERANCE: f64 = 1e-10;
 /// Relative distance to a bound under which the bound counts as touched (sect. 2.4.1).
 pub const TOUCH_RELATIVE: f64 = 1e-3;
@@ -166,8 +167,11 @@ pub struct Eq2Fit {
     /// Which start won: 0 is the paper's initial guess, `1..` the extra starts of
     /// [`Starts::PaperAndGrid`].
     pub start: usize,
-    /// The final run met the convergence criterion (always true in an `Ok` of [`fit_branch`]).
+    /// The final run met a convergence criterion; `false` only when it stopped on the iteration
+    /// cap ([`MAX_ITERATIONS`]), which is reported, not rejected.
     pub converged: bool,
+    /// Why the final run stopped.
+    pub stop: LmStop,
     /// The regression line of step 1.
     pub regression: Line,
     /// Bounds of the final run, paper order.
@@ -449,7 +453,10 @@ fn step_gap_searched(
 /// Fit eq. (2) to one branch (angles in deg, torques in N m) as sect. 2.4.1, from the paper's
 /// initial guess and the extra starts of [`Starts::PaperAndGrid`].
 ///
-/// `Ok` means converged; acceptance (`R < 0.6 N m`) is in [`Eq2Fit::accepted`]. Never panics.
+/// `Ok` means converged, or stopped on the iteration cap with finite parameters
+/// ([`Eq2Fit::converged`] says which); acceptance (`R < 0.6 N m`) is in [`Eq2Fit::accepted`].
+/// `Err(NoConvergence)` is a run that could not decrease its residuals at a non-stationary point.
+/// Never panics.
 pub fn fit_branch(phi_deg: &[f64], torque_nm: &[f64]) -> Result<Eq2Fit, FitError> {
     fit_branch_with(phi_deg, torque_nm, &FitOptions::default())
 }
@@ -510,8 +517,10 @@ pub fn fit_branch_with(
 
     let problem = Eq2Problem { phi_deg, torque_nm };
     let lm_options = LmOptions {
-        tol: TOLERANCE,
+        ftol: TOLERANCE,
+        xtol: TOLERANCE,
         max_iterations: MAX_ITERATIONS,
+        ..LmOptions::default()
     };
     let b1 = first_run_bounds(line.a0, &ranges);
     check_bounds(&b1)?;
@@ -520,8 +529,10 @@ pub fn fit_branch_with(
     let mut best = (0, two_runs(&problem, paper_start, &b1, &b2, &lm_options));
     // Screen the extra starts cheaply; follow only the most promising through both runs.
     let screen = LmOptions {
-        tol: SCREEN_TOLERANCE,
+        ftol: SCREEN_TOLERANCE,
+        xtol: SCREEN_TOLERANCE,
         max_iterations: SCREEN_ITERATIONS,
+        ..LmOptions::default()
     };
     let screened = extra_starts
         .iter()
@@ -564,13 +575,14 @@ pub fn fit_branch_with(
         iterations,
         start,
         converged: run.stop.converged(),
+        stop: run.stop,
         regression: line,
         bounds,
         n_samples: n,
         phi_min_deg: phi_min,
         phi_max_deg: phi_max,
     };
-    if fit.converged {
+    if fit.converged || run.stop == LmStop::MaxIterations {
         Ok(fit)
     } else {
         Err(FitError::NoConvergence {

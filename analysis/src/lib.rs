@@ -2,8 +2,9 @@
 //! figures, the statistics that compare them, and the plots (sect. 2.4, eq. 1 and 2, fig. 4).
 //!
 //! Words: a *trial* is one recorded folder ([`trial`]); a *branch* is the flexion or extension
-//! half of one cycle ([`branches`]); the *characteristic* is eq. (2) fitted to a branch ([`fit`])
-//! after Savitzky-Golay smoothing ([`savgol`]); *figures* are the stiffness values derived from a fit
+//! half of one cycle ([`branches`]), or the rise or release of a torque ramp; the *characteristic*
+//! is eq. (2) fitted to a branch ([`fit`]) after Savitzky-Golay smoothing of that branch alone
+//! ([`savgol`]); a branch cut short or too short is rejected with its reason ([`characteristic`]); *figures* are the stiffness values derived from a fit
 //! ([`figures`]); [`stats`] compares figures over branches, subjects and groups.
 //! [`characteristic::analyze`] runs the chain on a trial, [`summary::summarize`] makes the
 //! median-and-quartiles table of a subject, [`report`] is what `tbm analyze` prints (table, CSV,

@@ -5,10 +5,17 @@
 //! the free parameters (Cholesky), the trial point is projected onto the box, and the step is kept
 //! when the sum of squared residuals drops (Nielsen's λ update, Marquardt's scaling `D = diag(JᵀJ)`). Iterates are always feasible.
 //!
-//! Stop when, in an accepted step, every parameter changed by less than `tol * max(|p_i|, 1)` and the
-//! summed squared residuals by less than `tol * max(S, 1)` (the paper's criterion, sect. 2.4.1, with
-//! `tol = 1e-10`), when the projected gradient vanishes exactly, or when no step decreases the
-//! residuals any more at a stationary point ([`LmStop::Stationary`]).
+//! Stopping, as `lsqcurvefit` and MINPACK do, on whichever comes first ([`LmStop`]):
+//! - an accepted step reduced the summed squared residuals `S` by less than `ftol * S` (Octave's
+//!   `TolFun`; the paper sets 1e-10, sect. 2.4.1);
+//! - an accepted step moved every parameter by less than `xtol * max(|p_i|, 1)` (`TolX`, 1e-10);
+//! - first-order optimality: the residuals are orthogonal to every free Jacobian column to within
+//!   the cosine `gtol` (MINPACK's `gtol`);
+//! - the projected gradient vanishes exactly, or no step decreases `S` any more at a stationary
+//!   point ([`LmStop::Stationary`]).
+//!
+//! Requiring the step *and* the reduction to be small at once (the rule before issue 15) let a
+//! run crawl along a flat valley for its whole budget where Octave stops after about 100 iterations.
 
 // Index loops read like the linear algebra they implement.
 #![allow(clippy::needless_range_loop)]
@@ -46,8 +53,12 @@ impl<const N: usize> Bounds<N> {
 /// Solver settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LmOptions {
-    /// Change tolerance for parameters and summed squared residuals (relative above 1, absolute below).
-    pub tol: f64,
+    /// Relative reduction of `S` in an accepted step under which the run has converged (`TolFun`).
+    pub ftol: f64,
+    /// Relative parameter step (to `max(|p_i|, 1)`) under which the run has converged (`TolX`).
+    pub xtol: f64,
+    /// Largest cosine between the residuals and a free Jacobian column accepted as optimal.
+    pub gtol: f64,
     /// Maximum number of iterations (Jacobian evaluations).
     pub max_iterations: usize,
 }
@@ -55,7 +66,9 @@ pub struct LmOptions {
 impl Default for LmOptions {
     fn default() -> Self {
         Self {
-            tol: 1e-10,
+            ftol: 1e-10,
+            xtol: 1e-10,
+            gtol: STATIONARY_COSINE,
             max_iterations: 2000,
         }
     }
@@ -64,8 +77,13 @@ impl Default for LmOptions {
 /// Why the solver stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LmStop {
-    /// Parameters and summed squared residuals changed by less than the tolerance in the last step.
-    SmallChange,
+    /// The last accepted step reduced `S` by less than `ftol` relative.
+    SmallReduction,
+    /// The last accepted step moved every parameter by less than `xtol` relative.
+    SmallStep,
+    /// First-order optimality: every free Jacobian column is orthogonal to the residuals to within
+    /// `gtol`.
+    Optimal,
     /// The projected gradient is exactly zero (an exact fit or a vertex of the box).
     ZeroGradient,
     /// No step decreases the residuals any more and the residuals are orthogonal to every free
@@ -85,7 +103,11 @@ impl LmStop {
     pub fn converged(self) -> bool {
         matches!(
             self,
-            LmStop::SmallChange | LmStop::ZeroGradient | LmStop::Stationary
+            LmStop::SmallReduction
+                | LmStop::SmallStep
+                | LmStop::Optimal
+                | LmStop::ZeroGradient
+                | LmStop::Stationary
         )
     }
 }
@@ -225,8 +247,8 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
                 stop,
             };
         };
-        let small_params = (0..N).all(|i| h[i].abs() < options.tol * p[i].abs().max(1.0));
-        let small_sum = (s - s_trial).abs() < options.tol * s.max(1.0);
+        let small_step = (0..N).all(|i| h[i].abs() < options.xtol * p[i].abs().max(1.0));
+        let small_reduction = (s - s_trial).abs() < options.ftol * s;
         p = trial;
         s = s_trial;
         problem.residuals_and_jacobian(&p, &mut r, &mut jac);
@@ -241,12 +263,21 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
         }
         (a, g) = normal_equations(&jac, &r);
         update_scale(&mut scale, &a);
-        if small_params && small_sum {
+        let stop = if small_reduction {
+            Some(LmStop::SmallReduction)
+        } else if small_step {
+            Some(LmStop::SmallStep)
+        } else if max_cosine(&a, &g, s, &free_set(&p, &g, bounds)) < options.gtol {
+            Some(LmStop::Optimal)
+        } else {
+            None
+        };
+        if let Some(stop) = stop {
             return LmReport {
                 params: p,
                 sum_sq: s,
                 iterations,
-                stop: LmStop::SmallChange,
+                stop,
             };
         }
     }

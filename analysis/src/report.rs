@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::branches::BranchKind;
 use super::characteristic::{AngleSource, BranchAnalysis, TorqueSource, TrialAnalysis};
-use super::fit::{ACCEPT_R_NM, FitError};
+use super::fit::{ACCEPT_R_NM, FitError, Param, Side, TOUCH_RELATIVE};
 use super::stats::mann_whitney::mann_whitney_u;
 use super::stats::quantiles::{Quartiles, median};
 use super::stats::{PMethod, StatsError, TestResult};
@@ -38,11 +38,58 @@ pub fn angle_label(a: AngleSource) -> &'static str {
     }
 }
 
+/// Name of an eq. (2) parameter as the paper writes it.
+pub fn param_name(p: Param) -> &'static str {
+    match p {
+        Param::C => "C",
+        Param::PhiTp => "phi_TP",
+        Param::Nu => "nu",
+        Param::KTp => "k_TP",
+        Param::MTp => "M_TP",
+    }
+}
+
+fn side_word(s: Side) -> &'static str {
+    match s {
+        Side::Lower => "lower",
+        Side::Upper => "upper",
+    }
+}
+
 /// Word for a branch kind (as in `samples.csv`).
 pub fn kind_word(k: BranchKind) -> &'static str {
     match k {
         BranchKind::Flexion => "flexion",
         BranchKind::Extension => "extension",
+    }
+}
+
+/// What became of a branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BranchStatus {
+    /// Fitted, and `R < 0.6 N m` (sect. 2.4.1).
+    Accepted,
+    /// Left out: fitted with `R` too large, cut short, or too short.
+    Rejected,
+    /// No fit: missing samples or a fit that failed.
+    Failed,
+}
+
+impl BranchStatus {
+    /// The word in the table, the CSV and the JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Accepted => "accepted",
+            Self::Rejected => "rejected",
+            Self::Failed => "failed",
+        }
+    }
+}
+
+impl std::fmt::Display for BranchStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
     }
 }
 
@@ -57,10 +104,13 @@ pub struct BranchRow {
     pub first_row: usize,
     /// Samples in the branch.
     pub n_samples: usize,
-    /// `accepted` (R < 0.6 N m), `rejected` (fitted, R too large) or `failed` (no fit).
-    pub status: &'static str,
+    /// Accepted, rejected (R too large, cut short, too short) or failed (no fit).
+    pub status: BranchStatus,
     /// Why the branch is not accepted.
     pub reason: Option<String>,
+    /// What else a reader must know of an accepted fit: bounds touched by the paper's 0.001 rule,
+    /// a stop on the iteration cap.
+    pub remark: Option<String>,
     /// `C`, N m deg^-nu.
     pub c: Option<f64>,
     /// `phi_TP`, deg.
@@ -71,8 +121,10 @@ pub struct BranchRow {
     pub k_tp: Option<f64>,
     /// `M_TP`, N m.
     pub m_tp_nm: Option<f64>,
-    /// `R`, median absolute residual, N m.
+    /// `R`, median absolute residual on the smoothed data that were fitted (sect. 2.4.1), N m.
     pub r_nm: Option<f64>,
+    /// The median absolute residual on the raw samples, N m.
+    pub r_raw_nm: Option<f64>,
     /// Summed squared residuals, N² m².
     pub sum_sq_nm2: Option<f64>,
     /// Whether the widened second run was made.
@@ -99,14 +151,16 @@ impl BranchRow {
             branch: kind_word(b.branch.kind),
             first_row: b.branch.rows.start,
             n_samples: b.branch.rows.len(),
-            status: "failed",
+            status: BranchStatus::Failed,
             reason: None,
+            remark: None,
             c: None,
             phi_tp_deg: None,
             nu: None,
             k_tp: None,
             m_tp_nm: None,
             r_nm: None,
+            r_raw_nm: None,
             sum_sq_nm2: None,
             second_run: None,
             k_lin: None,
@@ -119,6 +173,9 @@ impl BranchRow {
         match &b.outcome {
             Err(e) => {
                 row.reason = Some(e.to_string());
+                if e.is_rejection() {
+                    row.status = BranchStatus::Rejected;
+                }
                 // An unconverged fit keeps its last residual for the reader; not its parameters.
                 if let super::characteristic::BranchFailure::Fit(FitError::NoConvergence {
                     fit,
@@ -130,7 +187,30 @@ impl BranchRow {
             }
             Ok(f) => {
                 let fit = &f.fit;
-                row.status = if fit.accepted { "accepted" } else { "rejected" };
+                row.status = if fit.accepted {
+                    BranchStatus::Accepted
+                } else {
+                    BranchStatus::Rejected
+                };
+                let mut remarks = Vec::new();
+                if !fit.touched.is_empty() {
+                    let touched: Vec<String> = fit
+                        .touched
+                        .iter()
+                        .map(|t| format!("{} {}", param_name(t.param), side_word(t.side)))
+                        .collect();
+                    remarks.push(format!(
+                        "on its bound (within {TOUCH_RELATIVE} of the interval, sect. 2.4.1): {}",
+                        touched.join(", ")
+                    ));
+                }
+                if !fit.converged {
+                    remarks.push(format!(
+                        "stopped on the iteration cap ({} iterations) before a convergence criterion",
+                        fit.iterations
+                    ));
+                }
+                row.remark = (!remarks.is_empty()).then(|| remarks.join("; "));
                 if !fit.accepted {
                     row.reason = Some(format!(
                         "R = {:.3} N m is not below {ACCEPT_R_NM} N m",
@@ -143,6 +223,7 @@ impl BranchRow {
                 row.k_tp = Some(fit.k_tp);
                 row.m_tp_nm = Some(fit.m_tp_nm);
                 row.r_nm = Some(fit.residual_median_nm);
+                row.r_raw_nm = Some(f.residual_median_raw_nm);
                 row.sum_sq_nm2 = Some(fit.sum_sq_nm2);
                 row.second_run = Some(fit.second_run);
                 let g = &f.figures;
@@ -621,7 +702,7 @@ pub fn render_text(report: &Report) -> String {
                 num(b.k_m0, 7, 4),
                 num(b.phi_m0_deg, 8, 2),
             );
-            if let Some(r) = &b.reason {
+            for r in b.reason.iter().chain(&b.remark) {
                 let _ = writeln!(o, "        {:<9} cycle {}: {r}", b.branch, b.cycle);
             }
         }
@@ -699,12 +780,14 @@ pub fn branches_csv(report: &Report) -> String {
         "n_samples",
         "status",
         "reason",
+        "remark",
         "c",
         "phi_tp_deg",
         "nu",
         "k_tp",
         "m_tp_nm",
         "r_nm",
+        "r_raw_nm",
         "sum_sq_nm2",
         "second_run",
         "k_lin",
@@ -732,12 +815,14 @@ pub fn branches_csv(report: &Report) -> String {
                 b.n_samples.to_string(),
                 b.status.to_string(),
                 b.reason.clone().unwrap_or_default(),
+                b.remark.clone().unwrap_or_default(),
                 f(b.c),
                 f(b.phi_tp_deg),
                 f(b.nu),
                 f(b.k_tp),
                 f(b.m_tp_nm),
                 f(b.r_nm),
+                f(b.r_raw_nm),
                 f(b.sum_sq_nm2),
                 b.second_run.map_or(String::new(), |v| v.to_string()),
                 f(b.k_lin),

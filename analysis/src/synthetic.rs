@@ -62,7 +62,7 @@ pub fn branch(
 /// A cyclic trial as `samples.csv` text: 1 s idle, then `cycles` flexion branches (`flex`, angle
 /// rising from `lo_deg` to `hi_deg`) each followed by an extension branch (`ext`, falling back), at
 /// 50 Hz with `samples_per_branch` samples each, torque noise `noise_nm`. The angle is given as the
-/// lumbar angle and, shifted by -40 deg, as `phi_A`.
+/// lumbar angle and, shifted by -40 deg, as `phi_A`; 1 s of the stop phase ends it.
 pub fn cyclic_trial_csv(
     cycles: u32,
     flex: &Eq2Params,
@@ -111,6 +111,10 @@ pub fn cyclic_trial_csv(
             push(c, "extension", *x, *y, &mut out);
         }
     }
+    // The protocol's end: the stop phase at rest (a record ending inside a branch is cut short).
+    for _ in 0..50 {
+        push(cycles, "stop", lo_deg, ext.eval(lo_deg), &mut out);
+    }
     out
 }
 
@@ -147,7 +151,7 @@ mod tests {
         };
         let text = cyclic_trial_csv(3, &p, &p, (-30.0, 0.0), 100, 0.1, 1);
         let s = super::super::trial::read_samples(text.as_bytes()).unwrap();
-        assert_eq!(s.len(), 50 + 3 * 200);
+        assert_eq!(s.len(), 50 + 3 * 200 + 50);
         let b = super::super::branches::split_branches(&s.cycle, &s.phase);
         assert_eq!(b.len(), 6);
     }

@@ -103,10 +103,18 @@ fn a_recorded_cyclic_trial_is_analysed_through_the_cli() {
         .iter()
         .filter(|b| b["status"] == "accepted")
         .count();
-    assert!(
-        accepted >= 3,
-        "the simulated spine fits eq. (2): {branches:?}"
+    assert_eq!(
+        accepted,
+        branches.len(),
+        "the simulated spine fits eq. (2) on every branch: {branches:?}"
     );
+    for b in branches {
+        assert!(
+            !b["remark"].as_str().unwrap_or("").contains("iteration cap"),
+            "every simulated branch converges: {b}"
+        );
+        assert!(b["r_raw_nm"].as_f64().unwrap() < 0.6, "{b}");
+    }
     assert_eq!(j["subjects"][0]["subject"], "s07");
     for q in j["subjects"][0]["quantities"].as_array().unwrap() {
         let paired = &q["paired"];
@@ -186,10 +194,13 @@ fn a_recorded_cyclic_trial_is_analysed_through_the_cli() {
     assert!(b["c"].is_null(), "no silent zero: {b}");
     let b = &t[2]["branches"][0];
     assert_eq!(
-        b["status"], "failed",
-        "a 20-row branch is shorter than the filter: {b}"
+        b["status"], "rejected",
+        "a 20-row file ends inside its branch: {b}"
     );
-    assert!(b["reason"].is_string());
+    assert!(
+        b["reason"].as_str().unwrap().contains("end of the record"),
+        "{b}"
+    );
     assert!(t[3]["branches"].as_array().unwrap().is_empty());
     assert!(
         notes(3).contains("no flexion or extension branches"),
@@ -353,4 +364,25 @@ fn markers_aligned_by_the_sync_pulse_give_the_joint_torque_by_eq_1() {
         stderr.contains("no rising edge of the sync pulse"),
         "{stderr}"
     );
+}
+
+#[test]
+fn a_torque_ramp_trial_yields_its_flexion_branch_and_its_return() {
+    let rig = Rig::start("analyze-ramp", &[]).unwrap();
+    // No protocol file: the paper's torque ramp (sect. 2.5.12).
+    let r = rig.run_tbm(&["--subject", "s08"]).unwrap();
+    assert!(r.success, "tbm run failed:\n{}", r.stderr);
+    let trial = r.trials[0].0.clone();
+    let j = json_of(&analyze(&rig.root, &[trial.as_os_str(), "--json".as_ref()]));
+    let branches = j["trials"][0]["branches"].as_array().unwrap();
+    let kinds: Vec<(&str, &str)> = branches
+        .iter()
+        .map(|b| (b["branch"].as_str().unwrap(), b["status"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        kinds,
+        [("flexion", "accepted"), ("extension", "accepted")],
+        "{branches:?}"
+    );
+    assert!(branches[0]["k_tp_plus5"].as_f64().unwrap() > 0.0);
 }

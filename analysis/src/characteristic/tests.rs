@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::branches::BranchKind;
+use crate::characteristic::CutShort;
 use crate::eq2::Eq2Params;
 use crate::summary::{Quantity, summarize};
 use crate::trial::read_samples;
@@ -61,6 +62,9 @@ fn trial_csv(cycles: u32, nan_at: Option<usize>) -> String {
             let phi = 5.0 - 0.2 * i as f64;
             push(c, "extension", phi, EXT.eval(phi) + noise(), &mut out);
         }
+    }
+    for _ in 0..25 {
+        push(cycles, "stop", -35.0, EXT.eval(-35.0), &mut out);
     }
     out
 }
@@ -156,14 +160,172 @@ fn a_torn_trial_and_short_or_empty_trials_never_panic() {
         &AnalysisOptions::default(),
     );
     assert_eq!(a.branches.len(), 1);
-    assert!(matches!(
+    assert_eq!(
         a.branches[0].outcome,
-        Err(BranchFailure::MissingSamples { .. })
-    ));
+        Err(BranchFailure::CutShort(CutShort::EndOfRecord))
+    );
     let (counts, table) = summarize(&a.branches);
     assert_eq!(counts.flexion_accepted, 0);
     assert!(table.iter().all(|s| s.flexion.is_none()));
 
     let a = analyze(&Samples::default(), &AnalysisOptions::default());
     assert!(a.branches.is_empty());
+}
+
+/// Rows of `trial_csv` text, header first, with `edit(row, fields)` applied to each data row.
+fn edited(text: &str, mut edit: impl FnMut(usize, &mut Vec<String>)) -> String {
+    let mut lines = text.lines();
+    let mut out = format!("{}\n", lines.next().unwrap());
+    for (row, line) in lines.enumerate() {
+        let mut f: Vec<String> = line.split(',').map(String::from).collect();
+        edit(row, &mut f);
+        out.push_str(&f.join(","));
+        out.push('\n');
+    }
+    out
+}
+
+#[test]
+fn branches_cut_short_or_too_short_are_rejected_with_their_reason() {
+    // Rows: 50 idle, then per cycle 200 flexion and 200 extension, then 25 stop.
+    let flex = |c: usize| 50 + 400 * (c - 1);
+    let ext = |c: usize| flex(c) + 200;
+    let text = edited(&trial_csv(4, None), |row, f| {
+        // Cycle 1's extension paused for 20 samples in its middle.
+        if (ext(1) + 90..ext(1) + 110).contains(&row) {
+            f[2] = "hold".into();
+        }
+        // A trip in cycle 3's flexion.
+        if row == flex(3) + 120 {
+            f[9] = "tripped".into();
+        }
+    });
+    let a = analyze(
+        &read_samples(text.as_bytes()).unwrap(),
+        &AnalysisOptions::default(),
+    );
+    let outcome = |cycle: u32, kind: BranchKind, nth: usize| {
+        a.branches
+            .iter()
+            .filter(|b| b.branch.cycle == cycle && b.branch.kind == kind)
+            .nth(nth)
+            .map(|b| b.outcome.clone())
+            .unwrap()
+    };
+    assert_eq!(
+        outcome(1, BranchKind::Extension, 0),
+        Err(BranchFailure::CutShort(CutShort::Pause {
+            row: ext(1) + 90
+        }))
+    );
+    assert!(matches!(
+        outcome(1, BranchKind::Extension, 1),
+        Err(BranchFailure::TooShort { span_deg, reference_deg })
+            if (span_deg - 17.8).abs() < 0.01 && (reference_deg - 39.8).abs() < 0.01
+    ));
+    assert_eq!(
+        outcome(3, BranchKind::Flexion, 0),
+        Err(BranchFailure::CutShort(CutShort::Trip {
+            row: flex(3) + 120
+        }))
+    );
+    for (cycle, kind) in [
+        (1, BranchKind::Flexion),
+        (2, BranchKind::Flexion),
+        (2, BranchKind::Extension),
+        (3, BranchKind::Extension),
+        (4, BranchKind::Flexion),
+        // The last extension, followed by the protocol's stop phase, is whole.
+        (4, BranchKind::Extension),
+    ] {
+        assert!(outcome(cycle, kind, 0).is_ok(), "{cycle} {kind:?}");
+    }
+
+    // An operator stop in cycle 2's flexion: the record goes on in the stop phase.
+    let text = edited(&trial_csv(2, None), |row, f| {
+        if row >= flex(2) + 100 {
+            f[2] = "stop".into();
+        }
+    });
+    let a = analyze(
+        &read_samples(text.as_bytes()).unwrap(),
+        &AnalysisOptions::default(),
+    );
+    assert_eq!(a.branches.len(), 3);
+    assert_eq!(
+        a.branches[2].outcome,
+        Err(BranchFailure::CutShort(CutShort::Stop {
+            row: flex(2) + 100
+        }))
+    );
+    let row = crate::report::BranchRow::of(&a.branches[2]);
+    assert_eq!(
+        row.reason.as_deref(),
+        Some("cut short by a stop (phase stop from row 550)")
+    );
+}
+
+#[test]
+fn a_torque_ramp_yields_its_rise_and_release() {
+    // 1 s settle at 0 N m, a rise to 20 N m at 2 N m/s, a release at 4 N m/s, then the stop phase.
+    let mut text = String::from(
+        "t_s,cycle,phase,torque_a_nm,torque_b_nm,angle_a_deg,angle_b_deg,angle_s_deg,lumbar_deg,safety\n",
+    );
+    let mut row = 0usize;
+    let mut push = |phase: &str, m: f64, text: &mut String| {
+        // The characteristic's inverse on the flexion branch, stepped by bisection.
+        let (mut lo, mut hi) = (-60.0f64, 30.0f64);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if FLEX.eval(mid) < m {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        text.push_str(&format!(
+            "{:.2},0,{phase},{m:.4},0.0,{:.4},0,0,{lo:.4},armed\n",
+            row as f64 * 0.02,
+            lo - 40.0
+        ));
+        row += 1;
+    };
+    let rest = 0.0;
+    for _ in 0..50 {
+        push("ramp", rest, &mut text);
+    }
+    for i in 0..500 {
+        push("ramp", rest + 0.04 * i as f64, &mut text);
+    }
+    for i in 0..250 {
+        push("ramp", rest + 20.0 - 0.08 * i as f64, &mut text);
+    }
+    for _ in 0..25 {
+        push("stop", rest, &mut text);
+    }
+    let a = analyze(
+        &read_samples(text.as_bytes()).unwrap(),
+        &AnalysisOptions::default(),
+    );
+    let kinds: Vec<(u32, BranchKind)> = a
+        .branches
+        .iter()
+        .map(|b| (b.branch.cycle, b.branch.kind))
+        .collect();
+    assert_eq!(
+        kinds,
+        [(1, BranchKind::Flexion), (1, BranchKind::Extension)]
+    );
+    let rise = a.branches[0]
+        .accepted()
+        .expect("the rise is fitted and accepted");
+    let (lo, hi) = (rise.fit.phi_min_deg, rise.fit.phi_max_deg);
+    assert!(hi - lo > 10.0, "{lo} .. {hi}");
+    for k in 0..=10 {
+        let phi = lo + (hi - lo) * k as f64 / 10.0;
+        // Under a torque ramp the angle moves fastest at low torque, so the 51-sample angle
+        // window bends the start of the branch most: 0.16 N m there, under 0.07 N m elsewhere.
+        let err = rise.fit.eval(phi) - FLEX.eval(phi);
+        assert!(err.abs() < 0.2, "{phi}: {err}");
+    }
 }

@@ -44,7 +44,12 @@ fn every_branch_has_a_row_and_the_subject_its_medians() {
     };
     let r = build(&[input], &[]);
     assert_eq!(r.trials[0].branches.len(), 6);
-    assert!(r.trials[0].branches.iter().all(|b| b.status == "accepted"));
+    assert!(
+        r.trials[0]
+            .branches
+            .iter()
+            .all(|b| b.status == BranchStatus::Accepted)
+    );
     assert_eq!(r.trials[0].angle, angle_label(AngleSource::Lumbar));
     assert!(r.trials[0].torque.starts_with("M_A"));
     let s01 = &r.subjects[0];
@@ -183,7 +188,7 @@ fn unusable_trials_say_why_and_the_csv_keeps_every_branch() {
         t.notes
     );
     let e = &t.branches[1];
-    assert_eq!((e.branch, e.status), ("extension", "failed"));
+    assert_eq!((e.branch, e.status), ("extension", BranchStatus::Failed));
     assert!(e.reason.as_ref().unwrap().contains("missing"), "{e:?}");
     assert!(e.c.is_none());
     let csv = branches_csv(&r);
