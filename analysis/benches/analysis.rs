@@ -1,5 +1,5 @@
-//! Speed of the analysis: one eq. (2) branch fit of 200 samples (the paper's single start and the
-//! default multi-start), and a 20-cycle trial analysed end to end (parse `samples.csv` text,
+//! Speed of the analysis: one eq. (2) branch fit of 200 samples (the paper's single start, the
+//! default, and the multi-start option), and a 20-cycle trial analysed end to end (parse `samples.csv` text,
 //! smooth, split, fit 40 branches, figures, report).
 //!
 //! `cargo bench -p analysis --bench analysis`
@@ -29,7 +29,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("fit_branch_200");
     for (name, starts) in [
         ("paper_start", Starts::Paper),
-        ("default_starts", Starts::PaperAndGrid),
+        ("multi_start", Starts::PaperAndGrid),
     ] {
         let options = FitOptions { starts };
         g.bench_function(name, |b| {

@@ -10,9 +10,11 @@
 //!    exceeds the first run's.
 //! 4. The median absolute residual `R`; the fit is *accepted* when `R < 0.6 N m`.
 //!
-//! Beyond the paper (on by default, [`Starts`]): the same two-run procedure is also started from a
-//! small grid of initial guesses and the lowest converged sum of squares wins, because eq. (2) has
-//! local minima the paper's single start (`nu = 1`) can fall into.
+//! The default is the paper's procedure to the letter ([`Starts::Paper`]), so that figures compare
+//! with the paper's. Beyond the paper, as an option ([`Starts::PaperAndGrid`], `tbm analyze
+//! --multi-start`): the same two-run procedure is also started from a small grid of initial
+//! guesses and the lowest converged sum of squares wins, because eq. (2) has local minima the
+//! paper's single start (`nu = 1`) can fall into.
 
 use super::eq2::{Eq2Params, N_PARAMS};
 use super::figures::Figures;
@@ -344,14 +346,14 @@ fn check_bounds(b: &Bounds<N_PARAMS>) -> Result<(), FitError> {
 /// Which initial guesses to fit from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Starts {
-    /// Only the paper's initial guess: the procedure of sect. 2.4.1 to the letter.
+    /// Only the paper's initial guess: the procedure of sect. 2.4.1 to the letter (default).
+    #[default]
     Paper,
     /// The paper's guess plus [`grid_starts`]: each extra start is screened with a short run
     /// ([`SCREEN_ITERATIONS`]), the best one is followed through both runs, and the lower converged
     /// sum of squares of it and the paper's start wins, so the result is never worse than
-    /// [`Starts::Paper`] (default: eq. (2) has local minima, and from the paper's `nu = 1` guess
-    /// about one synthetic branch in twenty ends in a clearly worse one).
-    #[default]
+    /// [`Starts::Paper`] (eq. (2) has local minima, and from the paper's `nu = 1` guess about one
+    /// random synthetic branch in twenty ends in a clearly worse one).
     PaperAndGrid,
 }
 
@@ -451,7 +453,7 @@ fn step_gap_searched(
 }
 
 /// Fit eq. (2) to one branch (angles in deg, torques in N m) as sect. 2.4.1, from the paper's
-/// initial guess and the extra starts of [`Starts::PaperAndGrid`].
+/// initial guess ([`Starts::Paper`]).
 ///
 /// `Ok` means converged, or stopped on the iteration cap with finite parameters
 /// ([`Eq2Fit::converged`] says which); acceptance (`R < 0.6 N m`) is in [`Eq2Fit::accepted`].

@@ -1,9 +1,12 @@
 //! A bounded Levenberg-Marquardt least-squares solver for a handful of parameters.
 //!
 //! Projected LM with an active set: a parameter that sits on a bound while the gradient pushes it
-//! outwards is frozen for the step; the damped normal equations `(JᵀJ + λ D) δ = -Jᵀr` are solved for
-//! the free parameters (Cholesky), the trial point is projected onto the box, and the step is kept
-//! when the sum of squared residuals drops (Nielsen's λ update, Marquardt's scaling `D = diag(JᵀJ)`). Iterates are always feasible.
+//! outwards is frozen for the step; the step of the free parameters is computed in the coordinates
+//! where every Jacobian column has unit norm (Marquardt's scaling `D = diag(JᵀJ)`), from the
+//! eigen-decomposition of the scaled `JᵀJ` (nalgebra), damped as GNU Octave's `lsqcurvefit` damps
+//! it ([`Damping::Octave`], the default) or as textbook LM ([`Damping::Marquardt`]); the trial
+//! point is projected onto the box, and the step is kept when the sum of squared residuals drops
+//! (Nielsen's λ update). Iterates are always feasible.
 //!
 //! Stopping, as `lsqcurvefit` and MINPACK do, on whichever comes first ([`LmStop`]):
 //! - an accepted step reduced the summed squared residuals `S` by less than `ftol * S` (Octave's
@@ -61,6 +64,8 @@ pub struct LmOptions {
     pub gtol: f64,
     /// Maximum number of iterations (Jacobian evaluations).
     pub max_iterations: usize,
+    /// How the damping shapes the step.
+    pub damping: Damping,
 }
 
 impl Default for LmOptions {
@@ -68,8 +73,9 @@ impl Default for LmOptions {
         Self {
             ftol: 1e-10,
             xtol: 1e-10,
-            gtol: STATIONARY_COSINE,
+            gtol: OPTIMAL_COSINE,
             max_iterations: 2000,
+            damping: Damping::default(),
         }
     }
 }
@@ -128,7 +134,12 @@ pub struct LmReport<const N: usize> {
 const LAMBDA_MAX: f64 = 1e32;
 const LAMBDA_START: f64 = 1e-3;
 
-/// Largest `|J_iᵀ r| / (|J_i| |r|)` over free parameters accepted as stationary (MINPACK's `gtol`).
+/// Default `gtol`: the largest cosine between the residuals and a free Jacobian column at which a
+/// run has reached first-order optimality.
+pub const OPTIMAL_COSINE: f64 = 1e-8;
+
+/// Largest `|J_iᵀ r| / (|J_i| |r|)` over free parameters accepted as stationary when no step
+/// decreases the residuals any more (MINPACK's `gtol`).
 pub const STATIONARY_COSINE: f64 = 1e-6;
 
 /// MINPACK's gradient measure: the largest cosine between the residuals and a free Jacobian column.
@@ -194,7 +205,7 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
             if lambda > LAMBDA_MAX {
                 break None;
             }
-            let Some(delta) = damped_step(&a, &g, &scale, lambda, &free) else {
+            let Some(delta) = damped_step(&a, &g, &scale, lambda, &free, options.damping) else {
                 lambda *= growth;
                 growth *= 2.0;
                 continue;
@@ -327,62 +338,71 @@ fn free_set<const N: usize>(p: &[f64; N], g: &[f64; N], bounds: &Bounds<N>) -> [
     free
 }
 
-/// Solve the damped normal equations on the free set; `None` if not positive definite.
+/// How the damping shapes a step, in the coordinates where every Jacobian column has unit norm
+/// (singular values `s_i` of the scaled Jacobian, `g_i` the residuals' component along the left
+/// singular vector `i`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Damping {
+    /// Levenberg-Marquardt with Marquardt's scaling: `s_i g_i / (s_i² + λ)`.
+    Marquardt,
+    /// GNU Octave's `lm_svd_feasible` (optim's `__lm_svd__`, `lsqcurvefit`'s solver):
+    /// `g_i / sqrt(s_i² + λ)`, so a nearly flat direction still gets a step of `g_i / sqrt(λ)`
+    /// instead of shrinking with `s_i`; along a valley where two parameters trade off (eq. (2) at
+    /// `nu ≈ 1`, where `C` and `k_TP` act alike) it reaches the bound Octave reaches.
+    #[default]
+    Octave,
+}
+
+/// The damped step on the free set; `None` if the scaled normal matrix is not usable.
 fn damped_step<const N: usize>(
     a: &[[f64; N]; N],
     g: &[f64; N],
     scale: &[f64; N],
     lambda: f64,
     free: &[bool; N],
+    damping: Damping,
 ) -> Option<[f64; N]> {
-    let idx: Vec<usize> = (0..N).filter(|&i| free[i]).collect();
-    let n = idx.len();
-    let mut l = vec![0.0; n * n];
-    for (ii, &i) in idx.iter().enumerate() {
-        for (kk, &k) in idx.iter().enumerate() {
-            l[ii * n + kk] = a[i][k];
+    use nalgebra::{DMatrix, DVector};
+    // Column scaling to unit norm; a parameter held on its bound gets an identity row and no
+    // gradient, so its step is zero.
+    let inv_norm: [f64; N] = std::array::from_fn(|i| {
+        if free[i] {
+            1.0 / scale[i].max(1e-300).sqrt()
+        } else {
+            0.0
         }
-        l[ii * n + ii] += lambda * scale[i].max(1e-30);
-    }
-    // Cholesky in place (lower triangle).
-    for j in 0..n {
-        let mut d = l[j * n + j];
-        for k in 0..j {
-            d -= l[j * n + k] * l[j * n + k];
+    });
+    let m = DMatrix::<f64>::from_fn(N, N, |i, k| {
+        if free[i] && free[k] {
+            a[i][k] * inv_norm[i] * inv_norm[k]
+        } else if i == k {
+            1.0
+        } else {
+            0.0
         }
-        if !d.is_finite() || d <= 0.0 {
-            return None;
+    });
+    let gs = DVector::<f64>::from_fn(N, |i, _| g[i] * inv_norm[i]);
+    let y = match damping {
+        Damping::Marquardt => {
+            let damped = m + DMatrix::<f64>::identity(N, N) * lambda;
+            -damped.cholesky()?.solve(&gs)
         }
-        let d = d.sqrt();
-        l[j * n + j] = d;
-        for i in j + 1..n {
-            let mut v = l[i * n + j];
-            for k in 0..j {
-                v -= l[i * n + k] * l[j * n + k];
-            }
-            l[i * n + j] = v / d;
+        Damping::Octave => {
+            let eig = m.symmetric_eigen();
+            let top = eig.eigenvalues.max().max(0.0);
+            let coeff = eig.eigenvectors.transpose() * gs;
+            let w = DVector::<f64>::from_fn(N, |i, _| {
+                let sigma2 = eig.eigenvalues[i];
+                if sigma2 <= 1e-14 * top {
+                    0.0
+                } else {
+                    coeff[i] / (sigma2.sqrt() * (sigma2 + lambda).sqrt())
+                }
+            });
+            -(eig.eigenvectors * w)
         }
-    }
-    let mut y = vec![0.0; n];
-    for i in 0..n {
-        let mut v = -g[idx[i]];
-        for k in 0..i {
-            v -= l[i * n + k] * y[k];
-        }
-        y[i] = v / l[i * n + i];
-    }
-    let mut x = vec![0.0; n];
-    for i in (0..n).rev() {
-        let mut v = y[i];
-        for k in i + 1..n {
-            v -= l[k * n + i] * x[k];
-        }
-        x[i] = v / l[i * n + i];
-    }
-    let mut delta = [0.0; N];
-    for (ii, &i) in idx.iter().enumerate() {
-        delta[i] = x[ii];
-    }
+    };
+    let delta: [f64; N] = std::array::from_fn(|i| y[i] * inv_norm[i]);
     delta.iter().all(|v| v.is_finite()).then_some(delta)
 }
 

@@ -2,14 +2,16 @@
 //! the paper used (sect. 2.4.1), on synthetic branches with known parameters and noise: convex,
 //! concave (`nu < 1`) and nearly linear ones whose first run touches the lower `C` bound.
 //!
-//! Claims tested on every branch:
+//! Claims tested on every branch, for the default fit (the paper's procedure, one start):
 //! - our summed squared residual is no larger than Octave's, up to a relative
 //!   [`SSR_REL_EPS`] (both solvers stop at a 1e-10 change tolerance, not at the exact minimum);
 //! - where both converge, they end in the same minimum (sums of squares within
 //!   [`SAME_MINIMUM_REL`]) and every parameter agrees within 1 % (plus [`PARAM_ABS_OF_BOUNDS`] of
 //!   its first-run bound interval, for values at zero such as `k_TP` on its bound); a fit with
 //!   `nu` near 0 is a step function whose `phi_TP` is not determined, so only its sum of squares
-//!   is compared.
+//!   is compared;
+//! - the first run touches a bound, and a second run is made, exactly where Octave's does;
+//! - the multi-start option is never worse than the default.
 //!
 //! The script is `analysis/octave/eq2_lsqcurvefit.m`. Without `octave-cli` and its optim package
 //! the test prints one `SKIPPED` line; with `TBM_REQUIRE_OCTAVE` set (CI) it fails instead.
@@ -192,15 +194,21 @@ fn our_fit_matches_octave_lsqcurvefit() {
     );
     for ((case, (phi, m)), oct) in cases.iter().zip(&data).zip(&octave) {
         let ours = fit_branch_with(phi, m, &FitOptions::default()).expect("our fit converges");
-        let paper = fit_branch_with(
+        let multi = fit_branch_with(
             phi,
             m,
             &FitOptions {
-                starts: Starts::Paper,
+                starts: Starts::PaperAndGrid,
             },
         );
         let q = ours.params().to_array();
         second_runs += ours.second_run as usize;
+        if ours.second_run != oct.second_run {
+            failures.push(format!(
+                "{}: second run ours {} octave {}",
+                case.name, ours.second_run, oct.second_run
+            ));
+        }
         eprintln!(
             "{:<24} {:>12.6} {:>12.6} {:>9} {:>4}/{:<4}  {:.5?} / {:.5?}",
             case.name,
@@ -218,15 +226,12 @@ fn our_fit_matches_octave_lsqcurvefit() {
                 case.name, ours.sum_sq_nm2, oct.sum_sq
             ));
         }
-        if let Ok(p) = &paper {
-            // The paper's single start must not be worse than Octave's from the same start, either,
-            // unless Octave found a different (lower) minimum.
-            if p.sum_sq_nm2 > oct.sum_sq * (1.0 + SSR_REL_EPS)
-                && (p.sum_sq_nm2 - oct.sum_sq) / oct.sum_sq < SAME_MINIMUM_REL
-            {
+        if let Ok(p) = &multi {
+            // The multi-start option is never worse than the paper's procedure it starts with.
+            if p.sum_sq_nm2 > ours.sum_sq_nm2 * (1.0 + SSR_REL_EPS) {
                 failures.push(format!(
-                    "{}: paper-start S {} > octave's {}",
-                    case.name, p.sum_sq_nm2, oct.sum_sq
+                    "{}: multi-start S {} > the paper start's {}",
+                    case.name, p.sum_sq_nm2, ours.sum_sq_nm2
                 ));
             }
         }
@@ -263,7 +268,7 @@ fn our_fit_matches_octave_lsqcurvefit() {
         "the C-bound cases exercise the second run"
     );
 
-    // Speed: the paper's procedure (one start) and our default, on branch 0.
+    // Speed: the paper's procedure (the default) and the multi-start option, on branch 0.
     let (phi, m) = &data[0];
     let t = Instant::now();
     for _ in 0..OUR_REPS {
@@ -278,16 +283,22 @@ fn our_fit_matches_octave_lsqcurvefit() {
     let paper_s = t.elapsed().as_secs_f64() / OUR_REPS as f64;
     let t = Instant::now();
     for _ in 0..OUR_REPS {
-        let _ = std::hint::black_box(fit_branch_with(phi, m, &FitOptions::default()));
+        let _ = std::hint::black_box(fit_branch_with(
+            phi,
+            m,
+            &FitOptions {
+                starts: Starts::PaperAndGrid,
+            },
+        ));
     }
-    let default_s = t.elapsed().as_secs_f64() / OUR_REPS as f64;
+    let multi_s = t.elapsed().as_secs_f64() / OUR_REPS as f64;
     eprintln!(
-        "one {N}-sample branch: octave lsqcurvefit {:.3} ms, ours {:.1} us (paper start, {:.0}x faster), {:.1} us (default starts, {:.0}x faster); {same} of {} branches in the same minimum",
+        "one {N}-sample branch: octave lsqcurvefit {:.3} ms, ours {:.1} us (the paper's procedure, the default: {:.0}x faster), {:.1} us (multi-start: {:.0}x faster); {same} of {} branches in the same minimum",
         octave_s_per_fit * 1e3,
         paper_s * 1e6,
         octave_s_per_fit / paper_s,
-        default_s * 1e6,
-        octave_s_per_fit / default_s,
+        multi_s * 1e6,
+        octave_s_per_fit / multi_s,
         cases.len()
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));

@@ -19,7 +19,7 @@ use analysis::branches::BranchKind;
 use analysis::characteristic::{AnalysisOptions, analyze};
 use analysis::eq2::Eq2Params;
 use analysis::figures::Figures;
-use analysis::fit::{FitOptions, fit_branch_with};
+use analysis::fit::{FitOptions, Starts, fit_branch_with};
 use analysis::synthetic::cyclic_trial_csv;
 use analysis::trial::read_samples;
 use common::{fit_with_octave, octave_ready};
@@ -72,6 +72,10 @@ struct Row {
     ours: Option<(Vec<f64>, f64)>,
     /// Our fit of the raw samples.
     raw: Option<(Vec<f64>, f64)>,
+    /// Our fit of the raw samples from the paper's single start (Octave's procedure).
+    raw_paper: Option<(Vec<f64>, f64)>,
+    /// Its summed squared residual, N² m².
+    raw_paper_sum_sq: f64,
 }
 
 fn curve_and_k15(p: &Eq2Params, phi: &[f64]) -> (Vec<f64>, f64) {
@@ -121,6 +125,16 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
                 let raw = fit_branch_with(&phi_raw, m_raw, &FitOptions::default())
                     .ok()
                     .map(|f| curve_and_k15(&f.params(), &phi_raw));
+                let paper = fit_branch_with(
+                    &phi_raw,
+                    m_raw,
+                    &FitOptions {
+                        starts: Starts::Paper,
+                    },
+                )
+                .ok();
+                let raw_paper_sum_sq = paper.as_ref().map_or(f64::NAN, |f| f.sum_sq_nm2);
+                let raw_paper = paper.map(|f| curve_and_k15(&f.params(), &phi_raw));
                 rows.push((
                     Row {
                         sigma_index,
@@ -128,6 +142,8 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
                         phi_raw,
                         ours,
                         raw,
+                        raw_paper,
+                        raw_paper_sum_sq,
                     },
                     m_raw.to_vec(),
                 ));
@@ -139,8 +155,18 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
             .iter()
             .map(|(r, m)| (r.phi_raw.clone(), m.clone()))
             .collect();
-        fit_with_octave("truth", &data, 0, 1)
+        let run = fit_with_octave("truth", &data, 0, 1);
+        let worse = run
             .fits
+            .iter()
+            .zip(&rows)
+            .filter(|(f, (r, _))| f.sum_sq > 1.01 * r.raw_paper_sum_sq)
+            .count();
+        eprintln!(
+            "Octave's lsqcurvefit ended in a minimum with a sum of squares over 1 % above ours (same start, same procedure) on {worse} of {} branches",
+            rows.len()
+        );
+        run.fits
             .into_iter()
             .zip(&rows)
             .map(|(f, (r, _))| curve_and_k15(&Eq2Params::from_array(f.p), &r.phi_raw))
@@ -161,11 +187,11 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
         curve_and_k15(&EXT, &[]).1
     );
     eprintln!(
-        "{:<8} {:>14} {:>14} {:>14}",
-        "sigma", "tbm analyze", "ours on raw", "octave on raw"
+        "{:<8} {:>14} {:>14} {:>14} {:>18}",
+        "sigma", "tbm analyze", "ours on raw", "octave on raw", "ours, paper start"
     );
     for (si, sigma) in SIGMAS_NM.iter().enumerate() {
-        let mut cells = [String::new(), String::new(), String::new()];
+        let mut cells = [String::new(), String::new(), String::new(), String::new()];
         for (ki, &kind) in kinds.iter().enumerate() {
             let sel: Vec<(usize, &Row)> = rows
                 .iter()
@@ -191,6 +217,8 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
             let sep = if ki == 0 { "" } else { "/" };
             cells[0] += &format!("{sep}{ours:.3}");
             cells[1] += &format!("{sep}{raw:.3}");
+            let paper = rms(&|_, r| r.raw_paper.as_ref().map(|o| o.0.clone()));
+            cells[3] += &format!("{sep}{paper:.3}");
             cells[2] += &match oct {
                 Some(v) => format!("{sep}{v:.3}"),
                 None => format!("{sep}-"),
@@ -227,11 +255,12 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
             }
         }
         eprintln!(
-            "{:<8} {:>14} {:>14} {:>14}",
+            "{:<8} {:>14} {:>14} {:>14} {:>18}",
             format!("{sigma}"),
             cells[0],
             cells[1],
-            cells[2]
+            cells[2],
+            cells[3]
         );
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

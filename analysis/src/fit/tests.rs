@@ -361,7 +361,9 @@ fn sweep_recovery() {
     );
 }
 
-/// Random plausible branches (ranges of tables 7 and 8): how well the default fit does.
+/// Random plausible branches (ranges of tables 7 and 8): the multi-start option finds a minimum at
+/// least as low as the truth's on every branch; the paper's single start (the default) ends in a
+/// clearly worse minimum on a few (counted, and never better than the multi-start).
 #[test]
 fn random_plausible_branches_are_fitted_at_least_as_well_as_the_truth() {
     let mut s = 2024u64;
@@ -373,6 +375,7 @@ fn random_plausible_branches_are_fitted_at_least_as_well_as_the_truth() {
     };
     let cases = 60;
     let mut converged = 0;
+    let mut paper_worse = 0;
     for case in 0..cases {
         let truth = params(
             0.0005 + 1.5 * u() * u(),
@@ -388,7 +391,15 @@ fn random_plausible_branches_are_fitted_at_least_as_well_as_the_truth() {
             .zip(&m)
             .map(|(x, y)| (truth.eval(*x) - y).powi(2))
             .sum();
-        if let Ok(fit) = fit_branch(&phi, &m) {
+        let multi = FitOptions {
+            starts: Starts::PaperAndGrid,
+        };
+        if let (Ok(paper), Ok(fit)) = (fit_branch(&phi, &m), fit_branch_with(&phi, &m, &multi)) {
+            assert!(
+                fit.sum_sq_nm2 <= paper.sum_sq_nm2 * (1.0 + 1e-9),
+                "case {case}"
+            );
+            paper_worse += (paper.sum_sq_nm2 > 1.001 * ssr_truth) as usize;
             converged += 1;
             // The global minimum is at or below the truth's sum of squares.
             assert!(
@@ -403,4 +414,7 @@ fn random_plausible_branches_are_fitted_at_least_as_well_as_the_truth() {
         }
     }
     assert!(converged >= cases - 2, "{converged} of {cases} converged");
+    eprintln!(
+        "the paper's single start ended above the truth's sum of squares on {paper_worse} of {converged}"
+    );
 }

@@ -47,10 +47,10 @@ pub struct AnalyzeArgs {
     /// A group of subjects for the Mann-Whitney U comparison, `NAME=S1,S2,...` (give two).
     #[arg(long = "group", value_name = "NAME=S1,S2")]
     pub groups: Vec<String>,
-    /// Fit from the paper's single initial guess only (sect. 2.4.1 to the letter; default also
-    /// tries a small grid of starts and keeps the best).
+    /// Beyond the paper: also fit from a small grid of initial guesses and keep the lowest sum of
+    /// squares (default: the paper's single initial guess, sect. 2.4.1).
     #[arg(long)]
-    pub paper_starts: bool,
+    pub multi_start: bool,
 }
 
 /// One trial that could be read.
@@ -156,10 +156,10 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         .collect::<anyhow::Result<Vec<_>>>()?;
     let options = AnalysisOptions {
         fit: FitOptions {
-            starts: if args.paper_starts {
-                Starts::Paper
-            } else {
+            starts: if args.multi_start {
                 Starts::PaperAndGrid
+            } else {
+                Starts::Paper
             },
         },
         ..AnalysisOptions::default()
