@@ -16,35 +16,7 @@
 
 1;
 pkg load optim
-
-function [p, ssr, flag, second, iters] = fit_eq2 (phi, m)
-  model = @(p, x) p(1) .* sign (x - p(2)) .* abs (x - p(2)) .^ p(3) + p(4) .* (x - p(2)) + p(5);
-  n = numel (phi);
-  ab = [phi, ones(n, 1)] \ m;
-  a0 = ab(1);
-  phi0 = -ab(2) / a0;
-  dphi = max (phi) - min (phi);
-  dm = max (m) - min (m);
-  lb = [0.001, min(phi) - dphi, 0, 0, min(m) - 4 * dm];
-  ub = [10 * a0, min(phi) + dphi, 10, 10 * a0, min(m) + 4 * dm];
-  opts = optimset ("TolFun", 1e-10, "TolX", 1e-10, "MaxIter", 2000);
-  x0 = min (max ([a0, phi0, 1, a0, 0], lb), ub);
-  [p, ~, ~, flag, out] = lsqcurvefit (model, x0, phi, m, lb, ub, opts);
-  p = p(:)';  # a row, like the bounds (element-wise comparisons below)
-  iters = out.iterations;
-  w = ub - lb;
-  touched = any (abs (p - lb) ./ w < 1e-3 | abs (ub - p) ./ w < 1e-3);
-  second = 0;
-  if touched
-    second = 1;
-    lb2 = [0.0001, lb(2) - 0.5 * dphi, 1e-12, 1e-12, lb(5) - 0.5 * dm];
-    ub2 = [10 * ub(1), ub(2) + 0.5 * dphi, 2 * ub(3), 10 * ub(4), ub(5) + 0.5 * dm];
-    [p, ~, ~, flag, out] = lsqcurvefit (model, min (max (p, lb2), ub2), phi, m, lb2, ub2, opts);
-    p = p(:)';
-    iters = iters + out.iterations;
-  endif
-  ssr = sum ((model (p, phi) - m) .^ 2);
-endfunction
+addpath (fileparts (mfilename ("fullpath")));  # fit_eq2.m
 
 args = argv ();
 data = dlmread (args{1}, ",");

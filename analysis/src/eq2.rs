@@ -64,7 +64,7 @@ impl Eq2Params {
         let power = if x == 0.0 {
             0.0
         } else {
-            sign0(x) * x.abs().powf(self.nu)
+            sign0(x) * abs_pow(x.abs(), self.nu)
         };
         self.c * power + self.k_tp * x + self.m_tp_nm
     }
@@ -100,8 +100,10 @@ impl Eq2Params {
         let (abs_power, power, d_nu) = if ax == 0.0 {
             (0.0, 0.0, 0.0)
         } else {
-            let p = ax.powf(self.nu);
-            (p, s * p, self.c * s * p * ax.ln())
+            // One logarithm serves the power and its derivative by nu.
+            let ln_ax = ax.ln();
+            let p = (self.nu * ln_ax).exp();
+            (p, s * p, self.c * s * p * ln_ax)
         };
         let floored = self.nu < 1.0 && ax < JACOBIAN_X_FLOOR_DEG;
         let power_slope = if self.nu == 0.0 || (ax == 0.0 && !floored) {
@@ -115,6 +117,12 @@ impl Eq2Params {
         let m = self.c * power + self.k_tp * x + self.m_tp_nm;
         (m, [power, -(power_slope + self.k_tp), d_nu, x, 1.0])
     }
+}
+
+/// `ax^nu` for `ax > 0` as `exp(nu ln ax)`: several times faster than `powf` for a non-integer
+/// exponent (the fit evaluates it for every sample of every trial step), within a few ulp of it.
+fn abs_pow(ax: f64, nu: f64) -> f64 {
+    (nu * ax.ln()).exp()
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 //! eigen-decomposition of the scaled `JᵀJ` (nalgebra), damped as GNU Octave's `lsqcurvefit` damps
 //! it ([`Damping::Octave`], the default) or as textbook LM ([`Damping::Marquardt`]); the trial
 //! point is projected onto the box, and the step is kept when the sum of squared residuals drops
-//! (Nielsen's λ update). Iterates are always feasible.
+//! (the dampings tried are Octave's table around the last kept one). Iterates are always feasible.
 //!
 //! Stopping, as `lsqcurvefit` and MINPACK do, on whichever comes first ([`LmStop`]):
 //! - an accepted step reduced the summed squared residuals `S` by less than `ftol * S` (Octave's
@@ -132,7 +132,17 @@ pub struct LmReport<const N: usize> {
 }
 
 const LAMBDA_MAX: f64 = 1e32;
-const LAMBDA_START: f64 = 1e-3;
+/// The damping of the first iteration (optim's `__lm_svd__`: `epsLlast = 1`). Starting at 1e-3
+/// saves a third of the iterations, but from the paper's initial guess of the cross-check's
+/// `nu = 0.5` branch it leads into a minimum 25 times worse than Octave's: the heavily damped
+/// first steps follow Octave's path into its basin.
+const LAMBDA_START: f64 = 1.0;
+/// The dampings tried in turn, as factors on the last kept one, and their floor (optim's
+/// `__lm_svd__`: `epstab = [.1, 1, 1e2, 1e4, 1e6]`, `epsL >= 1e-7`).
+const LAMBDA_TABLE: [f64; 5] = [0.1, 1.0, 1e2, 1e4, 1e6];
+const LAMBDA_MIN: f64 = 1e-7;
+/// Growth per further try once the table is exhausted.
+const LAMBDA_GROWTH: f64 = 1e2;
 
 /// Default `gtol`: the largest cosine between the residuals and a free Jacobian column at which a
 /// run has reached first-order optimality.
@@ -165,6 +175,7 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
     let mut r = vec![0.0; m];
     let mut r_trial = vec![0.0; m];
     let mut jac = vec![[0.0; N]; m];
+    let mut jac_trial = vec![[0.0; N]; m];
     problem.residuals_and_jacobian(&p, &mut r, &mut jac);
     let mut s = sum_sq(&r);
     if !s.is_finite() || jac.iter().flatten().any(|v| !v.is_finite()) {
@@ -180,7 +191,6 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
     update_scale(&mut scale, &a);
     // λ is relative to the scaling D (Marquardt), so it starts dimensionless.
     let mut lambda = LAMBDA_START;
-    let mut growth = 2.0;
     let mut iterations = 1;
     loop {
         let free = free_set(&p, &g, bounds);
@@ -200,14 +210,21 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
                 stop: LmStop::MaxIterations,
             };
         }
-        // Inner loop: raise the damping until a step decreases S.
+        // Inner loop: try the dampings of Octave's table around the last kept one until a step
+        // decreases S, then keep growing it a hundredfold per try up to LAMBDA_MAX.
+        let system = ScaledSystem::new(&a, &g, &scale, &free, options.damping);
+        let mut tries = 0usize;
         let accepted = loop {
-            if lambda > LAMBDA_MAX {
+            let factor = LAMBDA_TABLE.get(tries).copied().unwrap_or_else(|| {
+                LAMBDA_TABLE[LAMBDA_TABLE.len() - 1]
+                    * LAMBDA_GROWTH.powi((tries + 1 - LAMBDA_TABLE.len()) as i32)
+            });
+            tries += 1;
+            let lambda_try = (lambda * factor).max(LAMBDA_MIN);
+            if lambda_try > LAMBDA_MAX {
                 break None;
             }
-            let Some(delta) = damped_step(&a, &g, &scale, lambda, &free, options.damping) else {
-                lambda *= growth;
-                growth *= 2.0;
+            let Some(delta) = system.step(lambda_try) else {
                 continue;
             };
             let mut trial = p;
@@ -230,20 +247,16 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
             }
             if h.iter().all(|v| *v == 0.0) {
                 // The projection ate the whole step: damp towards steepest descent.
-                lambda *= growth;
-                growth *= 2.0;
                 continue;
             }
-            problem.residuals(&trial, &mut r_trial);
+            // With the Jacobian: its cost is the residuals' (one power per sample), and a kept
+            // step needs it next.
+            problem.residuals_and_jacobian(&trial, &mut r_trial, &mut jac_trial);
             let s_trial = sum_sq(&r_trial);
             if s_trial.is_finite() && s_trial < s && pred > 0.0 {
-                let rho = (s - s_trial) / pred;
-                lambda *= (1.0_f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
-                growth = 2.0;
+                lambda = lambda_try;
                 break Some((trial, h, s_trial));
             }
-            lambda *= growth;
-            growth *= 2.0;
         };
         let Some((trial, h, s_trial)) = accepted else {
             let stop = if max_cosine(&a, &g, s, &free) < STATIONARY_COSINE {
@@ -262,7 +275,8 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
         let small_reduction = (s - s_trial).abs() < options.ftol * s;
         p = trial;
         s = s_trial;
-        problem.residuals_and_jacobian(&p, &mut r, &mut jac);
+        std::mem::swap(&mut r, &mut r_trial);
+        std::mem::swap(&mut jac, &mut jac_trial);
         iterations += 1;
         if jac.iter().flatten().any(|v| !v.is_finite()) {
             return LmReport {
@@ -353,57 +367,82 @@ pub enum Damping {
     Octave,
 }
 
-/// The damped step on the free set; `None` if the scaled normal matrix is not usable.
-fn damped_step<const N: usize>(
-    a: &[[f64; N]; N],
-    g: &[f64; N],
-    scale: &[f64; N],
-    lambda: f64,
-    free: &[bool; N],
-    damping: Damping,
-) -> Option<[f64; N]> {
-    use nalgebra::{DMatrix, DVector};
-    // Column scaling to unit norm; a parameter held on its bound gets an identity row and no
-    // gradient, so its step is zero.
-    let inv_norm: [f64; N] = std::array::from_fn(|i| {
-        if free[i] {
-            1.0 / scale[i].max(1e-300).sqrt()
-        } else {
-            0.0
+/// The normal equations of one iterate in unit-column coordinates, decomposed once for every
+/// damping tried from it.
+struct ScaledSystem<const N: usize> {
+    /// `1 / |J_i|` for free parameters, 0 for held ones.
+    inv_norm: [f64; N],
+    /// The scaled gradient `N Jᵀr`.
+    gs: nalgebra::DVector<f64>,
+    /// The scaled `N JᵀJ N`, held parameters replaced by identity rows.
+    m: nalgebra::DMatrix<f64>,
+    /// Its eigen-decomposition, for [`Damping::Octave`].
+    eig: Option<nalgebra::SymmetricEigen<f64, nalgebra::Dyn>>,
+}
+
+impl<const N: usize> ScaledSystem<N> {
+    fn new(
+        a: &[[f64; N]; N],
+        g: &[f64; N],
+        scale: &[f64; N],
+        free: &[bool; N],
+        damping: Damping,
+    ) -> Self {
+        use nalgebra::{DMatrix, DVector};
+        // Column scaling to unit norm; a parameter held on its bound gets an identity row and
+        // no gradient, so its step is zero.
+        let inv_norm: [f64; N] = std::array::from_fn(|i| {
+            if free[i] {
+                1.0 / scale[i].max(1e-300).sqrt()
+            } else {
+                0.0
+            }
+        });
+        let m = DMatrix::<f64>::from_fn(N, N, |i, k| {
+            if free[i] && free[k] {
+                a[i][k] * inv_norm[i] * inv_norm[k]
+            } else if i == k {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        let gs = DVector::<f64>::from_fn(N, |i, _| g[i] * inv_norm[i]);
+        let eig = (damping == Damping::Octave).then(|| m.clone().symmetric_eigen());
+        Self {
+            inv_norm,
+            gs,
+            m,
+            eig,
         }
-    });
-    let m = DMatrix::<f64>::from_fn(N, N, |i, k| {
-        if free[i] && free[k] {
-            a[i][k] * inv_norm[i] * inv_norm[k]
-        } else if i == k {
-            1.0
-        } else {
-            0.0
-        }
-    });
-    let gs = DVector::<f64>::from_fn(N, |i, _| g[i] * inv_norm[i]);
-    let y = match damping {
-        Damping::Marquardt => {
-            let damped = m + DMatrix::<f64>::identity(N, N) * lambda;
-            -damped.cholesky()?.solve(&gs)
-        }
-        Damping::Octave => {
-            let eig = m.symmetric_eigen();
-            let top = eig.eigenvalues.max().max(0.0);
-            let coeff = eig.eigenvectors.transpose() * gs;
-            let w = DVector::<f64>::from_fn(N, |i, _| {
-                let sigma2 = eig.eigenvalues[i];
-                if sigma2 <= 1e-14 * top {
-                    0.0
-                } else {
-                    coeff[i] / (sigma2.sqrt() * (sigma2 + lambda).sqrt())
-                }
-            });
-            -(eig.eigenvectors * w)
-        }
-    };
-    let delta: [f64; N] = std::array::from_fn(|i| y[i] * inv_norm[i]);
-    delta.iter().all(|v| v.is_finite()).then_some(delta)
+    }
+
+    /// The step damped by `lambda`; `None` if it is not finite or the damped matrix is not
+    /// positive definite.
+    fn step(&self, lambda: f64) -> Option<[f64; N]> {
+        use nalgebra::{DMatrix, DVector};
+        let y = match &self.eig {
+            None => {
+                let damped = &self.m + DMatrix::<f64>::identity(N, N) * lambda;
+                -damped.cholesky()?.solve(&self.gs)
+            }
+            Some(eig) => {
+                let top = eig.eigenvalues.max().max(0.0);
+                let coeff = eig.eigenvectors.transpose() * &self.gs;
+                let w = DVector::<f64>::from_fn(N, |i, _| {
+                    let sigma2 = eig.eigenvalues[i];
+                    if sigma2 <= 1e-14 * top {
+                        0.0
+                    } else {
+                        coeff[i] / (sigma2.sqrt() * (sigma2 + lambda).sqrt())
+                    }
+                });
+                -(&eig.eigenvectors * w)
+            }
+        };
+        let delta: [f64; N] = std::array::from_fn(|i| y[i] * self.inv_norm[i]);
+        delta.iter().all(|v| v.is_finite()).then_some(delta)
+    }
 }
 
 #[cfg(test)]

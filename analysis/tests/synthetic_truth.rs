@@ -3,13 +3,19 @@
 //! cycles at each torque noise σ of 0.1–2 N m, through the whole analysis (trial reader,
 //! per-branch smoothing, fit, figures).
 //!
-//! The reference is the same fit on the **raw** samples: GNU Octave's `lsqcurvefit` when it is
-//! installed (required with `TBM_REQUIRE_OCTAVE`), and always our own fit of the raw samples (the
-//! Octave cross-check shows it reaches Octave's minimum). Claims (issue 15, point 1):
+//! The reference is the fit of the **raw** samples by GNU Octave's `lsqcurvefit` with the
+//! paper's procedure (when Octave is installed; required with `TBM_REQUIRE_OCTAVE`), and our own
+//! fit of the raw samples with the same starts. Claims (issue 15, point 1), with the multi-start
+//! option:
 //! - at every noise level and for each branch kind, the RMS curve error against the truth is at
-//!   most [`CURVE_RATIO`] × the reference's + [`CURVE_FLOOR_NM`];
+//!   most [`CURVE_RATIO`] × the references' + [`CURVE_FLOOR_NM`];
 //! - on every branch, `k_TP+15` lies within [`K15_REL`] of the truth, or no further from it than
-//!   [`CURVE_RATIO`] × the reference's own miss of the same raw samples.
+//!   [`CURVE_RATIO`] × a reference's own miss of the same raw samples.
+//!
+//! With the default (the paper's single start) the curve claim holds against Octave's fit of the
+//! raw samples by the same procedure, and the smoothed fits miss `k_TP+15` by more than
+//! [`K15_REL`] on no more branches than Octave's raw-sample fits do: the paper's start ends in a
+//! concave local minimum on some extension branches, in Octave as here.
 //!
 //! The table it prints is the one in the closing note of issue 15.
 
@@ -63,42 +69,54 @@ fn truth(kind: BranchKind) -> Eq2Params {
     }
 }
 
-/// One branch of one trial: its raw samples and what the analysis made of it.
-struct Row {
+fn k15_truth(kind: BranchKind) -> f64 {
+    Figures::of(&truth(kind), RANGE_DEG.0, RANGE_DEG.1).k_tp_plus15
+}
+
+/// A fitted curve judged against the truth on one branch.
+#[derive(Debug, Clone, Copy)]
+struct Judged {
+    /// Summed squared curve error at the branch's sample angles, N² m².
+    sq_err: f64,
+    /// `k_TP+15`, N m / deg.
+    k15: f64,
+}
+
+impl Judged {
+    fn of(p: &Eq2Params, phi: &[f64], kind: BranchKind) -> Self {
+        let t = truth(kind);
+        Self {
+            sq_err: phi.iter().map(|&x| (p.eval(x) - t.eval(x)).powi(2)).sum(),
+            k15: Figures::of(p, RANGE_DEG.0, RANGE_DEG.1).k_tp_plus15,
+        }
+    }
+
+    fn k15_miss(&self, kind: BranchKind) -> f64 {
+        (self.k15 - k15_truth(kind)).abs()
+    }
+}
+
+/// One branch of one trial.
+struct Branch {
     sigma_index: usize,
     kind: BranchKind,
     phi_raw: Vec<f64>,
-    /// Our analysis (smoothed per branch): the fitted curve at the raw angles and `k_TP+15`.
-    ours: Option<(Vec<f64>, f64)>,
-    /// Our fit of the raw samples.
-    raw: Option<(Vec<f64>, f64)>,
-    /// Our fit of the raw samples from the paper's single start (Octave's procedure).
-    raw_paper: Option<(Vec<f64>, f64)>,
-    /// Its summed squared residual, N² m².
-    raw_paper_sum_sq: f64,
+    m_raw: Vec<f64>,
+    /// `tbm analyze` (smoothed per branch) with the default and the multi-start option.
+    smoothed: [Option<Judged>; 2],
+    /// Our fit of the raw samples, default and multi-start.
+    raw: [Option<Judged>; 2],
+    /// Octave's fit of the raw samples (the paper's procedure).
+    octave: Option<Judged>,
 }
 
-fn curve_and_k15(p: &Eq2Params, phi: &[f64]) -> (Vec<f64>, f64) {
-    let (lo, hi) = (RANGE_DEG.0, RANGE_DEG.1);
-    (
-        phi.iter().map(|&x| p.eval(x)).collect(),
-        Figures::of(p, lo, hi).k_tp_plus15,
-    )
-}
+const PROCEDURES: [(&str, Starts); 2] = [
+    ("default (paper's start)", Starts::Paper),
+    ("multi-start", Starts::PaperAndGrid),
+];
 
-/// Sum of squared curve errors against the truth and the count, for RMS over many branches.
-fn sq_err(curve: &[f64], phi: &[f64], kind: BranchKind) -> f64 {
-    let t = truth(kind);
-    curve
-        .iter()
-        .zip(phi)
-        .map(|(m, &x)| (m - t.eval(x)).powi(2))
-        .sum()
-}
-
-#[test]
-fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
-    let mut rows = Vec::new();
+fn branches() -> Vec<Branch> {
+    let mut out = Vec::new();
     for (sigma_index, &sigma) in SIGMAS_NM.iter().enumerate() {
         for trial in 0..TRIALS {
             let seed = 1000 * (sigma_index as u64 + 1) + trial;
@@ -112,156 +130,188 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
                 seed,
             );
             let samples = read_samples(text.as_bytes()).expect("synthetic trial reads");
-            let analysis = analyze(&samples, &AnalysisOptions::default());
-            assert_eq!(analysis.branches.len(), 2 * CYCLES as usize);
-            for b in &analysis.branches {
-                let phi_raw = samples.lumbar_deg[b.branch.rows.clone()].to_vec();
-                let m_raw = &samples.torque_a_nm[b.branch.rows.clone()];
-                let ours = b
-                    .outcome
-                    .as_ref()
-                    .ok()
-                    .map(|f| curve_and_k15(&f.fit.params(), &phi_raw));
-                let raw = fit_branch_with(&phi_raw, m_raw, &FitOptions::default())
-                    .ok()
-                    .map(|f| curve_and_k15(&f.params(), &phi_raw));
-                let paper = fit_branch_with(
-                    &phi_raw,
-                    m_raw,
-                    &FitOptions {
-                        starts: Starts::Paper,
+            let analyses = PROCEDURES.map(|(_, starts)| {
+                analyze(
+                    &samples,
+                    &AnalysisOptions {
+                        fit: FitOptions { starts },
+                        ..AnalysisOptions::default()
                     },
                 )
-                .ok();
-                let raw_paper_sum_sq = paper.as_ref().map_or(f64::NAN, |f| f.sum_sq_nm2);
-                let raw_paper = paper.map(|f| curve_and_k15(&f.params(), &phi_raw));
-                rows.push((
-                    Row {
-                        sigma_index,
-                        kind: b.branch.kind,
-                        phi_raw,
-                        ours,
-                        raw,
-                        raw_paper,
-                        raw_paper_sum_sq,
-                    },
-                    m_raw.to_vec(),
-                ));
+            });
+            assert_eq!(analyses[0].branches.len(), 2 * CYCLES as usize);
+            for (i, b) in analyses[0].branches.iter().enumerate() {
+                let rows = b.branch.rows.clone();
+                let kind = b.branch.kind;
+                let phi_raw = samples.lumbar_deg[rows.clone()].to_vec();
+                let m_raw = samples.torque_a_nm[rows].to_vec();
+                let smoothed = [0, 1].map(|k| {
+                    analyses[k].branches[i]
+                        .outcome
+                        .as_ref()
+                        .ok()
+                        .map(|f| Judged::of(&f.fit.params(), &phi_raw, kind))
+                });
+                let raw = PROCEDURES.map(|(_, starts)| {
+                    fit_branch_with(&phi_raw, &m_raw, &FitOptions { starts })
+                        .ok()
+                        .map(|f| Judged::of(&f.params(), &phi_raw, kind))
+                });
+                out.push(Branch {
+                    sigma_index,
+                    kind,
+                    phi_raw,
+                    m_raw,
+                    smoothed,
+                    raw,
+                    octave: None,
+                });
             }
         }
     }
-    let octave = octave_ready().then(|| {
-        let data: Vec<(Vec<f64>, Vec<f64>)> = rows
+    out
+}
+
+/// RMS curve error over `sel` of the curves `pick` gives, N m (NaN if one is missing).
+fn rms(sel: &[&Branch], pick: impl Fn(&Branch) -> Option<Judged>) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for b in sel {
+        let Some(j) = pick(b) else {
+            return f64::NAN;
+        };
+        sum += j.sq_err;
+        n += b.phi_raw.len();
+    }
+    (sum / n as f64).sqrt()
+}
+
+#[test]
+fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
+    let mut all = branches();
+    if octave_ready() {
+        let data: Vec<(Vec<f64>, Vec<f64>)> = all
             .iter()
-            .map(|(r, m)| (r.phi_raw.clone(), m.clone()))
+            .map(|b| (b.phi_raw.clone(), b.m_raw.clone()))
             .collect();
         let run = fit_with_octave("truth", &data, 0, 1);
-        let worse = run
-            .fits
-            .iter()
-            .zip(&rows)
-            .filter(|(f, (r, _))| f.sum_sq > 1.01 * r.raw_paper_sum_sq)
-            .count();
+        for (b, f) in all.iter_mut().zip(run.fits) {
+            b.octave = Some(Judged::of(&Eq2Params::from_array(f.p), &b.phi_raw, b.kind));
+        }
+    } else {
         eprintln!(
-            "Octave's lsqcurvefit ended in a minimum with a sum of squares over 1 % above ours (same start, same procedure) on {worse} of {} branches",
-            rows.len()
-        );
-        run.fits
-            .into_iter()
-            .zip(&rows)
-            .map(|(f, (r, _))| curve_and_k15(&Eq2Params::from_array(f.p), &r.phi_raw))
-            .collect::<Vec<_>>()
-    });
-    if octave.is_none() {
-        eprintln!(
-            "SKIPPED the Octave column: octave-cli with the optim package is not installed; the raw-sample reference is our own fit"
+            "SKIPPED the Octave reference: octave-cli with the optim package is not installed; the raw-sample reference is our own fit"
         );
     }
-    let rows: Vec<Row> = rows.into_iter().map(|(r, _)| r).collect();
-
     let mut failures = Vec::new();
     let kinds = [BranchKind::Flexion, BranchKind::Extension];
     eprintln!(
         "curve error vs truth, RMS (N m), flexion/extension; k_TP+15 truth {:.3}/{:.3} N m/deg",
-        curve_and_k15(&FLEX, &[]).1,
-        curve_and_k15(&EXT, &[]).1
+        k15_truth(BranchKind::Flexion),
+        k15_truth(BranchKind::Extension)
     );
     eprintln!(
-        "{:<8} {:>14} {:>14} {:>14} {:>18}",
-        "sigma", "tbm analyze", "ours on raw", "octave on raw", "ours, paper start"
+        "{:<6} {:>13} {:>13} {:>13} {:>13} {:>13}",
+        "sigma", "tbm, paper", "raw, paper", "octave raw", "tbm, multi", "raw, multi"
     );
     for (si, sigma) in SIGMAS_NM.iter().enumerate() {
-        let mut cells = [String::new(), String::new(), String::new(), String::new()];
+        let mut cells = vec![String::new(); 5];
         for (ki, &kind) in kinds.iter().enumerate() {
-            let sel: Vec<(usize, &Row)> = rows
+            let sel: Vec<&Branch> = all
                 .iter()
-                .enumerate()
-                .filter(|(_, r)| r.sigma_index == si && r.kind == kind)
+                .filter(|b| b.sigma_index == si && b.kind == kind)
                 .collect();
-            let rms = |curve: &dyn Fn(usize, &Row) -> Option<Vec<f64>>| -> f64 {
-                let (mut sum, mut n) = (0.0, 0usize);
-                for (i, r) in &sel {
-                    match curve(*i, r) {
-                        Some(c) => {
-                            sum += sq_err(&c, &r.phi_raw, kind);
-                            n += r.phi_raw.len();
-                        }
-                        None => return f64::NAN,
+            let octave = all[0].octave.is_some().then(|| rms(&sel, |b| b.octave));
+            let values = [
+                rms(&sel, |b| b.smoothed[0]),
+                rms(&sel, |b| b.raw[0]),
+                octave.unwrap_or(f64::NAN),
+                rms(&sel, |b| b.smoothed[1]),
+                rms(&sel, |b| b.raw[1]),
+            ];
+            for (cell, v) in cells.iter_mut().zip(values) {
+                let sep = if ki == 0 { "" } else { "/" };
+                *cell += &format!("{sep}{v:.3}");
+            }
+            // The curve claim: the default against Octave's same procedure (or ours without
+            // Octave), the multi-start against both references.
+            let claims = [
+                (0, vec![("octave raw", octave.unwrap_or(values[1]))]),
+                (
+                    1,
+                    [("raw, multi", Some(values[4])), ("octave raw", octave)]
+                        .into_iter()
+                        .filter_map(|(n, v)| v.map(|v| (n, v)))
+                        .collect(),
+                ),
+            ];
+            for (k, refs) in claims {
+                let ours = values[if k == 0 { 0 } else { 3 }];
+                for (name, reference) in refs {
+                    let allowed = CURVE_RATIO * reference + CURVE_FLOOR_NM;
+                    if ours.is_nan() || ours > allowed {
+                        failures.push(format!(
+                            "{}: sigma {sigma} {kind:?}: curve error {ours:.4} N m > {allowed:.4} ({CURVE_RATIO} x {name} {reference:.4} + {CURVE_FLOOR_NM})",
+                            PROCEDURES[k].0
+                        ));
                     }
                 }
-                (sum / n as f64).sqrt()
-            };
-            let ours = rms(&|_, r| r.ours.as_ref().map(|o| o.0.clone()));
-            let raw = rms(&|_, r| r.raw.as_ref().map(|o| o.0.clone()));
-            let oct = octave.as_ref().map(|o| rms(&|i, _| Some(o[i].0.clone())));
-            let sep = if ki == 0 { "" } else { "/" };
-            cells[0] += &format!("{sep}{ours:.3}");
-            cells[1] += &format!("{sep}{raw:.3}");
-            let paper = rms(&|_, r| r.raw_paper.as_ref().map(|o| o.0.clone()));
-            cells[3] += &format!("{sep}{paper:.3}");
-            cells[2] += &match oct {
-                Some(v) => format!("{sep}{v:.3}"),
-                None => format!("{sep}-"),
-            };
-            for (name, reference) in [("ours on raw", Some(raw)), ("octave on raw", oct)] {
-                let Some(reference) = reference else { continue };
-                let allowed = CURVE_RATIO * reference + CURVE_FLOOR_NM;
-                if ours.is_nan() || ours > allowed {
-                    failures.push(format!(
-                        "sigma {sigma} {kind:?}: curve error {ours:.4} N m > {allowed:.4} ({CURVE_RATIO} x {name} {reference:.4} + {CURVE_FLOOR_NM})"
-                    ));
-                }
             }
-            // k_TP+15 on every branch.
-            let k15_truth = curve_and_k15(&truth(kind), &[]).1;
-            for (i, r) in &sel {
-                let Some((_, k15)) = &r.ours else {
-                    failures.push(format!("sigma {sigma} {kind:?} branch {i}: no fit"));
+            // k_TP+15 on every branch, for the multi-start.
+            let truth_k15 = k15_truth(kind);
+            for (i, b) in sel.iter().enumerate() {
+                let Some(ours) = b.smoothed[1] else {
+                    failures.push(format!("multi-start: sigma {sigma} {kind:?} #{i}: no fit"));
                     continue;
                 };
-                let miss = (k15 - k15_truth).abs();
-                if miss <= K15_REL * k15_truth {
+                let miss = ours.k15_miss(kind);
+                if miss <= K15_REL * truth_k15 {
                     continue;
                 }
-                let ref_miss = octave
-                    .as_ref()
-                    .map(|o| (o[*i].1 - k15_truth).abs())
-                    .or(r.raw.as_ref().map(|o| (o.1 - k15_truth).abs()));
-                if !ref_miss.is_some_and(|m| miss <= CURVE_RATIO * m) {
+                let reference_misses: Vec<f64> = [b.raw[1], b.octave]
+                    .into_iter()
+                    .flatten()
+                    .map(|j| j.k15_miss(kind))
+                    .collect();
+                if !reference_misses.iter().any(|m| miss <= CURVE_RATIO * m) {
                     failures.push(format!(
-                        "sigma {sigma} {kind:?} branch {i}: k_TP+15 {k15:.4} vs truth {k15_truth:.4} (reference miss {ref_miss:?})"
+                        "multi-start: sigma {sigma} {kind:?} #{i}: k_TP+15 {:.4} vs truth {truth_k15:.4} (references miss by {reference_misses:?})",
+                        ours.k15
                     ));
                 }
             }
         }
         eprintln!(
-            "{:<8} {:>14} {:>14} {:>14} {:>18}",
+            "{:<6} {:>13} {:>13} {:>13} {:>13} {:>13}",
             format!("{sigma}"),
             cells[0],
             cells[1],
             cells[2],
-            cells[3]
+            cells[3],
+            cells[4]
         );
+    }
+    // The default: no more k_TP+15 misses over 15 % than the reference's of the raw samples.
+    let missed = |pick: &dyn Fn(&Branch) -> Option<Judged>| {
+        all.iter()
+            .filter(|b| pick(b).is_none_or(|j| j.k15_miss(b.kind) > K15_REL * k15_truth(b.kind)))
+            .count()
+    };
+    let ours_missed = missed(&|b| b.smoothed[0]);
+    let reference_missed = if all[0].octave.is_some() {
+        missed(&|b| b.octave)
+    } else {
+        missed(&|b| b.raw[0])
+    };
+    eprintln!(
+        "k_TP+15 more than {:.0} % off the truth: tbm analyze (paper's start) {ours_missed}, the raw-sample reference {reference_missed}, tbm analyze --multi-start {} of {} branches",
+        K15_REL * 100.0,
+        missed(&|b| b.smoothed[1]),
+        all.len()
+    );
+    if ours_missed > reference_missed {
+        failures.push(format!(
+            "default: k_TP+15 missed on {ours_missed} branches, the reference misses {reference_missed}"
+        ));
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
