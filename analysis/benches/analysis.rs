@@ -9,7 +9,7 @@ use analysis::{
     eq2::Eq2Params,
     fit::{FitOptions, Starts, fit_branch_with},
     report::{TrialInput, build},
-    synthetic::{Noise, branch, cyclic_trial_csv},
+    synthetic::{Noise, bench_trial_csv, branch},
     trial::read_samples,
 };
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -38,12 +38,7 @@ fn benches(c: &mut Criterion) {
     }
     g.finish();
 
-    let ext = Eq2Params {
-        m_tp_nm: 1.0,
-        ..FLEX
-    };
-    // 20 cycles of 2 x 200 samples (40 deg at 10 deg/s, 50 Hz) after 1 s idle: 8050 rows.
-    let text = cyclic_trial_csv(20, &FLEX, &ext, (-35.0, 5.0), 200, 0.1, 9);
+    let text = bench_trial_csv();
     let mut g = c.benchmark_group("trial_20_cycles");
     g.sample_size(10);
     g.bench_function("end_to_end", |b| {

@@ -22,7 +22,12 @@ mod common;
 
 use std::time::Instant;
 
-use common::{OctaveRun, fit_with_octave, octave_ready};
+use analysis::characteristic::{AnalysisOptions, analyze, smooth_by_branch};
+use analysis::report::{TrialInput, build};
+use analysis::savgol::{ANGLE_WINDOW, TORQUE_WINDOW};
+use analysis::synthetic::bench_trial_csv;
+use analysis::trial::{Phase, read_samples};
+use common::{OctaveRun, fit_with_octave, octave_ready, signal_ready, trial_with_octave};
 
 use analysis::eq2::Eq2Params;
 use analysis::fit::{BranchRanges, FitOptions, Starts, first_run_bounds, fit_branch_with};
@@ -300,6 +305,116 @@ fn our_fit_matches_octave_lsqcurvefit() {
         multi_s * 1e6,
         octave_s_per_fit / multi_s,
         cases.len()
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Runs of our end-to-end analysis timed (the fastest counts, as Octave's single pass).
+const TRIAL_REPS: usize = 10;
+
+/// A 20-cycle trial end to end (the bench's trial): our per-branch smoothing equals `sgolayfilt`'s
+/// on every row, every branch's fit ends in Octave's minimum or a lower one, and the times of both
+/// whole passes are printed side by side (ours includes reading `samples.csv`; Octave's excludes
+/// reading and start-up).
+#[test]
+fn a_trial_end_to_end_matches_octave() {
+    if !octave_ready() || !signal_ready() {
+        eprintln!(
+            "SKIPPED trial cross-check: octave-cli with the optim and signal packages is not installed"
+        );
+        return;
+    }
+    let text = bench_trial_csv();
+    let samples = read_samples(text.as_bytes()).unwrap();
+    let phase_code = |p: Phase| match p {
+        Phase::Flexion => 1u8,
+        Phase::Extension => 2,
+        _ => 0,
+    };
+    let rows: Vec<(u32, u8, f64, f64)> = (0..samples.len())
+        .map(|i| {
+            (
+                samples.cycle[i],
+                phase_code(samples.phase[i]),
+                samples.lumbar_deg[i],
+                samples.torque_a_nm[i],
+            )
+        })
+        .collect();
+    let octave = trial_with_octave(&rows);
+
+    let mut ours_s = f64::INFINITY;
+    let mut analysis = None;
+    for _ in 0..TRIAL_REPS {
+        let t = Instant::now();
+        let s = read_samples(std::hint::black_box(text.as_bytes())).unwrap();
+        let a = analyze(&s, &AnalysisOptions::default());
+        let report = build(
+            &[TrialInput {
+                name: "bench",
+                subject: "s01",
+                samples: &s,
+                analysis: &a,
+            }],
+            &[],
+        );
+        std::hint::black_box(report);
+        ours_s = ours_s.min(t.elapsed().as_secs_f64());
+        analysis = Some(a);
+    }
+    let analysis = analysis.unwrap();
+
+    let mut failures = Vec::new();
+    // The smoothing, row by row.
+    let branches: Vec<_> = analysis.branches.iter().map(|b| b.branch.clone()).collect();
+    let phi = smooth_by_branch(&samples.lumbar_deg, &branches, ANGLE_WINDOW);
+    let torque = smooth_by_branch(&samples.torque_a_nm, &branches, TORQUE_WINDOW);
+    let mut worst: f64 = 0.0;
+    for &(row, phi_o, m_o) in &octave.smoothed {
+        worst = worst
+            .max((phi[row] - phi_o).abs())
+            .max((torque[row] - m_o).abs());
+    }
+    if octave.smoothed.len() != branches.iter().map(|b| b.rows.len()).sum::<usize>() || worst > 1e-9
+    {
+        failures.push(format!(
+            "smoothing differs from sgolayfilt by up to {worst:e} on {} rows",
+            octave.smoothed.len()
+        ));
+    }
+    // The fits, branch by branch.
+    assert_eq!(analysis.branches.len(), octave.branches.len());
+    let mut same = 0;
+    for (b, o) in analysis.branches.iter().zip(&octave.branches) {
+        assert_eq!(b.branch.rows.start, o.first_row);
+        let Ok(fit) = &b.outcome else {
+            failures.push(format!("branch at row {}: {:?}", o.first_row, b.outcome));
+            continue;
+        };
+        let s = fit.fit.sum_sq_nm2;
+        if s > o.sum_sq * (1.0 + SSR_REL_EPS) {
+            failures.push(format!(
+                "branch at row {}: our S {s} > octave's {} (ours {:?}, octave {:?})",
+                o.first_row,
+                o.sum_sq,
+                fit.fit.params().to_array(),
+                o.p
+            ));
+        }
+        same += ((s - o.sum_sq).abs() <= SAME_MINIMUM_REL * o.sum_sq) as usize;
+        if fit.fit.second_run != o.second_run {
+            failures.push(format!(
+                "branch at row {}: second run ours {} octave {}",
+                o.first_row, fit.fit.second_run, o.second_run
+            ));
+        }
+    }
+    eprintln!(
+        "a 20-cycle trial end to end ({} branches, {same} in Octave's minimum; smoothing within {worst:.1e} of sgolayfilt): octave {:.3} s, ours {:.2} ms: {:.0}x faster",
+        octave.branches.len(),
+        octave.seconds,
+        ours_s * 1e3,
+        octave.seconds / ours_s
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -104,3 +104,105 @@ pub fn fit_with_octave(
     assert_eq!(fits.len(), branches.len(), "one Octave fit per branch");
     OctaveRun { fits, s_per_fit }
 }
+
+/// Whether Octave's signal package (`sgolayfilt`) is usable too; required like Octave itself.
+pub fn signal_ready() -> bool {
+    let ok = Command::new("octave-cli")
+        .args([
+            "-q",
+            "--no-gui",
+            "--norc",
+            "--eval",
+            "pkg load signal; exit(!exist('sgolayfilt'))",
+        ])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok || std::env::var_os("TBM_REQUIRE_OCTAVE").is_none(),
+        "Octave's signal package is required here (TBM_REQUIRE_OCTAVE is set) but not usable"
+    );
+    ok
+}
+
+/// One branch of a trial as Octave analysed it.
+#[derive(Debug, Clone)]
+pub struct OctaveBranch {
+    /// Its first row in the trial.
+    pub first_row: usize,
+    /// `C, phi_TP, nu, k_TP, M_TP`.
+    pub p: [f64; 5],
+    /// Summed squared residual on the smoothed data, N² m².
+    pub sum_sq: f64,
+    /// The widened second run was made.
+    pub second_run: bool,
+}
+
+/// A whole trial as Octave analysed it (`analysis/octave/trial_end_to_end.m`).
+pub struct OctaveTrial {
+    /// Every branch in row order.
+    pub branches: Vec<OctaveBranch>,
+    /// `(row, phi, torque)` smoothed by `sgolayfilt`, for every row of a branch.
+    pub smoothed: Vec<(usize, f64, f64)>,
+    /// Seconds for the whole pass (split, smooth, fit), start-up and reading excluded.
+    pub seconds: f64,
+}
+
+/// Runs the trial end to end in Octave: `rows` are `(cycle, phase code, phi_deg, torque_nm)` with
+/// phase 1 flexion, 2 extension, 0 anything else.
+pub fn trial_with_octave(rows: &[(u32, u8, f64, f64)]) -> OctaveTrial {
+    let dir = std::env::temp_dir().join(format!("tbm-octave-trial-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (input, fits, smooth) = (
+        dir.join("in.csv"),
+        dir.join("fits.csv"),
+        dir.join("smooth.csv"),
+    );
+    let mut text = String::new();
+    for (c, ph, phi, m) in rows {
+        let _ = writeln!(text, "{c},{ph},{phi:e},{m:e}");
+    }
+    std::fs::write(&input, text).unwrap();
+    let run = Command::new("octave-cli")
+        .args(["-q", "--no-gui", "--norc"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/trial_end_to_end.m"))
+        .args([&input, &fits, &smooth])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "octave failed:\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let parse = |path: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').map(|v| v.trim().parse().unwrap()).collect())
+            .collect()
+    };
+    let mut branches = Vec::new();
+    let mut seconds = f64::NAN;
+    for f in parse(&fits) {
+        if f[0] < 0.0 {
+            seconds = f[1];
+        } else {
+            branches.push(OctaveBranch {
+                first_row: f[1] as usize,
+                p: [f[2], f[3], f[4], f[5], f[6]],
+                sum_sq: f[7],
+                second_run: f[9] > 0.0,
+            });
+        }
+    }
+    let smoothed = parse(&smooth)
+        .into_iter()
+        .map(|f| (f[0] as usize, f[1], f[2]))
+        .collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    OctaveTrial {
+        branches,
+        smoothed,
+        seconds,
+    }
+}
