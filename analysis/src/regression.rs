@@ -1,7 +1,7 @@
 //! The linear least-squares line `M = A0 * phi + B0` through a branch (paper sect. 2.4.1).
 //!
 //! It gives the fit's initial guesses and bounds: `A0` is the mean slope, `phi0 = -B0 / A0` the
-//! angle of zero torque. Computed on centred data (the same solution as Octave's `[phi 1] \ M`).
+//! angle of zero torque. Computed on centred data with nalgebra vectors (the same solution as Octave's `[phi 1] \ M`).
 
 /// A fitted line `torque_nm = a0 * phi_deg + b0_nm`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,19 +50,17 @@ impl Line {
         if let Some(i) = (0..n).find(|&i| !phi_deg[i].is_finite() || !torque_nm[i].is_finite()) {
             return Err(RegressionError::NonFinite(i));
         }
-        let nf = n as f64;
-        let mean_phi = phi_deg.iter().sum::<f64>() / nf;
-        let mean_m = torque_nm.iter().sum::<f64>() / nf;
-        let (mut sxx, mut sxy) = (0.0, 0.0);
-        for (x, y) in phi_deg.iter().zip(torque_nm) {
-            let dx = x - mean_phi;
-            sxx += dx * dx;
-            sxy += dx * (y - mean_m);
-        }
+        // The normal equations of the centred design [phi - mean(phi), 1] are diagonal: the slope
+        // is a ratio of two dot products (nalgebra vectors), exact for a flat line.
+        let phi = nalgebra::DVector::<f64>::from_column_slice(phi_deg);
+        let m = nalgebra::DVector::<f64>::from_column_slice(torque_nm);
+        let (mean_phi, mean_m) = (phi.mean(), m.mean());
+        let dx = phi.add_scalar(-mean_phi);
+        let sxx = dx.norm_squared();
         if !sxx.is_finite() || sxx <= 0.0 {
             return Err(RegressionError::ZeroAngleRange);
         }
-        let a0 = sxy / sxx;
+        let a0 = dx.dot(&m.add_scalar(-mean_m)) / sxx;
         Ok(Self {
             a0,
             b0_nm: mean_m - a0 * mean_phi,

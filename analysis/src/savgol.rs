@@ -4,8 +4,9 @@
 //! Inside the signal, a first-order fit over a symmetric window evaluated at its centre is the
 //! window's mean. **Edges**: the first and last `window / 2` samples take the value of the straight
 //! line fitted to the first (last) full window, evaluated at their own position. This is what Octave's
-//! `sgolayfilt` does (the paper's tool), keeps the output as long as the input and does not bias the
-//! ends of a ramp the way shrinking windows or zero padding would.
+//! `sgolayfilt` does (the paper's tool; the end-to-end cross-check compares every row with it),
+//! keeps the output as long as the input and does not bias the ends of a ramp the way shrinking
+//! windows or zero padding would. The coefficients of any order come from nalgebra ([`Filter`]).
 
 /// Window for angle signals, samples (sect. 2.3.3).
 pub const ANGLE_WINDOW: usize = 51;
@@ -31,35 +32,72 @@ pub enum SavgolError {
     NonFinite(usize),
 }
 
-/// First-order Savitzky-Golay smoothing of `x` with the odd `window`; output as long as `x`.
-pub fn smooth(x: &[f64], window: usize) -> Result<Vec<f64>, SavgolError> {
-    if window < 3 || window.is_multiple_of(2) {
-        return Err(SavgolError::BadWindow(window));
-    }
-    if x.len() < window {
-        return Err(SavgolError::TooShort {
-            len: x.len(),
-            window,
+/// The polynomial order of the paper's filter (sect. 2.3.3).
+pub const FIRST_ORDER: usize = 1;
+
+/// A Savitzky-Golay filter: the least-squares polynomial of `order` over an odd window, as
+/// coefficients (nalgebra: the hat matrix `Q Qᵀ` of the window's Vandermonde matrix `A = Q R`).
+#[derive(Debug, Clone)]
+pub struct Filter {
+    window: usize,
+    /// Row `j`: the weights giving the polynomial's value at window position `j`.
+    hat: nalgebra::DMatrix<f64>,
+}
+
+impl Filter {
+    /// The filter of `order` (below `window`) over the odd `window`.
+    pub fn new(window: usize, order: usize) -> Result<Self, SavgolError> {
+        if window < 3 || window.is_multiple_of(2) || order >= window {
+            return Err(SavgolError::BadWindow(window));
+        }
+        let half = (window / 2) as f64;
+        // Positions scaled to [-1, 1] keep the Vandermonde matrix well conditioned.
+        let a = nalgebra::DMatrix::<f64>::from_fn(window, order + 1, |j, k| {
+            ((j as f64 - half) / half).powi(k as i32)
         });
+        let q = a.qr().q();
+        Ok(Self {
+            window,
+            hat: &q * q.transpose(),
+        })
     }
-    if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-        return Err(SavgolError::NonFinite(i));
+
+    /// `x` filtered; as long as `x`. Inside, each sample is the centre value of the polynomial
+    /// fitted to the window around it; the first and last `window / 2` samples take the value of
+    /// the polynomial fitted to the first (last) whole window at their own position, as Octave's
+    /// `sgolayfilt` does.
+    pub fn apply(&self, x: &[f64]) -> Result<Vec<f64>, SavgolError> {
+        let window = self.window;
+        if x.len() < window {
+            return Err(SavgolError::TooShort {
+                len: x.len(),
+                window,
+            });
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(SavgolError::NonFinite(i));
+        }
+        let half = window / 2;
+        let n = x.len();
+        let row = |j: usize, w: &[f64]| -> f64 {
+            self.hat.row(j).iter().zip(w).map(|(c, v)| c * v).sum()
+        };
+        let mut y = vec![0.0; n];
+        for (i, yi) in y.iter_mut().enumerate().take(n - half).skip(half) {
+            *yi = row(half, &x[i - half..=i + half]);
+        }
+        for j in 0..half {
+            y[j] = row(j, &x[..window]);
+            y[n - half + j] = row(half + 1 + j, &x[n - window..]);
+        }
+        Ok(y)
     }
-    let half = window / 2;
-    let n = x.len();
-    let mut y = vec![0.0; n];
-    for (i, yi) in y.iter_mut().enumerate().take(n - half).skip(half) {
-        *yi = x[i - half..=i + half].iter().sum::<f64>() / window as f64;
-    }
-    let (mean_a, slope_a) = window_line(&x[..window]);
-    for (j, yj) in y.iter_mut().enumerate().take(half) {
-        *yj = mean_a + slope_a * (j as f64 - half as f64);
-    }
-    let (mean_b, slope_b) = window_line(&x[n - window..]);
-    for j in 0..half {
-        y[n - half + j] = mean_b + slope_b * ((j + 1) as f64);
-    }
-    Ok(y)
+}
+
+/// First-order Savitzky-Golay smoothing of `x` with the odd `window` (sect. 2.3.3); output as long
+/// as `x`.
+pub fn smooth(x: &[f64], window: usize) -> Result<Vec<f64>, SavgolError> {
+    Filter::new(window, FIRST_ORDER)?.apply(x)
 }
 
 /// [`smooth`] applied to every maximal run of finite samples of `x` separately.
@@ -85,19 +123,6 @@ pub fn smooth_finite_runs(x: &[f64], window: usize) -> Vec<f64> {
         i = j;
     }
     y
-}
-
-/// Mean and slope (per sample) of the least-squares line through one window, centred on it.
-fn window_line(w: &[f64]) -> (f64, f64) {
-    let half = (w.len() / 2) as f64;
-    let mean = w.iter().sum::<f64>() / w.len() as f64;
-    let (mut sxy, mut sxx) = (0.0, 0.0);
-    for (t, v) in w.iter().enumerate() {
-        let dt = t as f64 - half;
-        sxy += dt * (v - mean);
-        sxx += dt * dt;
-    }
-    (mean, sxy / sxx)
 }
 
 #[cfg(test)]
@@ -148,6 +173,22 @@ mod tests {
     }
 
     #[test]
+    fn a_quadratic_filter_keeps_a_parabola_and_matches_sgolayfilt_coefficients() {
+        // sgolay(2, 5) of Octave's signal package, centre row: [-3 12 17 12 -3] / 35.
+        let f = Filter::new(5, 2).unwrap();
+        let centre = [-3.0, 12.0, 17.0, 12.0, -3.0].map(|c| c / 35.0);
+        for (c, e) in f.hat.row(2).iter().zip(centre) {
+            assert!((c - e).abs() < 1e-14, "{c} {e}");
+        }
+        let x: Vec<f64> = (0..30)
+            .map(|i| 0.5 * (i as f64).powi(2) - 3.0 * i as f64)
+            .collect();
+        for (a, b) in x.iter().zip(f.apply(&x).unwrap()) {
+            assert!((a - b).abs() < 1e-9, "{a} {b}");
+        }
+    }
+
+    #[test]
     fn bad_inputs_give_reasons() {
         assert_eq!(smooth(&[0.0; 10], 4), Err(SavgolError::BadWindow(4)));
         assert_eq!(smooth(&[0.0; 10], 1), Err(SavgolError::BadWindow(1)));
@@ -161,6 +202,12 @@ mod tests {
         let mut x = vec![0.0; 30];
         x[7] = f64::NAN;
         assert_eq!(smooth(&x, 21), Err(SavgolError::NonFinite(7)));
-        assert_eq!(smooth(&[1.0, 2.0, 3.0], 3).unwrap(), vec![1.0, 2.0, 3.0]);
+        let y = smooth(&[1.0, 2.0, 3.0], 3).unwrap();
+        assert!(
+            y.iter()
+                .zip([1.0, 2.0, 3.0])
+                .all(|(a, b)| (a - b).abs() < 1e-14),
+            "{y:?}"
+        );
     }
 }
