@@ -79,8 +79,9 @@ impl Filter {
         }
         let half = window / 2;
         let n = x.len();
+        // The hat matrix is symmetric: row j is column j, contiguous in nalgebra's storage.
         let row = |j: usize, w: &[f64]| -> f64 {
-            self.hat.row(j).iter().zip(w).map(|(c, v)| c * v).sum()
+            self.hat.column(j).iter().zip(w).map(|(c, v)| c * v).sum()
         };
         let mut y = vec![0.0; n];
         for (i, yi) in y.iter_mut().enumerate().take(n - half).skip(half) {
