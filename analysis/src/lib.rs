@@ -31,6 +31,7 @@ pub mod report;
 pub mod savgol;
 pub mod statics;
 pub mod stats;
+pub mod subjects;
 pub mod summary;
 pub mod synthetic;
 pub mod trial;

@@ -14,7 +14,9 @@ use super::characteristic::{AngleSource, BranchAnalysis, TorqueSource, TrialAnal
 use super::fit::{ACCEPT_R_NM, FitError, Param, Side, TOUCH_RELATIVE};
 use super::stats::mann_whitney::mann_whitney_u;
 use super::stats::quantiles::{Quartiles, median};
+use super::stats::wilcoxon::wilcoxon_signed_rank;
 use super::stats::{PMethod, StatsError, TestResult};
+use super::subjects::Subject;
 use super::summary::{BranchCounts, Quantity, summarize};
 use super::trial::Samples;
 
@@ -250,6 +252,10 @@ pub struct TrialReport {
     pub torque: &'static str,
     /// What the angle is ([`angle_label`]).
     pub angle: &'static str,
+    /// The torque's symbol: `M_A` or `M_L4/5` (the CSV's `torque` column).
+    pub torque_symbol: &'static str,
+    /// The angle's symbol: `phi` (lumbar) or `phi_A` (the CSV's `angle` column).
+    pub angle_symbol: &'static str,
     /// How angle and torque were smoothed before the fit.
     pub smoothing: String,
     /// Samples read.
@@ -385,6 +391,20 @@ pub struct Report {
     pub comparisons: Vec<Comparison>,
     /// Why no comparison was made, when there is more than one subject.
     pub comparison_note: Option<String>,
+    /// Within each group: flexion against extension on the subjects' medians (Wilcoxon
+    /// signed-rank, table 9).
+    pub within_groups: Vec<GroupPaired>,
+}
+
+/// Flexion against extension within one group, on its subjects' medians.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GroupPaired {
+    /// The group.
+    pub group: String,
+    /// Its subjects with accepted branches of both kinds.
+    pub subjects: usize,
+    /// One row per quantity (`branch` reads `flexion vs extension`).
+    pub rows: Vec<ComparisonRow>,
 }
 
 /// One trial given to [`build`].
@@ -476,6 +496,14 @@ pub fn trial_report(input: &TrialInput<'_>) -> TrialReport {
         subject: input.subject.to_string(),
         torque: torque_label(input.analysis.torque),
         angle: angle_label(input.analysis.angle),
+        torque_symbol: match input.analysis.torque {
+            TorqueSource::MachineA => "M_A",
+            TorqueSource::JointL45 => "M_L4/5",
+        },
+        angle_symbol: match input.analysis.angle {
+            AngleSource::Lumbar => "phi",
+            AngleSource::MachineA => "phi_A",
+        },
         smoothing: input.analysis.smoothing.to_string(),
         samples: s.len(),
         notes,
@@ -628,11 +656,48 @@ pub fn build(inputs: &[TrialInput<'_>], groups: &[Group]) -> Report {
             per_subject.len()
         ));
     }
+    let within_groups = groups
+        .iter()
+        .map(|g| {
+            let members: Vec<&Vec<BranchAnalysis>> = per_subject
+                .iter()
+                .filter(|(s, _)| g.subjects.contains(s))
+                .map(|(_, b)| b)
+                .collect();
+            let both = |q: Quantity| -> (Vec<f64>, Vec<f64>) {
+                members
+                    .iter()
+                    .filter_map(|b| {
+                        Some((
+                            median(&accepted_values(b, q, BranchKind::Flexion))?,
+                            median(&accepted_values(b, q, BranchKind::Extension))?,
+                        ))
+                    })
+                    .unzip()
+            };
+            GroupPaired {
+                group: g.name.clone(),
+                subjects: both(Quantity::KTp).0.len(),
+                rows: Quantity::ALL
+                    .into_iter()
+                    .map(|q| {
+                        let (flex, ext) = both(q);
+                        ComparisonRow {
+                            quantity: quantity_name(q),
+                            branch: "flexion vs extension",
+                            test: test_of(wilcoxon_signed_rank(&flex, &ext)),
+                        }
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
     Report {
         trials,
         subjects,
         comparisons,
         comparison_note,
+        within_groups,
     }
 }
 
@@ -763,15 +828,39 @@ pub fn render_text(report: &Report) -> String {
     if let Some(n) = &report.comparison_note {
         let _ = writeln!(o, "no comparison: {n}");
     }
+    for g in &report.within_groups {
+        let _ = writeln!(
+            o,
+            "{}: flexion vs extension (Wilcoxon signed-rank on {} subjects' medians):",
+            g.group, g.subjects
+        );
+        for r in &g.rows {
+            let t = match &r.test {
+                Ok(t) => format!(
+                    "V = {}, p = {:.4} ({}, n = {})",
+                    t.statistic, t.p, t.method, t.n
+                ),
+                Err(e) => format!("- ({e})"),
+            };
+            let _ = writeln!(o, "  {:<8} {t}", r.quantity);
+        }
+    }
     o
 }
 
-/// All branch rows of all trials as CSV (one header line; trial and subject in the first columns).
-pub fn branches_csv(report: &Report) -> String {
+/// All branch rows of all trials as one tidy CSV: a header line, then a row per branch with the
+/// trial, the subject and what `subjects` says of them (sex, age, height, mass, group; empty when
+/// unknown), the branch and every figure. pandas, R, DuckDB and Octave read it as it is.
+pub fn branches_csv(report: &Report, subjects: &[Subject]) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
     let header = [
         "trial",
         "subject",
+        "sex",
+        "age_years",
+        "height_m",
+        "mass_kg",
+        "group",
         "torque",
         "angle",
         "cycle",
@@ -803,12 +892,18 @@ pub fn branches_csv(report: &Report) -> String {
             .map_or(String::new(), |x| format!("{x}"))
     };
     for t in &report.trials {
+        let who = subjects.iter().find(|s| s.id == t.subject);
         for b in &t.branches {
             let _ = w.write_record([
                 t.trial.clone(),
                 t.subject.clone(),
-                t.torque.to_string(),
-                t.angle.to_string(),
+                who.map_or(String::new(), |s| s.sex.word().to_string()),
+                f(who.and_then(|s| s.age_years)),
+                f(who.and_then(|s| s.height_m)),
+                f(who.and_then(|s| s.mass_kg)),
+                who.and_then(|s| s.group.clone()).unwrap_or_default(),
+                t.torque_symbol.to_string(),
+                t.angle_symbol.to_string(),
                 b.cycle.to_string(),
                 b.branch.to_string(),
                 b.first_row.to_string(),

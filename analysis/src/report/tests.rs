@@ -191,7 +191,7 @@ fn unusable_trials_say_why_and_the_csv_keeps_every_branch() {
     assert_eq!((e.branch, e.status), ("extension", BranchStatus::Failed));
     assert!(e.reason.as_ref().unwrap().contains("missing"), "{e:?}");
     assert!(e.c.is_none());
-    let csv = branches_csv(&r);
+    let csv = branches_csv(&r, &[]);
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows.len(), 3, "{csv}");
     assert!(rows[0].starts_with("trial,subject,torque,angle,cycle,branch"));

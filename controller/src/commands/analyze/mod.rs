@@ -15,6 +15,7 @@ use analysis::{
     markers::read_markers,
     report::{self, Group, TrialInput},
     statics::{MachineGeometry, joint_torque_series},
+    subjects::{groups_by_sex, read_subjects},
     trial::{Samples, read_trial_dir},
 };
 use anyhow::{Context, bail};
@@ -47,6 +48,11 @@ pub struct AnalyzeArgs {
     /// A group of subjects for the Mann-Whitney U comparison, `NAME=S1,S2,...` (give two).
     #[arg(long = "group", value_name = "NAME=S1,S2")]
     pub groups: Vec<String>,
+    /// The subjects file (CSV: id,sex,age_years,height_m,mass_kg,group,notes): without --group,
+    /// female and male subjects are compared as the paper's table 9 (Mann-Whitney U on per-subject
+    /// medians; flexion against extension within each by Wilcoxon); its columns join the --csv rows.
+    #[arg(long, value_name = "FILE")]
+    pub subjects: Option<PathBuf>,
     /// Beyond the paper: also fit from a small grid of initial guesses and keep the lowest sum of
     /// squares (default: the paper's single initial guess, sect. 2.4.1).
     #[arg(long)]
@@ -149,11 +155,23 @@ fn trial_name(dir: &Path) -> String {
 
 /// Run `tbm analyze`.
 pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
-    let groups = args
+    let mut groups = args
         .groups
         .iter()
         .map(|g| parse_group(g))
         .collect::<anyhow::Result<Vec<_>>>()?;
+    let subjects = match &args.subjects {
+        Some(path) => {
+            let file = std::fs::File::open(path)
+                .with_context(|| format!("reading the subjects file {}", path.display()))?;
+            read_subjects(std::io::BufReader::new(file))
+                .with_context(|| format!("the subjects file {}", path.display()))?
+        }
+        None => Vec::new(),
+    };
+    if groups.is_empty() && !subjects.is_empty() {
+        groups = groups_by_sex(&subjects);
+    }
     let options = AnalysisOptions {
         fit: FitOptions {
             starts: if args.multi_start {
@@ -222,6 +240,16 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         })
         .collect();
     let mut rep = report::build(&inputs, &groups);
+    if args.subjects.is_some() {
+        for t in &loaded {
+            if !subjects.iter().any(|s| s.id == t.subject) {
+                subject_notes.push((
+                    t.name.clone(),
+                    format!("subject {} is not in the subjects file", t.subject),
+                ));
+            }
+        }
+    }
     for (trial, note) in subject_notes {
         if let Some(t) = rep.trials.iter_mut().find(|t| t.trial == trial) {
             t.notes.push(note);
@@ -233,7 +261,7 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         print!("{}", report::render_text(&rep));
     }
     if let Some(path) = &args.csv {
-        std::fs::write(path, report::branches_csv(&rep))
+        std::fs::write(path, report::branches_csv(&rep, &subjects))
             .with_context(|| format!("writing {}", path.display()))?;
         eprintln!("tbm analyze: branches written to {}", path.display());
     }
