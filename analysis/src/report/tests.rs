@@ -194,7 +194,9 @@ fn unusable_trials_say_why_and_the_csv_keeps_every_branch() {
     let csv = branches_csv(&r, &[]);
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows.len(), 3, "{csv}");
-    assert!(rows[0].starts_with("trial,subject,torque,angle,cycle,branch"));
+    assert!(rows[0].starts_with(
+        "trial,subject,sex,age_years,height_m,mass_kg,group,torque,angle,cycle,branch"
+    ));
     assert!(rows[2].contains(",failed,"), "{}", rows[2]);
 
     // Not a cyclic trial: no branches, and a note that says so.
