@@ -1,6 +1,7 @@
-//! The plots of `tbm analyze --plots DIR`, each as SVG and PNG: the characteristic (M against phi,
-//! every branch's smoothed data and its fitted eq. (2) curve, flexion and extension in two colours,
-//! like the paper's fig. 4) and the time series (torque and angle against time).
+//! The plots of `tbm analyze --plots DIR`, each as SVG and PNG: the characteristic as the paper's
+//! fig. 4 draws it (M against phi: the fitted samples as dots and each branch's eq. (2) curve,
+//! flexion black and extension grey, the parameters in the upper left corner, the trial's number
+//! in the lower right) and the time series (torque and angle against time).
 //!
 //! PNG text is drawn with a bundled font (DejaVu Sans, `assets/fonts`, Bitstream Vera licence) so
 //! no system font library is needed.
@@ -11,11 +12,13 @@ use std::sync::Once;
 use crate::{
     branches::BranchKind,
     characteristic::{AnalysisOptions, AngleSource, TorqueSource, TrialAnalysis, smooth_by_branch},
-    report::{angle_label, kind_word},
+    report::angle_label,
+    stats::quantiles::median,
     trial::Samples,
 };
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -25,8 +28,9 @@ const SIZE: (u32, u32) = (1000, 700);
 /// Points evaluated along each fitted curve.
 const CURVE_POINTS: usize = 200;
 
-const FLEXION: RGBColor = RGBColor(0x1f, 0x5f, 0xbf);
-const EXTENSION: RGBColor = RGBColor(0xc8, 0x3a, 0x1e);
+/// Fig. 4's shades: flexion black, extension grey.
+const FLEXION: RGBColor = RGBColor(0x00, 0x00, 0x00);
+const EXTENSION: RGBColor = RGBColor(0x99, 0x99, 0x99);
 
 fn colour(k: BranchKind) -> RGBColor {
     match k {
@@ -46,6 +50,8 @@ struct PlotData<'a> {
     phi: Vec<f64>,
     torque: Vec<f64>,
     analysis: &'a TrialAnalysis,
+    /// Fig. 4's lower right corner: the trial's number among the subject's trials.
+    trial_caption: String,
 }
 
 fn range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
@@ -129,6 +135,57 @@ impl Plot {
     }
 }
 
+/// The fitted parameters of fig. 4's upper left corner, `[flexion]/[extension]`: the medians over
+/// each kind's accepted branches (a one-cycle trial gives its two fits), and how many there are.
+fn parameter_lines(analysis: &TrialAnalysis) -> Vec<String> {
+    let values = |kind: BranchKind, q: fn(&crate::fit::Eq2Fit) -> f64| -> Vec<f64> {
+        analysis
+            .branches
+            .iter()
+            .filter(|b| b.branch.kind == kind)
+            .filter_map(|b| b.accepted())
+            .map(|f| q(&f.fit))
+            .collect()
+    };
+    let pair = |q: fn(&crate::fit::Eq2Fit) -> f64, precision: usize| {
+        let side =
+            |kind| median(&values(kind, q)).map_or("-".to_string(), |v| format!("{v:.precision$}"));
+        format!(
+            "{}/{}",
+            side(BranchKind::Flexion),
+            side(BranchKind::Extension)
+        )
+    };
+    let count = |kind| values(kind, |f| f.c).len();
+    let total = |kind| {
+        analysis
+            .branches
+            .iter()
+            .filter(|b| b.branch.kind == kind)
+            .count()
+    };
+    vec![
+        format!(
+            "[flexion]/[extension], median of {}/{} and {}/{} accepted",
+            count(BranchKind::Flexion),
+            total(BranchKind::Flexion),
+            count(BranchKind::Extension),
+            total(BranchKind::Extension)
+        ),
+        format!("C = {} N m deg^-nu", pair(|f| f.c, 4)),
+        format!("phi_TP = {} deg", pair(|f| f.phi_tp_deg, 2)),
+        format!("nu = {}", pair(|f| f.nu, 3)),
+        format!("k_TP = {} N m/deg", pair(|f| f.k_tp, 4)),
+        format!("M_TP = {} N m", pair(|f| f.m_tp_nm, 3)),
+        format!("R = {} N m", pair(|f| f.residual_median_nm, 3)),
+    ]
+}
+
+/// Fig. 4 as the paper draws it: the samples that were fitted as dots, flexion black and
+/// extension grey; each fitted eq. (2) curve as a thin line of the same shade over the branch's
+/// measured range (dashed when the branch is not accepted); the fitted parameters
+/// `[flexion]/[extension]` in the upper left corner and the trial's number among the subject's
+/// trials in the lower right. The torque axis reads `M_L4/5` when eq. (1) was applied, else `M_A`.
 fn draw_characteristic<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     d: &PlotData<'_>,
@@ -146,6 +203,8 @@ where
         .collect();
     let (x0, x1) = range(rows.iter().map(|&i| d.phi[i])).unwrap_or((-1.0, 1.0));
     let (y0, y1) = range(rows.iter().map(|&i| d.torque[i])).unwrap_or((-1.0, 1.0));
+    // Head room for the parameter block in the upper left corner.
+    let y1 = y1 + 0.45 * (y1 - y0);
     let mut chart = ChartBuilder::on(&root)
         .caption(&d.title, ("sans-serif", 24))
         .margin(16)
@@ -155,65 +214,62 @@ where
         .map_err(err)?;
     chart
         .configure_mesh()
+        .disable_mesh()
         .x_desc(format!("{} [deg]", d.angle_axis))
         .y_desc(format!("{} [N m]", d.torque_axis))
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .draw()
         .map_err(err)?;
-    let mut labelled = [false; 4];
     for b in &d.analysis.branches {
-        let kind = b.branch.kind;
-        let c = colour(kind);
+        let c = colour(b.branch.kind);
         let end = b.branch.rows.end.min(d.phi.len()).min(d.torque.len());
         let start = b.branch.rows.start.min(end);
-        let points: Vec<(f64, f64)> = (start..end)
-            .map(|i| (d.phi[i], d.torque[i]))
-            .filter(|(x, y)| x.is_finite() && y.is_finite())
-            .collect();
-        let slot = if kind == BranchKind::Flexion { 0 } else { 2 };
-        let series = chart
-            .draw_series(LineSeries::new(points, c.mix(0.35).stroke_width(1)))
+        chart
+            .draw_series(
+                (start..end)
+                    .map(|i| (d.phi[i], d.torque[i]))
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .map(|p| Circle::new(p, 2, c.mix(0.8).filled())),
+            )
             .map_err(err)?;
-        if !labelled[slot] {
-            labelled[slot] = true;
-            series
-                .label(format!("{} (smoothed data)", kind_word(kind)))
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.mix(0.35)));
-        }
-        if let Ok(f) = &b.outcome {
-            let fit = &f.fit;
-            let (lo, hi) = (fit.phi_min_deg, fit.phi_max_deg);
-            let curve = (0..=CURVE_POINTS).map(|k| {
-                let phi = lo + (hi - lo) * k as f64 / CURVE_POINTS as f64;
-                (phi, fit.eval(phi))
-            });
-            let style = if fit.accepted {
-                c.stroke_width(2)
-            } else {
-                c.mix(0.6).stroke_width(1)
-            };
-            let series = chart
-                .draw_series(DashedLineSeries::new(curve, 8, 4, style))
+    }
+    for b in &d.analysis.branches {
+        let Ok(f) = &b.outcome else { continue };
+        let fit = &f.fit;
+        let c = colour(b.branch.kind);
+        let (lo, hi) = (fit.phi_min_deg, fit.phi_max_deg);
+        let curve = (0..=CURVE_POINTS).map(|k| {
+            let phi = lo + (hi - lo) * k as f64 / CURVE_POINTS as f64;
+            (phi, fit.eval(phi))
+        });
+        if fit.accepted {
+            chart
+                .draw_series(LineSeries::new(curve, c.stroke_width(1)))
                 .map_err(err)?;
-            if !labelled[slot + 1] {
-                labelled[slot + 1] = true;
-                series
-                    .label(format!("{} fit, eq. (2)", kind_word(kind)))
-                    .legend(move |(x, y)| {
-                        PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2))
-                    });
-            }
+        } else {
+            chart
+                .draw_series(DashedLineSeries::new(curve, 8, 4, c.stroke_width(1)))
+                .map_err(err)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 16))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
+    let (xr, yr) = chart.plotting_area().get_pixel_range();
+    let (px0, px1, py0, py1) = (xr.start, xr.end, yr.start, yr.end);
+    let text = |size| ("sans-serif", size).into_font();
+    for (i, line) in parameter_lines(d.analysis).iter().enumerate() {
+        root.draw(&Text::new(
+            line.clone(),
+            (px0 + 10, py0 + 8 + 20 * i as i32),
+            text(16),
+        ))
         .map_err(err)?;
+    }
+    root.draw(&Text::new(
+        d.trial_caption.clone(),
+        (px1 - 10, py1 - 10),
+        TextStyle::from(text(16)).pos(Pos::new(HPos::Right, VPos::Bottom)),
+    ))
+    .map_err(err)?;
     root.present().map_err(err)?;
     Ok(())
 }
@@ -268,10 +324,21 @@ where
     Ok(())
 }
 
+/// Which of its subject's trials a plotted trial is (fig. 4's lower right corner: `n_t` and the
+/// count of the subject's trials).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrialNumber {
+    /// 1-based number of this trial among the subject's.
+    pub n_t: usize,
+    /// How many trials of the subject are analysed.
+    pub of: usize,
+}
+
 /// Write `NAME-characteristic.{svg,png}` and `NAME-time.{svg,png}` into `dir`; returns the paths.
 pub fn write_trial(
     dir: &Path,
     name: &str,
+    number: TrialNumber,
     samples: &Samples,
     torque_nm: &[f64],
     analysis: &TrialAnalysis,
@@ -306,6 +373,7 @@ pub fn write_trial(
         phi: smooth_by_branch(phi_raw, &branches, options.angle_window),
         torque: smooth_by_branch(torque_nm, &branches, options.torque_window),
         analysis,
+        trial_caption: format!("n_t = {} of {} ({name})", number.n_t, number.of),
     };
     let safe: String = name
         .chars()
@@ -322,4 +390,46 @@ pub fn write_trial(
         out.extend(plot.write(dir, &safe, &data)?);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::characteristic::analyze;
+    use crate::synthetic::bench_trial_csv;
+    use crate::trial::read_samples;
+
+    #[test]
+    fn a_trial_is_drawn_as_fig_4_in_svg_and_png() {
+        let samples = read_samples(bench_trial_csv().as_bytes()).unwrap();
+        let options = AnalysisOptions::default();
+        let analysis = analyze(&samples, &options);
+        let dir = std::env::temp_dir().join(format!("tbm-plots-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let written = write_trial(
+            &dir,
+            "s01 trial",
+            TrialNumber { n_t: 2, of: 3 },
+            &samples,
+            &samples.torque_a_nm,
+            &analysis,
+            &options,
+        )
+        .unwrap();
+        assert_eq!(written.len(), 4);
+        let svg = std::fs::read_to_string(dir.join("s01_trial-characteristic.svg")).unwrap();
+        assert!(
+            svg.contains("n_t = 2 of 3 (s01 trial)"),
+            "the trial's number"
+        );
+        assert!(svg.contains("[flexion]/[extension], median of 20/20 and 20/20 accepted"));
+        assert!(svg.contains("M_A [N m]"), "M_A without eq. (1)");
+        assert!(
+            svg.matches("<circle").count() >= 8000,
+            "a dot per fitted sample"
+        );
+        if std::env::var_os("TBM_KEEP_PLOTS").is_none() {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
 }

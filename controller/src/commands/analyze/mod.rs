@@ -267,10 +267,18 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
     }
     if let Some(dir) = &args.plots {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        for l in &loaded {
+        for (i, l) in loaded.iter().enumerate() {
+            let number = analysis::plots::TrialNumber {
+                n_t: loaded[..=i]
+                    .iter()
+                    .filter(|o| o.subject == l.subject)
+                    .count(),
+                of: loaded.iter().filter(|o| o.subject == l.subject).count(),
+            };
             let written = analysis::plots::write_trial(
                 dir,
                 &l.name,
+                number,
                 &l.samples,
                 &l.torque_nm,
                 &l.analysis,
