@@ -679,6 +679,12 @@ fn snapshot_trials() {
     a.set_trials(Ok(vec![
         TrialEntry {
             path: PathBuf::from("/data/trials/2026-12-12T07-00-00_S07"),
+            info: super::trials::TrialInfo {
+                subject: "S07".into(),
+                protocol: "cyclic_flexion".into(),
+                start_time: "2026-12-12T07:00:00Z".into(),
+                outcome: super::trials::TrialOutcome::Ended("completed".into()),
+            },
             summary: Ok(super::trials::TrialSummary {
                 rows: 4050,
                 angle: analysis::characteristic::AngleSource::Lumbar,
@@ -690,6 +696,12 @@ fn snapshot_trials() {
         },
         TrialEntry {
             path: PathBuf::from("/data/trials/2026-12-12T06-40-00_S07"),
+            info: super::trials::TrialInfo {
+                subject: "S07".into(),
+                protocol: "cyclic_flexion".into(),
+                start_time: "2026-12-12T06:40:00Z".into(),
+                outcome: super::trials::TrialOutcome::NoOutcomeYet,
+            },
             summary: Err("samples.csv has no column \"lumbar_deg\"".into()),
         },
     ]));
@@ -703,23 +715,23 @@ nodes: unknown
 SAFETY  [?] UNKNOWN   controller: answering
 [?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
  F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
-┌Trials in /data/trials────────┐┌Analysis summary──────────────────────────────┐
-│>   2026-12-12T07-00-00_S07   ││folder /data/trials/2026-12-12T07-00-00_S07   │
-│ [!]2026-12-12T06-40-00_S07   ││4050 rows; accepted flexion 0/0, extension 0/0│
-│                              ││angle lumbar; torn last line dropped          │
-│                              ││median              flexion  extens.       p  │
-│                              ││C [N m deg^-nu]           -        -       -  │
-│                              ││phi_TP [deg]              -        -       -  │
-│                              ││nu                        -        -       -  │
-│                              ││M_TP [N m]                -        -       -  │
-│                              ││k_TP [N m/deg]            -        -       -  │
-│                              ││k_lin [N m/deg]           -        -       -  │
-│                              ││k_TP+5 [N m/deg]          -        -       -  │
-│                              ││k_TP+15 [N m/deg]         -        -       -  │
-│                              ││k_M0 [N m/deg]            -        -       -  │
-│                              ││phi_M0 [deg]              -        -       -  │
-│                              ││                                              │
-└──────────────────────────────┘└──────────────────────────────────────────────┘
+┌Trials in /data/trials──────────┐┌Analysis summary────────────────────────────┐
+│>   S07 cyclic 12-12 07:00 done ││folder /data/trials/2026-12-12T07-00-00_S07 │
+│ [!]S07 cyclic 12-12 06:40 died ││outcome: completed                          │
+│                                ││4050 rows; accepted: flexion 0/0, ext. 0/0  │
+│                                ││angle lumbar; torn last line dropped        │
+│                                ││median              flexion  extens.       p│
+│                                ││C [N m deg^-nu]           -        -       -│
+│                                ││phi_TP [deg]              -        -       -│
+│                                ││nu                        -        -       -│
+│                                ││M_TP [N m]                -        -       -│
+│                                ││k_TP [N m/deg]            -        -       -│
+│                                ││k_lin [N m/deg]           -        -       -│
+│                                ││k_TP+5 [N m/deg]          -        -       -│
+│                                ││k_TP+15 [N m/deg]         -        -       -│
+│                                ││k_M0 [N m/deg]            -        -       -│
+│                                ││phi_M0 [deg]              -        -       -│
+└────────────────────────────────┘└────────────────────────────────────────────┘
 
 Up/Dn | L reload | S start | Q quit
 "#,
@@ -734,23 +746,23 @@ nodes: unknown
 SAFETY  [?] UNKNOWN   controller: answering
 [?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
  F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
-┌Trials in /data/trials────────┐┌Analysis summary──────────────────────────────┐
-│    2026-12-12T07-00-00_S07   ││folder /data/trials/2026-12-12T06-40-00_S07   │
-│>[!]2026-12-12T06-40-00_S07   ││[!] cannot be analysed:                       │
-│                              ││samples.csv has no column "lumbar_deg"        │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-│                              ││                                              │
-└──────────────────────────────┘└──────────────────────────────────────────────┘
+┌Trials in /data/trials──────────┐┌Analysis summary────────────────────────────┐
+│    S07 cyclic 12-12 07:00 done ││folder /data/trials/2026-12-12T06-40-00_S07 │
+│>[!]S07 cyclic 12-12 06:40 died ││outcome: died: ended without an outcome     │
+│                                ││[!] cannot be analysed:                     │
+│                                ││samples.csv has no column "lumbar_deg"      │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+│                                ││                                            │
+└────────────────────────────────┘└────────────────────────────────────────────┘
 
 Up/Dn | L reload | S start | Q quit
 "#,
@@ -1285,10 +1297,7 @@ fn trial_folders_are_analysed_or_say_why_not() {
     a.set_trials(Ok(entries));
     press(&mut a, &[Key::F(5)]);
     let screen = render(&a, 100, 30);
-    assert!(
-        screen.contains("accepted flexion 2/2, extension"),
-        "{screen}"
-    );
+    assert!(screen.contains("accepted: flexion 2/2, ext."), "{screen}");
     assert!(screen.contains("2026-12-12T07-00-00_S07"), "{screen}");
     press(&mut a, &[Key::Down]);
     assert!(render(&a, 100, 30).contains("cannot be analysed"));

@@ -27,13 +27,115 @@ pub struct TrialSummary {
     pub issues: usize,
 }
 
+/// How a trial ended, from its `trial.json`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TrialOutcome {
+    /// `trial.json` still says `running`: the trial runs now, or its controller died before
+    /// writing an outcome ([`TrialEntry::outcome_word`] tells which).
+    NoOutcomeYet,
+    /// The recorded outcome (completed, stopped, tripped: cause, ...).
+    Ended(String),
+    /// No readable `trial.json`.
+    Unknown,
+}
+
+/// What `trial.json` says of a trial.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TrialInfo {
+    /// Subject id.
+    pub subject: String,
+    /// Protocol name.
+    pub protocol: String,
+    /// Start, RFC 3339 UTC (empty when unknown).
+    pub start_time: String,
+    /// How it ended.
+    pub outcome: TrialOutcome,
+}
+
+/// The word `trial.json` carries while a trial runs (the recorder's `TrialMeta::RUNNING`).
+const RUNNING: &str = "running";
+
+impl TrialInfo {
+    /// Reads `dir/trial.json`; a missing or unreadable file gives empty fields and
+    /// [`TrialOutcome::Unknown`].
+    pub fn read(dir: &Path) -> Self {
+        let json = std::fs::read_to_string(dir.join("trial.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+        let field = |k: &str| {
+            json.as_ref()
+                .and_then(|j| j.get(k))
+                .and_then(|v| v.as_str())
+                .map(String::from)
+        };
+        let outcome = match (&json, field("outcome")) {
+            (None, _) => TrialOutcome::Unknown,
+            (Some(_), Some(o)) if o == RUNNING => TrialOutcome::NoOutcomeYet,
+            (Some(_), Some(o)) => TrialOutcome::Ended(o),
+            (Some(_), None) => TrialOutcome::NoOutcomeYet,
+        };
+        Self {
+            subject: field("subject").unwrap_or_default(),
+            protocol: field("protocol").unwrap_or_default(),
+            start_time: field("start_time").unwrap_or_default(),
+            outcome,
+        }
+    }
+}
+
 /// One trial folder.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrialEntry {
     /// The folder.
     pub path: PathBuf,
+    /// What `trial.json` says.
+    pub info: TrialInfo,
     /// Its summary, or why there is none.
     pub summary: Result<TrialSummary, String>,
+}
+
+impl TrialEntry {
+    /// A label that tells trials apart at 80 columns: subject, protocol, start `MM-DD hh:mm`.
+    pub fn label(&self) -> String {
+        let i = &self.info;
+        if i.subject.is_empty() && i.protocol.is_empty() {
+            return self.path.file_name().map_or_else(
+                || self.path.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+        }
+        // 2026-12-18T13:32:38Z -> 12-18 13:32
+        let when = i.start_time.get(5..16).unwrap_or("").replace('T', " ");
+        let protocol = i
+            .protocol
+            .replace("cyclic_flexion", "cyclic")
+            .replace("torque_ramp", "ramp");
+        format!("{} {protocol} {when}", i.subject)
+    }
+
+    /// The outcome in at most 5 characters for the list: `done`, `stop`, `trip`, `run`, `died`, `?`.
+    pub fn outcome_short(&self, running_now: bool) -> &'static str {
+        match &self.info.outcome {
+            TrialOutcome::Ended(o) if o.starts_with("completed") => "done",
+            TrialOutcome::Ended(o) if o.starts_with("stopped") => "stop",
+            TrialOutcome::Ended(o) if o.starts_with("tripped") => "trip",
+            TrialOutcome::Ended(_) => "end",
+            TrialOutcome::NoOutcomeYet if running_now => "run",
+            TrialOutcome::NoOutcomeYet => "died",
+            TrialOutcome::Unknown => "?",
+        }
+    }
+
+    /// The outcome in words; a trial without an outcome is running only when `live` (a controller
+    /// is running a protocol now) and it is the newest such trial, else its controller died.
+    pub fn outcome_word(&self, running_now: bool) -> String {
+        match &self.info.outcome {
+            TrialOutcome::Ended(o) => o.clone(),
+            TrialOutcome::NoOutcomeYet if running_now => "running".into(),
+            TrialOutcome::NoOutcomeYet => "died: ended without an outcome".into(),
+            TrialOutcome::Unknown => "no trial.json".into(),
+        }
+    }
 }
 
 /// Read and analyse one trial folder.
@@ -63,23 +165,24 @@ pub fn analyse_trial(dir: &Path) -> TrialEntry {
         });
     TrialEntry {
         path: dir.to_path_buf(),
+        info: TrialInfo::read(dir),
         summary,
     }
 }
 
-/// Every sub-folder of `root`, newest name first, each analysed. `Err` when `root` cannot be
-/// listed.
+/// Every sub-folder of `root`, newest start first (by `trial.json`'s start time, the folder
+/// name where there is none), each analysed. `Err` when `root` cannot be listed.
 pub fn load_trials(root: &Path) -> Result<Vec<TrialEntry>, String> {
     let listing =
         std::fs::read_dir(root).map_err(|e| format!("cannot list {}: {e}", root.display()))?;
-    let mut dirs: Vec<PathBuf> = listing
+    let dirs: Vec<PathBuf> = listing
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| p.is_dir())
         .collect();
-    dirs.sort();
-    dirs.reverse();
-    Ok(dirs.iter().map(|d| analyse_trial(d)).collect())
+    let mut entries: Vec<TrialEntry> = dirs.iter().map(|d| analyse_trial(d)).collect();
+    entries.sort_by(|a, b| (&b.info.start_time, &b.path).cmp(&(&a.info.start_time, &a.path)));
+    Ok(entries)
 }
 
 /// The quantity's symbol and unit as table 9 prints them.
@@ -95,5 +198,62 @@ pub fn quantity_label(q: Quantity) -> &'static str {
         Quantity::KTpPlus15 => "k_TP+15 [N m/deg]",
         Quantity::KM0 => "k_M0 [N m/deg]",
         Quantity::PhiM0 => "phi_M0 [deg]",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn folder(root: &Path, name: &str, json: Option<&str>) {
+        let dir = root.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("samples.csv"),
+            analysis::synthetic::bench_trial_csv(),
+        )
+        .unwrap();
+        if let Some(j) = json {
+            std::fs::write(dir.join("trial.json"), j).unwrap();
+        }
+    }
+
+    #[test]
+    fn trials_are_listed_newest_start_first_with_their_outcome() {
+        let root = std::env::temp_dir().join(format!("tbm-trial-list-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let meta = |start: &str, outcome: &str| {
+            format!(
+                r#"{{"subject":"s01","protocol":"cyclic_flexion","start_time":"{start}","outcome":"{outcome}"}}"#
+            )
+        };
+        // Folder names in the opposite order to the start times.
+        folder(&root, "a", Some(&meta("2026-12-18T13:40:00Z", "running")));
+        folder(
+            &root,
+            "b",
+            Some(&meta("2026-12-18T13:30:00Z", "tripped: torque_limit")),
+        );
+        folder(&root, "c", Some(&meta("2026-12-18T13:20:00Z", "completed")));
+        folder(&root, "d", None);
+        let entries = load_trials(&root).unwrap();
+        let names: Vec<&str> = entries
+            .iter()
+            .map(|e| e.path.file_name().unwrap().to_str().unwrap())
+            .collect();
+        assert_eq!(names, ["a", "b", "c", "d"]);
+        assert_eq!(entries[0].label(), "s01 cyclic 12-18 13:40");
+        assert_eq!(entries[0].outcome_short(false), "died");
+        assert_eq!(
+            entries[0].outcome_word(false),
+            "died: ended without an outcome"
+        );
+        assert_eq!(entries[0].outcome_short(true), "run");
+        assert_eq!(entries[1].outcome_short(false), "trip");
+        assert_eq!(entries[1].outcome_word(false), "tripped: torque_limit");
+        assert_eq!(entries[2].outcome_short(false), "done");
+        assert_eq!(entries[3].outcome_short(false), "?");
+        assert_eq!(entries[3].label(), "d");
+        let _ = std::fs::remove_dir_all(&root);
     }
 }

@@ -842,7 +842,7 @@ fn draw_confirm(frame: &mut Frame, area: Rect, app: &App) {
 fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
     let t = &app.trials;
     let [left, right] =
-        Layout::horizontal([Constraint::Length(32), Constraint::Min(20)]).areas(area);
+        Layout::horizontal([Constraint::Length(34), Constraint::Min(20)]).areas(area);
     let mut items = Vec::new();
     if t.loading {
         items.push(Line::raw("reading..."));
@@ -853,11 +853,14 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
     } else if t.entries.is_empty() && !t.loading {
         items.push(Line::raw("no trial folders"));
     }
+    // Only the newest trial without an outcome can be the one a controller runs now.
+    let protocol_running = app.latest().is_some_and(|s| s.protocol_running == 1);
+    let running_index = t
+        .entries
+        .iter()
+        .position(|e| e.info.outcome == crate::trials::TrialOutcome::NoOutcomeYet)
+        .filter(|_| protocol_running);
     for (i, e) in t.entries.iter().enumerate() {
-        let name = e.path.file_name().map_or_else(
-            || e.path.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
         let mark = if e.summary.is_ok() { "   " } else { "[!]" };
         let sel = if i == t.selected { ">" } else { " " };
         let style = if i == t.selected {
@@ -865,7 +868,11 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
         } else {
             Style::new()
         };
-        items.push(Line::styled(format!("{sel}{mark}{name}"), style));
+        let outcome = e.outcome_short(running_index == Some(i));
+        items.push(Line::styled(
+            format!("{sel}{mark}{:<22.22} {outcome}", e.label()),
+            style,
+        ));
     }
     frame.render_widget(
         Paragraph::new(items)
@@ -877,6 +884,10 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
         None => lines.push(Line::raw("no trial selected")),
         Some(e) => {
             lines.push(Line::raw(format!("folder {}", e.path.display())));
+            lines.push(Line::raw(format!(
+                "outcome: {}",
+                e.outcome_word(running_index == Some(t.selected))
+            )));
             match &e.summary {
                 Err(why) => {
                     lines.push(Line::styled("[!] cannot be analysed:", bold()));
@@ -885,7 +896,7 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
                 Ok(sum) => {
                     let c = sum.counts;
                     lines.push(Line::raw(format!(
-                        "{} rows; accepted flexion {}/{}, extension {}/{}",
+                        "{} rows; accepted: flexion {}/{}, ext. {}/{}",
                         sum.rows, c.flexion_accepted, c.flexion, c.extension_accepted, c.extension
                     )));
                     let mut notes = vec![format!(
