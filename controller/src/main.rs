@@ -38,6 +38,9 @@ enum Command {
         /// The controller instance.
         #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
         instance: String,
+        /// The trials folder to check for trials whose controller died (no outcome written).
+        #[arg(long, default_value = "trials", value_name = "DIR")]
+        trials: std::path::PathBuf,
     },
     /// The operator's terminal UI, attached to a running `tbm run --serve`.
     Ui {
@@ -64,7 +67,9 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Analyze(args)) => done(commands::analyze::run(args)),
         Some(Command::Ui { instance }) => done(tui::run(&instance)),
-        Some(Command::Status { instance }) => done(commands::status::run(&instance)),
+        Some(Command::Status { instance, trials }) => {
+            done(commands::status::run(&instance, &trials))
+        }
         // With a terminal: the operator UI, the controller beside it as its own process.
         None if commands::operator::terminal_attached() => done(commands::operator::run()),
         // The main job: the default protocol (the paper's torque ramp) on the machine, or on the

@@ -2,7 +2,7 @@
 //! client on the bus counts the controller's SYNCs and kills it mid-flexion; afterwards every
 //! cycle whose SYNC is in the trial's `bus.log` has its row in `samples.csv` (the last at most
 //! excepted: it was being decided), with no row missing in between, `events.jsonl` holds the events before the kill, `trial.json` still says
-//! `running`, and `tbm analyze` reports the trial as ended without an outcome.
+//! `running`, and `tbm analyze` and `tbm status` report the trial as ended without an outcome.
 
 use std::time::{Duration, Instant};
 
@@ -131,5 +131,21 @@ fn a_sigkill_loses_no_recorded_row_or_event() {
         text.contains("ended without an outcome (the controller died)"),
         "{text}\n{}",
         String::from_utf8_lossy(&analyzed.stderr)
+    );
+    // `tbm status` names it too (no controller runs on this instance).
+    let status = rig
+        .root
+        .command("tbm")
+        .unwrap()
+        .args(["status", "--instance", "crashcheck", "--trials"])
+        .arg(&trials)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&status.stdout);
+    assert!(
+        said.contains(&format!("trial {}", dir.display()))
+            && said.contains("ended without an outcome: its controller died"),
+        "{said}\n{}",
+        String::from_utf8_lossy(&status.stderr)
     );
 }

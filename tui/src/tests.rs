@@ -679,11 +679,11 @@ fn snapshot_trials() {
     a.set_trials(Ok(vec![
         TrialEntry {
             path: PathBuf::from("/data/trials/2026-12-12T07-00-00_S07"),
-            info: super::trials::TrialInfo {
+            info: analysis::trial::TrialInfo {
                 subject: "S07".into(),
                 protocol: "cyclic_flexion".into(),
                 start_time: "2026-12-12T07:00:00Z".into(),
-                outcome: super::trials::TrialOutcome::Ended("completed".into()),
+                outcome: analysis::trial::TrialOutcome::Ended("completed".into()),
             },
             summary: Ok(super::trials::TrialSummary {
                 rows: 4050,
@@ -696,11 +696,11 @@ fn snapshot_trials() {
         },
         TrialEntry {
             path: PathBuf::from("/data/trials/2026-12-12T06-40-00_S07"),
-            info: super::trials::TrialInfo {
+            info: analysis::trial::TrialInfo {
                 subject: "S07".into(),
                 protocol: "cyclic_flexion".into(),
                 start_time: "2026-12-12T06:40:00Z".into(),
-                outcome: super::trials::TrialOutcome::NoOutcomeYet,
+                outcome: analysis::trial::TrialOutcome::NoOutcomeYet,
             },
             summary: Err("samples.csv has no column \"lumbar_deg\"".into()),
         },

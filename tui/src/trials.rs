@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use analysis::characteristic::{AnalysisOptions, AngleSource, analyze};
 use analysis::summary::{BranchCounts, Quantity, QuantitySummary, summarize};
-use analysis::trial::read_trial_dir;
+use analysis::trial::{TrialInfo, TrialOutcome, read_trial_dir};
 
 /// The summary of one analysed trial.
 #[derive(Debug, Clone, PartialEq)]
@@ -25,62 +25,6 @@ pub struct TrialSummary {
     pub torn_last_line: bool,
     /// Values missing or not finite.
     pub issues: usize,
-}
-
-/// How a trial ended, from its `trial.json`.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum TrialOutcome {
-    /// `trial.json` still says `running`: the trial runs now, or its controller died before
-    /// writing an outcome ([`TrialEntry::outcome_word`] tells which).
-    NoOutcomeYet,
-    /// The recorded outcome (completed, stopped, tripped: cause, ...).
-    Ended(String),
-    /// No readable `trial.json`.
-    Unknown,
-}
-
-/// What `trial.json` says of a trial.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct TrialInfo {
-    /// Subject id.
-    pub subject: String,
-    /// Protocol name.
-    pub protocol: String,
-    /// Start, RFC 3339 UTC (empty when unknown).
-    pub start_time: String,
-    /// How it ended.
-    pub outcome: TrialOutcome,
-}
-
-/// The word `trial.json` carries while a trial runs (the recorder's `TrialMeta::RUNNING`).
-const RUNNING: &str = "running";
-
-impl TrialInfo {
-    /// Reads `dir/trial.json`; a missing or unreadable file gives empty fields and
-    /// [`TrialOutcome::Unknown`].
-    pub fn read(dir: &Path) -> Self {
-        let json = std::fs::read_to_string(dir.join("trial.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
-        let field = |k: &str| {
-            json.as_ref()
-                .and_then(|j| j.get(k))
-                .and_then(|v| v.as_str())
-                .map(String::from)
-        };
-        let outcome = match (&json, field("outcome")) {
-            (None, _) => TrialOutcome::Unknown,
-            (Some(_), Some(o)) if o == RUNNING => TrialOutcome::NoOutcomeYet,
-            (Some(_), Some(o)) => TrialOutcome::Ended(o),
-            (Some(_), None) => TrialOutcome::NoOutcomeYet,
-        };
-        Self {
-            subject: field("subject").unwrap_or_default(),
-            protocol: field("protocol").unwrap_or_default(),
-            start_time: field("start_time").unwrap_or_default(),
-            outcome,
-        }
-    }
 }
 
 /// One trial folder.

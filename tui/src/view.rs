@@ -858,7 +858,7 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
     let running_index = t
         .entries
         .iter()
-        .position(|e| e.info.outcome == crate::trials::TrialOutcome::NoOutcomeYet)
+        .position(|e| e.info.outcome == analysis::trial::TrialOutcome::NoOutcomeYet)
         .filter(|_| protocol_running);
     for (i, e) in t.entries.iter().enumerate() {
         let mark = if e.summary.is_ok() { "   " } else { "[!]" };

@@ -36,7 +36,7 @@ pub struct TrialMeta {
 
 impl TrialMeta {
     /// The outcome written at the start and replaced at the end.
-    pub const RUNNING: &'static str = "running";
+    pub const RUNNING: &'static str = analysis::trial::RUNNING;
 
     /// What a reader says of a folder whose `trial.json` still says [`Self::RUNNING`] once its
     /// controller is gone.

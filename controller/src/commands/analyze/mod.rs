@@ -16,7 +16,7 @@ use analysis::{
     report::{self, Group, TrialInput},
     statics::{MachineGeometry, joint_torque_series},
     subjects::{groups_by_sex, read_subjects},
-    trial::{Samples, read_trial_dir},
+    trial::{Samples, TrialInfo, TrialOutcome, read_trial_dir},
 };
 use anyhow::{Context, bail};
 use clap::Args;
@@ -99,13 +99,6 @@ fn subject_of(dir: &Path) -> Result<String, String> {
         .filter(|s| !s.is_empty())
         .map(String::from)
         .ok_or_else(|| format!("{} names no subject", path.display()))
-}
-
-/// The outcome in `trial.json`, if it names one.
-fn outcome_of(dir: &Path) -> Option<String> {
-    let text = std::fs::read_to_string(dir.join("trial.json")).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v.get("outcome")?.as_str().map(String::from)
 }
 
 /// The sync-pulse time of a trial (`events.jsonl`, the clock of `samples.csv`).
@@ -208,7 +201,7 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
             ));
             name.clone()
         });
-        if outcome_of(dir).as_deref() == Some(TrialMeta::RUNNING) {
+        if TrialInfo::read(dir).outcome == TrialOutcome::NoOutcomeYet {
             subject_notes.push((
                 name.clone(),
                 format!("{}: its last cycles may be missing", TrialMeta::DIED),
