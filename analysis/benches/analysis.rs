@@ -15,13 +15,7 @@ use analysis::{
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
-const FLEX: Eq2Params = Eq2Params {
-    c: 0.02,
-    phi_tp_deg: -15.0,
-    nu: 2.2,
-    k_tp: 0.15,
-    m_tp_nm: 2.0,
-};
+const FLEX: Eq2Params = analysis::synthetic::EXAMPLE_FLEXION;
 
 fn benches(c: &mut Criterion) {
     // The same branch as the Octave cross-check's timing branch (analysis/tests/octave_crosscheck.rs).

@@ -118,23 +118,36 @@ pub fn cyclic_trial_csv(
     out
 }
 
+/// An example flexion characteristic: convex (`nu = 2.2`), turning point at -15 deg, on
+/// -35 .. 5 deg (the tests', the bench's and the cross-checks' truth).
+pub const EXAMPLE_FLEXION: Eq2Params = Eq2Params {
+    c: 0.02,
+    phi_tp_deg: -15.0,
+    nu: 2.2,
+    k_tp: 0.15,
+    m_tp_nm: 2.0,
+};
+
+/// The extension branch to [`EXAMPLE_FLEXION`]: continuous with it at -35 and 5 deg (a real
+/// loop is closed) and below it in between, as the paper's hysteresis.
+pub const EXAMPLE_EXTENSION: Eq2Params = Eq2Params {
+    c: 0.067_786,
+    phi_tp_deg: -20.0,
+    nu: 1.8,
+    k_tp: 0.1,
+    m_tp_nm: -5.190_8,
+};
+
 /// The 20-cycle trial of the analysis bench and of the end-to-end cross-check against Octave:
 /// 2 × 200 samples per cycle (40 deg at 10 deg/s, 50 Hz) after 1 s idle, a convex characteristic
 /// (`nu = 2.2`), the extension branch 1 N m below the flexion branch at the turning point, torque
 /// noise 0.1 N m.
 pub fn bench_trial_csv() -> String {
-    let flex = Eq2Params {
-        c: 0.02,
-        phi_tp_deg: -15.0,
-        nu: 2.2,
-        k_tp: 0.15,
-        m_tp_nm: 2.0,
-    };
     let ext = Eq2Params {
         m_tp_nm: 1.0,
-        ..flex
+        ..EXAMPLE_FLEXION
     };
-    cyclic_trial_csv(20, &flex, &ext, (-35.0, 5.0), 200, 0.1, 9)
+    cyclic_trial_csv(20, &EXAMPLE_FLEXION, &ext, (-35.0, 5.0), 200, 0.1, 9)
 }
 
 #[cfg(test)]

@@ -26,7 +26,7 @@ use analysis::characteristic::{AnalysisOptions, analyze};
 use analysis::eq2::Eq2Params;
 use analysis::figures::Figures;
 use analysis::fit::{FitOptions, Starts, fit_branch_with};
-use analysis::synthetic::cyclic_trial_csv;
+use analysis::synthetic::{EXAMPLE_EXTENSION, EXAMPLE_FLEXION, cyclic_trial_csv};
 use analysis::trial::read_samples;
 use common::{fit_with_octave, octave_ready};
 
@@ -45,22 +45,9 @@ const CYCLES: u32 = 5;
 const RANGE_DEG: (f64, f64) = (-35.0, 5.0);
 const SAMPLES_PER_BRANCH: usize = 200;
 
-const FLEX: Eq2Params = Eq2Params {
-    c: 0.02,
-    phi_tp_deg: -15.0,
-    nu: 2.2,
-    k_tp: 0.15,
-    m_tp_nm: 2.0,
-};
-/// Continuous with [`FLEX`] at both reversals (a real loop is closed); the extension branch lies
-/// below the flexion branch, as the paper's hysteresis.
-const EXT: Eq2Params = Eq2Params {
-    c: 0.067_786,
-    phi_tp_deg: -20.0,
-    nu: 1.8,
-    k_tp: 0.1,
-    m_tp_nm: -5.190_8,
-};
+/// Flexion and extension truth: continuous at both reversals, the extension branch below.
+const FLEX: Eq2Params = EXAMPLE_FLEXION;
+const EXT: Eq2Params = EXAMPLE_EXTENSION;
 
 fn truth(kind: BranchKind) -> Eq2Params {
     match kind {

@@ -6,23 +6,11 @@ use crate::branches::BranchKind;
 use crate::characteristic::CutShort;
 use crate::eq2::Eq2Params;
 use crate::summary::{Quantity, summarize};
+use crate::synthetic::{EXAMPLE_EXTENSION, EXAMPLE_FLEXION};
 use crate::trial::read_samples;
 
-const FLEX: Eq2Params = Eq2Params {
-    c: 0.02,
-    phi_tp_deg: -15.0,
-    nu: 2.2,
-    k_tp: 0.15,
-    m_tp_nm: 2.0,
-};
-/// Chosen so that the torque is continuous at both turning points (a real loop is closed).
-const EXT: Eq2Params = Eq2Params {
-    c: 0.067_786,
-    phi_tp_deg: -20.0,
-    nu: 1.8,
-    k_tp: 0.1,
-    m_tp_nm: -5.190_8,
-};
+const FLEX: Eq2Params = EXAMPLE_FLEXION;
+const EXT: Eq2Params = EXAMPLE_EXTENSION;
 
 /// `cycles` flexion-extension cycles between -35 and 5 deg at 10 deg/s, 50 Hz, after 1 s idle.
 fn trial_csv(cycles: u32, nan_at: Option<usize>) -> String {

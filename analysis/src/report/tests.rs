@@ -4,13 +4,7 @@ use crate::eq2::Eq2Params;
 use crate::synthetic::cyclic_trial_csv;
 use crate::trial::read_samples;
 
-const FLEX: Eq2Params = Eq2Params {
-    c: 0.02,
-    phi_tp_deg: -15.0,
-    nu: 2.2,
-    k_tp: 0.15,
-    m_tp_nm: 2.0,
-};
+const FLEX: Eq2Params = crate::synthetic::EXAMPLE_FLEXION;
 
 fn ext(shift_nm: f64) -> Eq2Params {
     Eq2Params {

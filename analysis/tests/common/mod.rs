@@ -31,20 +31,26 @@ pub struct OctaveRun {
 /// Whether `octave-cli` with `lsqcurvefit` is usable; with `TBM_REQUIRE_OCTAVE` set (CI) a missing
 /// Octave fails the test instead.
 pub fn octave_ready() -> bool {
+    octave_has("optim", "lsqcurvefit")
+}
+
+/// Whether Octave's signal package (`sgolayfilt`) is usable too; required like Octave itself.
+pub fn signal_ready() -> bool {
+    octave_has("signal", "sgolayfilt")
+}
+
+/// Whether `octave-cli` loads `package` and finds `function` in it; with `TBM_REQUIRE_OCTAVE` set
+/// a missing one fails the test.
+fn octave_has(package: &str, function: &str) -> bool {
     let ok = Command::new("octave-cli")
-        .args([
-            "-q",
-            "--no-gui",
-            "--norc",
-            "--eval",
-            "pkg load optim; exit(!exist('lsqcurvefit'))",
-        ])
+        .args(["-q", "--no-gui", "--norc", "--eval"])
+        .arg(format!("pkg load {package}; exit(!exist('{function}'))"))
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
     assert!(
         ok || std::env::var_os("TBM_REQUIRE_OCTAVE").is_none(),
-        "octave-cli with the optim package is required here (TBM_REQUIRE_OCTAVE is set) but not usable"
+        "octave-cli with the {package} package ({function}) is required here (TBM_REQUIRE_OCTAVE is set) but not usable"
     );
     ok
 }
@@ -103,26 +109,6 @@ pub fn fit_with_octave(
     }
     assert_eq!(fits.len(), branches.len(), "one Octave fit per branch");
     OctaveRun { fits, s_per_fit }
-}
-
-/// Whether Octave's signal package (`sgolayfilt`) is usable too; required like Octave itself.
-pub fn signal_ready() -> bool {
-    let ok = Command::new("octave-cli")
-        .args([
-            "-q",
-            "--no-gui",
-            "--norc",
-            "--eval",
-            "pkg load signal; exit(!exist('sgolayfilt'))",
-        ])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(
-        ok || std::env::var_os("TBM_REQUIRE_OCTAVE").is_none(),
-        "Octave's signal package is required here (TBM_REQUIRE_OCTAVE is set) but not usable"
-    );
-    ok
 }
 
 /// One branch of a trial as Octave analysed it.
