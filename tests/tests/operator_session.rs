@@ -175,14 +175,16 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         "limits.toml",
         &format!("operator_watchdog_cycles = {WATCHDOG_CYCLES}\n"),
     );
-    let _sim = start_plant(&root, &bus, &["--lockstep"]).unwrap();
+    let control = root.path().join("sim.sock");
+    let control_arg = control.to_string_lossy().into_owned();
+    let _sim = start_plant(&root, &bus, &["--lockstep", "--control", &control_arg]).unwrap();
     let log = std::fs::File::create(out.join("controller.log")).unwrap();
     let controller = root
         .command("tbm")
         .unwrap()
         .args(["run", "--serve", "--paced", "--bus", &bus])
         .args(["--instance", &instance, "--limits", &limits])
-        .args(["--rom-flexion-deg=-30", "--out"])
+        .args(["--out"])
         .arg(&trials)
         .stdout(Stdio::null())
         .stderr(log)
@@ -233,13 +235,62 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     // Nothing to pause yet.
     let why = op.call(RequestKind::Pause, "", "").unwrap_err();
     assert!(why.contains("no protocol"), "{why}");
+
+    // Neutral and ROM by hand, as in sect. 2.2: the investigator's hands are the simulated
+    // plant's (`tbm-sim hand` over its control socket), the operator marks and ends as in the UI.
+    let hand = |how: &str| {
+        let out = root
+            .command("tbm-sim")
+            .unwrap()
+            .args(["hand", how, "--control", &control_arg])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "tbm-sim hand {how}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let rest_deg = op.wait_for("a state in idle", |_| true).angle_a_deg;
+    op.call(RequestKind::MarkNeutral, "", "")
+        .expect("mark neutral");
+    op.call(RequestKind::RomBegin, "", "")
+        .expect("begin the ROM test");
+    hand(&format!("angle_a_deg={}", rest_deg + 45.0));
+    op.wait_for("the table flexed 25 deg by hand", |s| {
+        s.angle_a_deg > rest_deg + 25.0
+    });
+    hand(&format!("angle_a_deg={}", rest_deg - 20.0));
+    op.wait_for("the table extended 8 deg by hand", |s| {
+        s.angle_a_deg < rest_deg - 8.0
+    });
+    hand("off");
+    let rom = op
+        .call(RequestKind::RomEnd, "", "")
+        .expect("end the ROM test");
+    let (lo, hi) = rom
+        .strip_prefix("ROM ")
+        .and_then(|r| r.strip_suffix(" deg"))
+        .and_then(|r| r.split_once(" .. "))
+        .map(|(a, b)| (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap()))
+        .unwrap_or_else(|| panic!("ROM reply {rom:?}"));
+    assert!(
+        hi - lo > 33.0 && lo < rest_deg - 8.0 && hi > rest_deg + 25.0,
+        "ROM {lo} .. {hi} deg by hand, resting at {rest_deg}"
+    );
+    // Hands off, the subject takes the table back near where it rested.
+    op.wait_for("the table back within 5 deg of rest", |s| {
+        (s.angle_a_deg - rest_deg).abs() < 5.0
+    });
     // A start is refused until the presence process is seen.
     let end = Instant::now() + WAIT;
     let body = "protocol = \"cyclic_flexion\"\nrepetitions = 2\n";
     while let Err(why) = op.call(RequestKind::Start, "s01", body) {
         assert!(
             why.contains("no operator present") && Instant::now() < end,
-            "start refused: {why}"
+            "start refused: {why}; the controller's log:\n{}",
+            std::fs::read_to_string(out.join("controller.log")).unwrap_or_default()
         );
         std::thread::sleep(Duration::from_millis(5));
     }

@@ -3,7 +3,9 @@
 //! `tbm-sim run --bus URL [--lockstep|--realtime] [--subject NAME] [--scenario FILE] [--fault SPEC]...`
 //! emulates drive A, drive B, the sensor node and the simulation-only instrument node of the
 //! bus map; `validate` prints the physics' validation table; `bench` measures the plant's speed;
-//! `eds NODE` prints a node's EDS file; `fault SPEC --control PATH` talks to a running plant.
+//! `eds NODE` prints a node's EDS file; `fault SPEC --control PATH` talks to a running plant;
+//! `hand off|torque_nm=T|angle_a_deg=A --control PATH` puts the investigator's hands on its table
+//! and `effort u=U|off --control PATH` makes its subject contract the back muscles.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -61,6 +63,25 @@ enum Cmd {
     Fault {
         /// The request, e.g. `silence:node=drive_a,for=50`.
         request: String,
+        /// The plant's control socket.
+        #[arg(long)]
+        control: PathBuf,
+    },
+    /// The investigator's hands on a running plant's mobile table (rehearsing neutral and ROM
+    /// capture in idle mode): `off`, `torque_nm=T` (a push about axis A, flexion positive) or
+    /// `angle_a_deg=A` (the hands guide the table towards angle A).
+    Hand {
+        /// `off`, `torque_nm=T` or `angle_a_deg=A`.
+        how: String,
+        /// The plant's control socket.
+        #[arg(long)]
+        control: PathBuf,
+    },
+    /// The subject's voluntary contraction of the back muscles on a running plant: `u=U`
+    /// (stimulation 0..=1, the submaximal contraction of sect. 2.2) or `off`.
+    Effort {
+        /// `u=U` or `off`.
+        how: String,
         /// The plant's control socket.
         #[arg(long)]
         control: PathBuf,
@@ -148,17 +169,22 @@ fn real_main() -> Result<ExitCode> {
             print!("{}", render_eds(&m, &node)?);
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Fault { request, control } => {
-            let answer = control::request(&control, &request)
-                .with_context(|| format!("control socket {}", control.display()))?;
-            println!("{answer}");
-            Ok(if answer.starts_with("ok") {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::FAILURE
-            })
-        }
+        Cmd::Fault { request, control } => ask(&control, &request),
+        Cmd::Hand { how, control } => ask(&control, &format!("hand {how}")),
+        Cmd::Effort { how, control } => ask(&control, &format!("effort {how}")),
     }
+}
+
+/// One request to a running plant's control socket; its answer on stdout.
+fn ask(control: &std::path::Path, request: &str) -> Result<ExitCode> {
+    let answer = control::request(control, request)
+        .with_context(|| format!("control socket {}", control.display()))?;
+    println!("{answer}");
+    Ok(if answer.starts_with("ok") {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 fn render_eds(m: &SimMachine, node: &str) -> Result<String> {

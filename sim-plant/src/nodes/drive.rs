@@ -11,7 +11,8 @@
 //! velocity, CST: torque), always limited to 0x6072; in Quick stop active and Fault reaction
 //! active it brakes on the quick stop deceleration (0x6085); in every other state the power stage
 //! is off ([`DriveMode::Free`]). A following error in CSP/PP (0x6065 window for longer than
-//! 0x6066) is a fault with EMCY 0x8611; every fault sends an EMCY, a fault reset (rising edge of
+//! 0x6066) is a fault with EMCY 0x8611; in CSP the drive interpolates linearly between the SYNC
+//! targets over the interpolation time period 0x60C2 (default 0: none); every fault sends an EMCY, a fault reset (rising edge of
 //! controlword bit 7) sends EMCY 0x0000.
 
 use firmware_bridge::canopen::emcy::ErrorRegister;
@@ -75,6 +76,12 @@ mod defaults {
     pub const FOLLOWING_TIMEOUT_MS: u16 = 100;
     /// 0x6067 position window, increments: 0.1 deg.
     pub const POSITION_WINDOW_INC: u32 = 114;
+    /// 0x60C2:1 interpolation time period value (x 10^index s): 0, no interpolation, each
+    /// target taken at the SYNC. Issue 16: the SYNC period (20) makes the recorded loop work
+    /// positive, but the fits of the resulting simulated branches do not all converge yet.
+    pub const INTERPOLATION_PERIOD_VALUE: u8 = 0;
+    /// 0x60C2:2 interpolation time index: -3 (ms).
+    pub const INTERPOLATION_PERIOD_INDEX: i8 = -3;
 }
 
 /// Axis speed under which a braking drive counts as stopped, deg/s.
@@ -114,8 +121,44 @@ pub struct DriveApp {
     pp_demand_inc: f64,
     pp_target_inc: i64,
     target_reached: bool,
+    /// 0x60C2:1 and :2, the CSP interpolation time period (value x 10^index s).
+    interpolation_period: (u8, i8),
+    /// CSP fine interpolation, while CSP runs in Operation enabled.
+    csp: Option<CspInterpolation>,
     /// A fault injected or detected, raised on the next application call.
     forced_fault: Option<u16>,
+}
+
+/// Linear fine interpolation of CSP (CiA 402-2 §11, 0x60C0 = 0): a new target received at a
+/// SYNC is reached over one interpolation time period (0x60C2) in the drive's control cycles,
+/// starting from the demand where it stands. Real drives interpolate so; taking each target as
+/// a step made the axis accelerate in a pulse after every SYNC, and a gauge sampled at the SYNC
+/// saw that pulse at the same phase every time (issue 16: negative loop work).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CspInterpolation {
+    from_inc: f64,
+    to_inc: i32,
+    elapsed_s: f64,
+    demand_inc: f64,
+}
+
+impl CspInterpolation {
+    /// Advance one control cycle of `period_s` towards `target_inc`; the new demand.
+    fn advance(&mut self, target_inc: i32, span_s: f64, period_s: f64) -> f64 {
+        if target_inc != self.to_inc {
+            self.from_inc = self.demand_inc;
+            self.to_inc = target_inc;
+            self.elapsed_s = 0.0;
+        }
+        self.elapsed_s += period_s;
+        let share = if span_s > 0.0 {
+            (self.elapsed_s / span_s).min(1.0)
+        } else {
+            1.0
+        };
+        self.demand_inc = self.from_inc + (f64::from(self.to_inc) - self.from_inc) * share;
+        self.demand_inc
+    }
 }
 
 impl DriveApp {
@@ -151,8 +194,34 @@ impl DriveApp {
             pp_demand_inc: 0.0,
             pp_target_inc: 0,
             target_reached: false,
+            interpolation_period: (
+                defaults::INTERPOLATION_PERIOD_VALUE,
+                defaults::INTERPOLATION_PERIOD_INDEX,
+            ),
+            csp: None,
             forced_fault: None,
         }
+    }
+
+    /// The CSP interpolation time period 0x60C2, s (0: none, each target is taken at once).
+    fn interpolation_period_s(&self) -> f64 {
+        let (value, index) = self.interpolation_period;
+        f64::from(value) * 10f64.powi(i32::from(index))
+    }
+
+    /// The CSP position demand for the next `period_s`, increments: the fine interpolation of
+    /// the drive's control cycle between the SYNC targets (0x60C0 = 0, linear, the CiA 402
+    /// default).
+    fn csp_demand_inc(&mut self, period_s: f64) -> f64 {
+        let target = self.target_position_inc;
+        let span_s = self.interpolation_period_s();
+        let csp = self.csp.get_or_insert(CspInterpolation {
+            from_inc: f64::from(target),
+            to_inc: target,
+            elapsed_s: span_s,
+            demand_inc: f64::from(target),
+        });
+        csp.advance(target, span_s, period_s)
     }
 
     /// The power state.
@@ -356,9 +425,12 @@ impl DriveApp {
             }
             S::OperationEnabled => {
                 self.brake_velocity_deg_s = None;
+                if self.mode_display != 8 {
+                    self.csp = None;
+                }
                 match self.mode_display {
                     8 => DriveMode::Position {
-                        angle_deg: f64::from(self.target_position_inc) * deg,
+                        angle_deg: self.csp_demand_inc(period_s) * deg,
                     },
                     1 => {
                         let step = f64::from(self.profile_velocity_inc_s) * period_s;
@@ -383,11 +455,18 @@ impl DriveApp {
                 }
             }
             S::QuickStopActive | S::FaultReactionActive => {
+                self.csp = None;
                 let v = self.brake_velocity_deg_s.get_or_insert(0.0);
                 brake(v)
             }
-            _ => DriveMode::Free,
+            _ => {
+                self.csp = None;
+                DriveMode::Free
+            }
         };
+        if halt {
+            self.csp = None;
+        }
         DriveCommand {
             mode,
             max_torque_nm,
@@ -416,7 +495,8 @@ impl DriveApp {
         // Following error (CSP, PP).
         if self.state == S::OperationEnabled && matches!(self.mode_display, 1 | 8) {
             let demand = if self.mode_display == 8 {
-                f64::from(self.target_position_inc)
+                self.csp
+                    .map_or(f64::from(self.target_position_inc), |c| c.demand_inc)
             } else {
                 self.pp_demand_inc
             };
@@ -487,6 +567,10 @@ fn drive_entries() -> Vec<Entry> {
         Entry::new(0x607A, 0, "Target position", T::I32, Rw).mappable(),
         Entry::new(0x6081, 0, "Profile velocity", T::U32, Rw).mappable(),
         Entry::new(0x6085, 0, "Quick stop deceleration", T::U32, Rw).range(1, u32::MAX as i64),
+        Entry::new(0x60C0, 0, "Interpolation sub mode select", T::I16, Rw).range(0, 0),
+        Entry::new(0x60C2, 0, "Interpolation time period", T::U8, Const),
+        Entry::new(0x60C2, 1, "Interpolation time period value", T::U8, Rw),
+        Entry::new(0x60C2, 2, "Interpolation time index", T::I8, Rw).range(-6, 0),
         Entry::new(0x6502, 0, "Supported drive modes", T::U32, Const),
         Entry::new(0x60FF, 0, "Target velocity", T::I32, Rw).mappable(),
     ]
@@ -531,6 +615,10 @@ impl Application for DriveApp {
             (0x6081, 0) => self.profile_velocity_inc_s.into(),
             (0x6085, 0) => self.quick_stop_decel_inc_s2.into(),
             // Bits 0 (PP), 7 (CSP), 8 (CSV), 9 (CST) (CiA 402-2 §8.4.4).
+            (0x60C0, 0) => 0,
+            (0x60C2, 0) => 2,
+            (0x60C2, 1) => self.interpolation_period.0.into(),
+            (0x60C2, 2) => self.interpolation_period.1.into(),
             (0x6502, 0) => 0x0000_0381,
             (0x60FF, 0) => self.target_velocity_inc_s.into(),
             _ => return None,
@@ -566,6 +654,7 @@ impl Application for DriveApp {
                 }
                 self.mode_requested = v as i8;
                 if self.mode_display != v as i8 {
+                    self.csp = None;
                     self.mode_display = v as i8;
                     self.pp_demand_inc = f64::from(self.position_inc);
                     self.pp_target_inc = i64::from(self.position_inc);
@@ -580,6 +669,9 @@ impl Application for DriveApp {
             (0x607A, 0) => self.target_position_inc = v as i32,
             (0x6081, 0) => self.profile_velocity_inc_s = v as u32,
             (0x6085, 0) => self.quick_stop_decel_inc_s2 = v as u32,
+            (0x60C0, 0) => {}
+            (0x60C2, 1) => self.interpolation_period.0 = v as u8,
+            (0x60C2, 2) => self.interpolation_period.1 = v as i8,
             (0x60FF, 0) => self.target_velocity_inc_s = v as i32,
             _ => return Err(AbortCode::ReadOnly),
         }
@@ -746,6 +838,42 @@ mod tests {
         );
         assert_eq!(d.read(0x6061, 0), Some(Value::Int(8)));
         assert_eq!(d.write(0x6060, 0, 3, &mut c), Err(AbortCode::ValueRange));
+    }
+
+    #[test]
+    fn csp_interpolates_each_target_over_the_interpolation_period() {
+        let (mut d, mut c) = drive();
+        for bits in [0x06, 0x07, 0x0F] {
+            cw(&mut d, &mut c, bits);
+        }
+        d.write(0x6060, 0, 8, &mut c).unwrap();
+        d.write(0x60C2, 1, 20, &mut c).unwrap();
+        d.write(0x607A, 0, 0, &mut c).unwrap();
+        let angle = |d: &mut DriveApp, c: &mut Ctx| match d.command(0.001, c).mode {
+            DriveMode::Position { angle_deg } => angle_deg,
+            other => panic!("not CSP: {other:?}"),
+        };
+        assert_eq!(angle(&mut d, &mut c), 0.0);
+        // A new target (3.6 deg) at a SYNC: reached linearly over 20 ms of 1 ms cycles.
+        d.write(0x607A, 0, 4096, &mut c).unwrap();
+        let path: Vec<f64> = (0..25).map(|_| angle(&mut d, &mut c)).collect();
+        for (k, a) in path.iter().enumerate() {
+            let want = 3.6 * ((k + 1) as f64 / 20.0).min(1.0);
+            assert!((a - want).abs() < 1e-9, "cycle {k}: {a} vs {want}");
+        }
+        // A target that comes before the last is reached starts from where the demand stands.
+        d.write(0x607A, 0, 0, &mut c).unwrap();
+        for _ in 0..10 {
+            angle(&mut d, &mut c);
+        }
+        d.write(0x607A, 0, 4096, &mut c).unwrap();
+        let a = angle(&mut d, &mut c);
+        assert!((a - (1.8 + 1.8 / 20.0)).abs() < 1e-9, "{a}");
+        // 0x60C2 = 0: every target at once.
+        d.write(0x60C2, 1, 0, &mut c).unwrap();
+        d.write(0x607A, 0, -4096, &mut c).unwrap();
+        assert!((angle(&mut d, &mut c) + 3.6).abs() < 1e-9);
+        assert_eq!(d.read(0x60C2, 2), Some(Value::Int(-3)));
     }
 
     #[test]

@@ -24,7 +24,7 @@ use super::prng::Rng;
 use super::sensor::{SensorApp, SensorModel};
 use crate::faults::{Fault, FaultChange, FaultEngine, FaultError, MAX_FRAMES, ScheduledFault};
 use crate::physics::{
-    DriveCommand, DriveCommands, DriveMode, MuscleSet, ParamsError, Plant, PlantOutputs,
+    DriveCommand, DriveCommands, DriveMode, Hand, MuscleSet, ParamsError, Plant, PlantOutputs,
     PlantParams, validation::SETTLE_S,
 };
 
@@ -89,6 +89,9 @@ pub enum MachineError {
     /// The settling time before power-on is not a time.
     #[error("settling time {0} s is not within 0..={MAX_PRESETTLE_S} s")]
     Presettle(f64),
+    /// A voluntary stimulation outside 0..=1.
+    #[error("effort u = {0} is not a stimulation within 0..=1")]
+    Effort(f64),
 }
 
 /// The longest settling before power-on, s (ten minutes on the table).
@@ -155,6 +158,8 @@ pub struct SimMachine {
     sync_period: Duration,
     peak_torque_nm: [f64; 2],
     outputs: PlantOutputs,
+    /// The subject's voluntary stimulation of the back muscles (rest: the paper's u).
+    effort_u: f64,
 }
 
 impl std::fmt::Debug for SimMachine {
@@ -223,6 +228,7 @@ impl SimMachine {
             plant.settle(config.presettle_s);
         }
         let outputs = *plant.outputs();
+        let effort_u = plant.params().muscles.stimulation;
         let mut m = Self {
             plant,
             drive_a,
@@ -240,6 +246,7 @@ impl SimMachine {
             sync_period,
             peak_torque_nm: peak,
             outputs,
+            effort_u,
         };
         for f in config.faults {
             m.inject(f)?;
@@ -258,6 +265,42 @@ impl SimMachine {
     pub fn answer_lag(&self) -> Duration {
         let ms = self.effects.lag_ms.iter().copied().max().unwrap_or(0);
         Duration::from_millis(u64::from(ms))
+    }
+
+    /// Put the investigator's hands on the mobile table, or take them off (rehearsing neutral
+    /// and ROM capture in idle mode, sect. 2.2).
+    pub fn set_hand(&mut self, hand: Hand) {
+        self.plant.set_hand(hand);
+    }
+
+    /// The investigator's hands as set.
+    pub fn hand(&self) -> Hand {
+        self.plant.hand()
+    }
+
+    /// The subject's voluntary contraction of the back (dorsal) muscles, stimulation `u` in
+    /// 0..=1: the submaximal contraction against the fixed machine of sect. 2.2 (the resting u
+    /// of sect. 2.5.5 relaxes it). The Hatze activation turns it into force within ~0.1 s. A
+    /// `spastic` fault, while active, sets the stimulation instead.
+    pub fn set_effort(&mut self, u: f64) -> Result<(), MachineError> {
+        if !(u.is_finite() && (0.0..=1.0).contains(&u)) {
+            return Err(MachineError::Effort(u));
+        }
+        self.effort_u = u;
+        if self.effects.spastic.is_none() {
+            self.plant.set_stimulation(MuscleSet::Dorsal, u);
+        }
+        Ok(())
+    }
+
+    /// The physics' parameters.
+    pub fn plant_params(&self) -> &PlantParams {
+        self.plant.params()
+    }
+
+    /// The subject's voluntary stimulation of the back muscles.
+    pub fn effort(&self) -> f64 {
+        self.effort_u
     }
 
     /// SYNCs received so far.
@@ -768,6 +811,7 @@ impl SimMachine {
                 self.effects.spastic = None;
                 let rest = self.plant.params().muscles.stimulation;
                 self.plant.set_stimulation(MuscleSet::All, rest);
+                self.plant.set_stimulation(MuscleSet::Dorsal, self.effort_u);
             }
             Fault::DelayPdo { node, .. } => {
                 if let Some(r) = self.names.get(node) {

@@ -16,7 +16,8 @@ pub mod validation;
 mod vec2;
 
 pub use model::{
-    DriveCommand, DriveCommands, DriveMode, LIGAMENT_GROUPS, LigamentOutput, MachineGeometry,
-    Plant, PlantOutputs,
+    DriveCommand, DriveCommands, DriveMode, HAND_DAMPING_NMS_PER_DEG, HAND_GUIDE_VELOCITY_DEG_S,
+    HAND_MAX_TORQUE_NM, HAND_STIFFNESS_NM_PER_DEG, Hand, LIGAMENT_GROUPS, LigamentOutput,
+    MachineGeometry, Plant, PlantOutputs,
 };
 pub use params::{MuscleSet, ParamsError, PlantParams, SUBJECTS};

@@ -90,6 +90,72 @@ impl DriveCommands {
     };
 }
 
+/// The investigator's hands on the mobile table (sect. 2.2: neutral and ROM are found by moving
+/// the table by hand in idle mode). The push acts at hinge S, at right angles to A-S, so it is a
+/// torque about axis A on the machine (flexion positive) that the strain gauge, on the motor
+/// shaft, does not see.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Hand {
+    /// Hands off the table.
+    #[default]
+    Off,
+    /// A steady push, N m about axis A.
+    Torque {
+        /// Torque about axis A, N m (flexion positive).
+        torque_nm: f64,
+    },
+    /// The hands guide the table towards an angle of A, as a compliant arm does: a spring and
+    /// damper about axis A ([`HAND_STIFFNESS_NM_PER_DEG`], [`HAND_DAMPING_NMS_PER_DEG`]), the push
+    /// never beyond [`HAND_MAX_TORQUE_NM`].
+    Guide {
+        /// The angle of A the hands move the table to, deg.
+        angle_a_deg: f64,
+    },
+}
+
+/// The largest torque about axis A the investigator's hands exert, N m (CHOICE: a two-handed
+/// push of about 150 N at the 0.42 m of |AS|).
+pub const HAND_MAX_TORQUE_NM: f64 = 60.0;
+/// Stiffness of the guiding hands about axis A, N m/deg (CHOICE: 115 N m/rad is 650 N/m at S,
+/// within the hundreds of N/m of a human arm's end-point stiffness, Mussa-Ivaldi et al. 1985;
+/// against the subject's ~1 N m/deg the table stops a third of the way short of the aim, as a
+/// hand does that meets resistance).
+pub const HAND_STIFFNESS_NM_PER_DEG: f64 = 2.0;
+/// How fast the guiding hands move their aim, deg/s (CHOICE: the investigator moves the table
+/// slowly to the extremes, at the paper's 10 deg/s of the protocols, sect. 2.2, well inside the
+/// supervisor's velocity bound).
+pub const HAND_GUIDE_VELOCITY_DEG_S: f64 = 10.0;
+/// Damping of the guiding hands about axis A, N m s/deg (CHOICE: about critical for the table,
+/// lever and coupled subject, ~4.5 kg m^2, with the stiffness above: the investigator moves
+/// the table to the aim without overshoot).
+pub const HAND_DAMPING_NMS_PER_DEG: f64 = 0.8;
+
+impl Hand {
+    /// The torque about axis A at angle `angle_deg` and velocity `velocity_deg_s` of A, N m, the
+    /// guiding hands aiming at `aim_deg` moving at `aim_velocity_deg_s`.
+    pub fn torque_nm(
+        &self,
+        angle_deg: f64,
+        velocity_deg_s: f64,
+        aim_deg: f64,
+        aim_velocity_deg_s: f64,
+    ) -> f64 {
+        let t = match *self {
+            Hand::Off => 0.0,
+            Hand::Torque { torque_nm } => torque_nm,
+            Hand::Guide { .. } => {
+                HAND_STIFFNESS_NM_PER_DEG * (aim_deg - angle_deg)
+                    + HAND_DAMPING_NMS_PER_DEG * (aim_velocity_deg_s - velocity_deg_s)
+            }
+        };
+        if t.is_finite() {
+            t.clamp(-HAND_MAX_TORQUE_NM, HAND_MAX_TORQUE_NM)
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Force and strain of one ligament group at L4/5.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LigamentOutput {
@@ -296,6 +362,10 @@ pub struct Plant {
     out: PlantOutputs,
     damping: bool,
     friction: bool,
+    hand: Hand,
+    /// Where the guiding hands aim now, deg of A (moves to the guide's angle at
+    /// [`HAND_GUIDE_VELOCITY_DEG_S`]), and its velocity, deg/s.
+    hand_aim: (f64, f64),
 }
 
 #[inline]
@@ -640,6 +710,8 @@ impl Plant {
             out: PlantOutputs::default(),
             damping,
             friction,
+            hand: Hand::Off,
+            hand_aim: (0.0, 0.0),
         };
         plant.kinematics();
         plant.reset_anchors();
@@ -679,6 +751,19 @@ impl Plant {
         for m in self.mtus.iter_mut().filter(|m| muscles.contains(&m.path)) {
             m.mtu.set_stimulation(u);
         }
+    }
+
+    /// Put the investigator's hands on the mobile table (or take them off: [`Hand::Off`]).
+    pub fn set_hand(&mut self, hand: Hand) {
+        if !matches!(self.hand, Hand::Guide { .. }) {
+            self.hand_aim = (self.out.angle_a_deg, 0.0);
+        }
+        self.hand = hand;
+    }
+
+    /// The investigator's hands as set.
+    pub fn hand(&self) -> Hand {
+        self.hand
     }
 
     /// The largest stimulation u of the MTUs in `muscles` (0 when the set is empty).
@@ -1252,6 +1337,24 @@ impl Plant {
             self.apply(Frame::Body(c.body), pw, f);
             self.apply(c.surface, pw, -f);
         }
+        // The investigator's hands: a push at S at right angles to A-S, torque about A.
+        if self.hand != Hand::Off {
+            let deg = 180.0 / core::f64::consts::PI;
+            if let (Hand::Guide { angle_a_deg }, Some(h)) = (self.hand, advance) {
+                let step = HAND_GUIDE_VELOCITY_DEG_S * h;
+                let d = (angle_a_deg - self.hand_aim.0).clamp(-step, step);
+                self.hand_aim = (self.hand_aim.0 + d, d / h);
+            }
+            let (aim, aim_v) = self.hand_aim;
+            let tau = self
+                .hand
+                .torque_nm(self.q[0] * deg, self.qd[0] * deg, aim, aim_v);
+            let k = &self.kin;
+            let r = k.s - k.a;
+            let push = V2::new(-r.y, r.x) * (tau / r.dot(r));
+            let s_point = k.s;
+            self.apply(Frame::Table, s_point, push);
+        }
         // Accelerations of the bodies.
         for i in 0..NB {
             self.acc[i] = self.force[i] * (1.0 / self.mass[i]);
@@ -1805,6 +1908,74 @@ mod tests {
             assert_eq!(o.motor_torque_a_nm, 0.0);
             assert_eq!(o.motor_torque_b_nm, 0.0);
         }
+    }
+
+    /// Idle (drive A at zero torque, B holding): the investigator's hands move the table tens
+    /// of degrees both ways, the gauge on the shaft does not see their push, and hands off the
+    /// subject takes the table back towards where it rests.
+    #[test]
+    fn the_investigators_hands_move_the_table_in_idle() {
+        let mut plant = Plant::new(PlantParams::default()).expect("default plant");
+        let start = plant.settle(2.0).angle_a_deg;
+        let idle = DriveCommands {
+            a: DriveCommand {
+                mode: DriveMode::Torque { torque_nm: 0.0 },
+                max_torque_nm: 80.0,
+            },
+            b: hold_b(&plant),
+        };
+        // The gauge, on the motor shaft, reads only the drive's own inertia torque.
+        let run = |plant: &mut Plant, hand: Hand, s: f64| {
+            plant.set_hand(hand);
+            for _ in 0..(s / 0.02) as usize {
+                plant.step(&idle, 0.02);
+            }
+            (
+                plant.outputs().angle_a_deg,
+                plant.outputs().torque_a_nm.abs(),
+            )
+        };
+        let (flexed, gauge) = run(
+            &mut plant,
+            Hand::Guide {
+                angle_a_deg: start + 45.0,
+            },
+            6.0,
+        );
+        assert!(
+            flexed - start > 20.0,
+            "flexed only to {flexed} from {start}"
+        );
+        assert!(gauge < 0.2, "the gauge saw the hands at rest: {gauge} N m");
+        let (extended, _) = run(
+            &mut plant,
+            Hand::Guide {
+                angle_a_deg: start - 20.0,
+            },
+            6.0,
+        );
+        assert!(
+            start - extended > 5.0,
+            "extended only to {extended} from {start}"
+        );
+        let (pushed, _) = run(&mut plant, Hand::Torque { torque_nm: 15.0 }, 6.0);
+        assert!(pushed - start > 10.0, "15 N m pushed only to {pushed}");
+        let (released, _) = run(&mut plant, Hand::Off, 6.0);
+        assert!(
+            (released - start).abs() < (pushed - start).abs() / 2.0,
+            "released at {released}, rest {start}, pushed {pushed}"
+        );
+        assert_eq!(
+            Hand::Torque { torque_nm: 1e9 }.torque_nm(0.0, 0.0, 0.0, 0.0),
+            HAND_MAX_TORQUE_NM
+        );
+        assert_eq!(
+            Hand::Torque {
+                torque_nm: f64::NAN
+            }
+            .torque_nm(0.0, 0.0, 0.0, 0.0),
+            0.0
+        );
     }
 
     #[test]

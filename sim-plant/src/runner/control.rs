@@ -7,6 +7,14 @@
 //! | `list` | `ok active: ...; pending: ...` |
 //! | `clear` | `ok cleared` |
 //! | `status` | `ok cycle=N drive_a=<state> drive_b=<state>` |
+//! | `hand torque_nm=T` | the investigator pushes the mobile table, T N m about axis A (flexion +) |
+//! | `hand angle_a_deg=A` | the investigator's hands guide the table towards angle A of axis A |
+//! | `hand off` | hands off the table |
+//! | `effort u=U` | the subject contracts the back muscles, stimulation U in 0..=1 (sect. 2.2) |
+//! | `effort off` | the subject relaxes (the paper's resting stimulation, sect. 2.5.5) |
+//!
+//! `hand` and `effort` answer `ok hand ...`/`ok effort ...` with what holds now; alone they only
+//! report it.
 
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::fs::PermissionsExt;
@@ -17,6 +25,7 @@ use std::time::Duration;
 
 use crate::faults::parse_spec;
 use crate::nodes::SimMachine;
+use crate::physics::{HAND_MAX_TORQUE_NM, Hand};
 
 /// One request line and where its answer goes.
 #[derive(Debug)]
@@ -58,6 +67,27 @@ pub fn answer(machine: &mut SimMachine, line: &str, now: Duration) -> String {
             machine.drive_a().app().state(),
             machine.drive_b().app().state()
         ),
+        "hand" => describe_hand(machine.hand()),
+        "effort" => format!("ok effort u={}", machine.effort()),
+        req if req.starts_with("hand ") => match parse_hand(&req[5..]) {
+            Ok(hand) => {
+                machine.set_hand(hand);
+                describe_hand(hand)
+            }
+            Err(why) => format!("error {why}"),
+        },
+        req if req.starts_with("effort ") => {
+            let arg = req[7..].trim();
+            let u = if arg == "off" {
+                Ok(machine.plant_params().muscles.stimulation)
+            } else {
+                value_of(arg, "u")
+            };
+            match u.map(|u| machine.set_effort(u).map_err(|e| e.to_string())) {
+                Ok(Ok(())) => format!("ok effort u={}", machine.effort()),
+                Ok(Err(why)) | Err(why) => format!("error {why}"),
+            }
+        }
         spec => match parse_spec(spec).and_then(|f| {
             let text = f.to_string();
             machine.inject(f).map(|()| text)
@@ -66,6 +96,56 @@ pub fn answer(machine: &mut SimMachine, line: &str, now: Duration) -> String {
             Err(e) => format!("error {e}"),
         },
     }
+}
+
+fn describe_hand(hand: Hand) -> String {
+    match hand {
+        Hand::Off => "ok hand off".into(),
+        Hand::Torque { torque_nm } => format!("ok hand torque_nm={torque_nm}"),
+        Hand::Guide { angle_a_deg } => format!("ok hand angle_a_deg={angle_a_deg}"),
+    }
+}
+
+/// `key=value` with a finite number, or why not.
+fn value_of(arg: &str, key: &str) -> Result<f64, String> {
+    let Some((k, v)) = arg.split_once('=') else {
+        return Err(format!("{arg:?}: expected {key}=<number>"));
+    };
+    if k.trim() != key {
+        return Err(format!("{:?}: expected {key}=<number>", k.trim()));
+    }
+    match v.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(format!("{key}={}: not a number", v.trim())),
+    }
+}
+
+/// The argument of `hand`: `off`, `torque_nm=T` (|T| up to the hands' strength) or
+/// `angle_a_deg=A`.
+fn parse_hand(arg: &str) -> Result<Hand, String> {
+    let arg = arg.trim();
+    if arg == "off" {
+        return Ok(Hand::Off);
+    }
+    if arg.starts_with("torque_nm") {
+        let torque_nm = value_of(arg, "torque_nm")?;
+        if torque_nm.abs() > HAND_MAX_TORQUE_NM {
+            return Err(format!(
+                "torque_nm={torque_nm}: the hands push at most {HAND_MAX_TORQUE_NM} N m"
+            ));
+        }
+        return Ok(Hand::Torque { torque_nm });
+    }
+    if arg.starts_with("angle_a_deg") {
+        let angle_a_deg = value_of(arg, "angle_a_deg")?;
+        if angle_a_deg.abs() > 180.0 {
+            return Err(format!("angle_a_deg={angle_a_deg}: not an angle of axis A"));
+        }
+        return Ok(Hand::Guide { angle_a_deg });
+    }
+    Err(format!(
+        "hand {arg:?}: expected off, torque_nm=<N m> or angle_a_deg=<deg>"
+    ))
 }
 
 /// Listen on `path` (an old socket file there is replaced) and forward requests; the receiver
@@ -154,5 +234,36 @@ mod tests {
         assert_eq!(answer(&mut m, "clear", t), "ok cleared");
         assert_eq!(answer(&mut m, "list", t), "ok active: []; pending: []");
         assert!(answer(&mut m, "status", t).starts_with("ok cycle=0 drive_a="));
+    }
+
+    #[test]
+    fn hands_and_effort() {
+        let mut m = SimMachine::new(MachineConfig::new(PlantParams::default())).unwrap();
+        let t = Duration::ZERO;
+        assert_eq!(answer(&mut m, "hand", t), "ok hand off");
+        assert_eq!(
+            answer(&mut m, "hand torque_nm=12.5", t),
+            "ok hand torque_nm=12.5"
+        );
+        assert_eq!(m.hand(), Hand::Torque { torque_nm: 12.5 });
+        assert_eq!(
+            answer(&mut m, "hand angle_a_deg=-30", t),
+            "ok hand angle_a_deg=-30"
+        );
+        assert_eq!(answer(&mut m, "hand off", t), "ok hand off");
+        for bad in [
+            "hand torque_nm=500",
+            "hand torque_nm=abc",
+            "hand push",
+            "hand angle_a_deg=nan",
+        ] {
+            let a = answer(&mut m, bad, t);
+            assert!(a.starts_with("error "), "{bad}: {a}");
+        }
+        assert_eq!(m.hand(), Hand::Off, "a refused request changes nothing");
+        assert_eq!(answer(&mut m, "effort u=0.3", t), "ok effort u=0.3");
+        assert!(answer(&mut m, "effort u=1.5", t).starts_with("error "));
+        assert_eq!(m.effort(), 0.3);
+        assert_eq!(answer(&mut m, "effort off", t), "ok effort u=0.02");
     }
 }
