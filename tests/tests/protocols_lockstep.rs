@@ -18,7 +18,7 @@ fn check_folder(dir: &Path, protocol: &str) -> analysis::trial::Samples {
     assert_eq!(meta["outcome"], "completed");
     assert_eq!(meta["timing"], "lock-step", "{meta}");
     assert!(
-        meta["sync_pulse_wall_s"].is_number() || protocol == "idle",
+        meta["sync_pulse_wall_s"].is_number() || ["idle", "length_setup"].contains(&protocol),
         "{meta}"
     );
     let log = std::fs::read(dir.join("bus.log")).unwrap();
@@ -124,6 +124,31 @@ fn cyclic_flexion_completes_with_labelled_branches() {
         a.branches.len(),
         4,
         "two flexion and two extension branches"
+    );
+}
+
+/// The length set-up moves motor B in profile position: each target goes out with a rising
+/// edge of controlword bit 4 (a PP drive takes no target without one), and B reaches it.
+/// Without `--length-b-deg` the set-up is refused in the operator's words (no 0 deg default).
+#[test]
+fn length_setup_moves_b_to_the_subjects_length() {
+    let rig = Rig::start("length", &[]).unwrap();
+    let toml = "protocol = \"length_setup\"\ntolerance_deg = 0.2\ntimeout_s = 20\n";
+    let file = write_file(&rig.out, "length.toml", toml);
+    let r = rig.run_tbm(&[&file, "--subject", "s01"]).unwrap();
+    assert!(
+        r.stderr.contains("--length-b-deg") && r.trials.iter().all(|t| t.1 != "completed"),
+        "refused without a length: {}",
+        r.stderr
+    );
+    let dir = run(&rig, toml, &["--length-b-deg", "109"]);
+    let s = check_folder(&dir, "length_setup");
+    let first = s.angle_b_deg[0];
+    let last = *s.angle_b_deg.last().unwrap();
+    assert!(first < 105.0, "B starts near its rest angle: {first}");
+    assert!(
+        (last - 109.0).abs() < 0.3,
+        "B went from {first} to {last}, target 109"
     );
 }
 

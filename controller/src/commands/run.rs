@@ -65,6 +65,10 @@ pub struct RunArgs {
     /// The extension extreme of the ROM, deg.
     #[arg(long, allow_hyphen_values = true)]
     pub rom_extension_deg: Option<f64>,
+    /// Angle B for the subject's length, deg: the target of the length set-up (needed by
+    /// `length_setup`; there is no default, a wrong one would drive B far).
+    #[arg(long, allow_hyphen_values = true)]
+    pub length_b_deg: Option<f64>,
     /// Virtual subject of the simulated plant (default, stiff, soft, long, ...).
     #[arg(long, default_value = "default")]
     pub plant_subject: String,
@@ -339,7 +343,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         neutral_angle_a_deg: args.neutral_deg,
         rom_flexion_angle_a_deg: args.rom_flexion_deg,
         rom_extension_angle_a_deg: args.rom_extension_deg,
-        length_b_deg: 0.0,
+        length_b_deg: args.length_b_deg.unwrap_or(f64::NAN),
     };
     let operator_stop = signals::install_interrupt_flag();
     let presence = if args.serve {

@@ -3,7 +3,7 @@
 use firmware_bridge::{
     canopen::pdo::MAX_PDO_ENTRIES,
     canopen::{Master, MasterConfig},
-    cia402::{Goal, Mode},
+    cia402::{Controlword, Goal, Mode},
 };
 use protocols::AxisSetpoint;
 
@@ -82,6 +82,39 @@ impl AxisCommand {
     }
 }
 
+/// The profile-position set-point handshake (CiA 402-2, profile position mode): a new target
+/// goes out in the same RPDO as a rising edge of controlword bit 4 (new set-point) with bit 5
+/// (change set immediately); bit 4 falls the next cycle, so that the next target has an edge of
+/// its own. A PP drive takes no target without that edge.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(super) struct PpHandshake {
+    /// The target the last edge went out with, deg.
+    sent_deg: Option<f64>,
+    /// Bit 4 is high this cycle (it falls the next).
+    raised: bool,
+}
+
+impl PpHandshake {
+    /// The mode bits for this cycle; `active`: PP is the drive's confirmed mode and it is in
+    /// operation enabled (the bits only go out then), else the handshake starts over.
+    pub(super) fn bits(&mut self, active: bool, target_deg: f64) -> Controlword {
+        if !active {
+            *self = Self::default();
+            return Controlword::empty();
+        }
+        if self.raised {
+            self.raised = false;
+            return Controlword::empty();
+        }
+        if self.sent_deg != Some(target_deg) {
+            self.sent_deg = Some(target_deg);
+            self.raised = true;
+            return Controlword::MODE_4 | Controlword::MODE_5;
+        }
+        Controlword::empty()
+    }
+}
+
 /// The values of every RPDO the controller sends, kept between cycles.
 #[derive(Debug, Clone)]
 pub(super) struct RpdoImage {
@@ -140,5 +173,31 @@ impl RpdoImage {
                 tracing::error!(cob_id = cob, error = %e, "RPDO not sent");
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_new_pp_target_goes_out_with_its_own_rising_edge() {
+        let edge = Controlword::MODE_4 | Controlword::MODE_5;
+        let mut h = PpHandshake::default();
+        assert_eq!(h.bits(false, 10.0), Controlword::empty(), "not enabled yet");
+        assert_eq!(h.bits(true, 10.0), edge, "the first target");
+        assert_eq!(h.bits(true, 10.0), Controlword::empty(), "bit 4 falls");
+        assert_eq!(
+            h.bits(true, 10.0),
+            Controlword::empty(),
+            "the same target: no edge"
+        );
+        assert_eq!(h.bits(true, 12.0), edge, "a new target");
+        // A target that changes while bit 4 is high waits for the falling cycle.
+        assert_eq!(h.bits(true, 13.0), Controlword::empty());
+        assert_eq!(h.bits(true, 13.0), edge);
+        // Leaving PP (or operation enabled) starts over: the same target is sent again.
+        assert_eq!(h.bits(false, 13.0), Controlword::empty());
+        assert_eq!(h.bits(true, 13.0), edge);
     }
 }

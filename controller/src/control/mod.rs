@@ -19,7 +19,7 @@ use firmware_bridge::{
         heartbeat::{HeartbeatEvent, Liveness},
         nmt::{NmtCommand, NmtState, NmtTarget},
     },
-    cia402::{DriveLink, Goal, NodeStartupLink, StartupStatus},
+    cia402::{DriveLink, Goal, Mode, NodeStartupLink, PowerState, StartupStatus},
     frame::CanFrame,
 };
 use protocols::{NodeState, Sample};
@@ -150,6 +150,8 @@ pub struct Control {
     boot_ups: [u32; 2],
     events: std::collections::VecDeque<ControlEvent>,
     rpdo: command::RpdoImage,
+    /// The profile-position handshake of each drive.
+    pp: [command::PpHandshake; 2],
     started: bool,
     /// The cycle's SYNC went out with the nodes operational, so its PDOs are due.
     awaiting_pdos: bool,
@@ -204,6 +206,7 @@ impl Control {
             boot_ups: [0; 2],
             events: Default::default(),
             rpdo,
+            pp: Default::default(),
             started: false,
             awaiting_pdos: false,
             answered_last: u64::MAX,
@@ -366,6 +369,11 @@ impl Control {
                 {
                     client.set_mode(mode, now);
                 }
+                let pp_active = c.goal == Goal::Enabled
+                    && c.mode == Some(Mode::ProfilePosition)
+                    && client.confirmed_mode() == Some(Mode::ProfilePosition)
+                    && client.power_state() == Some(PowerState::OperationEnabled);
+                client.set_mode_bits(self.pp[i].bits(pp_active, c.position_deg));
                 let cw = client.controlword().bits();
                 self.rpdo.set_drive(i, c, cw);
             }

@@ -105,7 +105,8 @@ impl Executor {
                 neutral_angle_a_deg: None,
                 rom_flexion_angle_a_deg: None,
                 rom_extension_angle_a_deg: None,
-                length_b_deg: 0.0,
+                // Not known until given: a length set-up is refused rather than sent to 0 deg.
+                length_b_deg: f64::NAN,
             },
             rom: None,
             protocol: None,

@@ -33,9 +33,17 @@ impl SubjectSetup {
         }
     }
 
-    /// The angle of B for the subject's length, checked finite.
+    /// The angle of B for the subject's length, checked finite (NaN: not given).
     pub(crate) fn length_b_deg(&self) -> Result<f64, ProtocolError> {
-        finite("subject.length_b_deg", self.length_b_deg)
+        let key = "subject.length_b_deg";
+        if self.length_b_deg.is_nan() {
+            return Err(ProtocolError::invalid(
+                key,
+                "none",
+                "the length set-up needs the subject's angle B: give --length-b-deg",
+            ));
+        }
+        finite(key, self.length_b_deg)
     }
 
     /// The neutral angle of A, required by `protocol`.
