@@ -84,32 +84,49 @@ impl AxisCommand {
 
 /// The profile-position set-point handshake (CiA 402-2, profile position mode): a new target
 /// goes out in the same RPDO as a rising edge of controlword bit 4 (new set-point) with bit 5
-/// (change set immediately); bit 4 falls the next cycle, so that the next target has an edge of
-/// its own. A PP drive takes no target without that edge.
+/// (change set immediately); bit 4 stays high until the drive acknowledges with statusword bit 12
+/// (set-point acknowledge), then falls, and the next target waits until the drive has dropped
+/// bit 12 again. A PP drive takes no target without that edge.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub(super) struct PpHandshake {
     /// The target the last edge went out with, deg.
     sent_deg: Option<f64>,
-    /// Bit 4 is high this cycle (it falls the next).
-    raised: bool,
+    step: PpStep,
+}
+
+/// Where the handshake stands.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+enum PpStep {
+    /// Bit 4 low, the drive's acknowledge low: a new target may go out.
+    #[default]
+    Ready,
+    /// Bit 4 high, waiting for the acknowledge.
+    Raised,
+    /// Bit 4 low again, waiting for the drive to drop its acknowledge.
+    Lowered,
 }
 
 impl PpHandshake {
-    /// The mode bits for this cycle; `active`: PP is the drive's confirmed mode and it is in
-    /// operation enabled (the bits only go out then), else the handshake starts over.
-    pub(super) fn bits(&mut self, active: bool, target_deg: f64) -> Controlword {
+    /// The mode bits for this cycle. `active`: PP is the drive's confirmed mode and it is in
+    /// operation enabled (the bits only go out then), else the handshake starts over; `ack`:
+    /// the drive's last statusword has bit 12.
+    pub(super) fn bits(&mut self, active: bool, target_deg: f64, ack: bool) -> Controlword {
+        let edge = Controlword::MODE_4 | Controlword::MODE_5;
         if !active {
             *self = Self::default();
             return Controlword::empty();
         }
-        if self.raised {
-            self.raised = false;
-            return Controlword::empty();
+        match self.step {
+            PpStep::Raised if ack => self.step = PpStep::Lowered,
+            PpStep::Raised => return edge,
+            PpStep::Lowered if !ack => self.step = PpStep::Ready,
+            PpStep::Lowered => {}
+            PpStep::Ready => {}
         }
-        if self.sent_deg != Some(target_deg) {
+        if self.step == PpStep::Ready && self.sent_deg != Some(target_deg) {
             self.sent_deg = Some(target_deg);
-            self.raised = true;
-            return Controlword::MODE_4 | Controlword::MODE_5;
+            self.step = PpStep::Raised;
+            return edge;
         }
         Controlword::empty()
     }
@@ -181,23 +198,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn each_new_pp_target_goes_out_with_its_own_rising_edge() {
+    fn each_new_pp_target_goes_out_with_its_own_rising_edge_until_acknowledged() {
         let edge = Controlword::MODE_4 | Controlword::MODE_5;
+        let none = Controlword::empty();
         let mut h = PpHandshake::default();
-        assert_eq!(h.bits(false, 10.0), Controlword::empty(), "not enabled yet");
-        assert_eq!(h.bits(true, 10.0), edge, "the first target");
-        assert_eq!(h.bits(true, 10.0), Controlword::empty(), "bit 4 falls");
+        assert_eq!(h.bits(false, 10.0, false), none, "not enabled yet");
+        assert_eq!(h.bits(true, 10.0, false), edge, "the first target");
+        assert_eq!(h.bits(true, 10.0, false), edge, "held until acknowledged");
+        assert_eq!(h.bits(true, 10.0, true), none, "acknowledged: bit 4 falls");
         assert_eq!(
-            h.bits(true, 10.0),
-            Controlword::empty(),
-            "the same target: no edge"
+            h.bits(true, 12.0, true),
+            none,
+            "a new target waits for bit 12 to drop"
         );
-        assert_eq!(h.bits(true, 12.0), edge, "a new target");
-        // A target that changes while bit 4 is high waits for the falling cycle.
-        assert_eq!(h.bits(true, 13.0), Controlword::empty());
-        assert_eq!(h.bits(true, 13.0), edge);
+        assert_eq!(
+            h.bits(true, 12.0, false),
+            edge,
+            "then goes out with its edge"
+        );
+        assert_eq!(h.bits(true, 12.0, true), none);
+        assert_eq!(h.bits(true, 12.0, false), none, "the same target: no edge");
         // Leaving PP (or operation enabled) starts over: the same target is sent again.
-        assert_eq!(h.bits(false, 13.0), Controlword::empty());
-        assert_eq!(h.bits(true, 13.0), edge);
+        assert_eq!(h.bits(false, 12.0, false), none);
+        assert_eq!(h.bits(true, 12.0, false), edge);
     }
 }

@@ -19,7 +19,7 @@ use firmware_bridge::{
         heartbeat::{HeartbeatEvent, Liveness},
         nmt::{NmtCommand, NmtState, NmtTarget},
     },
-    cia402::{DriveLink, Goal, Mode, NodeStartupLink, PowerState, StartupStatus},
+    cia402::{DriveLink, Goal, Mode, NodeStartupLink, PowerState, StartupStatus, Statusword},
     frame::CanFrame,
 };
 use protocols::{NodeState, Sample};
@@ -373,7 +373,10 @@ impl Control {
                     && c.mode == Some(Mode::ProfilePosition)
                     && client.confirmed_mode() == Some(Mode::ProfilePosition)
                     && client.power_state() == Some(PowerState::OperationEnabled);
-                client.set_mode_bits(self.pp[i].bits(pp_active, c.position_deg));
+                let ack = client
+                    .statusword()
+                    .is_some_and(|w| w.contains(Statusword::MODE_12));
+                client.set_mode_bits(self.pp[i].bits(pp_active, c.position_deg, ack));
                 let cw = client.controlword().bits();
                 self.rpdo.set_drive(i, c, cw);
             }

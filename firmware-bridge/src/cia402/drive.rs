@@ -225,6 +225,11 @@ impl DriveClient {
         self.update();
     }
 
+    /// The last statusword received (0x6041), if any.
+    pub fn statusword(&self) -> Option<Statusword> {
+        self.last_statusword.map(Statusword::from_bits_retain)
+    }
+
     /// Set or clear the halt bit (8) while enabled.
     pub fn set_halt(&mut self, halt: bool) {
         self.halt = halt;

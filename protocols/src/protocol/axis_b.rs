@@ -30,15 +30,20 @@ impl AxisB {
     }
 
     /// Take the start angle from the sample (sensor B, else drive B position, else the subject's
-    /// length angle), once.
+    /// length angle), once; NaN while none of them is known.
     fn start(&mut self, sample: &Sample) -> f64 {
-        *self.target_deg.get_or_insert_with(|| {
-            [sample.angle_b_deg, sample.drive_b.position_deg]
-                .into_iter()
-                .flatten()
-                .find(|x| x.is_finite())
-                .unwrap_or(self.length_b_deg)
-        })
+        if let Some(t) = self.target_deg {
+            return t;
+        }
+        let v = [sample.angle_b_deg, sample.drive_b.position_deg]
+            .into_iter()
+            .flatten()
+            .find(|x| x.is_finite())
+            .unwrap_or(self.length_b_deg);
+        if v.is_finite() {
+            self.target_deg = Some(v);
+        }
+        v
     }
 
     /// The setpoint of B for this step of `dt_s`, with A at `angle_a_deg` (commanded or
@@ -50,6 +55,10 @@ impl AxisB {
         angle_a_deg: Option<f64>,
     ) -> AxisSetpoint {
         let current = self.start(sample);
+        if !current.is_finite() {
+            // No angle of B at all and no length given: B is not commanded anywhere.
+            return AxisSetpoint::Disabled;
+        }
         let wanted = match (&self.curve, angle_a_deg.filter(|a| a.is_finite())) {
             (Some(c), Some(a)) => self.length_b_deg + c.offset_deg(a - self.neutral_a_deg),
             _ => current,
@@ -68,8 +77,12 @@ impl AxisB {
 
     /// Hold where B is now (the safe end).
     pub(crate) fn hold(&mut self, sample: &Sample) -> AxisSetpoint {
+        let angle_deg = self.start(sample);
+        if !angle_deg.is_finite() {
+            return AxisSetpoint::Disabled;
+        }
         AxisSetpoint::Position {
-            angle_deg: self.start(sample),
+            angle_deg,
             velocity_deg_s: 0.0,
         }
     }
@@ -78,6 +91,26 @@ impl AxisB {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_no_angle_of_b_and_no_length_b_is_not_commanded() {
+        let mut b = AxisB::new(None, f64::NAN, 0.0);
+        let blind = Sample::default();
+        assert_eq!(b.hold(&blind), AxisSetpoint::Disabled);
+        assert_eq!(b.step(&blind, 0.02, Some(0.0)), AxisSetpoint::Disabled);
+        // Once an angle is seen, B holds it.
+        let seen = Sample {
+            angle_b_deg: Some(104.0),
+            ..Sample::default()
+        };
+        assert_eq!(
+            b.hold(&seen),
+            AxisSetpoint::Position {
+                angle_deg: 104.0,
+                velocity_deg_s: 0.0
+            }
+        );
+    }
 
     #[test]
     fn holds_its_start_angle() {

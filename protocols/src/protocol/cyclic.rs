@@ -175,7 +175,10 @@ impl CyclicFlexion {
             repetitions: params.repetitions,
             branch_s: Move::rest_to_rest(neutral_deg, flexion_deg, &lim).duration_s(),
             clock: StepClock::default(),
-            b: AxisB::new(curve, subject.length_b_deg()?, neutral_deg),
+            b: {
+                let length_b_deg = subject.length_b_deg_if_given(curve.is_some())?;
+                AxisB::new(curve, length_b_deg, neutral_deg)
+            },
             stage: Stage::Waiting,
             resume: None,
             mv: Move::rest(neutral_deg),

@@ -158,7 +158,10 @@ impl StaticHold {
             rest_s: params.rest_s,
             repetitions: params.repetitions,
             clock: StepClock::default(),
-            b: AxisB::new(curve, subject.length_b_deg()?, neutral),
+            b: {
+                let length_b_deg = subject.length_b_deg_if_given(curve.is_some())?;
+                AxisB::new(curve, length_b_deg, neutral)
+            },
             stage: Stage::Waiting,
             resume: None,
             mv: Move::rest(0.0),

@@ -45,7 +45,7 @@ impl Idle {
     /// Validate and start.
     pub fn new(params: &IdleParams, subject: &SubjectSetup) -> Result<Self, ProtocolError> {
         params.validate()?;
-        let length_b_deg = subject.length_b_deg()?;
+        let length_b_deg = subject.length_b_deg_if_given(false)?;
         Ok(Idle {
             duration_s: params.duration_s,
             clock: StepClock::default(),

@@ -122,7 +122,10 @@ impl TorqueRamp {
             peak_nm: params.peak_nm,
             release_rate_nm_s: params.release_rate_nm_s,
             clock: StepClock::default(),
-            b: AxisB::new(curve, subject.length_b_deg()?, neutral),
+            b: {
+                let length_b_deg = subject.length_b_deg_if_given(curve.is_some())?;
+                AxisB::new(curve, length_b_deg, neutral)
+            },
             stage: Stage::Settle,
             paused_s: 0.0,
             last_nm: 0.0,

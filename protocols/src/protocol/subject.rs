@@ -33,17 +33,30 @@ impl SubjectSetup {
         }
     }
 
-    /// The angle of B for the subject's length, checked finite (NaN: not given).
+    /// The angle of B for the subject's length, for a protocol that moves B to it (the length
+    /// set-up, a length curve): NaN (not given) is refused.
     pub(crate) fn length_b_deg(&self) -> Result<f64, ProtocolError> {
         let key = "subject.length_b_deg";
         if self.length_b_deg.is_nan() {
             return Err(ProtocolError::invalid(
                 key,
                 "none",
-                "the length set-up needs the subject's angle B: give --length-b-deg",
+                "moving B to the subject's length needs its angle B: give --length-b-deg",
             ));
         }
         finite(key, self.length_b_deg)
+    }
+
+    /// The angle of B for the subject's length where B only holds (NaN when not given): the
+    /// fallback of [`super::axis_b::AxisB`] when no angle of B is known.
+    pub(crate) fn length_b_deg_if_given(&self, curve: bool) -> Result<f64, ProtocolError> {
+        if curve {
+            self.length_b_deg()
+        } else if self.length_b_deg.is_nan() {
+            Ok(f64::NAN)
+        } else {
+            self.length_b_deg()
+        }
     }
 
     /// The neutral angle of A, required by `protocol`.
