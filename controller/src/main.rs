@@ -37,7 +37,7 @@ enum Command {
     Status {
         /// The controller instance.
         #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
-        instance: String,
+        instance: ipc::Instance,
         /// The trials folder to check for trials whose controller died (no outcome written).
         #[arg(long, default_value = "trials", value_name = "DIR")]
         trials: std::path::PathBuf,
@@ -46,7 +46,7 @@ enum Command {
     Ui {
         /// The controller instance to attach to.
         #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
-        instance: String,
+        instance: ipc::Instance,
     },
     /// Fit the passive torque-angle characteristic (eq. 2) of recorded trials and report it.
     Analyze(commands::analyze::AnalyzeArgs),

@@ -45,8 +45,14 @@ pub struct EmbeddedPlant {
 }
 
 impl EmbeddedPlant {
-    /// Start the plant for the virtual subject `subject` on `url`, in lock-step or real time.
-    pub fn start(url: &str, lockstep: bool, subject: &str) -> Result<Self, PlantError> {
+    /// Start the plant for the virtual subject `subject` on `url`, in lock-step or real time; a
+    /// `virtual:` bus in the IPC root `ipc_root` (`None`: the one in force).
+    pub fn start(
+        url: &str,
+        lockstep: bool,
+        subject: &str,
+        ipc_root: Option<&std::path::Path>,
+    ) -> Result<Self, PlantError> {
         let params = PlantParams::subject(subject)?;
         let machine = SimMachine::new(MachineConfig::new(params))?;
         let mut bus = bus::open(
@@ -54,6 +60,7 @@ impl EmbeddedPlant {
             &AttachOptions {
                 node_name: "tbm-plant".into(),
                 queue_len: 4096,
+                ipc_root: ipc_root.map(std::path::Path::to_path_buf),
                 ..Default::default()
             },
         )?;

@@ -191,8 +191,7 @@ fn sigkilled_process_does_not_block_the_next() {
             Some(BusEvent::Frame(f))
         );
     }
-    let config =
-        firmware_bridge::bus::shm::ipc_config_at(Some(std::path::Path::new(&root))).unwrap();
+    let config = firmware_bridge::bus::shm::ipc_config(Some(std::path::Path::new(&root))).unwrap();
     assert_eq!(
         firmware_bridge::bus::shm::cleanup_dead_nodes(&config),
         0,

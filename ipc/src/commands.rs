@@ -8,7 +8,7 @@ use iceoryx2::{
     prelude::*,
 };
 
-use super::{IpcError, SessionToken, Text, ipc_err, node, service_name};
+use super::{Instance, IpcError, SessionToken, Text, ipc_err, node, service_name};
 
 /// What the operator asks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -146,7 +146,7 @@ type S = ipc_threadsafe::Service;
 
 fn open(
     node: &Node<S>,
-    instance: &str,
+    instance: &Instance,
 ) -> Result<
     iceoryx2::service::port_factory::request_response::PortFactory<
         S,
@@ -174,8 +174,8 @@ pub struct CommandServer {
 
 impl CommandServer {
     /// Create the command service of `instance`, accepting only `token`.
-    pub fn create(instance: &str, token: SessionToken) -> Result<Self, IpcError> {
-        let node = node("tbm-cmd")?;
+    pub fn create(instance: &Instance, token: SessionToken) -> Result<Self, IpcError> {
+        let node = node("tbm-cmd", instance)?;
         let server = open(&node, instance)?
             .server_builder()
             .create()
@@ -225,8 +225,8 @@ pub struct CommandClient {
 
 impl CommandClient {
     /// Attach to the command service of `instance` with the session token.
-    pub fn attach(instance: &str, token: SessionToken) -> Result<Self, IpcError> {
-        let node = node("tbm-ui")?;
+    pub fn attach(instance: &Instance, token: SessionToken) -> Result<Self, IpcError> {
+        let node = node("tbm-ui", instance)?;
         let client = open(&node, instance)?
             .client_builder()
             .create()
@@ -266,23 +266,14 @@ impl CommandClient {
 mod tests {
     use super::*;
 
-    fn private_root() {
-        static ONCE: std::sync::Once = std::sync::Once::new();
-        ONCE.call_once(|| {
-            let dir = std::env::temp_dir().join(format!("tbm-ipc-ctl-{}", std::process::id()));
-            // SAFETY: set once before any IPC in this test binary.
-            unsafe { std::env::set_var(firmware_bridge::bus::shm::IPC_ROOT_ENV, &dir) };
-        });
-    }
-
     #[test]
     fn commands_need_the_session_token() {
-        private_root();
-        let token = SessionToken::create("t1").unwrap();
-        assert_eq!(SessionToken::read("t1").unwrap(), token);
-        let server = CommandServer::create("t1", token).unwrap();
-        let good = CommandClient::attach("t1", token).unwrap();
-        let bad = CommandClient::attach("t1", SessionToken(token.0 ^ 1)).unwrap();
+        let t1 = crate::test_instance("t1");
+        let token = SessionToken::create(&t1).unwrap();
+        assert_eq!(SessionToken::read(&t1).unwrap(), token);
+        let server = CommandServer::create(&t1, token).unwrap();
+        let good = CommandClient::attach(&t1, token).unwrap();
+        let bad = CommandClient::attach(&t1, SessionToken(token.0 ^ 1)).unwrap();
         let t = std::thread::spawn(move || {
             let a = good
                 .call(RequestKind::Stop, "", "", Duration::from_secs(5))
@@ -308,9 +299,9 @@ mod tests {
 
     #[test]
     fn state_reaches_a_monitor() {
-        private_root();
-        let publisher = super::super::StatePublisher::create("t2").unwrap();
-        let monitor = super::super::StateSubscriber::attach("t2").unwrap();
+        let t2 = crate::test_instance("t2");
+        let publisher = super::super::StatePublisher::create(&t2).unwrap();
+        let monitor = super::super::StateSubscriber::attach(&t2).unwrap();
         let s = super::super::LiveState {
             cycle: 42,
             ..Default::default()

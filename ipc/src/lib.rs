@@ -1,14 +1,17 @@
 //! The wire between the controller and its operators: live state out, commands in.
 //!
 //! The controller's inter-process interface on iceoryx2 (shared memory, owner-only files under
-//! `$TBM_IPC_ROOT`): every cycle's [`LiveState`] published for the TUI and other monitors, and
-//! operator commands taken by request-response, each checked and answered with a reason.
+//! the instance's IPC root, [`Instance`]): every cycle's [`LiveState`] published for the TUI and
+//! other monitors, and operator commands taken by request-response, each checked and answered
+//! with a reason.
 //!
 //! Who may move the machine: a command is accepted only with the session token that `tbm`
-//! writes (mode 0600) at start to `$TBM_IPC_ROOT/<instance>.token`; a process of another user
+//! writes (mode 0600) at start to `<root>/<instance>.token`; a process of another user
 //! cannot read it, and one of this user must read it deliberately.
 
 #![deny(missing_docs)]
+
+use std::path::{Path, PathBuf};
 
 mod codes;
 mod commands;
@@ -98,34 +101,85 @@ impl InstanceName {
     }
 }
 
-/// `--instance`'s parser: the name, checked.
-pub fn parse_instance(name: &str) -> Result<String, InstanceError> {
-    InstanceName::new(name).map(|n| n.0)
+/// One controller instance as its IPC endpoints find it: a checked name and the IPC root its
+/// files and shared memory live in. Every endpoint takes it, so the root travels through the code
+/// explicitly; only [`Instance::in_default_root`] (the command line's parser) reads the
+/// environment.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Instance {
+    name: InstanceName,
+    root: PathBuf,
+}
+
+impl Instance {
+    /// `name` with its files under `root` (created or checked when an endpoint opens).
+    pub fn new(name: &str, root: impl Into<PathBuf>) -> Result<Self, InstanceError> {
+        Ok(Self {
+            name: InstanceName::new(name)?,
+            root: root.into(),
+        })
+    }
+
+    /// `name` in the root in force for this process: `$TBM_IPC_ROOT`, else the per-user
+    /// default (`$XDG_RUNTIME_DIR/tbm` or `/tmp/tbm-ipc-<uid>`).
+    pub fn in_default_root(name: &str) -> Result<Self, InstanceError> {
+        Self::new(name, firmware_bridge::bus::ipc_root::resolve(None))
+    }
+
+    /// The instance's name.
+    pub fn name(&self) -> &str {
+        self.name.as_str()
+    }
+
+    /// The IPC root.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The file `<root>/<name>.<extension>`, the root created or checked first.
+    pub(crate) fn file(
+        &self,
+        extension: &str,
+    ) -> Result<PathBuf, firmware_bridge::bus::ipc_root::IpcRootError> {
+        firmware_bridge::bus::ipc_root::ensure(&self.root)?;
+        Ok(self.root.join(format!("{}.{extension}", self.name())))
+    }
+}
+
+impl std::fmt::Display for Instance {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `--instance`'s parser: the name, checked, in the root in force.
+pub fn parse_instance(name: &str) -> Result<Instance, InstanceError> {
+    Instance::in_default_root(name)
 }
 
 /// Service names of one controller instance.
 pub(crate) fn service_name(
-    instance: &str,
+    instance: &Instance,
     leaf: &str,
 ) -> Result<iceoryx2::prelude::ServiceName, IpcError> {
-    let instance = InstanceName::new(instance).map_err(|e| ipc_err("instance", e))?;
-    let instance = instance.as_str();
-    format!("tbm/{instance}/{leaf}")
+    format!("tbm/{}/{leaf}", instance.name())
         .as_str()
         .try_into()
         .map_err(|e| ipc_err("service name", e))
 }
 
-/// A node in this project's iceoryx2 root, signals left to the caller.
+/// A node in `instance`'s IPC root, signals left to the caller.
 pub(crate) fn node(
     name: &str,
+    instance: &Instance,
 ) -> Result<iceoryx2::prelude::Node<iceoryx2::prelude::ipc_threadsafe::Service>, IpcError> {
     use iceoryx2::prelude::*;
     // The root's refusal is already in the operator's words: kept as written.
-    let config = firmware_bridge::bus::shm::ipc_config().map_err(|e| IpcError {
-        what: "root",
-        detail: e.to_string(),
-    })?;
+    let config =
+        firmware_bridge::bus::shm::ipc_config(Some(instance.root())).map_err(|e| IpcError {
+            what: "root",
+            detail: e.to_string(),
+        })?;
     firmware_bridge::bus::shm::cleanup_dead_nodes(&config);
     NodeBuilder::new()
         .name(&NodeName::new(name).map_err(|e| ipc_err("node name", e))?)
@@ -133,6 +187,14 @@ pub(crate) fn node(
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc_threadsafe::Service>()
         .map_err(|e| ipc_err("node", e))
+}
+
+/// `name` in this test binary's private IPC root (named after the process under the temporary
+/// folder), so that tests neither share a root nor touch the environment.
+#[cfg(test)]
+pub(crate) fn test_instance(name: &str) -> Instance {
+    let root = std::env::temp_dir().join(format!("tbm-ipc-ipc-{}", std::process::id()));
+    Instance::new(name, root).unwrap()
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ use std::{
 
 use firmware_bridge::bus::ipc_root;
 
-use crate::{InstanceError, InstanceName};
+use crate::Instance;
 
 /// Why the instance could not be taken.
 #[derive(Debug, thiserror::Error)]
@@ -31,9 +31,6 @@ pub enum LockError {
     /// The IPC root is not this user's own.
     #[error(transparent)]
     Root(#[from] ipc_root::IpcRootError),
-    /// Not a plain instance name.
-    #[error(transparent)]
-    Instance(#[from] InstanceError),
     /// The lock file could not be opened or written.
     #[error("instance lock {}: {source}", path.display())]
     Io {
@@ -52,15 +49,8 @@ pub struct InstanceLock {
 
 impl InstanceLock {
     /// Take `instance` for this process, or say who has it.
-    pub fn acquire(instance: &str) -> Result<Self, LockError> {
-        Self::acquire_in(&ipc_root::resolve(None), instance)
-    }
-
-    /// [`InstanceLock::acquire`] in the IPC root `root`.
-    pub fn acquire_in(root: &std::path::Path, instance: &str) -> Result<Self, LockError> {
-        let name = InstanceName::new(instance)?;
-        ipc_root::ensure(root)?;
-        let path = root.join(format!("{}.lock", name.as_str()));
+    pub fn acquire(instance: &Instance) -> Result<Self, LockError> {
+        let path = instance.file("lock")?;
         let io = |source| LockError::Io {
             path: path.clone(),
             source,
@@ -81,7 +71,7 @@ impl InstanceLock {
                 let mut text = String::new();
                 let _ = file.read_to_string(&mut text);
                 return Err(LockError::Held {
-                    instance: name.as_str().to_string(),
+                    instance: instance.name().to_string(),
                     pid: text.trim().parse().ok(),
                 });
             }
@@ -100,19 +90,17 @@ mod tests {
 
     #[test]
     fn a_second_holder_is_told_the_first_ones_pid() {
-        let dir = std::env::temp_dir().join(format!("tbm-lock-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let first = InstanceLock::acquire_in(&dir, "locktest").unwrap();
+        let instance = crate::test_instance("locktest");
+        let first = InstanceLock::acquire(&instance).unwrap();
         // flock locks belong to the open file description: a second open in the same process
         // conflicts just as another process would.
-        let e = InstanceLock::acquire_in(&dir, "locktest").unwrap_err();
+        let e = InstanceLock::acquire(&instance).unwrap_err();
         let text = e.to_string();
         assert!(
             text.contains(&format!("pid {}", std::process::id())) && text.contains("--instance"),
             "{text}"
         );
         drop(first);
-        InstanceLock::acquire_in(&dir, "locktest").unwrap();
-        let _ = std::fs::remove_dir_all(&dir);
+        InstanceLock::acquire(&instance).unwrap();
     }
 }

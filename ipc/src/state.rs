@@ -5,7 +5,7 @@ use iceoryx2::{
     prelude::*,
 };
 
-use super::{IpcError, Text, ipc_err, node, service_name};
+use super::{Instance, IpcError, Text, ipc_err, node, service_name};
 
 /// [`LiveState::nmt_state`] of a node whose state is not known.
 pub const NMT_UNKNOWN: u8 = 0xFF;
@@ -143,7 +143,7 @@ type S = ipc_threadsafe::Service;
 
 fn open(
     node: &Node<S>,
-    instance: &str,
+    instance: &Instance,
 ) -> Result<
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, LiveState, ()>,
     IpcError,
@@ -167,8 +167,8 @@ pub struct StatePublisher {
 
 impl StatePublisher {
     /// Create the state service of `instance`.
-    pub fn create(instance: &str) -> Result<Self, IpcError> {
-        let node = node("tbm-state")?;
+    pub fn create(instance: &Instance) -> Result<Self, IpcError> {
+        let node = node("tbm-state", instance)?;
         let publisher = open(&node, instance)?
             .publisher_builder()
             .create()
@@ -195,8 +195,8 @@ pub struct StateSubscriber {
 
 impl StateSubscriber {
     /// Attach to the state service of `instance`.
-    pub fn attach(instance: &str) -> Result<Self, IpcError> {
-        let node = node("tbm-monitor")?;
+    pub fn attach(instance: &Instance) -> Result<Self, IpcError> {
+        let node = node("tbm-monitor", instance)?;
         let subscriber = open(&node, instance)?
             .subscriber_builder()
             .create()

@@ -9,6 +9,8 @@ use std::{
 
 use firmware_bridge::bus::ipc_root;
 
+use crate::Instance;
+
 /// A random 128-bit token.
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub struct SessionToken(pub u128);
@@ -33,25 +35,19 @@ pub enum TokenError {
     /// The IPC root is not this user's own.
     #[error(transparent)]
     Root(#[from] ipc_root::IpcRootError),
-    /// The instance name is not a plain name.
-    #[error(transparent)]
-    Instance(#[from] crate::InstanceError),
     /// The file does not hold a token.
     #[error("session token {0}: not a token (is another tbm running? start the UI from it)")]
     Malformed(PathBuf),
 }
 
-fn path(instance: &str) -> Result<PathBuf, TokenError> {
-    let instance = crate::InstanceName::new(instance)?;
-    let root = ipc_root::resolve(None);
-    ipc_root::ensure(&root)?;
-    Ok(root.join(format!("{}.token", instance.as_str())))
+fn path(instance: &Instance) -> Result<PathBuf, TokenError> {
+    Ok(instance.file("token")?)
 }
 
 impl SessionToken {
     /// A fresh token from the kernel's random source, written to the instance's token file
     /// (mode 0600, replacing an old one).
-    pub fn create(instance: &str) -> Result<Self, TokenError> {
+    pub fn create(instance: &Instance) -> Result<Self, TokenError> {
         let p = path(instance)?;
         let io = |source| TokenError::Io {
             path: p.clone(),
@@ -74,7 +70,7 @@ impl SessionToken {
     }
 
     /// Read the instance's token (what a UI started by the operator does).
-    pub fn read(instance: &str) -> Result<Self, TokenError> {
+    pub fn read(instance: &Instance) -> Result<Self, TokenError> {
         let p = path(instance)?;
         let text = fs::read_to_string(&p).map_err(|source| TokenError::Io {
             path: p.clone(),

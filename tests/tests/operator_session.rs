@@ -20,7 +20,7 @@ use std::{
     time::{Duration, Instant},
 };
 
-use ipc::{CommandClient, LiveState, RequestKind, SessionToken, StateSubscriber};
+use ipc::{CommandClient, Instance, LiveState, RequestKind, SessionToken, StateSubscriber};
 use system_tests::{IpcRoot, KillOnDrop, start_plant, write_file};
 
 /// Set for the presence process: the controller instance it keeps present.
@@ -37,9 +37,11 @@ const WAIT: Duration = Duration::from_secs(120);
 #[test]
 #[ignore = "the presence process of operator_session_pause_resume_and_the_presence_watchdog"]
 fn presence_process() {
-    let Ok(instance) = std::env::var(PRESENCE_ENV) else {
+    let Ok(name) = std::env::var(PRESENCE_ENV) else {
         return;
     };
+    // The session test starts this process with `TBM_IPC_ROOT` set to its root.
+    let instance = Instance::in_default_root(&name).expect("instance");
     let token = SessionToken::read(&instance).expect("token");
     let client = CommandClient::attach(&instance, token).expect("command client");
     loop {
@@ -56,7 +58,7 @@ struct Operator {
 }
 
 impl Operator {
-    fn attach(instance: &str) -> Self {
+    fn attach(instance: &Instance) -> Self {
         let end = Instant::now() + WAIT;
         loop {
             let attached = SessionToken::read(instance)
@@ -165,10 +167,9 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let root = IpcRoot::new("opsession");
     let out = root.path().join("out");
     std::fs::create_dir_all(&out).unwrap();
-    // SAFETY: the only test of this binary that runs by default; set before any IPC here.
-    unsafe { std::env::set_var("TBM_IPC_ROOT", root.path()) };
     let bus = format!("virtual:ops{}", std::process::id() % 100_000);
-    let instance = format!("opsession{}", std::process::id());
+    let instance_name = format!("opsession{}", std::process::id());
+    let instance = Instance::new(&instance_name, root.path()).unwrap();
     let trials = out.join("trials");
     let limits = write_file(
         &out,
@@ -183,7 +184,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         .command("tbm")
         .unwrap()
         .args(["run", "--serve", "--paced", "--bus", &bus])
-        .args(["--instance", &instance, "--limits", &limits])
+        .args(["--instance", &instance_name, "--limits", &limits])
         .args(["--out"])
         .arg(&trials)
         .stdout(Stdio::null())
@@ -194,7 +195,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let mut op = Operator::attach(&instance);
     let presence = Command::new(std::env::current_exe().unwrap())
         .args(["--exact", "presence_process", "--ignored", "--nocapture"])
-        .env(PRESENCE_ENV, &instance)
+        .env(PRESENCE_ENV, &instance_name)
         .env("TBM_IPC_ROOT", root.path())
         .stdout(Stdio::null())
         .stderr(Stdio::null())

@@ -14,7 +14,7 @@ use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, Ke
 use super::app::{App, Command, Key, Link, Reply, UiAction};
 use super::trials::{TrialEntry, load_trials};
 use super::view;
-use ipc::{CommandClient, RequestKind, SessionToken, StateSubscriber};
+use ipc::{CommandClient, Instance, RequestKind, SessionToken, StateSubscriber};
 
 /// Where the trial folders are unless `TBM_TRIALS_DIR` says otherwise.
 pub const DEFAULT_TRIALS_DIR: &str = "trials";
@@ -23,7 +23,7 @@ pub const DEFAULT_TRIALS_DIR: &str = "trials";
 #[derive(Debug, Clone)]
 pub struct UiOptions {
     /// The controller instance (`tbm/<instance>/...` services, `<instance>.token`).
-    pub instance: String,
+    pub instance: Instance,
     /// The directory of the trial folders.
     pub trials_dir: PathBuf,
     /// Loop period: keys, live states, redraw (50 ms: 20 Hz).
@@ -38,9 +38,9 @@ pub struct UiOptions {
 
 impl UiOptions {
     /// Defaults for `instance`; the trials directory from `TBM_TRIALS_DIR`, else `trials`.
-    pub fn new(instance: &str) -> Self {
+    pub fn new(instance: &Instance) -> Self {
         Self {
-            instance: instance.to_string(),
+            instance: instance.clone(),
             trials_dir: std::env::var_os("TBM_TRIALS_DIR")
                 .map(PathBuf::from)
                 .unwrap_or_else(|| PathBuf::from(DEFAULT_TRIALS_DIR)),
@@ -53,7 +53,7 @@ impl UiOptions {
 }
 
 /// Run the operator UI for controller `instance` until the operator quits.
-pub fn run(instance: &str) -> anyhow::Result<()> {
+pub fn run(instance: &Instance) -> anyhow::Result<()> {
     run_with(UiOptions::new(instance))
 }
 
@@ -71,7 +71,7 @@ impl Drop for TerminalGuard {
 pub fn run_with(options: UiOptions) -> anyhow::Result<()> {
     let mut terminal = ratatui::try_init()?;
     let _guard = TerminalGuard;
-    let mut app = App::new(&options.instance, options.trials_dir.clone());
+    let mut app = App::new(options.instance.name(), options.trials_dir.clone());
 
     let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
     let (event_tx, event_rx) = mpsc::channel::<WorkerEvent>();
@@ -306,18 +306,13 @@ mod tests {
     use ipc::{CommandServer, OperatorReply};
     use ratatui::crossterm::event::KeyEventState;
 
-    /// The IPC root the controller's own IPC tests use in this test binary (the same value, so
-    /// the order in which the tests set it does not matter).
-    fn private_root() {
-        static ONCE: std::sync::Once = std::sync::Once::new();
-        ONCE.call_once(|| {
-            let dir = std::env::temp_dir().join(format!("tbm-ipc-ctl-{}", std::process::id()));
-            // SAFETY: the same value as every other setter in this binary, before IPC here.
-            unsafe { std::env::set_var(firmware_bridge::bus::shm::IPC_ROOT_ENV, &dir) };
-        });
+    /// `name` in this test binary's private IPC root: no test touches the environment.
+    fn instance(name: &str) -> Instance {
+        let root = std::env::temp_dir().join(format!("tbm-ipc-tui-{}", std::process::id()));
+        Instance::new(name, root).unwrap()
     }
 
-    fn options(instance: &str) -> UiOptions {
+    fn options(instance: &Instance) -> UiOptions {
         UiOptions {
             presence_period: Duration::from_millis(20),
             reply_timeout: Duration::from_secs(2),
@@ -336,12 +331,12 @@ mod tests {
 
     #[test]
     fn the_worker_sends_presence_and_the_stop() {
-        private_root();
-        let token = SessionToken::create("tui-w1").unwrap();
-        let server = CommandServer::create("tui-w1", token).unwrap();
+        let w1 = instance("tui-w1");
+        let token = SessionToken::create(&w1).unwrap();
+        let server = CommandServer::create(&w1, token).unwrap();
         let (cmd_tx, cmd_rx) = mpsc::channel();
         let (ev_tx, ev_rx) = mpsc::channel();
-        let opts = options("tui-w1");
+        let opts = options(&w1);
         let worker = std::thread::spawn(move || command_worker(&opts, &cmd_rx, &ev_tx));
         cmd_tx.send(stop()).unwrap();
         let (mut presence, mut stops) = (0, 0);
@@ -383,12 +378,11 @@ mod tests {
 
     #[test]
     fn without_a_controller_a_stop_is_answered_no_answer() {
-        private_root();
         let (cmd_tx, cmd_rx) = mpsc::channel();
         let (ev_tx, ev_rx) = mpsc::channel();
         cmd_tx.send(stop()).unwrap();
         drop(cmd_tx);
-        command_worker(&options("tui-nobody"), &cmd_rx, &ev_tx);
+        command_worker(&options(&instance("tui-nobody")), &cmd_rx, &ev_tx);
         let events: Vec<_> = ev_rx.try_iter().collect();
         assert!(events.iter().any(|e| matches!(e,
             WorkerEvent::Link(Link::Connecting(why)) if why.contains("token"))));
@@ -425,7 +419,7 @@ mod tests {
 
     /// A stand-in controller for a smoke run of the real terminal loop: publishes a live state
     /// at 50 Hz, runs a fake cyclic protocol on Start, trips on Stop, clears on Acknowledge.
-    fn fake_controller(instance: &str) {
+    fn fake_controller(instance: &Instance) {
         use ipc::{LiveState, StatePublisher, Text};
         use protocols::protocol::ProtocolSpec;
         let token = SessionToken::create(instance).unwrap();
@@ -520,8 +514,7 @@ mod tests {
     #[test]
     #[ignore = "interactive: needs a terminal (run it in tmux)"]
     fn interactive_with_fake_controller() {
-        private_root();
-        let instance = format!("tui-smoke-{}", std::process::id());
+        let instance = instance(&format!("tui-smoke-{}", std::process::id()));
         // `TBM_TUI_SMOKE_NO_CONTROLLER=1`: see how the UI shows a missing controller.
         if std::env::var_os("TBM_TUI_SMOKE_NO_CONTROLLER").is_none() {
             let i = instance.clone();

@@ -41,7 +41,7 @@ struct Controller {
 }
 
 impl Controller {
-    fn spawn(out: &Path) -> anyhow::Result<Self> {
+    fn spawn(out: &Path, instance: &ipc::Instance) -> anyhow::Result<Self> {
         std::fs::create_dir_all(out)
             .with_context(|| format!("cannot create the trials folder {}", out.display()))?;
         let stamp = SystemTime::now()
@@ -59,14 +59,26 @@ impl Controller {
         let mut cmd = Command::new(exe);
         // On the simulated plant: lock-step at the operator's pace, so a busy host slows the
         // rehearsal rather than tripping it on overruns; the machine runs in real time.
-        cmd.args(["run", "--serve", "--paced", "--instance", INSTANCE, "--out"])
-            .arg(out)
-            .stdin(Stdio::null())
-            .stdout(file)
-            .stderr(err)
-            // Its own process group: the terminal's signals go to the UI, which stops the
-            // controller itself.
-            .process_group(0);
+        cmd.args([
+            "run",
+            "--serve",
+            "--paced",
+            "--instance",
+            instance.name(),
+            "--out",
+        ])
+        .arg(out)
+        // The UI's IPC root, so that both find each other whatever the child would resolve.
+        .env(
+            firmware_bridge::bus::ipc_root::IPC_ROOT_ENV,
+            instance.root(),
+        )
+        .stdin(Stdio::null())
+        .stdout(file)
+        .stderr(err)
+        // Its own process group: the terminal's signals go to the UI, which stops the
+        // controller itself.
+        .process_group(0);
         // SAFETY: prctl is async-signal-safe; it asks the kernel to send SIGTERM to the child
         // when this process dies (a crashed or killed UI still stops the controller safely).
         unsafe {
@@ -130,7 +142,8 @@ pub fn run() -> anyhow::Result<()> {
     let out = std::env::var_os("TBM_TRIALS_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(tui::shell::DEFAULT_TRIALS_DIR));
-    let mut controller = Controller::spawn(&out)?;
+    let instance = ipc::Instance::in_default_root(INSTANCE)?;
+    let mut controller = Controller::spawn(&out, &instance)?;
     let watch_end = Instant::now() + EARLY_EXIT_WATCH;
     while Instant::now() < watch_end {
         if let Some(status) = controller.exited() {
@@ -144,7 +157,7 @@ pub fn run() -> anyhow::Result<()> {
     }
     let ui = tui::run_with(UiOptions {
         trials_dir: out,
-        ..UiOptions::new(INSTANCE)
+        ..UiOptions::new(&instance)
     });
     let status = controller.stop();
     let mut err = std::io::stderr();

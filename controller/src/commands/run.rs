@@ -74,7 +74,7 @@ pub struct RunArgs {
     pub plant_subject: String,
     /// Name of this controller's IPC services (one per machine).
     #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
-    pub instance: String,
+    pub instance: ipc::Instance,
     /// Serve an operator UI (`tbm ui`) instead of running the protocol: no protocol starts by
     /// itself, the UI's presence is watched, and tbm runs until interrupted.
     #[arg(long)]
@@ -209,8 +209,13 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
         }),
         ProbeResult::NotFound { .. } => {
             let url = format!("virtual:tbm{}", std::process::id() % 100_000);
-            let embedded = EmbeddedPlant::start(&url, lockstep, &args.plant_subject)
-                .context("cannot start the simulated plant")?;
+            let embedded = EmbeddedPlant::start(
+                &url,
+                lockstep,
+                &args.plant_subject,
+                Some(args.instance.root()),
+            )
+            .context("cannot start the simulated plant")?;
             let mode = match (lockstep, args.paced) {
                 (true, true) => "lock-step paced at the SYNC rate",
                 (true, false) => "lock-step",
@@ -359,7 +364,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     if args.serve {
         say(&format!(
             "tbm: serving the operator UI on instance {:?}: run `tbm ui` in another terminal; Ctrl-C twice ends",
-            args.instance
+            args.instance.name()
         ));
     } else {
         executor = executor.with_plan(vec![TrialPlan {
@@ -373,6 +378,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         &AttachOptions {
             node_name: "tbm".into(),
             queue_len: 4096,
+            ipc_root: Some(args.instance.root().to_path_buf()),
             ..Default::default()
         },
     )?;

@@ -47,7 +47,7 @@ fn report_died(trials: &Path, protocol_running: bool) {
 
 /// Print the latest state of `instance`, or say that no controller publishes it; then the trials
 /// under `trials` whose controller died.
-pub fn run(instance: &str, trials: &Path) -> anyhow::Result<()> {
+pub fn run(instance: &ipc::Instance, trials: &Path) -> anyhow::Result<()> {
     let latest = latest_state(instance);
     report_died(
         trials,
@@ -58,7 +58,7 @@ pub fn run(instance: &str, trials: &Path) -> anyhow::Result<()> {
     print_state(instance, latest?)
 }
 
-fn latest_state(instance: &str) -> anyhow::Result<Option<LiveState>> {
+fn latest_state(instance: &ipc::Instance) -> anyhow::Result<Option<LiveState>> {
     let sub = StateSubscriber::attach(instance)?;
     let end = Instant::now() + Duration::from_secs(1);
     let mut latest: Option<LiveState> = None;
@@ -72,9 +72,12 @@ fn latest_state(instance: &str) -> anyhow::Result<Option<LiveState>> {
     Ok(latest)
 }
 
-fn print_state(instance: &str, latest: Option<LiveState>) -> anyhow::Result<()> {
+fn print_state(instance: &ipc::Instance, latest: Option<LiveState>) -> anyhow::Result<()> {
     let Some(s) = latest else {
-        bail!("no controller publishes on instance {instance:?} (is `tbm run` running?)");
+        bail!(
+            "no controller publishes on instance {:?} (is `tbm run` running?)",
+            instance.name()
+        );
     };
     let plant = if s.simulated == 1 {
         "SIMULATED PLANT"

@@ -13,7 +13,8 @@
 //! - a process killed with SIGKILL leaves stale iceoryx2 resources: every attach removes those of
 //!   dead nodes first, so nothing stops the next process.
 //!
-//! iceoryx2 keeps its files under `$TBM_IPC_ROOT` (default `/tmp/tbm-ipc/`), which tests point at a
+//! iceoryx2 keeps its files under the IPC root ([`AttachOptions::ipc_root`], else
+//! [`ipc_root::resolve`]: `$TBM_IPC_ROOT` or the per-user default), which tests point at a
 //! private folder. Its log goes through `tracing` (target `iceoryx2_bb_loggers`), which `tbm`
 //! keeps off the operator's terminal.
 
@@ -54,14 +55,10 @@ struct ShmFrame {
     sent_ns: u64,
 }
 
-/// The iceoryx2 configuration all of this project's processes share: our root folder.
-pub fn ipc_config() -> Result<Config, IpcRootError> {
-    ipc_config_at(None)
-}
-
-/// [`ipc_config`] with the root named explicitly (`None`: as [`ipc_config`]); the root is
-/// created or checked first ([`ipc_root::ensure`]: it must belong to this user alone).
-pub fn ipc_config_at(root: Option<&std::path::Path>) -> Result<Config, IpcRootError> {
+/// The iceoryx2 configuration of this project's processes: the IPC root `root` (`None`: the one
+/// in force, [`ipc_root::resolve`]), created or checked first ([`ipc_root::ensure`]: it must
+/// belong to this user alone).
+pub fn ipc_config(root: Option<&std::path::Path>) -> Result<Config, IpcRootError> {
     let root = ipc_root::resolve(root);
     ipc_root::ensure(&root)?;
     let mut text = root.to_string_lossy().into_owned();
@@ -124,7 +121,7 @@ impl ShmBus {
     pub fn attach(name: &str, options: &AttachOptions) -> Result<Self, BusError> {
         let url = format!("virtual:{name}");
         let io = BusErrorKind::Io;
-        let config = ipc_config_at(options.ipc_root.as_deref())
+        let config = ipc_config(options.ipc_root.as_deref())
             .map_err(|e| BusError::new(io, &url, e.to_string()))?;
         cleanup_dead_nodes(&config);
 
@@ -336,14 +333,15 @@ impl Bus for ShmBus {
 mod tests {
     use super::*;
 
-    /// Points iceoryx2 at a private folder for this test process.
-    pub(crate) fn private_root() {
-        static ONCE: std::sync::Once = std::sync::Once::new();
-        ONCE.call_once(|| {
-            let dir = std::env::temp_dir().join(format!("tbm-ipc-unit-{}", std::process::id()));
-            // SAFETY: set once, before any thread of this test binary reads the environment.
-            unsafe { std::env::set_var(IPC_ROOT_ENV, &dir) };
-        });
+    /// Attach options in this test binary's private IPC root (no test touches the environment).
+    fn private(node_name: &str) -> AttachOptions {
+        AttachOptions {
+            node_name: node_name.into(),
+            ipc_root: Some(
+                std::env::temp_dir().join(format!("tbm-ipc-unit-{}", std::process::id())),
+            ),
+            ..Default::default()
+        }
     }
 
     fn f(id: u16, b: u8) -> CanFrame {
@@ -352,12 +350,10 @@ mod tests {
 
     #[test]
     fn two_endpoints_exchange_frames_in_order() {
-        private_root();
         let opts = |n: &str, own| AttachOptions {
             recv_own: own,
             queue_len: 256,
-            node_name: n.into(),
-            ..Default::default()
+            ..private(n)
         };
         let mut a = ShmBus::attach("unit1", &opts("a", false)).unwrap();
         let mut b = ShmBus::attach("unit1", &opts("b", true)).unwrap();
@@ -388,14 +384,12 @@ mod tests {
 
     #[test]
     fn full_queue_drops_oldest_and_counts() {
-        private_root();
-        let mut a = ShmBus::attach("unit2", &AttachOptions::default()).unwrap();
+        let mut a = ShmBus::attach("unit2", &private("fast")).unwrap();
         let mut b = ShmBus::attach(
             "unit2",
             &AttachOptions {
                 queue_len: 8,
-                node_name: "slow".into(),
-                ..Default::default()
+                ..private("slow")
             },
         )
         .unwrap();
