@@ -1,8 +1,10 @@
 //! "Nothing lost": `tbm` killed with SIGKILL mid-trial loses nothing it had recorded. A second
 //! client on the bus counts the controller's SYNCs and kills it mid-flexion; afterwards every
 //! cycle whose SYNC is in the trial's `bus.log` has its row in `samples.csv` (the last at most
-//! excepted: it was being decided), with no row missing in between, `events.jsonl` holds the events before the kill, `trial.json` still says
-//! `running`, and `tbm analyze` and `tbm status` report the trial as ended without an outcome.
+//! excepted: it was being decided), with no row missing in between; `events.jsonl` holds every
+//! event of the same trial run to its end on a fresh plant (lock-step is deterministic) up to the
+//! last recorded cycle; `trial.json` still says `running`, and `tbm analyze` and `tbm status`
+//! report the trial as ended without an outcome.
 
 use std::time::{Duration, Instant};
 
@@ -108,12 +110,46 @@ fn a_sigkill_loses_no_recorded_row_or_event() {
     let gaps: Vec<&[u64]> = cycles.windows(2).filter(|w| w[1] != w[0] + 1).collect();
     assert!(gaps.is_empty(), "rows missing in between: {gaps:?}");
     let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
-    for e in [
-        "\"text\":\"start\"",
-        "\"phase\":\"flexion\"",
-        "\"event\":\"sync_pulse\"",
-    ] {
-        assert!(events.contains(e), "{e} not in events.jsonl:\n{events}");
+    let killed = events_by_cycle(&events);
+    // The reference: the same trial (fewer repetitions: the kill comes in the second) run to its
+    // end on a fresh plant.
+    let reference_rig = Rig::start("crashref", &[]).unwrap();
+    let reference_file = write_file(
+        &reference_rig.out,
+        "cyclic.toml",
+        "protocol = \"cyclic_flexion\"\nrepetitions = 3\n",
+    );
+    let done = reference_rig
+        .run_tbm(&[
+            reference_file.as_str(),
+            "--subject",
+            "crash",
+            "--rom-flexion-deg=-25",
+        ])
+        .unwrap();
+    assert!(done.success, "{}", done.stderr);
+    let (reference_dir, _) = &done.trials[0];
+    let reference =
+        events_by_cycle(&std::fs::read_to_string(reference_dir.join("events.jsonl")).unwrap());
+    let before_kill: Vec<_> = reference
+        .into_iter()
+        .filter(|(c, _)| *c <= last - first)
+        .collect();
+    eprintln!(
+        "events up to the last recorded cycle: {} in the reference, {} in the killed trial's events.jsonl ({} in all)",
+        before_kill.len(),
+        killed.iter().filter(|(c, _)| *c <= last - first).count(),
+        killed.len()
+    );
+    assert!(
+        before_kill.len() >= 5,
+        "the kill comes after the second flexion began: {before_kill:?}"
+    );
+    for e in &before_kill {
+        assert!(
+            killed.contains(e),
+            "event {e:?} is missing from the killed trial's events.jsonl:\n{events}"
+        );
     }
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("trial.json")).unwrap()).unwrap();
@@ -148,4 +184,30 @@ fn a_sigkill_loses_no_recorded_row_or_event() {
         "{said}\n{}",
         String::from_utf8_lossy(&status.stderr)
     );
+}
+
+/// The events of an `events.jsonl`, each as (cycle counted from the trial's first, the event
+/// without its times): what two runs of one lock-step trial share.
+fn events_by_cycle(text: &str) -> Vec<(u64, serde_json::Value)> {
+    let mut events: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let start = events
+        .iter()
+        .filter_map(|e| e["cycle"].as_u64())
+        .min()
+        .unwrap_or(0);
+    events
+        .iter_mut()
+        .map(|e| {
+            let cycle = e["cycle"].as_u64().unwrap_or(0) - start;
+            if let Some(o) = e.as_object_mut() {
+                for key in ["cycle", "t_s", "wall_s"] {
+                    o.remove(key);
+                }
+            }
+            (cycle, e.take())
+        })
+        .collect()
 }
