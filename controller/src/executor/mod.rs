@@ -12,6 +12,7 @@
 mod commands;
 mod live;
 mod outcome;
+mod shell;
 mod trial;
 
 use firmware_bridge::frame::CanFrame;
@@ -34,6 +35,9 @@ pub use trial::{TrialPlan, TrialSettings};
 /// Cycles a headless run goes on after a trip so the drives' quick stop completes (1 s at 50 Hz).
 const TRIP_EXIT_CYCLES: u64 = 50;
 
+/// Lock-step: how long a cycle waits for the trial shell to open a trial folder.
+const LOCKSTEP_OPEN_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Cycles a trial keeps recording after a trip, while the drives stop (0.5 s at 50 Hz).
 const TRIP_RECORD_CYCLES: u64 = 25;
 
@@ -49,11 +53,18 @@ pub enum Presence {
 /// The executor's state between cycles.
 pub struct Executor {
     supervisor: Supervisor,
-    settings: TrialSettings,
     subject: SubjectSetup,
     rom: Option<RomCapture>,
     protocol: Option<Box<dyn Protocol>>,
-    trial: Option<trial::RunningTrial>,
+    /// The trial being recorded (its folder is open).
+    trial: Option<shell::OpenTrial>,
+    /// A protocol built and waiting for its trial folder to open (the shell's answer).
+    opening: Option<Opening>,
+    /// Opens and closes trial folders off the real-time thread.
+    shell: shell::TrialShell,
+    /// Lock-step: the cycle waits for its trial folder (time is virtual), so that a run is the
+    /// same cycle for cycle whatever the disk's speed.
+    wait_for_open: Option<std::time::Duration>,
     /// Protocols queued to start once the machine is ready (headless runs).
     plan: Vec<TrialPlan>,
     operator_stop: bool,
@@ -80,7 +91,13 @@ pub struct Executor {
     finish_at_cycle: Option<u64>,
     exit_when_done: bool,
     completed: Vec<(std::path::PathBuf, TrialOutcome)>,
-    closing: Vec<std::thread::JoinHandle<(std::path::PathBuf, TrialOutcome)>>,
+}
+
+/// A protocol whose trial folder is being opened.
+struct Opening {
+    protocol: Box<dyn Protocol>,
+    spec_name: &'static str,
+    subject: String,
 }
 
 impl Executor {
@@ -98,9 +115,11 @@ impl Executor {
             ..LiveState::default()
         };
         live::limits_into(&mut live, supervisor.limits());
+        let wait_for_open = settings.timing.is_lockstep().then_some(LOCKSTEP_OPEN_WAIT);
+        let shell = shell::TrialShell::spawn(settings)
+            .map_err(|e| format!("cannot start the trial shell's thread: {e}"))?;
         Ok(Self {
             supervisor,
-            settings,
             subject: SubjectSetup {
                 neutral_angle_a_deg: None,
                 rom_flexion_angle_a_deg: None,
@@ -111,6 +130,9 @@ impl Executor {
             rom: None,
             protocol: None,
             trial: None,
+            opening: None,
+            shell,
+            wait_for_open,
             plan: Vec::new(),
             operator_stop: false,
             paused: false,
@@ -134,7 +156,6 @@ impl Executor {
             finish_at_cycle: None,
             exit_when_done: false,
             completed: Vec::new(),
-            closing: Vec::new(),
         })
     }
 
@@ -185,7 +206,7 @@ impl Executor {
 
     fn record(&mut self, record: Record) {
         if let Some(t) = &self.trial
-            && t.recorder.try_record(record).is_err()
+            && !t.try_record(record)
         {
             self.recorder_full = true;
         }
@@ -212,7 +233,7 @@ impl Executor {
     }
 
     fn start_next_planned(&mut self, sample: &Sample) {
-        if self.protocol.is_some() {
+        if self.protocol.is_some() || self.opening.is_some() {
             return;
         }
         // A headless run is started by the operator on the command line: that is the
@@ -245,17 +266,23 @@ impl Executor {
             return;
         };
         if let Err(e) = self.start(plan, sample) {
-            tracing::error!("cannot start the protocol: {e}");
-            self.completed
-                .push((Default::default(), TrialOutcome::NotStarted(e)));
-            if self.exit_when_done {
-                self.finished = true;
-            }
+            self.not_started(e);
         }
     }
 
+    fn not_started(&mut self, why: String) {
+        tracing::error!("cannot start the protocol: {why}");
+        self.completed
+            .push((Default::default(), TrialOutcome::NotStarted(why)));
+        if self.exit_when_done {
+            self.finished = true;
+        }
+    }
+
+    /// Build the protocol and ask the shell for its trial folder; the protocol starts in the
+    /// cycle the folder is open ([`Executor::take_opened`]).
     fn start(&mut self, plan: TrialPlan, sample: &Sample) -> Result<(), String> {
-        if self.protocol.is_some() {
+        if self.protocol.is_some() || self.opening.is_some() {
             return Err("a protocol is already running".into());
         }
         if self.supervisor.is_tripped() {
@@ -276,16 +303,63 @@ impl Executor {
             subject.neutral_angle_a_deg = sample.angle_a_deg;
         }
         let protocol = plan.spec.build(&subject).map_err(|e| e.to_string())?;
-        let running = trial::RunningTrial::open(&plan, &self.settings, self.supervisor.limits())?;
-        self.note(format!(
+        let opening = Opening {
+            protocol,
+            spec_name: plan.spec_name(),
+            subject: plan.subject.clone(),
+        };
+        let limits = *self.supervisor.limits();
+        if !self.shell.request(shell::Request::Open { plan, limits }) {
+            return Err(
+                "the trial shell does not answer: the trial folder cannot be opened".into(),
+            );
+        }
+        self.opening = Some(opening);
+        if self.wait_for_open.is_some() {
+            self.take_opened(sample);
+        }
+        Ok(())
+    }
+
+    /// The shell's answer to the last open: the protocol starts now, or is not started.
+    fn take_opened(&mut self, sample: &Sample) {
+        if self.opening.is_none() {
+            return;
+        }
+        let Some(opened) = self.shell.poll_opened(self.wait_for_open) else {
+            return;
+        };
+        let Some(opening) = self.opening.take() else {
+            return;
+        };
+        let open = match opened {
+            Ok(open) => open,
+            Err(e) => {
+                let why = format!("the trial folder could not be opened: {e}");
+                self.live.start_blocked = ipc::Text::new(&why);
+                return self.not_started(why);
+            }
+        };
+        if self.supervisor.is_tripped() {
+            // Tripped while the folder was opened: nothing runs; the folder says why.
+            let why = "the supervisor tripped while the trial folder was opened".to_string();
+            drop(open);
+            self.shell.request(shell::Request::Close {
+                outcome: TrialOutcome::NotStarted(why.clone()),
+            });
+            return self.not_started(why);
+        }
+        let dir = open.dir.clone();
+        self.trial = Some(open);
+        tracing::info!(
             "protocol {} started for subject {}, trial folder {}",
-            plan.spec_name(),
-            plan.subject,
-            running.recorder.dir().display()
-        ));
-        self.live.protocol = ipc::Text::new(plan.spec_name());
-        self.trial = Some(running);
-        self.protocol = Some(protocol);
+            opening.spec_name,
+            opening.subject,
+            dir.display()
+        );
+        self.live.protocol = ipc::Text::new(opening.spec_name);
+        self.live.start_blocked = ipc::Text::default();
+        self.protocol = Some(opening.protocol);
         self.started_any = true;
         self.operator_stop = false;
         self.paused = false;
@@ -297,28 +371,17 @@ impl Executor {
             t_s,
             text: "start".into(),
         }));
-        Ok(())
     }
 
-    /// End the protocol now; the trial's files are closed on a thread of their own, so the
-    /// cycle that ends it (e.g. a trip) sends its commands without waiting for the disk.
+    /// End the protocol now; the trial shell closes its files, so the cycle that ends it (e.g.
+    /// a trip) sends its commands without waiting for the disk.
     fn finish_trial(&mut self, outcome: TrialOutcome) {
         self.protocol = None;
         self.operator_stop = false;
         self.paused = false;
-        if let Some(t) = self.trial.take() {
-            let dir = t.recorder.dir().to_path_buf();
-            tracing::info!(dir = %dir.display(), "trial ended: {outcome}");
-            let handle = std::thread::Builder::new()
-                .name("tbm-trial-close".into())
-                .spawn(move || {
-                    let fault = t.finish(&outcome.to_string());
-                    (dir, outcome.with_recorder_fault(fault))
-                });
-            match handle {
-                Ok(h) => self.closing.push(h),
-                Err(e) => tracing::error!("cannot close the trial: {e}"),
-            }
+        // Dropped first: the writer ends once the cycle's handle to its queue is gone.
+        if self.trial.take().is_some() && !self.shell.request(shell::Request::Close { outcome }) {
+            tracing::error!("the trial shell does not answer: the trial is closed at exit");
         }
     }
 
@@ -332,11 +395,9 @@ impl Executor {
             };
             self.finish_trial(outcome);
         }
-        for h in self.closing.drain(..) {
-            if let Ok(r) = h.join() {
-                self.completed.push(r);
-            }
-        }
+        self.opening = None;
+        let closed = self.shell.shut_down();
+        self.completed.extend(closed);
         &self.completed
     }
 }
@@ -360,6 +421,7 @@ impl CycleHandler for Executor {
     fn on_cycle(&mut self, sample: &Sample, info: &CycleInfo) -> Decision {
         self.cycle = info.cycle;
         self.poll_commands(sample);
+        self.take_opened(sample);
         if let Some(f) = &self.stop_flag
             && f.swap(false, std::sync::atomic::Ordering::Relaxed)
         {
@@ -390,7 +452,7 @@ impl CycleHandler for Executor {
             operator_stop: std::mem::take(&mut self.operator_stop),
             ui_alive_cycles_ago: self.ui_alive_cycles_ago(),
             recorder_full: std::mem::take(&mut self.recorder_full),
-            recorder_fault: self.trial.as_ref().and_then(|t| t.recorder.fault()),
+            recorder_fault: self.trial.as_ref().and_then(shell::OpenTrial::fault),
             bus_fault: info.bus_fault,
             protocol_running,
         });
@@ -441,8 +503,8 @@ impl CycleHandler for Executor {
                     .duration_since(std::time::UNIX_EPOCH)
                     .map(|d| d.as_secs_f64())
                     .unwrap_or(0.0);
-                if let Some(t) = &mut self.trial {
-                    t.sync_pulse(wall_s);
+                if self.trial.is_some() {
+                    self.shell.request(shell::Request::SyncPulse { wall_s });
                 }
                 self.record(Record::Event(Event::SyncPulse {
                     cycle: sample.cycle,

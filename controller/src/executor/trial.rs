@@ -1,4 +1,5 @@
-//! One trial: its plan, its folder and recorder, its `trial.json`.
+//! One trial: its plan, its folder and recorder, its `trial.json` (opened and closed by the trial
+//! shell, [`super::shell`], never on the real-time thread).
 
 use std::{path::PathBuf, time::SystemTime};
 
@@ -125,24 +126,25 @@ impl RunningTrial {
             self.meta.sync_pulse_wall_s = Some(wall_s);
             let _ = self
                 .recorder
-                .try_record(Record::Meta(Box::new(self.meta.clone())));
+                .record(Record::Meta(Box::new(self.meta.clone())));
         }
     }
 
-    /// Write the outcome into `trial.json`, drain and close the files.
+    /// Write the outcome into `trial.json`, drain and close the files (waits for the disk: the
+    /// trial shell's thread only).
     pub(super) fn finish(mut self, outcome: &str) -> Option<RecorderFault> {
         self.meta.end_time = Some(timestamp::rfc3339_utc(SystemTime::now()));
         self.meta.outcome = Some(outcome.to_string());
-        // The queue may be full at a trip; the final meta must not be lost, so retry briefly.
-        let mut meta = Record::Meta(Box::new(self.meta.clone()));
-        for _ in 0..200 {
-            match self.recorder.try_record(meta) {
-                Ok(()) => break,
-                Err(_) => {
-                    std::thread::sleep(std::time::Duration::from_millis(5));
-                    meta = Record::Meta(Box::new(self.meta.clone()));
-                }
-            }
+        // Waits behind a full queue (a trip): the final meta must not be lost.
+        if self
+            .recorder
+            .record(Record::Meta(Box::new(self.meta.clone())))
+            .is_err()
+        {
+            tracing::error!(
+                dir = %self.recorder.dir().display(),
+                "the outcome could not be written to trial.json: the writer had stopped"
+            );
         }
         self.recorder.finish()
     }

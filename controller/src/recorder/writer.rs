@@ -197,6 +197,22 @@ impl Recorder {
         }
     }
 
+    /// Hand a record to the writer, waiting while the queue is full (off the real-time thread
+    /// only). `Err(QueueFull)` when the writer has stopped.
+    pub fn record(&self, record: Record) -> Result<(), QueueFull> {
+        match &self.tx {
+            Some(tx) => tx.send(record).map_err(|_| QueueFull),
+            None => Err(QueueFull),
+        }
+    }
+
+    /// A second handle to the writer's queue, for the real-time thread: records sent on it are
+    /// written in order with this recorder's. [`Recorder::finish`] waits until every such
+    /// handle is dropped.
+    pub fn records(&self) -> Option<SyncSender<Record>> {
+        self.tx.clone()
+    }
+
     /// The writer's first fault, if any (read every cycle by the loop: a fault trips).
     pub fn fault(&self) -> Option<RecorderFault> {
         self.health.fault()
