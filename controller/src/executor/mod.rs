@@ -83,7 +83,8 @@ pub struct Executor {
     commands: Option<CommandServer>,
     publisher: Option<StatePublisher>,
     live: LiveState,
-    last_refusal: Option<String>,
+    /// The last refused start-up acknowledge (said once per change).
+    last_refusal: Option<safety::AckRefused>,
     stop_flag: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     close_at: Option<(u64, TrialOutcome)>,
     started_any: bool,
@@ -244,12 +245,12 @@ impl Executor {
         if self.presence == Presence::Headless && self.supervisor.is_tripped() && !self.started_any
         {
             if let Err(e) = self.supervisor.acknowledge(sample) {
-                // Said once per change, not every cycle.
-                let why = e.to_string();
-                if self.last_refusal.as_deref() != Some(why.as_str()) {
+                // Said once per change, not every cycle (nor formatted every cycle).
+                if self.last_refusal != Some(e) {
+                    let why = e.to_string();
                     tracing::info!("waiting to start: {why}");
                     self.live.start_blocked = ipc::Text::new(&why);
-                    self.last_refusal = Some(why);
+                    self.last_refusal = Some(e);
                 }
                 return;
             }

@@ -1,37 +1,62 @@
-//! Clocks the loop is handed: the machine's monotonic clock, or a manual one that lock-step
-//! simulation advances.
+//! The loop's clock: `CLOCK_MONOTONIC` as time since the clock was made, and sleeps until an
+//! absolute deadline on it (`clock_nanosleep` with `TIMER_ABSTIME`), so that a wake-up that comes
+//! late never shifts the next one.
 
-use std::{
-    sync::{
-        Arc,
-        atomic::{AtomicU64, Ordering},
-    },
-    time::{Duration, Instant},
-};
+use std::time::Duration;
 
-/// A source of `now`, as time since the clock's own epoch.
-pub trait Clock: Send {
-    /// The current time.
-    fn now(&self) -> Duration;
-}
-
-/// CLOCK_MONOTONIC, from when the clock was made.
+/// `CLOCK_MONOTONIC`, from when the clock was made.
 #[derive(Debug, Clone, Copy)]
 pub struct MonotonicClock {
-    epoch: Instant,
+    /// The clock's zero, as `CLOCK_MONOTONIC` reads it.
+    epoch: Duration,
+}
+
+/// `CLOCK_MONOTONIC` now.
+fn monotonic() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec to write; CLOCK_MONOTONIC exists on every Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
 impl MonotonicClock {
     /// A clock whose zero is now.
     pub fn new() -> Self {
-        Self {
-            epoch: Instant::now(),
-        }
+        Self { epoch: monotonic() }
     }
 
-    /// The instant a `now` of this clock stands for.
-    pub fn instant(&self, at: Duration) -> Instant {
-        self.epoch + at
+    /// The time since the clock's zero.
+    pub fn now(&self) -> Duration {
+        monotonic().saturating_sub(self.epoch)
+    }
+
+    /// Sleep until the clock reads `at` (at once when it has passed); a signal does not cut the
+    /// sleep short.
+    pub fn sleep_until(&self, at: Duration) {
+        let abs = self.epoch + at;
+        let ts = libc::timespec {
+            tv_sec: abs.as_secs() as libc::time_t,
+            tv_nsec: abs.subsec_nanos() as libc::c_long,
+        };
+        loop {
+            // SAFETY: `ts` is a valid timespec; no remaining time is asked for (absolute).
+            let rc = unsafe {
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    std::ptr::null_mut(),
+                )
+            };
+            // clock_nanosleep returns the error number itself; EINTR: sleep on to the same
+            // deadline.
+            if rc != libc::EINTR {
+                return;
+            }
+        }
     }
 }
 
@@ -41,52 +66,18 @@ impl Default for MonotonicClock {
     }
 }
 
-impl Clock for MonotonicClock {
-    fn now(&self) -> Duration {
-        self.epoch.elapsed()
-    }
-}
-
-/// A clock that moves only when told; every clone sees the same time.
-#[derive(Debug, Clone, Default)]
-pub struct ManualClock {
-    ns: Arc<AtomicU64>,
-}
-
-impl ManualClock {
-    /// A clock at zero.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Move forward by `d`.
-    pub fn advance(&self, d: Duration) {
-        self.ns.fetch_add(d.as_nanos() as u64, Ordering::AcqRel);
-    }
-
-    /// Set to `t` (never backwards).
-    pub fn set(&self, t: Duration) {
-        self.ns.fetch_max(t.as_nanos() as u64, Ordering::AcqRel);
-    }
-}
-
-impl Clock for ManualClock {
-    fn now(&self) -> Duration {
-        Duration::from_nanos(self.ns.load(Ordering::Acquire))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn manual_clock_is_shared_and_monotonic() {
-        let c = ManualClock::new();
-        let d = c.clone();
-        c.advance(Duration::from_millis(20));
-        assert_eq!(d.now(), Duration::from_millis(20));
-        d.set(Duration::from_millis(10));
-        assert_eq!(c.now(), Duration::from_millis(20), "never backwards");
+    fn sleeps_until_the_absolute_deadline() {
+        let c = MonotonicClock::new();
+        let at = c.now() + Duration::from_millis(30);
+        c.sleep_until(at);
+        let woke = c.now();
+        assert!(woke >= at, "woke at {woke:?}, before {at:?}");
+        // A deadline that has passed returns at once.
+        c.sleep_until(Duration::ZERO);
     }
 }

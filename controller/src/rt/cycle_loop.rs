@@ -26,7 +26,7 @@ use firmware_bridge::{
 use protocols::Sample;
 
 use super::bus_watch::{BusWatch, GIVE_UP_AFTER_CYCLES};
-use super::{Clock, MonotonicClock, Pacer, Wake};
+use super::{MonotonicClock, Pacer, Wake};
 use crate::bridge::SimValues;
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 use ipc::LoopTiming;
@@ -145,13 +145,10 @@ pub struct LoopReport {
     pub pace_slips: u64,
 }
 
-/// Sleep until the pacer's next deadline and account for the wake-up.
+/// Sleep until the pacer's next deadline (absolute, `TIMER_ABSTIME`) and account for the
+/// wake-up.
 fn wait_for_deadline(pacer: &mut Pacer, clock: &MonotonicClock) -> Wake {
-    let deadline = pacer.next_deadline();
-    let t = clock.now();
-    if deadline > t {
-        std::thread::sleep(deadline - t);
-    }
+    clock.sleep_until(pacer.next_deadline());
     pacer.woke(clock.now())
 }
 

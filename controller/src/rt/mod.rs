@@ -7,7 +7,7 @@ mod cycle_loop;
 mod pacer;
 mod thread;
 
-pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use clock::MonotonicClock;
 pub use cycle_loop::{CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, Timing};
 pub use pacer::{Pacer, Wake};
 pub use thread::{RtSetup, spawn_rt};
