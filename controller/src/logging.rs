@@ -1,5 +1,9 @@
 //! Log setup for the `tbm` binaries: `tracing` to stderr, `RUST_LOG` overrides the default, and
 //! iceoryx2's own log (target `iceoryx2_bb_loggers`) kept off the operator's terminal unless asked.
+//!
+//! Lines reach stderr through `tracing-appender`'s worker thread: the real-time thread that logs a
+//! trip only queues the line, so a stalled terminal or a full pipe (`tbm run | less`) never holds
+//! up a cycle. A line the full queue cannot take is dropped and counted, never waited for.
 
 use std::io::IsTerminal as _;
 
@@ -8,17 +12,21 @@ use tracing_subscriber::EnvFilter;
 /// The default filter: our info, iceoryx2 silent.
 pub const DEFAULT_FILTER: &str = "info,iceoryx2_bb_loggers=off";
 
-/// Install the global subscriber. Safe to call once per process.
-pub fn init() {
+/// Install the global subscriber. Safe to call once per process. Keep the guard until the end
+/// of `main`: dropping it writes out what is still queued.
+#[must_use = "dropping the guard at once would lose queued log lines"]
+pub fn init() -> tracing_appender::non_blocking::WorkerGuard {
     let filter =
         EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_FILTER));
+    let (writer, guard) = tracing_appender::non_blocking(std::io::stderr());
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        .with_writer(writer)
         .with_target(false)
         // Colours only on a terminal: a log file (the operator set-up's controller log) stays text.
         .with_ansi(std::io::stderr().is_terminal())
         // A closed stderr (`tbm ... 2>&1 | head`) must not turn every log line into a panic.
         .log_internal_errors(false)
         .try_init();
+    guard
 }

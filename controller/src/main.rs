@@ -58,7 +58,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    logging::init();
+    let _log = logging::init();
     let cli = Cli::parse();
     let done = |r: anyhow::Result<()>| r.map(|()| RunExit::Completed);
     let result = match cli.command {
