@@ -49,7 +49,9 @@ mod one_source_of_each_fact {
     #[test]
     fn the_bus_maps_drive_limit_is_the_papers_80_nm() {
         let map = BusMap::builtin();
-        let node = map.node("drive_a").expect("drive A");
+        let node = map
+            .node(firmware_bridge::busmap::NodeRole::DriveA)
+            .expect("drive A");
         let permille = node.drive.as_ref().expect("a drive").max_torque_permille;
         let limit_nm = f64::from(permille) * torque_scale(&map, "drive_a_torque_nm");
         assert!(

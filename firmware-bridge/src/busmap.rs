@@ -17,6 +17,61 @@ use crate::canopen::sync::SyncConfig;
 use crate::canopen::{MasterConfig, NodeConfig, NodeId, PdoConfig};
 use crate::cia402::{Mode, StartupConfig};
 
+/// What a node is to the machine: the role the controller and the simulated plant know it by.
+/// The bus map names each node's section after its role ([`NodeRole::name`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum NodeRole {
+    /// Motor A's drive: bends the lumbar spine through the mobile table.
+    DriveA,
+    /// Motor B's drive: adjusts for the subject's length.
+    DriveB,
+    /// The sensor node: strain gauges and angle sensors.
+    Sensor,
+    /// The simulated plant's instrument (simulation-only values); absent on the machine.
+    Instrument,
+}
+
+impl NodeRole {
+    /// Every role, in the order per-node arrays use ([`NodeRole::index`]).
+    pub const ALL: [Self; 4] = [Self::DriveA, Self::DriveB, Self::Sensor, Self::Instrument];
+    /// The two drives, A then B.
+    pub const DRIVES: [Self; 2] = [Self::DriveA, Self::DriveB];
+
+    /// The name of its `[[node]]` section in the bus map.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::DriveA => "drive_a",
+            Self::DriveB => "drive_b",
+            Self::Sensor => "sensor",
+            Self::Instrument => "instrument",
+        }
+    }
+
+    /// The role whose section is named `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// The command line's parser: a role by its section name, or the names there are.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        Self::from_name(name).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|r| r.name()).collect();
+            format!("no node {name:?}: one of {}", names.join(", "))
+        })
+    }
+
+    /// Its place in [`NodeRole::ALL`] (and in every per-node array).
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl std::fmt::Display for NodeRole {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The built-in map's text.
 pub const DEFAULT_TOML: &str = include_str!("../busmap/default.toml");
 
@@ -467,9 +522,9 @@ impl BusMap {
         Ok(())
     }
 
-    /// The node named `name`.
-    pub fn node(&self, name: &str) -> Option<&NodeSection> {
-        self.nodes.iter().find(|n| n.name == name)
+    /// The node in the role `role`.
+    pub fn node(&self, role: NodeRole) -> Option<&NodeSection> {
+        self.nodes.iter().find(|n| n.name == role.name())
     }
 
     /// Where the signal `name` is mapped.
@@ -559,9 +614,9 @@ impl BusMap {
         Ok(config)
     }
 
-    /// The start-up values of the drive named `name` (`None` if it is not a drive).
-    pub fn startup_config(&self, name: &str) -> Option<StartupConfig> {
-        let n = self.node(name)?;
+    /// The start-up values of the drive in the role `role` (`None` if it is not a drive).
+    pub fn startup_config(&self, role: NodeRole) -> Option<StartupConfig> {
+        let n = self.node(role)?;
         let d = n.drive?;
         Some(StartupConfig {
             master: NodeId::new(self.master.node_id).ok()?,
@@ -592,7 +647,7 @@ mod tests {
                 ("instrument", 10)
             ]
         );
-        assert!(m.node("instrument").unwrap().simulation_only);
+        assert!(m.node(NodeRole::Instrument).unwrap().simulation_only);
         for s in [
             "torque_a_nm",
             "torque_b_nm",
@@ -624,10 +679,10 @@ mod tests {
         assert_eq!(sim.sync.unwrap().period, Duration::from_millis(20));
         assert!(sim.tpdos.iter().any(|p| p.cob_id == 0x18A));
 
-        let s = m.startup_config("drive_a").unwrap();
+        let s = m.startup_config(NodeRole::DriveA).unwrap();
         assert_eq!(s.max_torque_permille, 800);
         assert_eq!(s.master.get(), 127);
-        assert!(m.startup_config("sensor").is_none());
+        assert!(m.startup_config(NodeRole::Sensor).is_none());
     }
 
     #[test]
@@ -738,7 +793,10 @@ mod tests {
         for n in &m.nodes {
             assert_eq!(n.producer_heartbeat_ms, 100, "{}", n.name);
         }
-        assert_eq!(m.startup_config("drive_b").unwrap().producer_time_ms, 100);
+        assert_eq!(
+            m.startup_config(NodeRole::DriveB).unwrap().producer_time_ms,
+            100
+        );
         // Sensor (node[2]) and instrument (node[3]): a missing or zero period is refused while
         // the master expects a heartbeat; accepted when it does not.
         let sensor = "name = \"sensor\"\nid = 3\nkind = \"sensor\"\nheartbeat_timeout_ms = 300\n";
@@ -754,7 +812,7 @@ mod tests {
         assert_eq!(key_of(&e), "node[3].producer_heartbeat_ms", "{e}");
         let unwatched = without.replacen(sensor, &sensor.replace("= 300", "= 0"), 1);
         let m = BusMap::from_toml(&unwatched).unwrap();
-        assert_eq!(m.node("sensor").unwrap().producer_heartbeat_ms, 0);
+        assert_eq!(m.node(NodeRole::Sensor).unwrap().producer_heartbeat_ms, 0);
         // A bad type names the key.
         let e = refused("producer_heartbeat_ms = 100", "producer_heartbeat_ms = -1");
         assert!(e.to_string().contains("producer_heartbeat_ms"), "{e}");

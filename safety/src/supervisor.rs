@@ -430,8 +430,10 @@ pub struct Supervisor {
     latched: [Option<Trip>; CAUSE_KINDS],
     /// Consecutive cycles each field has been missing.
     stale_cycles: [u32; FIELDS],
-    /// Consecutive cycles each drive's (A, B) and the sensor node's heartbeat has been lost.
-    heartbeat_lost_cycles: [u32; 3],
+    /// Consecutive cycles each drive's heartbeat has been lost, per axis.
+    heartbeat_lost_cycles: [u32; 2],
+    /// Consecutive cycles the sensor node's heartbeat has been lost.
+    sensor_heartbeat_lost_cycles: u32,
     /// Consecutive cycles gauge and drive torque have disagreed, per axis.
     torque_disagreement_cycles: [u32; 2],
     /// Consecutive cycles angle sensor A and drive A position have disagreed.
@@ -473,7 +475,8 @@ impl Supervisor {
             causes,
             latched,
             stale_cycles: [0; FIELDS],
-            heartbeat_lost_cycles: [0; 3],
+            heartbeat_lost_cycles: [0; 2],
+            sensor_heartbeat_lost_cycles: 0,
             torque_disagreement_cycles: [0; 2],
             angle_disagreement_cycles: 0,
             mismatch_cycles: [0; 2],
@@ -607,7 +610,8 @@ impl Supervisor {
         self.causes = CauseSet::EMPTY;
         self.latched = [None; CAUSE_KINDS];
         self.stale_cycles = [0; FIELDS];
-        self.heartbeat_lost_cycles = [0; 3];
+        self.heartbeat_lost_cycles = [0; 2];
+        self.sensor_heartbeat_lost_cycles = 0;
         self.torque_disagreement_cycles = [0; 2];
         self.angle_disagreement_cycles = 0;
         self.mismatch_cycles = [0; 2];
@@ -659,7 +663,7 @@ impl Supervisor {
         count(
             found,
             TripCause::SensorHeartbeatLost { cycles: 0 }.kind(),
-            &mut self.heartbeat_lost_cycles[2],
+            &mut self.sensor_heartbeat_lost_cycles,
             self.limits.heartbeat_loss_cycles,
             true,
         );

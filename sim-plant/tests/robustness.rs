@@ -7,6 +7,7 @@ mod common;
 use std::time::Duration;
 
 use common::Bench;
+use firmware_bridge::busmap::NodeRole;
 use firmware_bridge::frame::{CanFrame, ext_id, std_id};
 use proptest::prelude::*;
 use sim_plant::nodes::{MachineConfig, SimMachine, eds, fuzz_one};
@@ -118,8 +119,9 @@ fn another_seed_gives_other_noise() {
 #[test]
 fn shipped_eds_files_are_the_nodes_tables() {
     let m = SimMachine::new(MachineConfig::new(PlantParams::default())).unwrap();
-    for name in eds::NODES {
-        let text = eds::render_node(&m, name).unwrap();
+    for role in NodeRole::ALL {
+        let name = role.name();
+        let text = eds::render_node(&m, role).unwrap();
         let path = format!("{}/eds/{name}.eds", env!("CARGO_MANIFEST_DIR"));
         let shipped = std::fs::read_to_string(&path).unwrap_or_default();
         assert!(
@@ -129,7 +131,7 @@ fn shipped_eds_files_are_the_nodes_tables() {
         // Every object the bus map maps is in the file, PDO-mappable.
         assert!(text.contains("[MandatoryObjects]\r\nSupportedObjects=3"));
     }
-    let drive = eds::render_node(&m, "drive_a").unwrap();
+    let drive = eds::render_node(&m, NodeRole::DriveA).unwrap();
     for index in [
         "1000", "1016", "1017", "6007", "6040", "6041", "605A", "6060", "6061", "6064", "606C",
         "6071", "6072", "6076", "6077", "607A", "60FF", "1400", "1600", "1800", "1A00",

@@ -1,6 +1,6 @@
 //! The bus-map signals the controller uses, resolved once to PDO slots.
 
-use firmware_bridge::busmap::{BusMap, Direction};
+use firmware_bridge::busmap::{BusMap, Direction, NodeRole};
 
 use crate::recorder::MAX_EXTRA;
 
@@ -153,10 +153,10 @@ impl Signals {
             lumbar_deg,
             sim_names,
             sim_slots,
-            drive_a: drive("drive_a")?,
-            drive_b: drive("drive_b")?,
-            drive_a_targets: targets("drive_a")?,
-            drive_b_targets: targets("drive_b")?,
+            drive_a: drive(NodeRole::DriveA.name())?,
+            drive_b: drive(NodeRole::DriveB.name())?,
+            drive_a_targets: targets(NodeRole::DriveA.name())?,
+            drive_b_targets: targets(NodeRole::DriveB.name())?,
             sync_pulse: need(map, "sync_pulse", Rpdo)?,
             expected_tpdos: Vec::new(),
         };

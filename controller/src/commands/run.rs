@@ -107,12 +107,12 @@ fn not_started_reason(s: Option<&LiveState>) -> String {
     let Some(s) = s else {
         return "no node answered on the bus (the loop's first cycle is still waiting)".into();
     };
-    let silent: Vec<&str> = controller::control::HEARTBEAT_NODES
+    let silent: Vec<&str> = firmware_bridge::busmap::NodeRole::ALL
         .iter()
         .zip(s.heartbeat_age_ms)
         .take(3)
         .filter(|(_, age)| *age == u32::MAX)
-        .map(|(name, _)| *name)
+        .map(|(role, _)| role.name())
         .collect();
     match s.connection {
         0 if !silent.is_empty() => format!(

@@ -13,7 +13,7 @@ mod command;
 use std::time::Duration;
 
 use firmware_bridge::{
-    busmap::{BusMap, BusMapError},
+    busmap::{BusMap, BusMapError, NodeRole},
     canopen::{
         Master, MasterEvent, NodeId,
         heartbeat::{HeartbeatEvent, Liveness},
@@ -62,7 +62,7 @@ pub enum ControlError {
     Signals(#[from] SignalsError),
     /// A drive is missing from the bus map.
     #[error("bus map has no drive named {0}")]
-    NoDrive(&'static str),
+    NoDrive(NodeRole),
     /// The sensor node is missing from the bus map.
     #[error("bus map has no node named sensor")]
     NoSensor,
@@ -75,8 +75,8 @@ pub enum ControlEvent {
     Connection(Connection),
     /// A node's start-up failed (text for the log).
     StartupFailed {
-        /// The node's bus-map name (`drive_a`, `sensor`, ...).
-        node: String,
+        /// The node.
+        node: NodeRole,
         /// Why.
         reason: String,
     },
@@ -85,21 +85,21 @@ pub enum ControlEvent {
     /// A node rebooted.
     Rebooted(NodeId),
     /// A node that rebooted while the others ran (the instrument) was configured and started
-    /// again by itself (its bus-map name).
-    Restarted(String),
+    /// again by itself.
+    Restarted(NodeRole),
     /// A frame on one of the controller's own COB-IDs that it did not send: a second master.
     ForeignFrame {
         /// The COB-ID.
         cob_id: u16,
     },
     /// The stop ladder sent an NMT reset node to this drive.
-    ResetNodeSent(&'static str),
+    ResetNodeSent(NodeRole),
     /// The stop ladder silenced (`true`) or resumed (`false`) the master's heartbeat.
     HeartbeatSilenced(bool),
     /// Such a node's start-up failed; it stays pre-operational, the run goes on.
     RestartFailed {
-        /// The node's bus-map name.
-        node: String,
+        /// The node.
+        node: NodeRole,
         /// Why.
         reason: String,
     },
@@ -122,12 +122,8 @@ pub const UNKNOWN_FRAMES_NAMED: u64 = 10;
 /// Cycles between two counts of frames not understood (1 s at 50 Hz).
 const UNKNOWN_REPORT_CYCLES: u64 = 50;
 
-const DRIVES: [&str; 2] = ["drive_a", "drive_b"];
 /// The nodes that are not drives and get a start-up (0x1017) when on the bus.
-const OTHER_NODES: [&str; 2] = ["sensor", "instrument"];
-
-/// The nodes whose heartbeat ages are reported, in [`Control::heartbeat_ages`]'s order.
-pub const HEARTBEAT_NODES: [&str; 4] = ["drive_a", "drive_b", "sensor", "instrument"];
+const OTHER_NODES: [NodeRole; 2] = [NodeRole::Sensor, NodeRole::Instrument];
 
 /// The control core.
 pub struct Control {
@@ -135,11 +131,11 @@ pub struct Control {
     drives: [DriveLink; 2],
     drive_nodes: [NodeId; 2],
     /// Start-ups of the other nodes on this bus, with their names.
-    others: Vec<(&'static str, NodeStartupLink)>,
+    others: Vec<(NodeRole, NodeStartupLink)>,
     /// Nodes outside the safety chain (the instrument) that rebooted while the connection was
     /// ready: configured and started again on their own, the run going on.
     restarting: Vec<NodeId>,
-    /// The watched nodes of [`HEARTBEAT_NODES`] (`None`: not on this bus).
+    /// The watched nodes, in [`NodeRole::ALL`]'s order (`None`: not on this bus).
     heartbeat_nodes: [Option<NodeId>; 4],
     nodes: Vec<NodeId>,
     assembler: SampleAssembler,
@@ -170,24 +166,25 @@ impl Control {
     pub fn new(map: &BusMap, simulated: bool) -> Result<Self, ControlError> {
         let config = map.master_config(simulated)?;
         let nodes: Vec<NodeId> = config.nodes.iter().map(|n| n.id).collect();
-        let heartbeat_nodes = HEARTBEAT_NODES.map(|name| {
-            map.node(name)
+        let heartbeat_nodes = NodeRole::ALL.map(|role| {
+            map.node(role)
                 .and_then(|n| n.node_id())
                 .filter(|id| nodes.contains(id))
         });
         let signals = Signals::resolve(map, simulated)?;
         let link = |i: usize| {
-            DriveLink::from_busmap(map, DRIVES[i]).ok_or(ControlError::NoDrive(DRIVES[i]))
+            let role = NodeRole::DRIVES[i];
+            DriveLink::from_busmap(map, role).ok_or(ControlError::NoDrive(role))
         };
         let drives = [link(0)?, link(1)?];
         let drive_nodes = [drives[0].node(), drives[1].node()];
-        if map.node("sensor").is_none() {
+        if map.node(NodeRole::Sensor).is_none() {
             return Err(ControlError::NoSensor);
         }
         // The simulation-only instrument is not in `nodes` on hardware: no start-up there.
         let others = OTHER_NODES
             .into_iter()
-            .filter_map(|name| Some((name, NodeStartupLink::from_busmap(map, name)?)))
+            .filter_map(|role| Some((role, NodeStartupLink::from_busmap(map, role)?)))
             .filter(|(_, l)| nodes.contains(&l.node()))
             .collect();
         let rpdo = command::RpdoImage::new(&config, &signals);
@@ -216,7 +213,7 @@ impl Control {
         })
     }
 
-    /// How long ago each node of [`HEARTBEAT_NODES`] was last heard at `now` (heartbeat or
+    /// How long ago each node of [`NodeRole::ALL`] was last heard at `now` (heartbeat or
     /// boot-up); `None` when never heard or not on this bus.
     pub fn heartbeat_ages(&self, now: Duration) -> [Option<Duration>; 4] {
         self.heartbeat_nodes.map(|n| {
@@ -334,7 +331,7 @@ impl Control {
         let hb = [0, 1].map(|i| self.master.liveness(self.drive_nodes[i]) == Some(Liveness::Alive));
         self.assembler.set_drive_health(hb, self.emcy);
         // The sensor's heartbeat is safety-relevant; the instrument's (simulation only) is not.
-        let sensor = self.heartbeat_nodes[2];
+        let sensor = self.heartbeat_nodes[NodeRole::Sensor.index()];
         let sensor_ok = sensor.is_some_and(|n| self.master.liveness(n) == Some(Liveness::Alive));
         self.assembler.set_sensor_health(sensor_ok);
         let nmt = self
@@ -400,7 +397,7 @@ impl Control {
                 self.master
                     .nmt(NmtCommand::ResetNode, NmtTarget::Node(self.drive_nodes[i]));
                 self.events
-                    .push_back(ControlEvent::ResetNodeSent(DRIVES[i]));
+                    .push_back(ControlEvent::ResetNodeSent(NodeRole::DRIVES[i]));
             }
         }
         if actions.silence_heartbeat != self.master.heartbeat_silenced() {
@@ -419,16 +416,6 @@ impl Control {
     /// The next event for the loop's log.
     pub fn poll_event(&mut self) -> Option<ControlEvent> {
         self.events.pop_front()
-    }
-
-    /// When the core next needs `begin_cycle`/`handle_timeout` besides the cycle deadline.
-    pub fn poll_timeout(&self) -> Option<Duration> {
-        self.master.poll_timeout()
-    }
-
-    /// The current power state of drive `i` as the client sees it.
-    pub fn drive_client(&self, i: usize) -> &firmware_bridge::cia402::DriveClient {
-        self.drives[i].client()
     }
 
     fn set_connection(&mut self, c: Connection) {
@@ -480,7 +467,7 @@ impl Control {
                     let sensor = self
                         .others
                         .iter()
-                        .any(|(n, l)| *n == "sensor" && l.node() == *node);
+                        .any(|(n, l)| *n == NodeRole::Sensor && l.node() == *node);
                     if self.drive_nodes.contains(node) || sensor {
                         self.set_connection(Connection::Configuring);
                     } else if self.others.iter().any(|(_, l)| l.node() == *node)
@@ -508,7 +495,7 @@ impl Control {
             for (_, l) in &mut self.others {
                 l.pump(&mut self.master, now);
             }
-            let statuses = DRIVES
+            let statuses = NodeRole::DRIVES
                 .into_iter()
                 .zip(self.drives.iter().map(DriveLink::startup_status))
                 .chain(self.others.iter().map(|(n, l)| (*n, l.startup_status())));
@@ -517,10 +504,8 @@ impl Control {
                 match status {
                     StartupStatus::Failed(e) => {
                         let reason = e.to_string();
-                        self.events.push_back(ControlEvent::StartupFailed {
-                            node: name.to_string(),
-                            reason,
-                        });
+                        self.events
+                            .push_back(ControlEvent::StartupFailed { node: name, reason });
                         self.set_connection(Connection::Failed);
                         return;
                     }
@@ -561,13 +546,12 @@ impl Control {
                 StartupStatus::Running => false,
                 StartupStatus::Done => {
                     self.master.nmt(NmtCommand::Start, NmtTarget::Node(node));
-                    self.events
-                        .push_back(ControlEvent::Restarted((*name).to_string()));
+                    self.events.push_back(ControlEvent::Restarted(*name));
                     true
                 }
                 StartupStatus::Failed(e) => {
                     self.events.push_back(ControlEvent::RestartFailed {
-                        node: (*name).to_string(),
+                        node: *name,
                         reason: e.to_string(),
                     });
                     true

@@ -187,11 +187,6 @@ impl Executor {
         self
     }
 
-    /// The supervisor's current state.
-    pub fn safety_state(&self) -> SafetyState {
-        self.supervisor.state()
-    }
-
     fn protocol_running(&self) -> bool {
         self.protocol.is_some()
     }

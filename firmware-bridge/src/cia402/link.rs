@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use super::drive::{DEFAULT_TRANSITION_TIMEOUT, DriveClient};
 use super::startup::{Startup, StartupStatus, producer_heartbeat_step, startup_steps};
-use crate::busmap::{BusMap, Direction};
+use crate::busmap::{BusMap, Direction, NodeRole};
 use crate::canopen::heartbeat::HeartbeatEvent;
 use crate::canopen::sdo::{SdoEvent, SdoOp, TransferId};
 use crate::canopen::{Master, MasterEvent, NodeId};
@@ -45,12 +45,14 @@ impl DriveLink {
         }
     }
 
-    /// The link of the drive `name` in a bus map: its start-up from `[node.drive]`, its
-    /// statusword from the TPDO signal `<name>_statusword`, its mode display (if mapped) from
-    /// `<name>_mode_display`, its controlword slot from the RPDO signal `<name>_controlword`.
-    pub fn from_busmap(map: &BusMap, name: &str) -> Option<Self> {
-        let node = map.node(name)?.node_id()?;
-        let startup = map.startup_config(name)?;
+    /// The link of the drive in the role `role` (its section `<name>` in the bus map): its
+    /// start-up from `[node.drive]`, its statusword from the TPDO signal `<name>_statusword`,
+    /// its mode display (if mapped) from `<name>_mode_display`, its controlword slot from the
+    /// RPDO signal `<name>_controlword`.
+    pub fn from_busmap(map: &BusMap, role: NodeRole) -> Option<Self> {
+        let name = role.name();
+        let node = map.node(role)?.node_id()?;
+        let startup = map.startup_config(role)?;
         let slot = |signal: String, dir: Direction| {
             map.signal(&signal)
                 .filter(|r| r.node == node && r.direction == dir)
@@ -158,9 +160,9 @@ pub struct NodeStartupLink {
 }
 
 impl NodeStartupLink {
-    /// The start-up of the node `name` in a bus map (`None` if it has no valid id).
-    pub fn from_busmap(map: &BusMap, name: &str) -> Option<Self> {
-        let n = map.node(name)?;
+    /// The start-up of the node in the role `role` in a bus map (`None` if it has no valid id).
+    pub fn from_busmap(map: &BusMap, role: NodeRole) -> Option<Self> {
+        let n = map.node(role)?;
         Some(Self::new(
             n.node_id()?,
             Startup::new(vec![producer_heartbeat_step(n.producer_heartbeat_ms)]),

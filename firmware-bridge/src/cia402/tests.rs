@@ -7,6 +7,7 @@ use std::time::Duration;
 use super::drive::{DEFAULT_TRANSITION_TIMEOUT, MODE_READ_ATTEMPTS, next_command};
 use super::startup::same_value;
 use super::*;
+use crate::busmap::NodeRole;
 use crate::canopen::NodeId;
 use crate::canopen::sdo::{SdoDone, SdoError, SdoEvent, SdoOp, TransferId};
 
@@ -511,7 +512,7 @@ mod over_the_bus {
     fn startup_enable_disable() {
         let map = BusMap::builtin();
         let config = map.master_config(false).unwrap();
-        let drive_a = map.node("drive_a").unwrap().node_id().unwrap();
+        let drive_a = map.node(NodeRole::DriveA).unwrap().node_id().unwrap();
         let mut master = Master::new(config);
         let mut drive = BusDrive {
             node: drive_a,
@@ -522,7 +523,7 @@ mod over_the_bus {
             out: vec![],
             booted: false,
         };
-        let mut link = DriveLink::from_busmap(&map, "drive_a").unwrap();
+        let mut link = DriveLink::from_busmap(&map, NodeRole::DriveA).unwrap();
         let cw_slot = link.controlword_slot().unwrap();
         assert_eq!((cw_slot.cob_id, cw_slot.position), (0x201, 2));
         let mut events = vec![];
@@ -678,9 +679,9 @@ fn drive_link_routes_by_transfer_and_restarts_after_reboot() {
     use crate::canopen::{Master, MasterEvent};
     let map = BusMap::builtin();
     let mut master = Master::new(map.master_config(false).unwrap());
-    let mut link = DriveLink::from_busmap(&map, "drive_b").unwrap();
+    let mut link = DriveLink::from_busmap(&map, NodeRole::DriveB).unwrap();
     assert_eq!(link.node().get(), 2);
-    assert!(DriveLink::from_busmap(&map, "sensor").is_none());
+    assert!(DriveLink::from_busmap(&map, NodeRole::Sensor).is_none());
     let now = Duration::ZERO;
     link.pump(&mut master, now);
     let first = master.poll_transmit().unwrap();
@@ -721,7 +722,7 @@ fn node_startup_link_writes_and_reads_back_the_producer_heartbeat() {
     use crate::canopen::{Master, MasterEvent};
     let map = BusMap::builtin();
     let mut master = Master::new(map.master_config(true).unwrap());
-    let mut link = NodeStartupLink::from_busmap(&map, "sensor").unwrap();
+    let mut link = NodeStartupLink::from_busmap(&map, NodeRole::Sensor).unwrap();
     assert_eq!(link.node().get(), 3);
     let now = Duration::ZERO;
     link.pump(&mut master, now);
@@ -766,6 +767,10 @@ fn node_startup_link_writes_and_reads_back_the_producer_heartbeat() {
         other => panic!("{other:?}"),
     }
     // The instrument's link exists; on hardware the controller leaves it out (simulation only).
-    assert!(NodeStartupLink::from_busmap(&map, "instrument").is_some());
-    assert!(NodeStartupLink::from_busmap(&map, "nothing").is_none());
+    assert!(NodeStartupLink::from_busmap(&map, NodeRole::Instrument).is_some());
+    let mut without = map.clone();
+    without
+        .nodes
+        .retain(|n| n.name != NodeRole::Instrument.name());
+    assert!(NodeStartupLink::from_busmap(&without, NodeRole::Instrument).is_none());
 }

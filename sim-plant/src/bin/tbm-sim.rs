@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use firmware_bridge::bus::{self, AttachOptions};
-use firmware_bridge::busmap::BusMap;
+use firmware_bridge::busmap::{BusMap, NodeRole};
 use firmware_bridge::frame::CanFrame;
 use firmware_bridge::log::LogWriter;
 use sim_plant::faults::{Scenario, parse_spec};
@@ -57,7 +57,8 @@ enum Cmd {
     /// Print the CiA 306 EDS file of an emulated node (drive_a, drive_b, sensor, instrument).
     Eds {
         /// Bus map node name.
-        node: String,
+        #[arg(value_parser = NodeRole::parse)]
+        node: NodeRole,
     },
     /// Send a fault (or `list`, `clear`, `status`) to a running plant's control channel.
     Fault {
@@ -166,7 +167,7 @@ fn real_main() -> Result<ExitCode> {
         Cmd::Bench { cycles, subject } => bench(cycles, &subject),
         Cmd::Eds { node } => {
             let m = SimMachine::new(MachineConfig::new(PlantParams::default()))?;
-            print!("{}", render_eds(&m, &node)?);
+            print!("{}", render_eds(&m, node)?);
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Fault { request, control } => ask(&control, &request),
@@ -187,10 +188,10 @@ fn ask(control: &std::path::Path, request: &str) -> Result<ExitCode> {
     })
 }
 
-fn render_eds(m: &SimMachine, node: &str) -> Result<String> {
+fn render_eds(m: &SimMachine, node: NodeRole) -> Result<String> {
     match eds::render_node(m, node) {
         Some(text) => Ok(text),
-        None => bail!("no emulated node {node:?} ({})", eds::NODES.join(", ")),
+        None => bail!("the emulated machine has no {node} node"),
     }
 }
 

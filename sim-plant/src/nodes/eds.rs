@@ -2,6 +2,7 @@
 //! their SDO servers use, so that standard CANopen tools can be pointed at them. The files under
 //! `sim-plant/eds/` are these renderings (a test keeps them equal; `tbm-sim eds NODE` rewrites).
 
+use firmware_bridge::busmap::NodeRole;
 use std::fmt::Write as _;
 
 use super::node::{Application, CanopenNode};
@@ -121,30 +122,26 @@ pub fn render<A: Application>(node: &CanopenNode<A>, file_name: &str, descriptio
     s
 }
 
-/// The EDS of the machine's node `name` (drive_a, drive_b, sensor, instrument), as shipped in
-/// `sim-plant/eds/<name>.eds`; `None` for another name.
-pub fn render_node(machine: &super::SimMachine, name: &str) -> Option<String> {
-    let file = format!("{name}.eds");
-    Some(match name {
-        "drive_a" => render(
+/// The EDS of the machine's node in the role `role`, as shipped in `sim-plant/eds/<name>.eds`;
+/// `None` for the instrument of a machine built without it.
+pub fn render_node(machine: &super::SimMachine, role: NodeRole) -> Option<String> {
+    let file = format!("{}.eds", role.name());
+    Some(match role {
+        NodeRole::DriveA => render(
             machine.drive_a(),
             &file,
             "tbm-sim drive A (axis A), CiA 402",
         ),
-        "drive_b" => render(
+        NodeRole::DriveB => render(
             machine.drive_b(),
             &file,
             "tbm-sim drive B (joint B), CiA 402",
         ),
-        "sensor" => render(machine.sensor(), &file, "tbm-sim sensor node, CiA 401/404"),
-        "instrument" => render(
+        NodeRole::Sensor => render(machine.sensor(), &file, "tbm-sim sensor node, CiA 401/404"),
+        NodeRole::Instrument => render(
             machine.instrument()?,
             &file,
             "tbm-sim virtual instrument (simulation only)",
         ),
-        _ => return None,
     })
 }
-
-/// The names [`render_node`] knows.
-pub const NODES: [&str; 4] = ["drive_a", "drive_b", "sensor", "instrument"];

@@ -12,7 +12,7 @@
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::Duration;
 
-use firmware_bridge::busmap::{BusMap, Direction, NodeKind};
+use firmware_bridge::busmap::{BusMap, Direction, NodeKind, NodeRole};
 use firmware_bridge::canopen::NodeId;
 use firmware_bridge::canopen::node_id::COB_SYNC;
 use firmware_bridge::frame::{CanFrame, FrameKind, ext_id, std_id};
@@ -166,8 +166,8 @@ impl std::fmt::Debug for SimMachine {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SimMachine")
             .field("cycle", &self.cycle)
-            .field("drive_a", &self.drive_a.app().state())
-            .field("drive_b", &self.drive_b.app().state())
+            .field(NodeRole::DriveA.name(), &self.drive_a.app().state())
+            .field(NodeRole::DriveB.name(), &self.drive_b.app().state())
             .finish_non_exhaustive()
     }
 }
@@ -189,8 +189,14 @@ impl SimMachine {
             config.params.drive_a.peak_torque_nm,
             config.params.drive_b.peak_torque_nm,
         ];
-        let drive_a = CanopenNode::new(sa, DriveApp::new("drive_a", drive_config(sa, peak[0])))?;
-        let drive_b = CanopenNode::new(sb, DriveApp::new("drive_b", drive_config(sb, peak[1])))?;
+        let drive_a = CanopenNode::new(
+            sa,
+            DriveApp::new(NodeRole::DriveA.name(), drive_config(sa, peak[0])),
+        )?;
+        let drive_b = CanopenNode::new(
+            sb,
+            DriveApp::new(NodeRole::DriveB.name(), drive_config(sb, peak[1])),
+        )?;
         let sensor = CanopenNode::new(ss, SensorApp::new(config.sensor, config.seed))?;
         let instrument = match (config.instrument, find(NodeKind::Instrument, 0)) {
             (true, Ok(si)) => Some(CanopenNode::new(si, InstrumentApp::new())?),

@@ -28,16 +28,16 @@ pub use node::CanopenNode;
 
 use std::time::Duration;
 
-use firmware_bridge::busmap::BusMap;
+use firmware_bridge::busmap::{BusMap, NodeRole};
 use firmware_bridge::frame::{CanFrame, RawFrame};
 
 /// Drive A of the built-in bus map as a lone node, booted at time zero (tests, fuzzing).
 pub fn builtin_drive_a() -> Option<CanopenNode<drive::DriveApp>> {
     let map = BusMap::builtin();
-    let section = map.node("drive_a")?;
+    let section = map.node(NodeRole::DriveA)?;
     let mut node = CanopenNode::new(
         section,
-        drive::DriveApp::new("drive_a", drive::DriveConfig::default()),
+        drive::DriveApp::new(NodeRole::DriveA.name(), drive::DriveConfig::default()),
     )
     .ok()?;
     node.with_app(Duration::ZERO, |app, _| app.power_on());

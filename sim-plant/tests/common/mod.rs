@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use firmware_bridge::busmap::BusMap;
+use firmware_bridge::busmap::{BusMap, NodeRole};
 use firmware_bridge::canopen::emcy::Emergency;
 use firmware_bridge::canopen::nmt::{NmtCommand, NmtTarget};
 use firmware_bridge::canopen::sdo::{SdoDone, SdoError, SdoOp};
@@ -16,9 +16,6 @@ use firmware_bridge::frame::CanFrame;
 use sim_plant::faults::parse_spec;
 use sim_plant::nodes::{MachineConfig, SimMachine};
 use sim_plant::physics::PlantParams;
-
-/// The two drives' names in the bus map.
-pub const DRIVES: [&str; 2] = ["drive_a", "drive_b"];
 
 /// Master and machine in lock-step.
 pub struct Bench {
@@ -59,9 +56,9 @@ impl Bench {
         let map = BusMap::builtin();
         let machine = SimMachine::new(config).expect("machine");
         let master = Master::new(map.master_config(true).expect("master config"));
-        let links = DRIVES
-            .iter()
-            .map(|n| DriveLink::from_busmap(&map, n).expect("drive link"))
+        let links = NodeRole::DRIVES
+            .into_iter()
+            .map(|role| DriveLink::from_busmap(&map, role).expect("drive link"))
             .collect();
         let period = machine.sync_period();
         let mut b = Self {
@@ -167,7 +164,7 @@ impl Bench {
     }
 
     fn send_rpdo(&mut self) {
-        for (k, name) in DRIVES.iter().enumerate() {
+        for (k, name) in NodeRole::DRIVES.map(NodeRole::name).iter().enumerate() {
             if self.master.node_state(self.links[k].node())
                 != Some(firmware_bridge::canopen::nmt::NmtState::Operational)
             {

@@ -172,13 +172,6 @@ impl Plant {
         &self.out
     }
 
-    /// Turn eq. (3) damping (and the MTUs' CE/SDE dissipation) and contact friction on or off.
-    pub fn set_dissipation(&mut self, damping: bool, friction: bool) {
-        self.damping = damping;
-        self.friction = friction;
-        self.reset_anchors();
-    }
-
     /// Set the neural stimulation u (0..=1, clamped) of the MTUs in `muscles` from now on: the
     /// input of their Hatze activation dynamics (sect. 2.5.5; the paper holds u = 0.02). A
     /// spastic or contracting subject is a rising u; the active state follows with time
