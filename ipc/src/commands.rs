@@ -74,8 +74,8 @@ pub struct OperatorRequest {
     pub body_len: u16,
     /// A short argument (subject id).
     pub text: Text,
-    /// A TOML document (protocol, limits), up to 4000 bytes.
-    pub body: [u8; 4000],
+    /// A TOML document (protocol, limits), up to [`BODY_MAX`] bytes.
+    pub body: [u8; BODY_MAX],
 }
 
 /// A command as the controller handles it, borrowed from shared memory (no allocation).
@@ -118,18 +118,26 @@ impl OperatorReply {
     }
 }
 
+/// Largest TOML body of a request, bytes.
+pub const BODY_MAX: usize = 4000;
+
+/// A request's TOML body is longer than [`BODY_MAX`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{0} bytes of TOML; at most {BODY_MAX}")]
+pub struct BodyTooLong(pub usize);
+
 impl OperatorRequest {
-    /// A request; `Err` when `body` exceeds 4000 bytes.
+    /// A request; `Err` when `body` exceeds [`BODY_MAX`] bytes.
     pub fn new(
         token: SessionToken,
         kind: RequestKind,
         text: &str,
         body: &str,
-    ) -> Result<Self, String> {
-        if body.len() > 4000 {
-            return Err(format!("{} bytes of TOML; at most 4000", body.len()));
+    ) -> Result<Self, BodyTooLong> {
+        if body.len() > BODY_MAX {
+            return Err(BodyTooLong(body.len()));
         }
-        let mut b = [0u8; 4000];
+        let mut b = [0u8; BODY_MAX];
         b[..body.len()].copy_from_slice(body.as_bytes());
         Ok(Self {
             token: token.0,
@@ -246,8 +254,10 @@ impl CommandClient {
         body: &str,
         timeout: Duration,
     ) -> Result<OperatorReply, IpcError> {
-        let req = OperatorRequest::new(self.token, kind, text, body)
-            .map_err(|e| ipc_err("request", e))?;
+        let req = OperatorRequest::new(self.token, kind, text, body).map_err(|e| IpcError {
+            what: "request",
+            detail: e.to_string(),
+        })?;
         let pending = self.client.send_copy(req).map_err(|e| ipc_err("send", e))?;
         let end = Instant::now() + timeout;
         loop {

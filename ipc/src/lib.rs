@@ -22,7 +22,8 @@ mod token;
 
 pub use codes::LoopTiming;
 pub use commands::{
-    CommandClient, CommandServer, OperatorCommand, OperatorReply, OperatorRequest, RequestKind,
+    BODY_MAX, BodyTooLong, CommandClient, CommandServer, OperatorCommand, OperatorReply,
+    OperatorRequest, RequestKind,
 };
 pub use lock::{InstanceLock, LockError};
 pub use state::{LiveState, NMT_UNKNOWN, StatePublisher, StateSubscriber};

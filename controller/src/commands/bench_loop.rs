@@ -85,8 +85,7 @@ pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
         sim_columns: controller::bridge::sim_columns(&map),
         timing,
     };
-    let executor = Executor::new(Limits::default(), settings, Presence::Headless)
-        .map_err(anyhow::Error::msg)?;
+    let executor = Executor::new(Limits::default(), settings, Presence::Headless)?;
     let mut bus = bus::open(
         &url,
         &AttachOptions {

@@ -356,8 +356,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     } else {
         Presence::Headless
     };
-    let mut executor = Executor::new(limits, settings, presence)
-        .map_err(anyhow::Error::msg)?
+    let mut executor = Executor::new(limits, settings, presence)?
         .with_ipc(server, publisher)
         .with_subject(subject)
         .with_stop_flag(operator_stop.clone());

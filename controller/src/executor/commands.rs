@@ -63,7 +63,7 @@ impl Executor {
                 };
                 match self.start(TrialPlan { spec, subject }, sample) {
                     Ok(()) => OperatorReply::ok("started"),
-                    Err(e) => OperatorReply::refused(&e),
+                    Err(e) => OperatorReply::refused(&e.to_string()),
                 }
             }
             RequestKind::Pause => match &self.protocol {

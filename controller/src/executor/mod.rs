@@ -10,6 +10,7 @@
 //! - operator commands are refused with a reason when they do not fit the current state.
 
 mod commands;
+mod error;
 mod live;
 mod outcome;
 mod shell;
@@ -29,6 +30,7 @@ use crate::{
 use ipc::{CommandServer, LiveState, StatePublisher};
 use safety::{CycleInput, DriveCommand, Limits, SafetyState, Supervisor};
 
+pub use error::{ExecutorError, StartRefused};
 pub use outcome::{EXIT_CODES_HELP, ExitCode, TrialOutcome};
 pub use trial::{TrialPlan, TrialSettings};
 
@@ -107,8 +109,8 @@ impl Executor {
         limits: Limits,
         settings: TrialSettings,
         presence: Presence,
-    ) -> Result<Self, String> {
-        let supervisor = Supervisor::new(limits).map_err(|e| e.to_string())?;
+    ) -> Result<Self, ExecutorError> {
+        let supervisor = Supervisor::new(limits)?;
         let mut live = LiveState {
             simulated: u8::from(settings.simulated),
             timing: settings.timing.kind().code(),
@@ -117,8 +119,7 @@ impl Executor {
         };
         live::limits_into(&mut live, supervisor.limits());
         let wait_for_open = settings.timing.is_lockstep().then_some(LOCKSTEP_OPEN_WAIT);
-        let shell = shell::TrialShell::spawn(settings)
-            .map_err(|e| format!("cannot start the trial shell's thread: {e}"))?;
+        let shell = shell::TrialShell::spawn(settings)?;
         Ok(Self {
             supervisor,
             subject: SubjectSetup {
@@ -266,7 +267,7 @@ impl Executor {
         }
     }
 
-    fn not_started(&mut self, why: String) {
+    fn not_started(&mut self, why: StartRefused) {
         tracing::error!("cannot start the protocol: {why}");
         self.completed
             .push((Default::default(), TrialOutcome::NotStarted(why)));
@@ -277,28 +278,28 @@ impl Executor {
 
     /// Build the protocol and ask the shell for its trial folder; the protocol starts in the
     /// cycle the folder is open ([`Executor::take_opened`]).
-    fn start(&mut self, plan: TrialPlan, sample: &Sample) -> Result<(), String> {
+    fn start(&mut self, plan: TrialPlan, sample: &Sample) -> Result<(), StartRefused> {
         if self.protocol.is_some() || self.opening.is_some() {
-            return Err("a protocol is already running".into());
+            return Err(StartRefused::AlreadyRunning);
         }
         if self.supervisor.is_tripped() {
-            return Err("the supervisor is tripped: acknowledge first".into());
+            return Err(StartRefused::Tripped);
         }
         if self.trial.is_some() {
-            return Err("the last trial is still being recorded: try again in a second".into());
+            return Err(StartRefused::StillRecording);
         }
         if self.presence == Presence::Ui
             && self
                 .ui_alive_cycles_ago()
                 .is_none_or(|n| n > self.supervisor.limits().operator_watchdog_cycles)
         {
-            return Err("no operator present: the UI's presence is not seen".into());
+            return Err(StartRefused::NoOperator);
         }
         let mut subject = self.subject;
         if subject.neutral_angle_a_deg.is_none() {
             subject.neutral_angle_a_deg = sample.angle_a_deg;
         }
-        let protocol = plan.spec.build(&subject).map_err(|e| e.to_string())?;
+        let protocol = plan.spec.build(&subject)?;
         let opening = Opening {
             protocol,
             spec_name: plan.spec_name(),
@@ -306,9 +307,7 @@ impl Executor {
         };
         let limits = *self.supervisor.limits();
         if !self.shell.request(shell::Request::Open { plan, limits }) {
-            return Err(
-                "the trial shell does not answer: the trial folder cannot be opened".into(),
-            );
+            return Err(StartRefused::ShellGone);
         }
         self.opening = Some(opening);
         if self.wait_for_open.is_some() {
@@ -331,14 +330,14 @@ impl Executor {
         let open = match opened {
             Ok(open) => open,
             Err(e) => {
-                let why = format!("the trial folder could not be opened: {e}");
-                self.live.start_blocked = ipc::Text::new(&why);
+                let why = StartRefused::TrialFolder(e.to_string());
+                self.live.start_blocked = ipc::Text::new(&why.to_string());
                 return self.not_started(why);
             }
         };
         if self.supervisor.is_tripped() {
             // Tripped while the folder was opened: nothing runs; the folder says why.
-            let why = "the supervisor tripped while the trial folder was opened".to_string();
+            let why = StartRefused::TrippedWhileOpening;
             drop(open);
             self.shell.request(shell::Request::Close {
                 outcome: TrialOutcome::NotStarted(why.clone()),

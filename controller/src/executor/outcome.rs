@@ -25,7 +25,7 @@ pub enum TrialOutcome {
     /// The loop ended before the protocol did (Ctrl-C, SIGTERM, the controller shutting down).
     Interrupted,
     /// The protocol could not start (its set-up, the trial folder).
-    NotStarted(String),
+    NotStarted(crate::executor::StartRefused),
 }
 
 impl TrialOutcome {

@@ -20,7 +20,7 @@ use super::{
     TrialOutcome,
     trial::{RunningTrial, TrialPlan, TrialSettings},
 };
-use crate::recorder::{Record, RecorderFault, RecorderHealth};
+use crate::recorder::{Record, RecorderFault, RecorderHealth, TrialDirError};
 
 /// Requests waiting for the shell at most (a trial's open, its sync pulse and its close fit many
 /// times over).
@@ -71,7 +71,7 @@ impl OpenTrial {
 }
 
 /// The shell's answer to an [`Request::Open`].
-pub(super) type Opened = Result<OpenTrial, String>;
+pub(super) type Opened = Result<OpenTrial, TrialDirError>;
 
 /// The cycle's handle to the shell thread.
 pub(super) struct TrialShell {
@@ -156,10 +156,7 @@ fn serve(
                     close(t, TrialOutcome::Interrupted);
                 }
                 let reply = RunningTrial::open(&plan, settings, &limits).and_then(|t| {
-                    let records = t
-                        .recorder
-                        .records()
-                        .ok_or_else(|| "the recorder stopped as it started".to_string())?;
+                    let records = t.recorder.records().ok_or(TrialDirError::WriterStopped)?;
                     let reply = OpenTrial {
                         dir: t.recorder.dir().to_path_buf(),
                         records,

@@ -6,7 +6,9 @@ use std::{path::PathBuf, time::SystemTime};
 use protocols::protocol::ProtocolSpec;
 
 use crate::{
-    recorder::{Record, Recorder, RecorderFault, RecorderOptions, TrialMeta, timestamp},
+    recorder::{
+        Record, Recorder, RecorderFault, RecorderOptions, TrialDirError, TrialMeta, timestamp,
+    },
     rt::Timing,
 };
 use safety::Limits;
@@ -75,7 +77,7 @@ impl RunningTrial {
         plan: &TrialPlan,
         settings: &TrialSettings,
         limits: &Limits,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TrialDirError> {
         let now = SystemTime::now();
         let name = format!(
             "{}-{}-{}",
@@ -116,8 +118,7 @@ impl RunningTrial {
                 extra_columns: settings.sim_columns.clone(),
                 ..RecorderOptions::default()
             },
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         Ok(Self { recorder, meta })
     }
 

@@ -69,6 +69,9 @@ pub enum TrialDirError {
     /// Too many extra columns.
     #[error("{0} extra columns requested; at most {MAX_EXTRA}")]
     TooManyColumns(usize),
+    /// The writer thread ended as soon as it started.
+    #[error("the recorder's writer stopped as it started")]
+    WriterStopped,
     /// Creating a file failed.
     #[error("cannot create {path}: {source}")]
     Io {

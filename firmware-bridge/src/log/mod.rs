@@ -58,7 +58,7 @@ pub enum LogParseError {
         /// The frame text.
         text: String,
         /// What is wrong with it.
-        why: String,
+        why: FrameTextError,
     },
     /// The last line has no newline and does not parse: the writer was cut off.
     #[error("line {line}: torn last line (writer interrupted), ignored")]
@@ -71,33 +71,65 @@ pub enum LogParseError {
     Io(String),
 }
 
+/// What is wrong with a frame in candump's compact notation.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameTextError {
+    /// No `#` between id and data.
+    #[error("no '#'")]
+    NoSeparator,
+    /// `##`: a CAN FD frame.
+    #[error("CAN FD frames ('##') are not classic CAN")]
+    CanFd,
+    /// The id is not hexadecimal.
+    #[error("id {0:?} is not hex")]
+    IdNotHex(String),
+    /// The id has neither 3 (standard) nor 8 (extended) digits.
+    #[error("id has {0} hex digits; expected 3 or 8")]
+    IdDigits(usize),
+    /// More than 8 data bytes.
+    #[error("more than 8 data bytes")]
+    TooLong,
+    /// An odd number of hex digits in the data.
+    #[error("odd number of hex digits")]
+    OddDigits,
+    /// A data byte that is not hexadecimal.
+    #[error("{0:?} is not hex")]
+    DataNotHex(String),
+    /// A remote frame's length is not one digit.
+    #[error("remote length {0:?}")]
+    RemoteLength(String),
+    /// The frame itself is invalid (an id out of range, a length over 8).
+    #[error(transparent)]
+    Frame(#[from] crate::frame::FrameError),
+}
+
 fn short(s: &str) -> String {
     s.chars().take(80).collect()
 }
 
 /// Parse candump's compact frame notation (`181#0102`, `12345678#R`, `20000040#00...`).
-pub fn parse_frame(text: &str) -> Result<CanFrame, String> {
-    let (id_txt, data_txt) = text.split_once('#').ok_or("no '#'")?;
+pub fn parse_frame(text: &str) -> Result<CanFrame, FrameTextError> {
+    let (id_txt, data_txt) = text.split_once('#').ok_or(FrameTextError::NoSeparator)?;
     if data_txt.starts_with('#') {
-        return Err("CAN FD frames ('##') are not classic CAN".into());
+        return Err(FrameTextError::CanFd);
     }
+    let not_hex = || FrameTextError::IdNotHex(short(id_txt));
     if id_txt.is_empty() || !id_txt.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(format!("id {id_txt:?} is not hex"));
+        return Err(not_hex());
     }
-    let id_val = u32::from_str_radix(id_txt, 16).map_err(|e| format!("id: {e}"))?;
     let id = match id_txt.len() {
-        3 => std_id(id_val as u16).map_err(|e| e.to_string())?,
-        8 if id_val & ERR_FLAG != 0 => {
-            let data = parse_hex(data_txt)?;
-            let mut details = [0u8; 8];
-            if data.len() > 8 {
-                return Err("more than 8 data bytes".into());
+        3 => std_id(u16::from_str_radix(id_txt, 16).map_err(|_| not_hex())?)?,
+        8 => {
+            let id_val = u32::from_str_radix(id_txt, 16).map_err(|_| not_hex())?;
+            if id_val & ERR_FLAG != 0 {
+                let data = parse_hex(data_txt)?;
+                let mut details = [0u8; 8];
+                details[..data.len()].copy_from_slice(&data);
+                return Ok(CanFrame::error(id_val & EFF_MASK, details)?);
             }
-            details[..data.len()].copy_from_slice(&data);
-            return CanFrame::error(id_val & EFF_MASK, details).map_err(|e| e.to_string());
+            ext_id(id_val)?
         }
-        8 => ext_id(id_val).map_err(|e| e.to_string())?,
-        n => return Err(format!("id has {n} hex digits; expected 3 or 8")),
+        n => return Err(FrameTextError::IdDigits(n)),
     };
     if let Some(rest) = data_txt
         .strip_prefix('R')
@@ -107,23 +139,23 @@ pub fn parse_frame(text: &str) -> Result<CanFrame, String> {
             "" => 0,
             d if d.len() == 1 => d
                 .parse::<usize>()
-                .map_err(|_| format!("remote length {d:?}"))?,
-            d => return Err(format!("remote length {d:?}")),
+                .map_err(|_| FrameTextError::RemoteLength(short(d)))?,
+            d => return Err(FrameTextError::RemoteLength(short(d))),
         };
-        return CanFrame::remote(id, len).map_err(|e| e.to_string());
+        return Ok(CanFrame::remote(id, len)?);
     }
     let data = parse_hex(data_txt)?;
-    CanFrame::data(id, &data).map_err(|e| e.to_string())
+    Ok(CanFrame::data(id, &data)?)
 }
 
-fn parse_hex(s: &str) -> Result<Vec<u8>, String> {
+fn parse_hex(s: &str) -> Result<Vec<u8>, FrameTextError> {
     // candump -l never writes separators, but cansend accepts '.', so tolerate it.
     let digits: Vec<u8> = s.bytes().filter(|&b| b != b'.').collect();
     if !digits.len().is_multiple_of(2) {
-        return Err("odd number of hex digits".into());
+        return Err(FrameTextError::OddDigits);
     }
     if digits.len() > 16 {
-        return Err("more than 8 data bytes".into());
+        return Err(FrameTextError::TooLong);
     }
     digits
         .chunks(2)
@@ -132,7 +164,9 @@ fn parse_hex(s: &str) -> Result<Vec<u8>, String> {
             let lo = (p[1] as char).to_digit(16);
             match (hi, lo) {
                 (Some(h), Some(l)) => Ok((h * 16 + l) as u8),
-                _ => Err(format!("{:?} is not hex", String::from_utf8_lossy(p))),
+                _ => Err(FrameTextError::DataNotHex(
+                    String::from_utf8_lossy(p).into_owned(),
+                )),
             }
         })
         .collect()
