@@ -9,6 +9,7 @@
 
 use std::process::ExitCode;
 
+use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use controller::executor::ExitCode as RunExit;
 
@@ -66,7 +67,9 @@ fn main() -> ExitCode {
         Some(Command::Bench { command }) => done(commands::bench::run(command)),
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Analyze(args)) => done(commands::analyze::run(args)),
-        Some(Command::Ui { instance }) => done(tui::run(&instance)),
+        Some(Command::Ui { instance }) => {
+            done(tui::run(&instance).context("the operator UI's terminal"))
+        }
         Some(Command::Status { instance, trials }) => {
             done(commands::status::run(&instance, &trials))
         }

@@ -53,7 +53,7 @@ impl UiOptions {
 }
 
 /// Run the operator UI for controller `instance` until the operator quits.
-pub fn run(instance: &Instance) -> anyhow::Result<()> {
+pub fn run(instance: &Instance) -> std::io::Result<()> {
     run_with(UiOptions::new(instance))
 }
 
@@ -67,8 +67,9 @@ impl Drop for TerminalGuard {
     }
 }
 
-/// Run the operator UI with `options`.
-pub fn run_with(options: UiOptions) -> anyhow::Result<()> {
+/// Run the operator UI with `options`. Errors are the terminal's (or a thread that cannot be
+/// started).
+pub fn run_with(options: UiOptions) -> std::io::Result<()> {
     let mut terminal = ratatui::try_init()?;
     let _guard = TerminalGuard;
     let mut app = App::new(options.instance.name(), options.trials_dir.clone());

@@ -167,5 +167,5 @@ pub fn run() -> anyhow::Result<()> {
         status.map_or("not reaped".to_string(), |s| s.to_string()),
         controller.log.display()
     );
-    ui
+    ui.context("the operator UI's terminal")
 }
