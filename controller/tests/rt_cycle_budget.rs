@@ -116,6 +116,12 @@ const FORBIDDEN: &[libc::c_long] = &[
     libc::SYS_fork,
     libc::SYS_vfork,
     libc::SYS_execve,
+    libc::SYS_execveat,
+    libc::SYS_syncfs,
+    libc::SYS_sync_file_range,
+    libc::SYS_fallocate,
+    libc::SYS_readlink,
+    libc::SYS_readlinkat,
 ];
 #[cfg(target_arch = "x86_64")]
 const AUDIT_ARCH: u32 = 0xC000_003E; // AUDIT_ARCH_X86_64
@@ -418,6 +424,10 @@ fn a_cycle_allocates_nothing_and_makes_no_file_system_call() {
     );
     let _ = std::fs::remove_dir_all(&out);
     assert!(quiet.len() > 400, "too few cycles watched: {}", quiet.len());
+    assert!(
+        watched.per_cycle.len() < watched.per_cycle.capacity(),
+        "the record of cycles filled up: some were not watched"
+    );
     assert!(
         allocating.is_empty(),
         "cycles that allocated (cycle, allocations): {allocating:?}"

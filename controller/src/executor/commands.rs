@@ -62,7 +62,8 @@ impl Executor {
                     cmd.text.trim().to_string()
                 };
                 match self.start(TrialPlan { spec, subject }, sample) {
-                    Ok(()) => OperatorReply::ok("started"),
+                    Ok(()) if self.protocol.is_some() => OperatorReply::ok("started"),
+                    Ok(()) => OperatorReply::ok("starting: the trial folder is being opened"),
                     Err(e) => OperatorReply::refused(&e.to_string()),
                 }
             }
@@ -88,6 +89,16 @@ impl Executor {
                 Ok(()) => OperatorReply::ok("acknowledged: armed"),
                 Err(e) => OperatorReply::refused(&e.to_string()),
             },
+            RequestKind::SetLimits
+            | RequestKind::MarkNeutral
+            | RequestKind::RomBegin
+            | RequestKind::RomEnd
+                if self.opening.is_some() =>
+            {
+                OperatorReply::refused(
+                    "a protocol is starting (its trial folder is being opened): try again in a moment",
+                )
+            }
             RequestKind::SetLimits => {
                 // The keys given over the current limits: the others (and the ROM) stay.
                 let limits = match self.supervisor.limits().with_toml(cmd.body) {

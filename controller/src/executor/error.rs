@@ -36,6 +36,12 @@ pub enum StartRefused {
     /// The trial shell's queue is full or it has ended.
     #[error("the trial shell does not answer: the trial folder cannot be opened")]
     ShellGone,
+    /// Lock-step: the trial shell did not open the folder in time.
+    #[error("the trial folder was not opened within {0:?} (is the disk hanging?)")]
+    ShellTimeout(std::time::Duration),
+    /// The operator stopped while the folder was opened.
+    #[error("stopped while the trial folder was opened")]
+    StoppedWhileOpening,
     /// The trial folder could not be created (the recorder's words).
     #[error("the trial folder could not be opened: {0}")]
     TrialFolder(String),

@@ -67,6 +67,10 @@ pub struct Executor {
     /// Lock-step: the cycle waits for its trial folder (time is virtual), so that a run is the
     /// same cycle for cycle whatever the disk's speed.
     wait_for_open: Option<std::time::Duration>,
+    /// The last open's id.
+    open_id: u64,
+    /// A close the shell's full queue did not take yet (asked again each cycle).
+    pending_close: Option<TrialOutcome>,
     /// Protocols queued to start once the machine is ready (headless runs).
     plan: Vec<TrialPlan>,
     operator_stop: bool,
@@ -98,9 +102,13 @@ pub struct Executor {
 
 /// A protocol whose trial folder is being opened.
 struct Opening {
+    /// The open's id, as the shell's answer names it.
+    id: u64,
     protocol: Box<dyn Protocol>,
     spec_name: &'static str,
     subject: String,
+    /// A stop or trip came meanwhile: the protocol does not start.
+    cancelled: Option<StartRefused>,
 }
 
 impl Executor {
@@ -135,6 +143,8 @@ impl Executor {
             opening: None,
             shell,
             wait_for_open,
+            open_id: 0,
+            pending_close: None,
             plan: Vec::new(),
             operator_stop: false,
             paused: false,
@@ -262,22 +272,30 @@ impl Executor {
             }
             return;
         };
-        if let Err(e) = self.start(plan, sample) {
-            self.not_started(e);
+        match self.start(plan, sample) {
+            // Lock-step reports an open that failed in `start` itself.
+            Err(_) if self.finished => {}
+            Err(e) => self.not_started(e, false),
+            Ok(()) => {}
         }
     }
 
-    fn not_started(&mut self, why: StartRefused) {
+    /// A protocol that could not start: reported (and, headless, the run ends). `in_folder`: the
+    /// shell closes an opened folder with this outcome and reports it itself.
+    fn not_started(&mut self, why: StartRefused, in_folder: bool) {
         tracing::error!("cannot start the protocol: {why}");
-        self.completed
-            .push((Default::default(), TrialOutcome::NotStarted(why)));
+        self.live.start_blocked = ipc::Text::new(&why.to_string());
+        if !in_folder {
+            self.completed
+                .push((Default::default(), TrialOutcome::NotStarted(why)));
+        }
         if self.exit_when_done {
             self.finished = true;
         }
     }
 
     /// Build the protocol and ask the shell for its trial folder; the protocol starts in the
-    /// cycle the folder is open ([`Executor::take_opened`]).
+    /// cycle the folder is open ([`Executor::take_opened`]; in lock-step, in this cycle).
     fn start(&mut self, plan: TrialPlan, sample: &Sample) -> Result<(), StartRefused> {
         if self.protocol.is_some() || self.opening.is_some() {
             return Err(StartRefused::AlreadyRunning);
@@ -285,7 +303,7 @@ impl Executor {
         if self.supervisor.is_tripped() {
             return Err(StartRefused::Tripped);
         }
-        if self.trial.is_some() {
+        if self.trial.is_some() || self.pending_close.is_some() {
             return Err(StartRefused::StillRecording);
         }
         if self.presence == Presence::Ui
@@ -300,58 +318,70 @@ impl Executor {
             subject.neutral_angle_a_deg = sample.angle_a_deg;
         }
         let protocol = plan.spec.build(&subject)?;
+        self.open_id += 1;
         let opening = Opening {
+            id: self.open_id,
             protocol,
             spec_name: plan.spec_name(),
             subject: plan.subject.clone(),
+            cancelled: None,
         };
         let limits = *self.supervisor.limits();
-        if !self.shell.request(shell::Request::Open { plan, limits }) {
+        let request = shell::Request::Open {
+            id: opening.id,
+            plan,
+            limits,
+        };
+        if !self.shell.request(request) {
             return Err(StartRefused::ShellGone);
         }
         self.opening = Some(opening);
         if self.wait_for_open.is_some() {
-            self.take_opened(sample);
+            return match self.take_opened(sample) {
+                Some(Err((why, in_folder))) if !in_folder => Err(why),
+                Some(Err((why, _))) => {
+                    self.not_started(why.clone(), true);
+                    Err(why)
+                }
+                _ => Ok(()),
+            };
         }
         Ok(())
     }
 
-    /// The shell's answer to the last open: the protocol starts now, or is not started.
-    fn take_opened(&mut self, sample: &Sample) {
-        if self.opening.is_none() {
-            return;
-        }
-        let Some(opened) = self.shell.poll_opened(self.wait_for_open) else {
-            return;
-        };
-        let Some(opening) = self.opening.take() else {
-            return;
-        };
-        let open = match opened {
-            Ok(open) => open,
-            Err(e) => {
-                let why = StartRefused::TrialFolder(e.to_string());
-                self.live.start_blocked = ipc::Text::new(&why.to_string());
-                return self.not_started(why);
+    /// The shell's answer to the pending open: `Some(Ok)` the protocol starts now, `Some(Err)`
+    /// it does not (with whether the shell reports the folder's outcome itself), `None` no
+    /// answer yet or nothing pending.
+    fn take_opened(&mut self, sample: &Sample) -> Option<Result<(), (StartRefused, bool)>> {
+        let id = self.opening.as_ref()?.id;
+        let open = match self.shell.poll_opened(id, self.wait_for_open) {
+            shell::OpenState::Waiting => return None,
+            shell::OpenState::Failed(why) => {
+                self.opening = None;
+                return Some(Err((why, false)));
             }
+            shell::OpenState::Open(open) => open,
         };
-        if self.supervisor.is_tripped() {
-            // Tripped while the folder was opened: nothing runs; the folder says why.
-            let why = StartRefused::TrippedWhileOpening;
+        let opening = self.opening.take()?;
+        let cancelled = opening.cancelled.or_else(|| {
+            self.supervisor
+                .is_tripped()
+                .then_some(StartRefused::TrippedWhileOpening)
+        });
+        if let Some(why) = cancelled {
+            // Stopped or tripped while the folder was opened: nothing runs; the folder says
+            // why.
             drop(open);
-            self.shell.request(shell::Request::Close {
-                outcome: TrialOutcome::NotStarted(why.clone()),
-            });
-            return self.not_started(why);
+            self.close_trial(TrialOutcome::NotStarted(why.clone()));
+            return Some(Err((why, true)));
         }
-        let dir = open.dir.clone();
-        self.trial = Some(open);
         tracing::info!(
             "protocol {} started for subject {}, trial folder {}",
             opening.spec_name,
             opening.subject,
-            dir.display()
+            open.dir.display()
         );
+        self.trial = Some(open);
         self.live.protocol = ipc::Text::new(opening.spec_name);
         self.live.start_blocked = ipc::Text::default();
         self.protocol = Some(opening.protocol);
@@ -366,6 +396,24 @@ impl Executor {
             t_s,
             text: "start".into(),
         }));
+        Some(Ok(()))
+    }
+
+    /// A stop or a trip while a trial folder is being opened: the protocol will not start.
+    fn cancel_opening(&mut self, why: StartRefused) {
+        if let Some(o) = &mut self.opening {
+            o.cancelled.get_or_insert(why);
+        }
+    }
+
+    /// Ask the shell to close the open trial with `outcome`; kept and asked again each cycle
+    /// while its queue is full.
+    fn close_trial(&mut self, outcome: TrialOutcome) {
+        if let Err(shell::Request::Close { outcome }) =
+            self.shell.try_request(shell::Request::Close { outcome })
+        {
+            self.pending_close = Some(outcome);
+        }
     }
 
     /// End the protocol now; the trial shell closes its files, so the cycle that ends it (e.g.
@@ -375,8 +423,8 @@ impl Executor {
         self.operator_stop = false;
         self.paused = false;
         // Dropped first: the writer ends once the cycle's handle to its queue is gone.
-        if self.trial.take().is_some() && !self.shell.request(shell::Request::Close { outcome }) {
-            tracing::error!("the trial shell does not answer: the trial is closed at exit");
+        if self.trial.take().is_some() {
+            self.close_trial(outcome);
         }
     }
 
@@ -390,6 +438,14 @@ impl Executor {
             };
             self.finish_trial(outcome);
         }
+        if let Some(outcome) = self.pending_close.take()
+            && !self
+                .shell
+                .request_waiting(shell::Request::Close { outcome })
+        {
+            tracing::error!("the trial shell has ended: the last trial's outcome is not written");
+        }
+        // A folder still being opened is closed by the shell as it ends (interrupted).
         self.opening = None;
         let closed = self.shell.shut_down();
         self.completed.extend(closed);
@@ -416,7 +472,9 @@ impl CycleHandler for Executor {
     fn on_cycle(&mut self, sample: &Sample, info: &CycleInfo) -> Decision {
         self.cycle = info.cycle;
         self.poll_commands(sample);
-        self.take_opened(sample);
+        if let Some(outcome) = self.pending_close.take() {
+            self.close_trial(outcome);
+        }
         if let Some(f) = &self.stop_flag
             && f.swap(false, std::sync::atomic::Ordering::Relaxed)
         {
@@ -428,6 +486,9 @@ impl CycleHandler for Executor {
                 .get_or_insert(info.cycle + TRIP_EXIT_CYCLES);
         }
         if info.connection == Connection::Ready {
+            if let Some(Err((why, in_folder))) = self.take_opened(sample) {
+                self.not_started(why, in_folder);
+            }
             self.start_next_planned(sample);
         }
         if let Some(rom) = &mut self.rom {
@@ -440,6 +501,9 @@ impl CycleHandler for Executor {
             Setpoint::default()
         };
         let protocol_running = self.protocol_running();
+        if self.operator_stop {
+            self.cancel_opening(StartRefused::StoppedWhileOpening);
+        }
         let out = self.supervisor.cycle(&CycleInput {
             sample,
             proposed: &proposed,
@@ -451,6 +515,9 @@ impl CycleHandler for Executor {
             bus_fault: info.bus_fault,
             protocol_running,
         });
+        if out.new_trip.is_some() {
+            self.cancel_opening(StartRefused::TrippedWhileOpening);
+        }
         self.warning = out.warning;
         // Before the nodes are operational nothing is followed, whatever was proposed.
         let commands = if ready {
@@ -498,8 +565,11 @@ impl CycleHandler for Executor {
                     .duration_since(std::time::UNIX_EPOCH)
                     .map(|d| d.as_secs_f64())
                     .unwrap_or(0.0);
-                if self.trial.is_some() {
-                    self.shell.request(shell::Request::SyncPulse { wall_s });
+                if self.trial.is_some() && !self.shell.request(shell::Request::SyncPulse { wall_s })
+                {
+                    tracing::warn!(
+                        "the trial shell's queue is full: trial.json lacks the sync pulse time"
+                    );
                 }
                 self.record(Record::Event(Event::SyncPulse {
                     cycle: sample.cycle,

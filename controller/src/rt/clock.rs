@@ -52,8 +52,9 @@ impl MonotonicClock {
                 )
             };
             // clock_nanosleep returns the error number itself; EINTR: sleep on to the same
-            // deadline.
+            // deadline. Nothing else can fail with a valid clock and timespec.
             if rc != libc::EINTR {
+                debug_assert_eq!(rc, 0, "clock_nanosleep failed");
                 return;
             }
         }
