@@ -580,3 +580,297 @@ mod tests {
         }
     }
 }
+
+impl fmt::Display for Axis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Axis::A => "A",
+            Axis::B => "B",
+        })
+    }
+}
+
+/// What the operator calls a watched field.
+fn field_words(field: Field) -> &'static str {
+    match field {
+        Field::TorqueA => "gauge torque A",
+        Field::TorqueB => "gauge torque B",
+        Field::AngleA => "angle sensor A",
+        Field::AngleB => "angle sensor B",
+        Field::AngleS => "angle sensor S",
+        Field::Estop => "the e-stop input",
+        Field::DriveAStatus => "drive A's status",
+        Field::DriveBStatus => "drive B's status",
+    }
+}
+
+/// A trip cause in the operator's words, short enough for one line of the UI (`events.jsonl`
+/// keeps the cause's JSON form with every value).
+impl fmt::Display for TripCause {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            TripCause::StartInterlock => {
+                f.write_str("start interlock: acknowledge once the machine is ready")
+            }
+            TripCause::TorqueOverLimit {
+                axis,
+                torque_nm,
+                limit_nm,
+            } => write!(
+                f,
+                "torque {axis} {torque_nm:.1} N m over the limit {limit_nm:.0} N m"
+            ),
+            TripCause::VelocityOverLimit {
+                axis,
+                source,
+                velocity_deg_s,
+                limit_deg_s,
+            } => {
+                let by = match source {
+                    VelocitySource::AngleSensor => "angle sensor",
+                    VelocitySource::Drive => "drive",
+                };
+                write!(
+                    f,
+                    "velocity {axis} {velocity_deg_s:.1} deg/s ({by}) over {limit_deg_s:.1} deg/s"
+                )
+            }
+            TripCause::AngleOutOfRange {
+                axis,
+                angle_deg,
+                min_deg,
+                max_deg,
+            } => write!(
+                f,
+                "angle {axis} {angle_deg:.1} deg outside the machine's {min_deg:.0} .. {max_deg:.0} deg"
+            ),
+            TripCause::RomExceeded {
+                angle_deg,
+                min_deg,
+                max_deg,
+            } => write!(
+                f,
+                "angle A {angle_deg:.1} deg outside ROM+margin {min_deg:.1} .. {max_deg:.1} deg"
+            ),
+            TripCause::Stale { field, cycles } => {
+                write!(f, "{} missing for {cycles} cycles", field_words(field))
+            }
+            TripCause::HeartbeatLost { axis, cycles } => {
+                write!(f, "drive {axis} silent (no heartbeat for {cycles} cycles)")
+            }
+            TripCause::SensorHeartbeatLost { cycles } => {
+                write!(f, "sensor node silent (no heartbeat for {cycles} cycles)")
+            }
+            TripCause::Emcy { axis, code } => write!(f, "drive {axis} reported error {code:04X}h"),
+            TripCause::DriveFault { axis } => write!(f, "drive {axis} in fault"),
+            TripCause::TorqueDisagreement {
+                axis,
+                gauge_nm,
+                drive_nm,
+                cycles,
+            } => write!(
+                f,
+                "torque {axis}: gauge {gauge_nm:.1} vs drive {drive_nm:.1} N m ({cycles} cycles)"
+            ),
+            TripCause::AngleDisagreement {
+                sensor_deg,
+                drive_deg,
+                cycles,
+            } => write!(
+                f,
+                "angle A: sensor {sensor_deg:.1} vs drive {drive_deg:.1} deg ({cycles} cycles)"
+            ),
+            TripCause::LoopOverrun { missed_cycles } => {
+                write!(
+                    f,
+                    "the control loop fell behind ({missed_cycles} cycles missed)"
+                )
+            }
+            TripCause::OperatorStop => f.write_str("operator stop"),
+            TripCause::EstopPressed => f.write_str("e-stop pressed"),
+            TripCause::ForeignMaster { cob_id } => write!(
+                f,
+                "another master on the bus (frame on our COB-ID {cob_id:03X}h)"
+            ),
+            TripCause::OperatorAbsent { cycles_ago } => match cycles_ago {
+                Some(n) => write!(f, "no operator: the UI was last seen {n} cycles ago"),
+                None => f.write_str("no operator: the UI was never seen"),
+            },
+            TripCause::RecorderFull => {
+                f.write_str("the recorder fell behind: a sample would have been lost")
+            }
+            TripCause::PdoDuplicate { cob_id, cycles } => write!(
+                f,
+                "second sender on the bus (PDO {cob_id:03X}h copied, {cycles} cycles)"
+            ),
+            TripCause::TorqueStep {
+                axis,
+                from_nm,
+                to_nm,
+                max_nm,
+            } => write!(
+                f,
+                "torque {axis} jumped {from_nm:.1} -> {to_nm:.1} N m in a cycle (max {max_nm:.0})"
+            ),
+            TripCause::BusFault { fault } => f.write_str(match fault {
+                BusFault::BusOff => "CAN bus off",
+                BusFault::ErrorPassive => "CAN bus error-passive",
+                BusFault::TxQueueFull => "CAN transmit queue full",
+                BusFault::PeerGone => "the virtual bus's other end is gone",
+                BusFault::Io => "the CAN interface failed (down?)",
+            }),
+            TripCause::RecorderFault { fault } => f.write_str(match fault {
+                RecorderFault::DiskFull => "the disk is full: recording stopped",
+                RecorderFault::WriteFailed => "the trial could not be written: recording stopped",
+            }),
+            TripCause::DriveNotOperational { axis, state } => {
+                let state = match state {
+                    NodeState::BootUp => "rebooted",
+                    NodeState::PreOperational => "pre-operational",
+                    NodeState::Operational => "operational",
+                    NodeState::Stopped => "stopped",
+                };
+                write!(f, "drive {axis} left operation (NMT {state})")
+            }
+            TripCause::DriveStateMismatch {
+                axis,
+                status,
+                cycles,
+            } => {
+                let status = match status {
+                    DriveStatus::Disabled => "disabled",
+                    DriveStatus::Enabled => "enabled",
+                    DriveStatus::QuickStop => "quick stop",
+                    DriveStatus::Fault => "fault",
+                };
+                write!(
+                    f,
+                    "drive {axis} {status} against the command ({cycles} cycles)"
+                )
+            }
+            TripCause::InvalidSetpoint { axis, fault } => f.write_str(match (axis, fault) {
+                (Axis::A, SetpointFault::NotFinite) => "protocol setpoint A not a number",
+                (Axis::B, SetpointFault::NotFinite) => "protocol setpoint B not a number",
+                (Axis::A, SetpointFault::NoPositionReference) => {
+                    "setpoint A has no position reference (angle unknown)"
+                }
+                (Axis::B, SetpointFault::NoPositionReference) => {
+                    "setpoint B has no position reference (angle unknown)"
+                }
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod words_tests {
+    use super::*;
+
+    /// Every cause reads as words on one line of an 80-column screen, no JSON.
+    #[test]
+    fn every_cause_reads_as_one_short_line_of_words() {
+        let causes = [
+            TripCause::StartInterlock,
+            TripCause::TorqueOverLimit {
+                axis: Axis::A,
+                torque_nm: -81.26,
+                limit_nm: 80.0,
+            },
+            TripCause::VelocityOverLimit {
+                axis: Axis::A,
+                source: VelocitySource::AngleSensor,
+                velocity_deg_s: 123.456,
+                limit_deg_s: 25.0,
+            },
+            TripCause::AngleOutOfRange {
+                axis: Axis::B,
+                angle_deg: 190.0,
+                min_deg: -5.0,
+                max_deg: 180.0,
+            },
+            TripCause::RomExceeded {
+                angle_deg: -47.54,
+                min_deg: -45.32,
+                max_deg: 12.25,
+            },
+            TripCause::Stale {
+                field: Field::DriveAStatus,
+                cycles: 3,
+            },
+            TripCause::HeartbeatLost {
+                axis: Axis::B,
+                cycles: 12,
+            },
+            TripCause::SensorHeartbeatLost { cycles: 12 },
+            TripCause::Emcy {
+                axis: Axis::A,
+                code: 0x8130,
+            },
+            TripCause::DriveFault { axis: Axis::A },
+            TripCause::TorqueDisagreement {
+                axis: Axis::A,
+                gauge_nm: 40.04,
+                drive_nm: -12.5,
+                cycles: 10,
+            },
+            TripCause::AngleDisagreement {
+                sensor_deg: -40.0,
+                drive_deg: -20.0,
+                cycles: 10,
+            },
+            TripCause::LoopOverrun { missed_cycles: 4 },
+            TripCause::OperatorStop,
+            TripCause::EstopPressed,
+            TripCause::ForeignMaster { cob_id: 0x201 },
+            TripCause::OperatorAbsent { cycles_ago: None },
+            TripCause::OperatorAbsent {
+                cycles_ago: Some(151),
+            },
+            TripCause::RecorderFull,
+            TripCause::PdoDuplicate {
+                cob_id: 0x183,
+                cycles: 3,
+            },
+            TripCause::TorqueStep {
+                axis: Axis::A,
+                from_nm: 1.0,
+                to_nm: -77.77,
+                max_nm: 20.0,
+            },
+            TripCause::BusFault {
+                fault: BusFault::BusOff,
+            },
+            TripCause::RecorderFault {
+                fault: RecorderFault::DiskFull,
+            },
+            TripCause::DriveNotOperational {
+                axis: Axis::A,
+                state: NodeState::Stopped,
+            },
+            TripCause::DriveStateMismatch {
+                axis: Axis::A,
+                status: DriveStatus::Enabled,
+                cycles: 5,
+            },
+            TripCause::InvalidSetpoint {
+                axis: Axis::B,
+                fault: SetpointFault::NoPositionReference,
+            },
+        ];
+        for c in causes {
+            let text = c.to_string();
+            // The UI's log line "TRIPPED at cycle 12345: " and the cause fit in 80 columns.
+            assert!(text.len() <= 80 - 24, "{} chars: {text}", text.len());
+            assert!(!text.contains(['{', '"', '_']), "{text}");
+        }
+        assert_eq!(
+            TripCause::RomExceeded {
+                angle_deg: -47.54,
+                min_deg: -45.32,
+                max_deg: 12.25
+            }
+            .to_string(),
+            "angle A -47.5 deg outside ROM+margin -45.3 .. 12.2 deg"
+        );
+    }
+}

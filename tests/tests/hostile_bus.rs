@@ -466,7 +466,12 @@ fn a_full_disk_stops_the_motion() {
     assert_eq!(r.code, Some(4), "{}", r.stderr);
     assert_eq!(r.trials.len(), 1, "{}", r.stderr);
     assert_eq!(r.trials[0].1, "recorder fault: the disk is full");
-    assert!(r.stderr.contains("recorder_fault"), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("TRIP: the disk is full: recording stopped"),
+        "{}",
+        r.stderr
+    );
     let frames = log_frames(&rig.out.join("plant.log"));
     drop(disk);
     let _ = rig.stop_plant();

@@ -346,7 +346,10 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let killed_at = op.latest.cycle;
     let tripped = op.wait_for("the watchdog's trip", |s| s.safety == 2);
     assert!(
-        tripped.trip_cause.as_str().contains("operator_absent"),
+        tripped
+            .trip_cause
+            .as_str()
+            .starts_with("no operator: the UI was last seen"),
         "{}",
         tripped.trip_cause.as_str()
     );

@@ -242,7 +242,7 @@ fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
     // Space: the trip banner with the operator's stop as the cause.
     s.tmux.keys(&["Space"]);
     let banner = s.wait_text("[!] TRIPPED");
-    assert!(banner.contains("operator_stop"), "{banner}");
+    assert!(banner.contains("operator stop"), "{banner}");
     assert!(!banner.contains("RUNNING"), "{banner}");
 
     // Acknowledge: armed again, the banner gone.

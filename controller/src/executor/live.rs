@@ -82,9 +82,9 @@ pub(super) fn update(
         SafetyState::Warning => 1,
         SafetyState::Tripped { .. } => 2,
     };
+    // In the operator's words (events.jsonl keeps the JSON form); the UI shows the cycle.
     if let Some(t) = out.new_trip {
-        let cause = super::describe_cause(&t.cause);
-        live.trip_cause = Text::new(&format!("{cause} (cycle {})", t.cycle));
+        live.trip_cause = Text::new(&t.cause.to_string());
     }
     if live.safety != 2 {
         live.trip_cause = Text::default();
@@ -92,7 +92,7 @@ pub(super) fn update(
         && let SafetyState::Tripped { primary, .. } = out.state
     {
         // Tripped before any trip event of this run was seen (the start interlock).
-        live.trip_cause = Text::new(&super::describe_cause(&primary));
+        live.trip_cause = Text::new(&primary.to_string());
     }
     match protocol {
         Some(p) => {

@@ -584,20 +584,19 @@ impl CycleHandler for Executor {
                 let (cycle, t_s, cause) =
                     (trip.cycle, trip.sample.t_s, describe_cause(&trip.cause));
                 if self.trial.is_some() {
-                    tracing::warn!(cycle, "further cause: {cause}");
+                    tracing::warn!(cycle, "further cause: {}", trip.cause);
                 } else {
-                    tracing::debug!(cycle, "further cause: {cause}");
+                    tracing::debug!(cycle, "further cause: {}", trip.cause);
                 }
                 self.record(Record::Event(Event::Cause { cycle, t_s, cause }));
             }
         }
         if let Some(trip) = out.new_trip {
-            let cause = describe_cause(&trip.cause);
-            tracing::warn!(cycle = trip.cycle, "TRIP: {cause}");
+            tracing::warn!(cycle = trip.cycle, "TRIP: {}", trip.cause);
             self.record(Record::Event(Event::Trip {
                 cycle: trip.cycle,
                 t_s: trip.sample.t_s,
-                cause: cause.clone(),
+                cause: describe_cause(&trip.cause),
             }));
             self.paused = false;
             if self.protocol.take().is_some() {
