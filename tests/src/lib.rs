@@ -143,6 +143,9 @@ pub fn start_plant(root: &IpcRoot, bus: &str, args: &[&str]) -> Result<KillOnDro
     Ok(sim)
 }
 
+/// Lines of a failing run's `bus.log` appended to its [`RunResult::stderr`].
+const BUS_LOG_TAIL_LINES: usize = 60;
+
 /// A simulated plant (`tbm-sim`, lock-step) on a private virtual bus, and runs of `tbm` on it.
 pub struct Rig {
     // Dropped first: the plant is killed before its folder goes.
@@ -238,7 +241,22 @@ impl Rig {
             .filter_map(|l| l.strip_prefix("tbm: trial "))
             .filter_map(|l| l.split_once(" — "))
             .map(|(d, o)| (PathBuf::from(d), o.to_string()))
-            .collect();
+            .collect::<Vec<(PathBuf, String)>>();
+        let mut stderr = stderr;
+        if !output.status.success() {
+            // What a failing run's bus did last (wall-clock stamped): where a test fails on a
+            // loaded machine, this says whether a node was late or silent.
+            if let Some((dir, _)) = trials.last() {
+                let log = std::fs::read_to_string(dir.join("bus.log")).unwrap_or_default();
+                let lines: Vec<&str> = log.lines().collect();
+                let tail = &lines[lines.len().saturating_sub(BUS_LOG_TAIL_LINES)..];
+                stderr.push_str(&format!(
+                    "--- the trial's bus.log, last {} lines ---\n{}\n",
+                    tail.len(),
+                    tail.join("\n")
+                ));
+            }
+        }
         Ok(RunResult {
             success: output.status.success(),
             code: output.status.code(),

@@ -315,11 +315,22 @@ impl Control {
     /// Why the cycle is not complete (for the log when a collect window closes early).
     pub fn pending(&self) -> String {
         let others: Vec<_> = self.others.iter().map(|(_, l)| l.sdo_in_flight()).collect();
+        let arrived = self.assembler.arrived();
+        let missing: Vec<String> = self
+            .assembler
+            .signals()
+            .expected_tpdos
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| arrived & (1u64 << (*i).min(63)) == 0)
+            .map(|(_, cob)| format!("{cob:#05X}"))
+            .collect();
         format!(
-            "connection {:?}, awaiting PDOs {}, sample complete {}, SDO in flight [{}, {}] {others:?}",
+            "connection {:?}, awaiting PDOs {}, sample complete {} (missing TPDOs [{}]), SDO in flight [{}, {}] {others:?}",
             self.connection,
             self.awaiting_pdos,
             self.assembler.complete(),
+            missing.join(", "),
             self.drives[0].sdo_in_flight(),
             self.drives[1].sdo_in_flight()
         )

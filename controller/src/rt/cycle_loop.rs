@@ -298,7 +298,8 @@ impl CycleLoop {
             // Lock-step: a node that stopped answering is not waited for in full every cycle
             // (the supervisor has tripped on its first missing cycle already), but the nodes
             // that still answer are: a slow plant never turns into a stale trip.
-            let window_end = Instant::now()
+            let cycle_wall_start = Instant::now();
+            let window_end = cycle_wall_start
                 + match self.timing {
                     Timing::RealTime { collect } => collect,
                     Timing::LockStep { guard, .. } => guard,
@@ -310,10 +311,14 @@ impl CycleLoop {
             };
             let mut settled_at: Option<Instant> = None;
             let mut last_pdo: Option<Instant> = None;
+            // Once the window has closed, what is already queued is still taken: a thread that
+            // was descheduled past the window's end must not close a cycle whose answers are
+            // waiting in its own queue.
+            let mut window_closed = false;
             while !control.cycle_complete() {
                 let now_wall = Instant::now();
                 if now_wall >= window_end {
-                    break;
+                    window_closed = true;
                 }
                 if settled_at.is_none() && control.cycle_settled() {
                     settled_at = Some(now_wall);
@@ -324,7 +329,11 @@ impl CycleLoop {
                 };
                 // Past the short wait, what is already queued is still taken (the late node's
                 // frame may be right behind the others'), but nothing more is waited for.
-                let left = end.saturating_duration_since(now_wall);
+                let left = if window_closed {
+                    Duration::ZERO
+                } else {
+                    end.saturating_duration_since(now_wall)
+                };
                 let failures_before = watch.failures();
                 let event = recv_watched(bus, left, &mut watch);
                 if watch.failures() != failures_before {
@@ -346,7 +355,18 @@ impl CycleLoop {
             }
             let complete = control.cycle_complete();
             if !complete {
-                tracing::debug!(cycle, "collect window closed: {}", control.pending());
+                if lockstep && window_closed {
+                    // The full guard passed without the answers (a plant that stalled, or lost
+                    // frames): rare enough to say at once, with what was missing.
+                    tracing::warn!(
+                        cycle,
+                        "lock-step: no complete answer within the {:?} guard: {}",
+                        window_end.saturating_duration_since(cycle_wall_start),
+                        control.pending()
+                    );
+                } else {
+                    tracing::debug!(cycle, "collect window closed: {}", control.pending());
+                }
             }
             if !complete && control.connection() == Connection::Ready {
                 report.incomplete_cycles += 1;
