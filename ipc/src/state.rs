@@ -45,6 +45,8 @@ pub struct LiveState {
     pub warning_fraction: f64,
     /// Highest commanded velocity of A, deg/s.
     pub max_velocity_a_deg_s: f64,
+    /// Highest commanded velocity of B, deg/s.
+    pub max_velocity_b_deg_s: f64,
     /// Machine range of A: lowest angle, deg.
     pub angle_min_a_deg: f64,
     /// Machine range of A: highest angle, deg.
@@ -112,6 +114,7 @@ impl Default for LiveState {
             warning_torque_a_nm: f64::NAN,
             warning_fraction: f64::NAN,
             max_velocity_a_deg_s: f64::NAN,
+            max_velocity_b_deg_s: f64::NAN,
             angle_min_a_deg: f64::NAN,
             angle_max_a_deg: f64::NAN,
             elapsed_s: 0.0,

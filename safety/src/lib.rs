@@ -36,6 +36,7 @@
 #![cfg_attr(test, deny(unsafe_code))]
 
 mod cause;
+mod demand;
 mod filter;
 mod ladder;
 mod limits;
@@ -47,6 +48,7 @@ mod tests;
 pub use cause::{
     Axis, BusFault, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip, TripCause,
 };
+pub use demand::{BeyondLimits, DemandBounds, DemandKind, check_demands};
 pub use filter::DriveCommand;
 pub use ladder::{CONFIRM_CYCLES, LadderActions, RESET_REPEAT_CYCLES, Rung, StopLadder};
 pub use limits::{Limits, LimitsError, ROM_MARGIN_DEG_DEFAULT, RomBounds, TORQUE_A_HARD_MAX_NM};

@@ -152,6 +152,35 @@ fn length_setup_moves_b_to_the_subjects_length() {
     );
 }
 
+/// A protocol that asks for more than the limits allow is refused at the start, not run clamped
+/// (the filter would hold a 25 deg/s cycle to the 20 deg/s limit and record another velocity
+/// than the file says): the refusal names the key, the value and the limit.
+#[test]
+fn a_velocity_beyond_the_limits_is_refused_before_the_start() {
+    let rig = Rig::start("beyond", &[]).unwrap();
+    let file = write_file(
+        &rig.out,
+        "fast.toml",
+        "protocol = \"cyclic_flexion\"\nvelocity_deg_s = 25.0\nrepetitions = 1\n",
+    );
+    let r = rig
+        .run_tbm(&[&file, "--subject", "s01", "--rom-flexion-deg", "-25"])
+        .unwrap();
+    assert!(!r.success, "{}", r.stderr);
+    assert!(
+        r.stderr.contains(
+            "`cyclic_flexion.velocity_deg_s` = 25: beyond the max velocity A of 20 deg/s"
+        ),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.trials.iter().all(|t| t.1 != "completed"),
+        "{:?}",
+        r.trials
+    );
+}
+
 #[test]
 fn static_hold_completes() {
     let rig = Rig::start("hold", &[]).unwrap();

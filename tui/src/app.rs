@@ -18,6 +18,7 @@ use super::history::{History, phase};
 use super::limits::LimitsForm;
 use super::trials::TrialEntry;
 use ipc::{LiveState, RequestKind};
+use safety::DemandBounds;
 
 /// Without a live state for this long the values are shown as stale and a banner says so, s
 /// (the controller publishes every 20 ms cycle).
@@ -450,6 +451,20 @@ impl App {
     /// One live state from the controller, received at `now_s`.
     pub fn handle_state(&mut self, s: &LiveState, now_s: f64) {
         self.tick(now_s);
+        let bounds = DemandBounds {
+            max_velocity_a_deg_s: s.max_velocity_a_deg_s,
+            max_velocity_b_deg_s: s.max_velocity_b_deg_s,
+            torque_limit_a_nm: s.limit_torque_a_nm,
+        };
+        // Published limits only (NaN before the controller's first state with them).
+        let known = [
+            bounds.max_velocity_a_deg_s,
+            bounds.max_velocity_b_deg_s,
+            bounds.torque_limit_a_nm,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        self.form.set_bounds(known.then_some(bounds));
         let prev = self.latest;
         match &prev {
             None => self.push_log_at(

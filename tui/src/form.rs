@@ -6,6 +6,7 @@
 //! removes the key (the protocol's default, or "absent" for optional keys).
 
 use protocols::protocol::ProtocolSpec;
+use safety::{BeyondLimits, DemandBounds};
 
 use super::field_edit::{CheckedForm, FieldEditor};
 
@@ -42,6 +43,8 @@ pub struct ProtocolForm {
     fields: Vec<Field>,
     selected: usize,
     editor: FieldEditor,
+    /// The controller's limits the protocol's values must fit (`None`: not known yet).
+    bounds: Option<DemandBounds>,
 }
 
 impl Default for ProtocolForm {
@@ -65,9 +68,22 @@ impl ProtocolForm {
             fields: Vec::new(),
             selected: 0,
             editor: FieldEditor::new(MAX_VALUE_LEN),
+            bounds: None,
         };
         form.refill();
         form
+    }
+
+    /// The controller's limits, as its live state publishes them: typed values are checked
+    /// against them too (`None`: not known yet, only the protocol's own bounds apply).
+    pub fn set_bounds(&mut self, bounds: Option<DemandBounds>) {
+        self.bounds = bounds;
+    }
+
+    /// The protocol's demands against the controller's limits (`Ok` while they are unknown).
+    pub fn check_demands(&self) -> Result<(), BeyondLimits> {
+        self.bounds
+            .map_or(Ok(()), |b| safety::check_demands(&self.spec, &b))
     }
 
     /// Names of the protocols offered, in order.
@@ -162,7 +178,11 @@ impl ProtocolForm {
             table.insert(key.to_string(), v.clone());
         }
         let text = toml::to_string(&table).map_err(|e| e.to_string())?;
-        ProtocolSpec::from_toml(&text).map_err(|e| one_line(&e.to_string()))
+        let spec = ProtocolSpec::from_toml(&text).map_err(|e| one_line(&e.to_string()))?;
+        if let Some(b) = &self.bounds {
+            safety::check_demands(&spec, b).map_err(|e| e.to_string())?;
+        }
+        Ok(spec)
     }
 
     /// Fields from the current spec, in the order its TOML writes them.

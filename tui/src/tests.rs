@@ -64,6 +64,7 @@ fn running(cycle: u64) -> LiveState {
         warning_torque_a_nm: 72.0,
         warning_fraction: 0.9,
         max_velocity_a_deg_s: 20.0,
+        max_velocity_b_deg_s: 10.0,
         angle_min_a_deg: -120.0,
         angle_max_a_deg: 0.0,
         operator_watchdog_cycles: 50,
@@ -595,6 +596,27 @@ Up/Dn field | Lt/Rt protocol | Enter edit | D defaults | P pause | R resume | Q
     );
 }
 
+/// A velocity the protocol allows (at most 30 deg/s) but the controller's limits do not (max
+/// velocity A 20): refused as it is typed, naming the limit, and taken once it fits.
+#[test]
+fn a_value_beyond_the_controllers_limits_is_refused_as_typed() {
+    let mut a = app_with_cycle(5000);
+    press(&mut a, &[Key::F(4), Key::Enter]);
+    press(&mut a, &[Key::Backspace; 4]);
+    press(&mut a, &typed("25"));
+    let why = a
+        .form()
+        .edit()
+        .and_then(|e| e.refusal.clone())
+        .expect("25 deg/s refused");
+    assert!(why.contains("max velocity A of 20 deg/s"), "{why}");
+    press(&mut a, &[Key::Backspace; 2]);
+    press(&mut a, &typed("18"));
+    assert_eq!(a.form().edit().and_then(|e| e.refusal.clone()), None);
+    press(&mut a, &[Key::Enter]);
+    assert!(a.form().body_toml().contains("velocity_deg_s = 18"));
+}
+
 #[test]
 fn snapshot_form_refused_value() {
     let mut a = app_with_cycle(5000);
@@ -657,7 +679,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │  torque A limit 80.0 N m (hard max 80), warning 72.0 N m (90 %)              │
 │  torque B limit 40.0 N m                                                     │
 │set-up seen here: neutral -50.0 deg, ROM -55.0 .. -10.0 deg                   │
-│check against that set-up: ok                                                 │
+│check against that set-up and the limits: ok                                  │
 │                                                                              │
 │Y = START    N = back                                                         │
 │                                                                              │

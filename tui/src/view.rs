@@ -816,8 +816,13 @@ fn draw_confirm(frame: &mut Frame, area: Rect, app: &App) {
     lines.push(Line::raw(format!(
         "set-up seen here: neutral {neutral}, ROM {rom}"
     )));
-    match form.spec().build(&setup) {
-        Ok(_) => lines.push(Line::raw("check against that set-up: ok")),
+    match form
+        .spec()
+        .build(&setup)
+        .map_err(|e| e.to_string())
+        .and_then(|_| form.check_demands().map_err(|e| e.to_string()))
+    {
+        Ok(_) => lines.push(Line::raw("check against that set-up and the limits: ok")),
         Err(e) => lines.push(Line::styled(
             format!("[!] check against that set-up: {e}"),
             bold(),

@@ -33,6 +33,9 @@ pub enum StartRefused {
     /// The protocol does not fit the subject's set-up.
     #[error(transparent)]
     Protocol(#[from] ProtocolError),
+    /// The protocol asks for more than the limits in force allow.
+    #[error(transparent)]
+    BeyondLimits(#[from] safety::BeyondLimits),
     /// The trial shell's queue is full or it has ended.
     #[error("the trial shell does not answer: the trial folder cannot be opened")]
     ShellGone,

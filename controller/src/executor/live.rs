@@ -30,6 +30,7 @@ pub(super) fn limits_into(live: &mut LiveState, limits: &Limits) {
     live.warning_torque_a_nm = limits.axis_a.torque_limit_nm * limits.warning_fraction;
     live.warning_fraction = limits.warning_fraction;
     live.max_velocity_a_deg_s = limits.axis_a.max_velocity_deg_s;
+    live.max_velocity_b_deg_s = limits.axis_b.max_velocity_deg_s;
     live.angle_min_a_deg = limits.axis_a.angle_min_deg;
     live.angle_max_a_deg = limits.axis_a.angle_max_deg;
     live.operator_watchdog_cycles = limits.operator_watchdog_cycles;

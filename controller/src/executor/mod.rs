@@ -318,6 +318,7 @@ impl Executor {
             subject.neutral_angle_a_deg = sample.angle_a_deg;
         }
         let protocol = plan.spec.build(&subject)?;
+        safety::check_demands(&plan.spec, &self.supervisor.limits().into())?;
         self.open_id += 1;
         let opening = Opening {
             id: self.open_id,

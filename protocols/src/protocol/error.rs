@@ -19,6 +19,82 @@ pub enum ProtocolError {
         /// Why it is refused.
         reason: String,
     },
+    /// A value of the subject's set-up is missing or out of its bounds: said in the operator's
+    /// words, with where to set it.
+    #[error("{field}{}: {reason}; {}", value_words(*.value), .field.remedy())]
+    Subject {
+        /// The set-up value refused.
+        field: SubjectField,
+        /// Its value, deg (`None`: not set).
+        value: Option<f64>,
+        /// Why it is refused.
+        reason: String,
+    },
+}
+
+fn value_words(value: Option<f64>) -> String {
+    match value {
+        Some(v) => format!(" {v:.1} deg"),
+        None => " not set".into(),
+    }
+}
+
+/// A value of the subject's set-up ([`super::SubjectSetup`]), as the operator knows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SubjectField {
+    /// The neutral posture's angle A.
+    Neutral,
+    /// The flexion extreme of the ROM on angle A.
+    RomFlexion,
+    /// The extension extreme of the ROM on angle A.
+    RomExtension,
+    /// The angle B that fits the subject's length.
+    LengthB,
+}
+
+impl SubjectField {
+    /// The set-up's field (as `trial.json` stores it), prefixed `subject.`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Self::Neutral => "subject.neutral_angle_a_deg",
+            Self::RomFlexion => "subject.rom_flexion_angle_a_deg",
+            Self::RomExtension => "subject.rom_extension_angle_a_deg",
+            Self::LengthB => "subject.length_b_deg",
+        }
+    }
+
+    /// The `tbm run` option that sets it.
+    pub fn cli_option(self) -> &'static str {
+        match self {
+            Self::Neutral => "--neutral-deg",
+            Self::RomFlexion => "--rom-flexion-deg",
+            Self::RomExtension => "--rom-extension-deg",
+            Self::LengthB => "--length-b-deg",
+        }
+    }
+
+    /// What to do about it, in the UI and on the command line.
+    pub fn remedy(self) -> String {
+        let ui = match self {
+            Self::Neutral => "mark neutral in idle (Setup screen, N)",
+            Self::RomFlexion | Self::RomExtension => {
+                "record the ROM in idle (Setup screen: B, move the table, E)"
+            }
+            Self::LengthB => "set the subject's length",
+        };
+        format!("{ui} or give {}", self.cli_option())
+    }
+}
+
+impl std::fmt::Display for SubjectField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Neutral => "neutral posture (angle A)",
+            Self::RomFlexion => "ROM flexion extreme (angle A)",
+            Self::RomExtension => "ROM extension extreme (angle A)",
+            Self::LengthB => "angle B for the subject's length",
+        })
+    }
 }
 
 impl ProtocolError {
@@ -27,6 +103,19 @@ impl ProtocolError {
         match self {
             ProtocolError::Parse(_) => None,
             ProtocolError::Invalid { key, .. } => Some(key),
+            ProtocolError::Subject { field, .. } => Some(field.key()),
+        }
+    }
+
+    pub(crate) fn subject(
+        field: SubjectField,
+        value: Option<f64>,
+        reason: impl Into<String>,
+    ) -> Self {
+        ProtocolError::Subject {
+            field,
+            value,
+            reason: reason.into(),
         }
     }
 

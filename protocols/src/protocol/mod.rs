@@ -58,7 +58,7 @@ mod props;
 pub use capture::{NeutralCapture, RomCapture};
 pub use curve::{LengthCurve, MotorBMode};
 pub use cyclic::{CyclicFlexion, CyclicFlexionParams};
-pub use error::ProtocolError;
+pub use error::{ProtocolError, SubjectField};
 pub use hold::{StaticHold, StaticHoldParams};
 pub use idle::{Idle, IdleParams};
 pub use length_setup::{LengthSetup, LengthSetupParams};

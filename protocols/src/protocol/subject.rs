@@ -3,11 +3,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::capture::{NeutralCapture, RomCapture};
-use super::error::{ProtocolError, finite};
+use super::error::{ProtocolError, SubjectField};
 use super::limits::{FLEXION_SIGN, MAX_ANGLE_SPAN_DEG, MIN_ROM_SPAN_DEG};
 
 /// The subject's set-up, captured in idle mode before the measuring protocols (paper sect. 2.2).
-/// Keys of refused values are prefixed `subject.`.
+/// A refused value is named by its [`SubjectField`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SubjectSetup {
@@ -36,15 +36,15 @@ impl SubjectSetup {
     /// The angle of B for the subject's length, for a protocol that moves B to it (the length
     /// set-up, a length curve): NaN (not given) is refused.
     pub(crate) fn length_b_deg(&self) -> Result<f64, ProtocolError> {
-        let key = "subject.length_b_deg";
-        if self.length_b_deg.is_nan() {
-            return Err(ProtocolError::invalid(
-                key,
-                "none",
-                "moving B to the subject's length needs its angle B: give --length-b-deg",
+        let v = self.length_b_deg;
+        if v.is_nan() {
+            return Err(ProtocolError::subject(
+                SubjectField::LengthB,
+                None,
+                "moving B to the subject's length needs it",
             ));
         }
-        finite(key, self.length_b_deg)
+        finite_field(SubjectField::LengthB, v)
     }
 
     /// The angle of B for the subject's length where B only holds (NaN when not given): the
@@ -61,44 +61,44 @@ impl SubjectSetup {
 
     /// The neutral angle of A, required by `protocol`.
     pub(crate) fn neutral_deg(&self, protocol: &str) -> Result<f64, ProtocolError> {
-        let key = "subject.neutral_angle_a_deg";
         let v = self.neutral_angle_a_deg.ok_or_else(|| {
-            ProtocolError::invalid(
-                key,
-                "none",
-                format!("{protocol} needs it: capture neutral first"),
-            )
+            ProtocolError::subject(SubjectField::Neutral, None, format!("{protocol} needs it"))
         })?;
-        finite(key, v)
+        finite_field(SubjectField::Neutral, v)
     }
 
     /// The flexion extreme of the ROM, required by `protocol`: at least [`MIN_ROM_SPAN_DEG`] in
     /// the flexion direction from neutral.
     pub(crate) fn rom_flexion_deg(&self, protocol: &str) -> Result<f64, ProtocolError> {
-        let key = "subject.rom_flexion_angle_a_deg";
+        let field = SubjectField::RomFlexion;
         let neutral = self.neutral_deg(protocol)?;
-        let v = self.rom_flexion_angle_a_deg.ok_or_else(|| {
-            ProtocolError::invalid(
-                key,
-                "none",
-                format!("{protocol} needs it: run the ROM test first"),
-            )
-        })?;
-        let span = (finite(key, v)? - neutral) * FLEXION_SIGN;
+        let v = self
+            .rom_flexion_angle_a_deg
+            .ok_or_else(|| ProtocolError::subject(field, None, format!("{protocol} needs it")))?;
+        let span = (finite_field(field, v)? - neutral) * FLEXION_SIGN;
         if span < MIN_ROM_SPAN_DEG {
-            return Err(ProtocolError::invalid(
-                key,
-                v,
-                format!(
-                    "must lie at least {MIN_ROM_SPAN_DEG} deg from neutral ({neutral}) in flexion"
-                ),
+            return Err(ProtocolError::subject(
+                field,
+                Some(v),
+                if span > 0.0 {
+                    format!(
+                        "only {span:.1} deg into flexion from neutral ({neutral:.1} deg), at least {MIN_ROM_SPAN_DEG} deg needed"
+                    )
+                } else {
+                    format!(
+                        "{:.1} deg on the extension side of neutral ({neutral:.1} deg), it must lie at least {MIN_ROM_SPAN_DEG} deg into flexion",
+                        -span
+                    )
+                },
             ));
         }
         if span > MAX_ANGLE_SPAN_DEG {
-            return Err(ProtocolError::invalid(
-                key,
-                v,
-                format!("must lie within {MAX_ANGLE_SPAN_DEG} deg of neutral ({neutral})"),
+            return Err(ProtocolError::subject(
+                field,
+                Some(v),
+                format!(
+                    "{span:.1} deg from neutral ({neutral:.1} deg), beyond the {MAX_ANGLE_SPAN_DEG} deg the machine allows"
+                ),
             ));
         }
         Ok(v)
@@ -106,18 +106,18 @@ impl SubjectSetup {
 
     /// The extension extreme of the ROM (neutral when the ROM test recorded none beyond it).
     pub(crate) fn rom_extension_deg(&self, protocol: &str) -> Result<f64, ProtocolError> {
-        let key = "subject.rom_extension_angle_a_deg";
+        let field = SubjectField::RomExtension;
         let neutral = self.neutral_deg(protocol)?;
         match self.rom_extension_angle_a_deg {
             None => Ok(neutral),
             Some(v) => {
-                let span = (neutral - finite(key, v)?) * FLEXION_SIGN;
+                let span = (neutral - finite_field(field, v)?) * FLEXION_SIGN;
                 if !(0.0..=MAX_ANGLE_SPAN_DEG).contains(&span) {
-                    return Err(ProtocolError::invalid(
-                        key,
-                        v,
+                    return Err(ProtocolError::subject(
+                        field,
+                        Some(v),
                         format!(
-                            "must lie on the extension side of neutral ({neutral}), within {MAX_ANGLE_SPAN_DEG} deg"
+                            "must lie on the extension side of neutral ({neutral:.1} deg), within {MAX_ANGLE_SPAN_DEG} deg"
                         ),
                     ));
                 }
@@ -127,10 +127,79 @@ impl SubjectSetup {
     }
 }
 
+/// `value` of `field` is finite.
+fn finite_field(field: SubjectField, value: f64) -> Result<f64, ProtocolError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ProtocolError::subject(
+            field,
+            None,
+            format!("{value} is not a number of degrees"),
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::sample::Sample;
+
+    /// A refused set-up reads in the operator's words: what, the value, the bound, where to set
+    /// it (the UI's Setup screen and the `tbm run` option), never the set-up's internal key.
+    #[test]
+    fn refusals_say_what_and_where_not_the_key() {
+        let tiny = SubjectSetup {
+            neutral_angle_a_deg: Some(-50.84),
+            rom_flexion_angle_a_deg: Some(-50.74),
+            rom_extension_angle_a_deg: None,
+            length_b_deg: f64::NAN,
+        };
+        let e = tiny.rom_flexion_deg("cyclic_flexion").unwrap_err();
+        assert_eq!(e.key(), Some("subject.rom_flexion_angle_a_deg"));
+        assert_eq!(
+            e.to_string(),
+            "ROM flexion extreme (angle A) -50.7 deg: only 0.1 deg into flexion from neutral \
+             (-50.8 deg), at least 2 deg needed; record the ROM in idle (Setup screen: B, move \
+             the table, E) or give --rom-flexion-deg"
+        );
+        let wrong_side = SubjectSetup {
+            rom_flexion_angle_a_deg: Some(-53.0),
+            ..tiny
+        };
+        assert_eq!(
+            wrong_side
+                .rom_flexion_deg("cyclic_flexion")
+                .unwrap_err()
+                .to_string(),
+            "ROM flexion extreme (angle A) -53.0 deg: 2.2 deg on the extension side of neutral \
+             (-50.8 deg), it must lie at least 2 deg into flexion; record the ROM in idle (Setup \
+             screen: B, move the table, E) or give --rom-flexion-deg"
+        );
+        let none = SubjectSetup {
+            neutral_angle_a_deg: None,
+            ..tiny
+        };
+        assert_eq!(
+            none.rom_flexion_deg("cyclic_flexion")
+                .unwrap_err()
+                .to_string(),
+            "neutral posture (angle A) not set: cyclic_flexion needs it; mark neutral in idle \
+             (Setup screen, N) or give --neutral-deg"
+        );
+        assert_eq!(
+            tiny.length_b_deg().unwrap_err().to_string(),
+            "angle B for the subject's length not set: moving B to the subject's length needs \
+             it; set the subject's length or give --length-b-deg"
+        );
+        for e in [
+            tiny.rom_flexion_deg("x").unwrap_err(),
+            none.neutral_deg("x").unwrap_err(),
+            tiny.length_b_deg().unwrap_err(),
+        ] {
+            assert!(!e.to_string().contains("subject."), "{e}");
+        }
+    }
 
     #[test]
     fn captures_make_a_setup_the_cyclic_flexion_accepts() {
