@@ -6,16 +6,8 @@
 ##   second: 1 when a bound was touched and the widened second run made; iters: both runs.
 function [p, ssr, flag, second, iters] = fit_eq2 (phi, m)
   model = @(p, x) p(1) .* sign (x - p(2)) .* abs (x - p(2)) .^ p(3) + p(4) .* (x - p(2)) + p(5);
-  n = numel (phi);
-  ab = [phi, ones(n, 1)] \ m;
-  a0 = ab(1);
-  phi0 = -ab(2) / a0;
-  dphi = max (phi) - min (phi);
-  dm = max (m) - min (m);
-  lb = [0.001, min(phi) - dphi, 0, 0, min(m) - 4 * dm];
-  ub = [10 * a0, min(phi) + dphi, 10, 10 * a0, min(m) + 4 * dm];
+  [x0, lb, ub, lb2, ub2] = eq2_bounds (phi, m);
   opts = optimset ("TolFun", 1e-10, "TolX", 1e-10, "MaxIter", 2000);
-  x0 = min (max ([a0, phi0, 1, a0, 0], lb), ub);
   [p, ~, ~, flag, out] = lsqcurvefit (model, x0, phi, m, lb, ub, opts);
   p = p(:)';  # a row, like the bounds (element-wise comparisons below)
   iters = out.iterations;
@@ -24,8 +16,6 @@ function [p, ssr, flag, second, iters] = fit_eq2 (phi, m)
   second = 0;
   if touched
     second = 1;
-    lb2 = [0.0001, lb(2) - 0.5 * dphi, 1e-12, 1e-12, lb(5) - 0.5 * dm];
-    ub2 = [10 * ub(1), ub(2) + 0.5 * dphi, 2 * ub(3), 10 * ub(4), ub(5) + 0.5 * dm];
     [p, ~, ~, flag, out] = lsqcurvefit (model, min (max (p, lb2), ub2), phi, m, lb2, ub2, opts);
     p = p(:)';
     iters = iters + out.iterations;

@@ -5,11 +5,14 @@
 //! Claims tested on every branch, for the default fit (the paper's procedure, one start):
 //! - our summed squared residual is no larger than Octave's, up to a relative
 //!   [`SSR_REL_EPS`] (both solvers stop at a 1e-10 change tolerance, not at the exact minimum);
+//! - ours is a minimum to Octave's solver: `lsqcurvefit` started from our solution (within the
+//!   bounds our fit ended in) finds no lower sum of squares;
 //! - where both converge, they end in the same minimum (sums of squares within
 //!   [`SAME_MINIMUM_REL`]) and every parameter agrees within 1 % (plus [`PARAM_ABS_OF_BOUNDS`] of
 //!   its first-run bound interval, for values at zero such as `k_TP` on its bound); a fit with
 //!   `nu` near 0 is a step function whose `phi_TP` is not determined, so only its sum of squares
-//!   is compared;
+//!   is compared, and as S is piecewise constant in `phi_TP` there, the two may stop on
+//!   different plateaus: then ours must be the lower (and a minimum to Octave, as above);
 //! - the first run touches a bound, and a second run is made, exactly where Octave's does;
 //! - the multi-start option is never worse than the default.
 //!
@@ -27,7 +30,10 @@ use analysis::report::{TrialInput, build};
 use analysis::savgol::{ANGLE_WINDOW, TORQUE_WINDOW};
 use analysis::synthetic::bench_trial_csv;
 use analysis::trial::{Phase, read_samples};
-use common::{OctaveRun, fit_with_octave, octave_ready, signal_ready, trial_with_octave};
+use common::{
+    OctaveRun, fit_with_octave, octave_ready, refit_with_octave_from, signal_ready,
+    trial_with_octave,
+};
 
 use analysis::eq2::Eq2Params;
 use analysis::fit::{BranchRanges, FitOptions, Starts, first_run_bounds, fit_branch_with};
@@ -191,14 +197,31 @@ fn our_fit_matches_octave_lsqcurvefit() {
         s_per_fit: octave_s_per_fit,
     } = fit_with_octave("crosscheck", &data, 0, OCTAVE_REPS);
 
+    // Our default fit of every branch, and Octave's solver started from it: where a branch's
+    // minimum is not unique, Octave's judgement of our own minimum is what can be compared.
+    let ours_all: Vec<_> = data
+        .iter()
+        .map(|(phi, m)| fit_branch_with(phi, m, &FitOptions::default()).expect("our fit converges"))
+        .collect();
+    let starts: Vec<([f64; 5], bool)> = ours_all
+        .iter()
+        .map(|f| (f.params().to_array(), f.second_run))
+        .collect();
+    let from_ours = refit_with_octave_from("crosscheck-from-ours", &data, &starts);
+
     let mut failures = Vec::new();
     let (mut same, mut second_runs) = (0, 0);
     eprintln!(
         "{:<24} {:>12} {:>12} {:>9} {:>9}  parameters (ours / octave)",
         "branch", "S ours", "S octave", "oct conv", "2nd runs"
     );
-    for ((case, (phi, m)), oct) in cases.iter().zip(&data).zip(&octave) {
-        let ours = fit_branch_with(phi, m, &FitOptions::default()).expect("our fit converges");
+    for ((((case, (phi, m)), oct), ours), from_ours) in cases
+        .iter()
+        .zip(&data)
+        .zip(&octave)
+        .zip(&ours_all)
+        .zip(&from_ours)
+    {
         let multi = fit_branch_with(
             phi,
             m,
@@ -240,11 +263,31 @@ fn our_fit_matches_octave_lsqcurvefit() {
                 ));
             }
         }
+        // Ours is a minimum to Octave's solver: started from it, Octave finds nothing lower.
+        if from_ours.sum_sq < ours.sum_sq_nm2 * (1.0 - SSR_REL_EPS) {
+            failures.push(format!(
+                "{}: Octave started from our fit finds S {} below our {} ({:.5?})",
+                case.name, from_ours.sum_sq, ours.sum_sq_nm2, from_ours.p
+            ));
+        }
         if !oct.converged {
             continue;
         }
+        let step_fit = q[2] < DEGENERATE_NU || oct.p[2] < DEGENERATE_NU;
         // Both converged: the same minimum, and the same parameters.
         if (ours.sum_sq_nm2 - oct.sum_sq).abs() > SAME_MINIMUM_REL * oct.sum_sq.max(1e-12) {
+            if step_fit && ours.sum_sq_nm2 < oct.sum_sq {
+                // A step fit (nu at 0): S is piecewise constant in phi_TP, so a solver stops on
+                // whichever plateau its path reaches; Octave's own path depends on its BLAS
+                // (with OpenBLAS and with the reference BLAS it ends on different plateaus of
+                // this branch). Ours is lower than Octave's and a minimum to Octave's solver
+                // (checked above): that is the claim a non-unique minimum allows.
+                eprintln!(
+                    "{}: a step fit (nu {:.1e}); Octave's path ends on another plateau (S {}), ours is lower (S {}) and Octave started from it stays (S {})",
+                    case.name, q[2], oct.sum_sq, ours.sum_sq_nm2, from_ours.sum_sq
+                );
+                continue;
+            }
             failures.push(format!(
                 "{}: different minima, S {} (ours) and {} (octave)",
                 case.name, ours.sum_sq_nm2, oct.sum_sq
@@ -252,7 +295,7 @@ fn our_fit_matches_octave_lsqcurvefit() {
             continue;
         }
         same += 1;
-        if q[2] < DEGENERATE_NU || oct.p[2] < DEGENERATE_NU {
+        if step_fit {
             // nu = 0 makes eq. (2) a step at phi_TP: S is flat while phi_TP moves between two
             // samples, so phi_TP and M_TP are not determined; only S is compared.
             continue;

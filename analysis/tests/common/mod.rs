@@ -111,6 +111,72 @@ pub fn fit_with_octave(
     OctaveRun { fits, s_per_fit }
 }
 
+/// Octave's `lsqcurvefit` started from `starts` (`C, phi_TP, nu, k_TP, M_TP` and whether the
+/// widened second-run bounds apply), one run per branch (`analysis/octave/eq2_from_start.m`).
+pub fn refit_with_octave_from(
+    tag: &str,
+    branches: &[(Vec<f64>, Vec<f64>)],
+    starts: &[([f64; 5], bool)],
+) -> Vec<OctaveFit> {
+    let dir = std::env::temp_dir().join(format!("tbm-octave-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (input, start_file, output) = (
+        dir.join("in.csv"),
+        dir.join("starts.csv"),
+        dir.join("out.csv"),
+    );
+    let mut text = String::new();
+    for (id, (phi, m)) in branches.iter().enumerate() {
+        for (x, y) in phi.iter().zip(m) {
+            let _ = writeln!(text, "{id},{x:e},{y:e}");
+        }
+    }
+    std::fs::write(&input, text).unwrap();
+    let mut text = String::new();
+    for (id, (p, second)) in starts.iter().enumerate() {
+        let _ = writeln!(
+            text,
+            "{id},{:e},{:e},{:e},{:e},{:e},{}",
+            p[0],
+            p[1],
+            p[2],
+            p[3],
+            p[4],
+            u8::from(*second)
+        );
+    }
+    std::fs::write(&start_file, text).unwrap();
+    let run = Command::new("octave-cli")
+        .args(["-q", "--no-gui", "--norc"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/eq2_from_start.m"))
+        .arg(&input)
+        .arg(&start_file)
+        .arg(&output)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "octave failed:\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let out = std::fs::read_to_string(&output).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let fits: Vec<OctaveFit> = out
+        .lines()
+        .map(|line| {
+            let f: Vec<f64> = line.split(',').map(|v| v.trim().parse().unwrap()).collect();
+            OctaveFit {
+                p: [f[1], f[2], f[3], f[4], f[5]],
+                sum_sq: f[6],
+                converged: f[7] > 0.0,
+                second_run: starts[f[0] as usize].1,
+            }
+        })
+        .collect();
+    assert_eq!(fits.len(), starts.len(), "one Octave run per start");
+    fits
+}
+
 /// One branch of a trial as Octave analysed it.
 #[derive(Debug, Clone)]
 pub struct OctaveBranch {
