@@ -27,7 +27,7 @@ use sim_plant::runner::{Pacing, Runner};
 
 const SYNC: u16 = 0x080;
 /// The loop's wall-clock guard per cycle in this test.
-const GUARD: Duration = Duration::from_millis(100);
+const GUARD: Duration = Duration::from_secs(1);
 
 /// The controller's end of the bus: after the SYNC numbered `at`, the first wait for frames
 /// sleeps past the guard and returns empty; the frames stay queued.

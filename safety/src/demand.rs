@@ -72,8 +72,9 @@ pub struct BeyondLimits {
 /// Check what `spec` would command against `bounds`: every velocity at most its axis' bound, a
 /// torque ramp's peak below the torque limit (a peak at the limit would trip the ramp).
 pub fn check_demands(spec: &ProtocolSpec, bounds: &DemandBounds) -> Result<(), BeyondLimits> {
+    // A NaN value or bound is refused, never passed.
     let over = |key, value: f64, limit: f64, kind| {
-        if value > limit {
+        if value.is_nan() || limit.is_nan() || value > limit {
             Err(BeyondLimits {
                 key,
                 value,
@@ -105,7 +106,8 @@ pub fn check_demands(spec: &ProtocolSpec, bounds: &DemandBounds) -> Result<(), B
             DemandKind::VelocityA,
         ),
         ProtocolSpec::TorqueRamp(p) => {
-            if p.peak_nm >= bounds.torque_limit_a_nm {
+            let limit = bounds.torque_limit_a_nm;
+            if p.peak_nm.is_nan() || limit.is_nan() || p.peak_nm >= limit {
                 Err(BeyondLimits {
                     key: "torque_ramp.peak_nm",
                     value: p.peak_nm,
@@ -151,6 +153,16 @@ mod tests {
             ..Default::default()
         });
         assert_eq!(check_demands(&at_limit, &bounds), Ok(()));
+    }
+
+    #[test]
+    fn an_unknown_bound_refuses_rather_than_passes() {
+        let bounds = DemandBounds {
+            max_velocity_a_deg_s: f64::NAN,
+            ..DemandBounds::from(&Limits::default())
+        };
+        let spec = ProtocolSpec::CyclicFlexion(CyclicFlexionParams::default());
+        assert!(check_demands(&spec, &bounds).is_err());
     }
 
     #[test]

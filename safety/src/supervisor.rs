@@ -632,9 +632,28 @@ impl Supervisor {
     }
 
     /// Set the subject's ROM from a capture: [`Supervisor::set_limits`] with only the ROM
-    /// changed (refused alike).
-    pub fn set_rom(&mut self, rom: RomBounds) -> Result<(), SetLimitsRefused> {
-        self.set_limits(self.limits.with_rom(rom))
+    /// changed. Refused while a measuring protocol runs; accepted beside one that leaves the
+    /// table to the investigator's hands (`hand_guided`: idle, paper sect. 2.2), where the ROM
+    /// is captured.
+    pub fn set_rom(&mut self, rom: RomBounds, hand_guided: bool) -> Result<(), SetLimitsRefused> {
+        if self.flags.protocol_running && !hand_guided {
+            return Err(SetLimitsRefused::ProtocolRunning);
+        }
+        let limits = self.limits.with_rom(rom);
+        limits.validate()?;
+        self.limits = limits;
+        Ok(())
+    }
+
+    /// Lift the subject's ROM bound for a new ROM test (the machine range still holds), refused
+    /// as [`Supervisor::set_rom`] is: a new test finds new extremes, and the old ROM must not
+    /// trip the table on its way to them.
+    pub fn clear_rom(&mut self, hand_guided: bool) -> Result<(), SetLimitsRefused> {
+        if self.flags.protocol_running && !hand_guided {
+            return Err(SetLimitsRefused::ProtocolRunning);
+        }
+        self.limits.rom = None;
+        Ok(())
     }
 
     /// Apply the stale tolerances, heartbeat tolerance and disagreement durations to the

@@ -1262,8 +1262,25 @@ fn limits_cannot_change_while_a_protocol_runs() {
         max_deg: -20.0,
         margin_deg: 3.0,
     };
-    assert_eq!(rig.sup.set_rom(rom), Err(SetLimitsRefused::ProtocolRunning));
+    assert_eq!(
+        rig.sup.set_rom(rom, false),
+        Err(SetLimitsRefused::ProtocolRunning)
+    );
     assert_eq!(rig.sup.limits(), &jumpy(Limits::default()));
+    // Beside idle (the table in the investigator's hands) the captured ROM is taken at once.
+    rig.sup.set_rom(rom, true).unwrap();
+    assert_eq!(rig.sup.limits().rom, Some(rom));
+    // A new ROM test lifts it, beside idle only.
+    assert_eq!(
+        rig.sup.clear_rom(false),
+        Err(SetLimitsRefused::ProtocolRunning)
+    );
+    rig.sup.clear_rom(true).unwrap();
+    assert_eq!(rig.sup.limits().rom, None);
+    assert_eq!(
+        rig.sup.set_limits(lower),
+        Err(SetLimitsRefused::ProtocolRunning)
+    );
     rig.step_flags(Flags::default());
     rig.sup.set_limits(lower).unwrap();
     assert_eq!(rig.sup.limits().axis_a.torque_limit_nm, 60.0);

@@ -56,11 +56,14 @@ fn check_commands(bus_log: &str) -> Result<usize, String> {
 
 fn protocol() -> impl Strategy<Value = (String, Vec<String>)> {
     prop_oneof![
-        (1.0f64..=80.0, 1.0f64..=20.0).prop_map(|(peak, rate)| (
+        // Up to the limits in force (80 N m, 20 deg/s): a protocol beyond them is refused at the
+        // start (protocols_lockstep's `a_velocity_beyond_the_limits_is_refused_before_the_start`),
+        // and the command filter's own clamping is covered by the safety crate's property tests.
+        (1.0f64..=79.0, 1.0f64..=20.0).prop_map(|(peak, rate)| (
             format!("protocol = \"torque_ramp\"\npeak_nm = {peak:.2}\nrate_nm_s = {rate:.2}\nsettle_s = 0.5\n"),
             vec![]
         )),
-        (2.0f64..=30.0, 20.0f64..=100.0, -45.0f64..=-30.0).prop_map(|(v, amp, rom)| (
+        (2.0f64..=20.0, 20.0f64..=100.0, -45.0f64..=-30.0).prop_map(|(v, amp, rom)| (
             format!("protocol = \"cyclic_flexion\"\nvelocity_deg_s = {v:.2}\namplitude_pct = {amp:.1}\nrepetitions = 1\n"),
             vec![format!("--rom-flexion-deg={rom:.2}")]
         )),

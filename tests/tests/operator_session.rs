@@ -153,13 +153,23 @@ fn rows(dir: &Path) -> Vec<(u64, String, Option<f64>, Option<f64>)> {
         .collect()
 }
 
+/// The session's cyclic flexion trial (beside the idle trial of the set-up).
 fn the_trial(trials: &Path) -> PathBuf {
     let dirs: Vec<PathBuf> = std::fs::read_dir(trials)
         .map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect())
         .unwrap_or_default();
     let dirs: Vec<PathBuf> = dirs.into_iter().filter(|p| p.is_dir()).collect();
-    assert_eq!(dirs.len(), 1, "one trial folder: {dirs:?}");
-    dirs[0].clone()
+    let named = |what: &str| -> Vec<PathBuf> {
+        dirs.iter()
+            .filter(|p| p.to_string_lossy().contains(what))
+            .cloned()
+            .collect()
+    };
+    assert_eq!(named("-idle-").len(), 1, "one idle trial folder: {dirs:?}");
+    let cyclic = named("-cyclic_flexion-");
+    assert_eq!(cyclic.len(), 1, "one cyclic flexion trial folder: {dirs:?}");
+    assert_eq!(dirs.len(), 2, "only those two: {dirs:?}");
+    cyclic[0].clone()
 }
 
 #[test]
@@ -253,11 +263,27 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
             String::from_utf8_lossy(&out.stderr)
         );
     };
+    // Idle mode (sect. 2.2): the idle protocol leaves the table to the investigator, and neutral
+    // and ROM are captured while it runs (idle is one mode, not "no protocol").
+    let end = Instant::now() + WAIT;
+    while let Err(why) = op.call(RequestKind::Start, "s01", "protocol = \"idle\"\n") {
+        assert!(
+            why.contains("no operator present") && Instant::now() < end,
+            "idle refused: {why}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    op.wait_for("the idle protocol running", |s| {
+        s.protocol_running == 1 && s.protocol.as_str() == "idle"
+    });
     let rest_deg = op.wait_for("a state in idle", |_| true).angle_a_deg;
     op.call(RequestKind::MarkNeutral, "", "")
         .expect("mark neutral");
     op.call(RequestKind::RomBegin, "", "")
         .expect("begin the ROM test");
+    // Ended before the table moved: refused (no 0.1 deg ROM ticked done), the test goes on.
+    let why = op.call(RequestKind::RomEnd, "", "").unwrap_err();
+    assert!(why.contains("the table moved only"), "{why}");
     hand(&format!("angle_a_deg={}", rest_deg + 45.0));
     op.wait_for("the table flexed 25 deg by hand", |s| {
         s.angle_a_deg > rest_deg + 25.0
@@ -284,12 +310,25 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     op.wait_for("the table back within 5 deg of rest", |s| {
         (s.angle_a_deg - rest_deg).abs() < 5.0
     });
-    // A start is refused until the presence process is seen.
+    // Idle ends with a Stop, acknowledged as every stop is.
+    op.call(RequestKind::Stop, "", "").expect("stop idle");
+    op.wait_for("idle ended", |s| s.protocol_running == 0);
+    let end = Instant::now() + WAIT;
+    while let Err(why) = op.call(RequestKind::Acknowledge, "", "") {
+        assert!(
+            Instant::now() < end,
+            "acknowledge after idle refused: {why}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The measuring protocol starts once the idle trial is closed.
     let end = Instant::now() + WAIT;
     let body = "protocol = \"cyclic_flexion\"\nrepetitions = 2\n";
     while let Err(why) = op.call(RequestKind::Start, "s01", body) {
+        // The idle trial's recording ends a moment after its stop.
         assert!(
-            why.contains("no operator present") && Instant::now() < end,
+            (why.contains("no operator present") || why.contains("still being recorded"))
+                && Instant::now() < end,
             "start refused: {why}; the controller's log:\n{}",
             std::fs::read_to_string(out.join("controller.log")).unwrap_or_default()
         );

@@ -824,7 +824,7 @@ fn draw_confirm(frame: &mut Frame, area: Rect, app: &App) {
     {
         Ok(_) => lines.push(Line::raw("check against that set-up and the limits: ok")),
         Err(e) => lines.push(Line::styled(
-            format!("[!] check against that set-up: {e}"),
+            format!("[!] check against that set-up and the limits: {e}"),
             bold(),
         )),
     }

@@ -2,7 +2,7 @@
 
 use protocols::{
     Sample,
-    protocol::{ProtocolSpec, RomCapture},
+    protocol::{ProtocolSpec, RomCapture, limits::MIN_ROM_SPAN_DEG},
 };
 
 use super::{Executor, TrialPlan, live};
@@ -14,6 +14,12 @@ use safety::RomBounds;
 const ROM_MARGIN_DEG: f64 = safety::ROM_MARGIN_DEG_DEFAULT;
 
 impl Executor {
+    /// No protocol runs, or one that leaves the table to the investigator's hands (idle): the
+    /// set-up captures may run.
+    fn hand_guided(&self) -> bool {
+        self.protocol.as_ref().is_none_or(|p| p.hand_guided())
+    }
+
     pub(super) fn poll_commands(&mut self, sample: &Sample) {
         let Some(server) = self.commands.take() else {
             return;
@@ -113,8 +119,10 @@ impl Executor {
                     Err(e) => OperatorReply::refused(&e.to_string()),
                 }
             }
-            RequestKind::MarkNeutral if self.protocol.is_some() => {
-                OperatorReply::refused("mark neutral in idle, with no protocol running")
+            RequestKind::MarkNeutral | RequestKind::RomBegin if !self.hand_guided() => {
+                OperatorReply::refused(
+                    "the set-up is captured in idle (the table moved by hand): stop the running protocol or start idle first",
+                )
             }
             RequestKind::MarkNeutral => match sample.angle_a_deg {
                 Some(a) => {
@@ -123,10 +131,14 @@ impl Executor {
                 }
                 None => OperatorReply::refused("angle A is stale: cannot mark neutral"),
             },
-            RequestKind::RomBegin if self.protocol.is_some() => {
-                OperatorReply::refused("the ROM test is done in idle, with no protocol running")
-            }
             RequestKind::RomBegin => {
+                // A new test replaces the old ROM, in the supervisor as on the operator's
+                // screen: its bound is lifted until the test ends (the machine range holds).
+                if let Err(e) = self.supervisor.clear_rom(self.hand_guided()) {
+                    return OperatorReply::refused(&e.to_string());
+                }
+                self.subject.rom_flexion_angle_a_deg = None;
+                self.subject.rom_extension_angle_a_deg = None;
                 self.rom = Some(RomCapture::new());
                 OperatorReply::ok("ROM test: move the table to both extremes, then end it")
             }
@@ -137,13 +149,23 @@ impl Executor {
                 let Some((min_deg, max_deg)) = rom.extremes_deg() else {
                     return OperatorReply::refused("no angle was seen during the ROM test");
                 };
+                if max_deg - min_deg < MIN_ROM_SPAN_DEG {
+                    // Kept running: the operator moves the table further and ends it again.
+                    self.rom = Some(rom);
+                    return OperatorReply::refused(&format!(
+                        "the table moved only {:.1} deg in the ROM test (at least {MIN_ROM_SPAN_DEG} deg needed): move it to both extremes, then end the test again",
+                        max_deg - min_deg
+                    ));
+                }
                 self.subject.rom_flexion_angle_a_deg = rom.flexion_extreme_deg();
                 self.subject.rom_extension_angle_a_deg = rom.extension_extreme_deg();
-                match self.supervisor.set_rom(RomBounds {
+                let hand_guided = self.hand_guided();
+                let rom = RomBounds {
                     min_deg,
                     max_deg,
                     margin_deg: ROM_MARGIN_DEG,
-                }) {
+                };
+                match self.supervisor.set_rom(rom, hand_guided) {
                     Ok(()) => OperatorReply::ok(&format!("ROM {min_deg:.1} .. {max_deg:.1} deg")),
                     Err(e) => OperatorReply::refused(&e.to_string()),
                 }

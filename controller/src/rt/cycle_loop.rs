@@ -311,14 +311,21 @@ impl CycleLoop {
             };
             let mut settled_at: Option<Instant> = None;
             let mut last_pdo: Option<Instant> = None;
-            // Once the window has closed, what is already queued is still taken: a thread that
-            // was descheduled past the window's end must not close a cycle whose answers are
-            // waiting in its own queue.
+            // Lock-step: once the guard has run out, what is already queued is still taken (at
+            // most DRAIN_MAX_FRAMES): a thread descheduled past the guard must not close a
+            // cycle whose answers wait in its own queue. Real time keeps its deadline.
             let mut window_closed = false;
+            let mut taken_after_close = 0usize;
             while !control.cycle_complete() {
                 let now_wall = Instant::now();
                 if now_wall >= window_end {
+                    if !lockstep || taken_after_close >= DRAIN_MAX_FRAMES {
+                        break;
+                    }
                     window_closed = true;
+                }
+                if window_closed {
+                    taken_after_close += 1;
                 }
                 if settled_at.is_none() && control.cycle_settled() {
                     settled_at = Some(now_wall);
@@ -355,12 +362,13 @@ impl CycleLoop {
             }
             let complete = control.cycle_complete();
             if !complete {
-                if lockstep && window_closed {
+                if window_closed && control.connection() == Connection::Ready {
                     // The full guard passed without the answers (a plant that stalled, or lost
                     // frames): rare enough to say at once, with what was missing.
                     tracing::warn!(
                         cycle,
-                        "lock-step: no complete answer within the {:?} guard: {}",
+                        "lock-step: no complete answer after {:?} (guard {:?}): {}",
+                        cycle_wall_start.elapsed(),
                         window_end.saturating_duration_since(cycle_wall_start),
                         control.pending()
                     );

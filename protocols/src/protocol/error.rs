@@ -76,10 +76,8 @@ impl SubjectField {
     /// What to do about it, in the UI and on the command line.
     pub fn remedy(self) -> String {
         let ui = match self {
-            Self::Neutral => "mark neutral in idle (Setup screen, N)",
-            Self::RomFlexion | Self::RomExtension => {
-                "record the ROM in idle (Setup screen: B, move the table, E)"
-            }
+            Self::Neutral => "mark it in idle (Setup: N)",
+            Self::RomFlexion | Self::RomExtension => "record the ROM in idle (Setup: B, move, E)",
             Self::LengthB => "set the subject's length",
         };
         format!("{ui} or give {}", self.cli_option())
@@ -89,9 +87,9 @@ impl SubjectField {
 impl std::fmt::Display for SubjectField {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
-            Self::Neutral => "neutral posture (angle A)",
-            Self::RomFlexion => "ROM flexion extreme (angle A)",
-            Self::RomExtension => "ROM extension extreme (angle A)",
+            Self::Neutral => "neutral angle A",
+            Self::RomFlexion => "ROM flexion extreme",
+            Self::RomExtension => "ROM extension extreme",
             Self::LengthB => "angle B for the subject's length",
         })
     }

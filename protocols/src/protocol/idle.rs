@@ -96,6 +96,10 @@ impl Protocol for Idle {
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
     }
+
+    fn hand_guided(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]

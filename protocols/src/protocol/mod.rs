@@ -134,6 +134,12 @@ pub trait Protocol: Send + std::fmt::Debug {
         false
     }
 
+    /// Whether the investigator guides the table by hand while it runs (idle: no force on A):
+    /// the set-up captures (neutral, ROM) may run beside it (paper sect. 2.2).
+    fn hand_guided(&self) -> bool {
+        false
+    }
+
     /// The protocol has ended (completed, stopped or timed out).
     fn is_finished(&self) -> bool {
         self.outcome().is_some()

@@ -82,11 +82,11 @@ impl SubjectSetup {
                 Some(v),
                 if span > 0.0 {
                     format!(
-                        "only {span:.1} deg into flexion from neutral ({neutral:.1} deg), at least {MIN_ROM_SPAN_DEG} deg needed"
+                        "only {span:.1} deg into flexion from neutral {neutral:.1}, {MIN_ROM_SPAN_DEG} needed"
                     )
                 } else {
                     format!(
-                        "{:.1} deg on the extension side of neutral ({neutral:.1} deg), it must lie at least {MIN_ROM_SPAN_DEG} deg into flexion",
+                        "{:.1} deg on the extension side of neutral {neutral:.1}, must be {MIN_ROM_SPAN_DEG} into flexion",
                         -span
                     )
                 },
@@ -97,7 +97,7 @@ impl SubjectSetup {
                 field,
                 Some(v),
                 format!(
-                    "{span:.1} deg from neutral ({neutral:.1} deg), beyond the {MAX_ANGLE_SPAN_DEG} deg the machine allows"
+                    "{span:.1} deg from neutral {neutral:.1}, beyond the machine's {MAX_ANGLE_SPAN_DEG}"
                 ),
             ));
         }
@@ -117,7 +117,7 @@ impl SubjectSetup {
                         field,
                         Some(v),
                         format!(
-                            "must lie on the extension side of neutral ({neutral:.1} deg), within {MAX_ANGLE_SPAN_DEG} deg"
+                            "must lie on the extension side of neutral {neutral:.1}, within {MAX_ANGLE_SPAN_DEG} deg"
                         ),
                     ));
                 }
@@ -134,8 +134,8 @@ fn finite_field(field: SubjectField, value: f64) -> Result<f64, ProtocolError> {
     } else {
         Err(ProtocolError::subject(
             field,
-            None,
-            format!("{value} is not a number of degrees"),
+            Some(value),
+            "not a number of degrees",
         ))
     }
 }
@@ -159,9 +159,8 @@ mod tests {
         assert_eq!(e.key(), Some("subject.rom_flexion_angle_a_deg"));
         assert_eq!(
             e.to_string(),
-            "ROM flexion extreme (angle A) -50.7 deg: only 0.1 deg into flexion from neutral \
-             (-50.8 deg), at least 2 deg needed; record the ROM in idle (Setup screen: B, move \
-             the table, E) or give --rom-flexion-deg"
+            "ROM flexion extreme -50.7 deg: only 0.1 deg into flexion from neutral -50.8, 2 \
+             needed; record the ROM in idle (Setup: B, move, E) or give --rom-flexion-deg"
         );
         let wrong_side = SubjectSetup {
             rom_flexion_angle_a_deg: Some(-53.0),
@@ -172,9 +171,9 @@ mod tests {
                 .rom_flexion_deg("cyclic_flexion")
                 .unwrap_err()
                 .to_string(),
-            "ROM flexion extreme (angle A) -53.0 deg: 2.2 deg on the extension side of neutral \
-             (-50.8 deg), it must lie at least 2 deg into flexion; record the ROM in idle (Setup \
-             screen: B, move the table, E) or give --rom-flexion-deg"
+            "ROM flexion extreme -53.0 deg: 2.2 deg on the extension side of neutral -50.8, \
+             must be 2 into flexion; record the ROM in idle (Setup: B, move, E) or give \
+             --rom-flexion-deg"
         );
         let none = SubjectSetup {
             neutral_angle_a_deg: None,
@@ -184,13 +183,22 @@ mod tests {
             none.rom_flexion_deg("cyclic_flexion")
                 .unwrap_err()
                 .to_string(),
-            "neutral posture (angle A) not set: cyclic_flexion needs it; mark neutral in idle \
-             (Setup screen, N) or give --neutral-deg"
+            "neutral angle A not set: cyclic_flexion needs it; mark it in idle (Setup: N) or give \
+             --neutral-deg"
         );
         assert_eq!(
             tiny.length_b_deg().unwrap_err().to_string(),
             "angle B for the subject's length not set: moving B to the subject's length needs \
              it; set the subject's length or give --length-b-deg"
+        );
+        let nan = SubjectSetup {
+            neutral_angle_a_deg: Some(f64::NAN),
+            ..tiny
+        };
+        assert_eq!(
+            nan.neutral_deg("x").unwrap_err().to_string(),
+            "neutral angle A NaN deg: not a number of degrees; mark it in idle (Setup: N) or give \
+             --neutral-deg"
         );
         for e in [
             tiny.rom_flexion_deg("x").unwrap_err(),
@@ -198,6 +206,12 @@ mod tests {
             tiny.length_b_deg().unwrap_err(),
         ] {
             assert!(!e.to_string().contains("subject."), "{e}");
+            // The operator's reply carries at most 191 bytes (`ipc::Text`); the remedy is last.
+            assert!(
+                e.to_string().len() <= 180,
+                "{} bytes: {e}",
+                e.to_string().len()
+            );
         }
     }
 
