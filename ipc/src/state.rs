@@ -94,6 +94,14 @@ pub struct LiveState {
     pub protocol: Text,
     /// The bus URL.
     pub bus: Text,
+    /// Trials ended since the controller started (a new end: the UI's end-of-trial banner).
+    pub trials_ended: u32,
+    /// The folder name of the last trial that ended (under the controller's `--out`).
+    pub last_trial: Text,
+    /// How the last trial ended, in the operator's words.
+    pub last_outcome: Text,
+    /// 1 when the last trial completed.
+    pub last_completed: u8,
 }
 
 impl Default for LiveState {
@@ -138,6 +146,10 @@ impl Default for LiveState {
             start_blocked: Text::default(),
             protocol: Text::default(),
             bus: Text::default(),
+            trials_ended: 0,
+            last_trial: Text::default(),
+            last_outcome: Text::default(),
+            last_completed: 0,
         }
     }
 }

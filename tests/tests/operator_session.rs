@@ -313,6 +313,14 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     // Idle ends with a Stop, acknowledged as every stop is.
     op.call(RequestKind::Stop, "", "").expect("stop idle");
     op.wait_for("idle ended", |s| s.protocol_running == 0);
+    // Its end is published for the UI's banner: the folder and the outcome in words.
+    let ended = op.wait_for("the idle trial's end published", |s| s.trials_ended == 1);
+    assert!(
+        ended.last_trial.as_str().starts_with("s01-idle-") && ended.last_completed == 0,
+        "{:?} {:?}",
+        ended.last_trial.as_str(),
+        ended.last_outcome.as_str()
+    );
     let end = Instant::now() + WAIT;
     while let Err(why) = op.call(RequestKind::Acknowledge, "", "") {
         assert!(

@@ -477,6 +477,23 @@ impl App {
             ),
             _ => {}
         }
+        // The end-of-trial banner: the outcome and the folder of a trial that ended while
+        // this UI watched (not one that ended before it attached).
+        if let Some(p) = &prev
+            && s.trials_ended != p.trials_ended
+        {
+            let text = format!(
+                "trial ended: {} (folder {})",
+                s.last_outcome.as_str(),
+                s.last_trial.as_str()
+            );
+            self.push_log_at(s.t_s, text.clone());
+            if s.last_completed == 1 {
+                self.note(&text);
+            } else {
+                self.refuse(&text);
+            }
+        }
         let prev_phase = prev.map_or(phase::NONE, |p| p.phase);
         if s.phase != prev_phase {
             let text = format!(

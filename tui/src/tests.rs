@@ -596,6 +596,46 @@ Up/Dn field | Lt/Rt protocol | Enter edit | D defaults | P pause | R resume | Q
     );
 }
 
+/// A trial that ends while the UI watches: a banner with the outcome in words and the folder,
+/// in the log too, and the Live screen keeps the last trial's outcome once nothing runs.
+#[test]
+fn the_end_of_a_trial_is_announced_with_its_outcome_and_folder() {
+    let mut a = app_with_cycle(5000);
+    let mut s = running(5001);
+    s.protocol_running = 0;
+    s.trials_ended = 1;
+    s.last_trial = ipc::Text::new("e2e01-cyclic_flexion-20261221T163000Z");
+    s.last_outcome = ipc::Text::new("tripped: ROM exceeded: -47.5 deg beyond -45.0");
+    s.last_completed = 0;
+    a.handle_state(&s, s.t_s);
+    let m = a.message().expect("a banner");
+    assert!(m.error, "a trip is announced as an alarm");
+    assert_eq!(
+        m.text,
+        "trial ended: tripped: ROM exceeded: -47.5 deg beyond -45.0 (folder \
+         e2e01-cyclic_flexion-20261221T163000Z)"
+    );
+    let screen = render(&a, 80, 24);
+    assert!(
+        screen.contains("last trial: tripped: ROM exceeded"),
+        "{screen}"
+    );
+    // The folder's name whole, on its own line of the Live panel.
+    assert!(
+        screen.contains("│  e2e01-cyclic_flexion-20261221T163000Z"),
+        "{screen}"
+    );
+    // The same state again is no new end.
+    a.handle_state(&s, s.t_s + 0.02);
+    let mut t = s;
+    t.cycle += 1;
+    a.handle_state(&t, t.t_s);
+    assert_eq!(
+        a.message().map(|m| m.text.matches("trial ended").count()),
+        Some(1)
+    );
+}
+
 /// A velocity the protocol allows (at most 30 deg/s) but the controller's limits do not (max
 /// velocity A 20): refused as it is typed, naming the limit, and taken once it fits.
 #[test]

@@ -468,7 +468,7 @@ fn protocol_lines(app: &App, s: Option<&LiveState>) -> Vec<Line<'static>> {
     } else {
         "until stopped".into()
     };
-    vec![
+    let mut lines = vec![
         Line::from(vec![
             Span::raw("protocol "),
             Span::styled(or_dash(s.protocol.as_str()).to_string(), bold()),
@@ -493,12 +493,43 @@ fn protocol_lines(app: &App, s: Option<&LiveState>) -> Vec<Line<'static>> {
             value(s.command_torque_a_nm, 1),
             value(s.command_angle_a_deg, 1)
         )),
-    ]
+    ];
+    if s.protocol_running != 1 && s.trials_ended > 0 {
+        let style = if s.last_completed == 1 {
+            bold()
+        } else {
+            caution()
+        };
+        let outcome = format!("last trial: {}", s.last_outcome.as_str());
+        for piece in pieces(&outcome, LIVE_TEXT_WIDTH) {
+            lines.push(Line::styled(piece, style));
+        }
+        // The folder's name on its own line: it fits the panel whole (subject, protocol, time).
+        let folder = format!("  {}", s.last_trial.as_str());
+        for piece in pieces(&folder, LIVE_TEXT_WIDTH) {
+            lines.push(Line::raw(piece));
+        }
+    }
+    lines
+}
+
+/// Text columns inside the Live values panel (its width less the border).
+const LIVE_TEXT_WIDTH: usize = LIVE_PANEL_WIDTH as usize - 2;
+/// The Live values panel's width.
+const LIVE_PANEL_WIDTH: u16 = 42;
+
+/// `text` cut into lines of at most `width` characters (a long word is cut, not lost).
+fn pieces(text: &str, width: usize) -> Vec<String> {
+    let chars: Vec<char> = text.chars().collect();
+    chars
+        .chunks(width.max(1))
+        .map(|c| c.iter().collect())
+        .collect()
 }
 
 fn draw_live(frame: &mut Frame, area: Rect, app: &App) {
     let [left, right] =
-        Layout::horizontal([Constraint::Length(42), Constraint::Min(20)]).areas(area);
+        Layout::horizontal([Constraint::Length(LIVE_PANEL_WIDTH), Constraint::Min(20)]).areas(area);
     let stale = app.state_stale();
     let s = app.latest();
     let mut lines = value_lines(app, s, stale);

@@ -635,6 +635,12 @@ impl CycleHandler for Executor {
             self.protocol.as_deref(),
             self.paused,
         );
+        while let Some(ended) = self.shell.poll_ended() {
+            self.live.trials_ended = self.live.trials_ended.wrapping_add(1);
+            self.live.last_trial = ended.folder;
+            self.live.last_outcome = ended.outcome;
+            self.live.last_completed = u8::from(ended.completed);
+        }
         if let Some(p) = &self.publisher {
             p.publish(&self.live);
         }

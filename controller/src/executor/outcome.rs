@@ -57,6 +57,15 @@ impl TrialOutcome {
         }
     }
 
+    /// The outcome in the operator's words (a trip by its cause's words, not its JSON): the
+    /// UI's end-of-trial banner.
+    pub fn words(&self) -> String {
+        match self {
+            Self::Tripped { cause } => format!("tripped: {cause}"),
+            other => other.to_string(),
+        }
+    }
+
     /// Whether the trial completed.
     pub fn is_completed(&self) -> bool {
         *self == Self::Completed

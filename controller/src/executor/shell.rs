@@ -88,6 +88,15 @@ pub(super) enum OpenState {
 /// A closed trial: its folder and its outcome.
 pub(super) type Closed = (PathBuf, TrialOutcome);
 
+/// A closed trial as the live state says it, formatted by the shell (not on the real-time
+/// thread): the folder's name and the outcome in words.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Ended {
+    pub(super) folder: ipc::Text,
+    pub(super) outcome: ipc::Text,
+    pub(super) completed: bool,
+}
+
 /// The cycle's handle to the shell thread.
 pub(super) struct TrialShell {
     requests: Option<SyncSender<Request>>,
@@ -96,6 +105,8 @@ pub(super) struct TrialShell {
     opened: Option<Receiver<Opened>>,
     /// Every closed trial, as the shell closes it (kept even if the shell's thread panics).
     closed: Receiver<Closed>,
+    /// The same, for the live state.
+    ended: Receiver<Ended>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -105,15 +116,22 @@ impl TrialShell {
         let (requests, rx) = mpsc::sync_channel(QUEUE_LEN);
         let (opened_tx, opened) = mpsc::sync_channel(QUEUE_LEN);
         let (closed_tx, closed) = mpsc::channel();
+        let (ended_tx, ended) = mpsc::sync_channel(QUEUE_LEN);
         let thread = std::thread::Builder::new()
             .name("tbm-trials".into())
-            .spawn(move || serve(&settings, &rx, &opened_tx, &closed_tx))?;
+            .spawn(move || serve(&settings, &rx, &opened_tx, &closed_tx, &ended_tx))?;
         Ok(Self {
             requests: Some(requests),
             opened: Some(opened),
             closed,
+            ended,
             thread: Some(thread),
         })
+    }
+
+    /// The next trial ended since the last call, if any (never waits).
+    pub(super) fn poll_ended(&self) -> Option<Ended> {
+        self.ended.try_recv().ok()
     }
 
     /// Queue a request without waiting; `false` when the shell's queue is full or it has ended.
@@ -199,6 +217,7 @@ fn serve(
     requests: &Receiver<Request>,
     opened: &SyncSender<Opened>,
     closed: &mpsc::Sender<Closed>,
+    ended: &SyncSender<Ended>,
 ) {
     let mut open: Option<RunningTrial> = None;
     let close = |trial: RunningTrial, outcome: TrialOutcome| {
@@ -206,6 +225,15 @@ fn serve(
         let fault = trial.finish(&outcome.to_string());
         let outcome = outcome.with_recorder_fault(fault);
         tracing::info!(dir = %dir.display(), "trial ended: {outcome}");
+        let folder = dir
+            .file_name()
+            .map_or_else(|| dir.to_string_lossy(), |n| n.to_string_lossy());
+        // A full queue (nobody polls it) loses only the banner, never the trial.
+        let _ = ended.try_send(Ended {
+            folder: ipc::Text::new(&folder),
+            outcome: ipc::Text::new(&outcome.words()),
+            completed: outcome.is_completed(),
+        });
         let _ = closed.send((dir, outcome));
     };
     for request in requests {
