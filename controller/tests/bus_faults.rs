@@ -7,22 +7,19 @@
 //! of the bus is wrapped so that its sends fail from a chosen SYNC on.
 #![cfg(feature = "embedded-plant")]
 
+mod common;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use controller::control::Control;
-use controller::executor::{Executor, Presence, TrialOutcome, TrialPlan, TrialSettings};
+use controller::executor::TrialOutcome;
 use controller::rt::{CycleLoop, Timing};
-use firmware_bridge::bus::{self, AttachOptions, Bus, BusError, BusErrorKind, BusEvent, BusStats};
+use firmware_bridge::bus::{Bus, BusError, BusErrorKind, BusEvent, BusStats};
 use firmware_bridge::busmap::BusMap;
 use firmware_bridge::cia402::{PowerState, Statusword};
 use firmware_bridge::frame::CanFrame;
-use protocols::protocol::{ProtocolSpec, SubjectSetup};
-use safety::Limits;
-use sim_plant::nodes::{MachineConfig, SimMachine};
-use sim_plant::physics::PlantParams;
 use sim_plant::runner::{Pacing, Runner};
 
 const SYNC: u16 = 0x080;
@@ -116,17 +113,8 @@ fn run(
         std::env::temp_dir().join(format!("tbm-busfault-{test}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let map = BusMap::builtin();
-    let machine =
-        SimMachine::new(MachineConfig::new(PlantParams::subject("default").unwrap())).unwrap();
-    let mut plant_bus = bus::open(
-        &url,
-        &AttachOptions {
-            node_name: "plant".into(),
-            queue_len: 4096,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let machine = common::default_machine();
+    let mut plant_bus = common::attach(&url, "plant");
     let plant_stop = Arc::new(AtomicBool::new(false));
     let ps = plant_stop.clone();
     // Lock-step, and plant time on the wall clock when no SYNC comes: a drive that hears
@@ -138,15 +126,7 @@ fn run(
         let m = runner.machine();
         (m.drive_a().app().state(), m.outputs().motor_torque_a_nm)
     });
-    let inner = bus::open(
-        &url,
-        &AttachOptions {
-            node_name: "tbm".into(),
-            queue_len: 4096,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let inner = common::attach(&url, "tbm");
     let mut failing = FailingBus {
         inner,
         syncs: 0,
@@ -162,30 +142,7 @@ fn run(
         guard: Duration::from_secs(2),
         paced: false,
     };
-    let settings = TrialSettings {
-        out_dir: out.clone(),
-        simulated: true,
-        bus_url: url.clone(),
-        bus_iface: "test".into(),
-        sim_columns: controller::bridge::sim_columns(&map),
-        timing,
-    };
-    let spec = ProtocolSpec::from_toml(
-        "protocol = \"static_hold\"\nangle_a_deg = -40.0\nrepetitions = 1\nhold_s = 20.0\n",
-    )
-    .unwrap();
-    let mut executor = Executor::new(Limits::default(), settings, Presence::Headless)
-        .unwrap()
-        .with_plan(vec![TrialPlan {
-            spec,
-            subject: "busfault".into(),
-        }])
-        .with_subject(SubjectSetup {
-            neutral_angle_a_deg: None,
-            rom_flexion_angle_a_deg: Some(-25.0),
-            rom_extension_angle_a_deg: None,
-            length_b_deg: 0.0,
-        });
+    let mut executor = common::static_hold_executor(&out, &url, timing, 20.0, "busfault");
     let mut control = Control::new(&map, true).unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let l = CycleLoop {

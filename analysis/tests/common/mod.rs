@@ -55,8 +55,37 @@ fn octave_has(package: &str, function: &str) -> bool {
     ok
 }
 
-fn script() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/eq2_lsqcurvefit.m")
+/// One of this crate's Octave scripts (`analysis/octave/NAME`).
+fn script(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("octave")
+        .join(name)
+}
+
+/// The branches as Octave's input rows `branch_id,phi_deg,torque_nm`.
+fn branches_csv(branches: &[(Vec<f64>, Vec<f64>)]) -> String {
+    let mut text = String::new();
+    for (id, (phi, m)) in branches.iter().enumerate() {
+        for (x, y) in phi.iter().zip(m) {
+            let _ = writeln!(text, "{id},{x:e},{y:e}");
+        }
+    }
+    text
+}
+
+/// Run the Octave script `name` with `args`; panics with Octave's stderr when it fails.
+fn run_octave(name: &str, args: &[&std::ffi::OsStr]) {
+    let run = Command::new("octave-cli")
+        .args(["-q", "--no-gui", "--norc"])
+        .arg(script(name))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "octave failed:\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
 }
 
 /// Fits every `(phi_deg, torque_nm)` branch with Octave; branch `timing` is also fitted `reps`
@@ -70,25 +99,16 @@ pub fn fit_with_octave(
     let dir = std::env::temp_dir().join(format!("tbm-octave-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let (input, output) = (dir.join("in.csv"), dir.join("out.csv"));
-    let mut text = String::new();
-    for (id, (phi, m)) in branches.iter().enumerate() {
-        for (x, y) in phi.iter().zip(m) {
-            let _ = writeln!(text, "{id},{x:e},{y:e}");
-        }
-    }
-    std::fs::write(&input, text).unwrap();
-    let run = Command::new("octave-cli")
-        .args(["-q", "--no-gui", "--norc"])
-        .arg(script())
-        .arg(&input)
-        .arg(&output)
-        .args([timing.to_string(), reps.to_string()])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "octave failed:\n{}",
-        String::from_utf8_lossy(&run.stderr)
+    std::fs::write(&input, branches_csv(branches)).unwrap();
+    let (timing, reps) = (timing.to_string(), reps.to_string());
+    run_octave(
+        "eq2_lsqcurvefit.m",
+        &[
+            input.as_os_str(),
+            output.as_os_str(),
+            timing.as_ref(),
+            reps.as_ref(),
+        ],
     );
     let out = std::fs::read_to_string(&output).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
@@ -125,13 +145,7 @@ pub fn refit_with_octave_from(
         dir.join("starts.csv"),
         dir.join("out.csv"),
     );
-    let mut text = String::new();
-    for (id, (phi, m)) in branches.iter().enumerate() {
-        for (x, y) in phi.iter().zip(m) {
-            let _ = writeln!(text, "{id},{x:e},{y:e}");
-        }
-    }
-    std::fs::write(&input, text).unwrap();
+    std::fs::write(&input, branches_csv(branches)).unwrap();
     let mut text = String::new();
     for (id, (p, second)) in starts.iter().enumerate() {
         let _ = writeln!(
@@ -146,18 +160,13 @@ pub fn refit_with_octave_from(
         );
     }
     std::fs::write(&start_file, text).unwrap();
-    let run = Command::new("octave-cli")
-        .args(["-q", "--no-gui", "--norc"])
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/eq2_from_start.m"))
-        .arg(&input)
-        .arg(&start_file)
-        .arg(&output)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "octave failed:\n{}",
-        String::from_utf8_lossy(&run.stderr)
+    run_octave(
+        "eq2_from_start.m",
+        &[
+            input.as_os_str(),
+            start_file.as_os_str(),
+            output.as_os_str(),
+        ],
     );
     let out = std::fs::read_to_string(&output).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
@@ -215,16 +224,9 @@ pub fn trial_with_octave(rows: &[(u32, u8, f64, f64)]) -> OctaveTrial {
         let _ = writeln!(text, "{c},{ph},{phi:e},{m:e}");
     }
     std::fs::write(&input, text).unwrap();
-    let run = Command::new("octave-cli")
-        .args(["-q", "--no-gui", "--norc"])
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("octave/trial_end_to_end.m"))
-        .args([&input, &fits, &smooth])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "octave failed:\n{}",
-        String::from_utf8_lossy(&run.stderr)
+    run_octave(
+        "trial_end_to_end.m",
+        &[input.as_os_str(), fits.as_os_str(), smooth.as_os_str()],
     );
     let parse = |path: &Path| -> Vec<Vec<f64>> {
         std::fs::read_to_string(path)
