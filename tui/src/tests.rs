@@ -719,10 +719,10 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │  torque A limit 80.0 N m (hard max 80), warning 72.0 N m (90 %)              │
 │  torque B limit 40.0 N m                                                     │
 │set-up seen here: neutral -50.0 deg, ROM -55.0 .. -10.0 deg                   │
+│target angle A -18.0 deg (80 % of the ROM from neutral)                       │
 │check against that set-up and the limits: ok                                  │
 │                                                                              │
 │Y = START    N = back                                                         │
-│                                                                              │
 │                                                                              │
 │                                                                              │
 │                                                                              │

@@ -1,6 +1,7 @@
 //! Rendering, pure: [`draw`] paints an [`App`] into a ratatui [`Frame`]. Every state is also
 //! said in words or symbols (`TRIPPED`, `[!]`, `stale`), so the screen reads without colour.
 
+use protocols::protocol::ProtocolSpec;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -847,6 +848,18 @@ fn draw_confirm(frame: &mut Frame, area: Rect, app: &App) {
     lines.push(Line::raw(format!(
         "set-up seen here: neutral {neutral}, ROM {rom}"
     )));
+    if let Some(target) = form.spec().target_angle_a_deg(&setup) {
+        let of = match form.spec() {
+            ProtocolSpec::CyclicFlexion(p) => {
+                format!(" ({:.0} % of the ROM from neutral)", p.amplitude_pct)
+            }
+            _ => String::new(),
+        };
+        lines.push(Line::styled(
+            format!("target angle A {target:.1} deg{of}"),
+            bold(),
+        ));
+    }
     match form
         .spec()
         .build(&setup)

@@ -93,6 +93,21 @@ impl ProtocolSpec {
         }
     }
 
+    /// The angle of A the protocol moves to against `subject`, deg: a cyclic flexion's flexion
+    /// amplitude (its percent of the ROM from neutral), a static hold's angle; `None` for the
+    /// others, or where the set-up does not fit (the start says why).
+    pub fn target_angle_a_deg(&self, subject: &SubjectSetup) -> Option<f64> {
+        match self {
+            ProtocolSpec::CyclicFlexion(p) => CyclicFlexion::new(p, subject)
+                .ok()
+                .map(|c| c.flexion_angle_deg()),
+            ProtocolSpec::StaticHold(p) => p.angle_a_deg,
+            ProtocolSpec::Idle(_) | ProtocolSpec::LengthSetup(_) | ProtocolSpec::TorqueRamp(_) => {
+                None
+            }
+        }
+    }
+
     /// Check everything against the subject and start the protocol (its first
     /// [`Protocol::step`] is its start).
     pub fn build(&self, subject: &SubjectSetup) -> Result<Box<dyn Protocol>, ProtocolError> {
@@ -165,6 +180,27 @@ mod tests {
             ProtocolSpec::from_toml(&spec.to_toml().unwrap()).unwrap(),
             spec
         );
+    }
+
+    #[test]
+    fn the_target_angle_is_the_amplitude_of_the_rom_or_the_hold_angle() {
+        let subject = SubjectSetup {
+            neutral_angle_a_deg: Some(-50.0),
+            rom_flexion_angle_a_deg: Some(-20.0),
+            rom_extension_angle_a_deg: None,
+            length_b_deg: f64::NAN,
+        };
+        // The paper's 80 % of the ROM from neutral (sect. 2.2): -50 + 0.8 * 30.
+        let cyclic = ProtocolSpec::CyclicFlexion(CyclicFlexionParams::default());
+        let t = cyclic.target_angle_a_deg(&subject).unwrap();
+        assert!((t - -26.0).abs() < 1e-9, "{t}");
+        let no_rom = SubjectSetup {
+            rom_flexion_angle_a_deg: None,
+            ..subject
+        };
+        assert_eq!(cyclic.target_angle_a_deg(&no_rom), None);
+        let ramp = ProtocolSpec::TorqueRamp(TorqueRampParams::default());
+        assert_eq!(ramp.target_angle_a_deg(&subject), None);
     }
 
     #[test]
