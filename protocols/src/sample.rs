@@ -69,9 +69,13 @@ pub struct PdoCopies {
     pub duplicates: u32,
     /// The first duplicated COB-ID.
     pub duplicate_cob_id: Option<u16>,
-    /// Duplicates, before the cycle closed, whose values differ from the first frame's: the
-    /// cycle's values of that TPDO are unknown, and its fields are left empty.
+    /// Duplicates whose values differ from the first frame's: two senders on one COB-ID. Before
+    /// the cycle closed, the cycle's values of that TPDO are unknown and its fields are left
+    /// empty; after the close, the closed sample is not changed.
     pub conflicts: u32,
+    /// The most frames heard on any one expected TPDO's COB-ID after one SYNC (1 on a healthy
+    /// bus; 2 with a CAN double reception).
+    pub most_of_one: u32,
     /// An expected TPDO first heard after its cycle had closed (too late to be used, and never
     /// used for the next cycle).
     pub late: u32,

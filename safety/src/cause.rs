@@ -271,8 +271,9 @@ pub enum TripCause {
     /// The recorder's queue is full: a sample would be lost.
     RecorderFull,
     /// Copies of expected TPDOs (a second frame on one COB-ID after one SYNC) in more
-    /// consecutive cycles than tolerated, or one with other values than the first (which of
-    /// the two is real is unknown): a second sender on the nodes' COB-IDs.
+    /// consecutive cycles than tolerated, one with other values than the first (which of the
+    /// two is real is unknown), or more frames of one TPDO after one SYNC than a healthy bus
+    /// delivers: a second sender on the nodes' COB-IDs.
     PdoDuplicate {
         /// The first duplicated COB-ID of the tripping cycle.
         cob_id: u16,
@@ -416,7 +417,7 @@ cause_kinds! {
     EstopPressed => "estop_pressed", "The e-stop input is pressed.";
     ForeignMaster => "foreign_master", "A frame on the controller's own COB-IDs it did not send.";
     BusFault => "bus_fault", "The CAN bus failed (bus-off, error-passive, a frame not sent).";
-    PdoDuplicate => "pdo_duplicate", "Conflicting TPDO copies, or copies in consecutive cycles.";
+    PdoDuplicate => "pdo_duplicate", "Conflicting TPDO copies, a third copy after one SYNC, or copies in consecutive cycles.";
     OperatorStop => "operator_stop", "The operator's stop.";
     InvalidSetpointA => "invalid_setpoint_a", "A refused setpoint for axis A.";
     InvalidSetpointB => "invalid_setpoint_b", "A refused setpoint for axis B.";

@@ -25,6 +25,12 @@ use super::cause::{
 /// a quick-stop or disable controlword, and its statusword says so one TPDO later; five cycles
 /// (100 ms) leave room for late PDOs.
 pub const DRIVE_MISMATCH_TOLERANCE_CYCLES: u32 = 5;
+
+/// Frames of one synchronous TPDO a healthy bus delivers after one SYNC: the node's one, plus
+/// one CAN double reception (an error in the last bit of the end of frame makes the sender
+/// repeat a frame its receivers already took). More is a second sender or a replay: it trips
+/// at once ([`TripCause::PdoDuplicate`]).
+pub const PDO_FRAMES_PER_SYNC_MAX: u32 = 2;
 use super::filter::{AxisContext, DriveCommand, filter_axis};
 use super::ladder::{LadderActions, StopLadder};
 use super::limits::{Limits, LimitsError, RomBounds};
@@ -730,12 +736,14 @@ impl Supervisor {
                 drive(s, axis).status.is_some(),
             );
         }
-        // Conflicting copies (two different values for one cycle) trip at once.
-        let tolerance = if s.pdo_copies.conflicts > 0 {
-            0
-        } else {
-            self.limits.pdo_duplicate_cycles
-        };
+        // Conflicting copies (two different values for one SYNC) and more frames of one TPDO
+        // after one SYNC than a healthy bus delivers trip at once.
+        let tolerance =
+            if s.pdo_copies.conflicts > 0 || s.pdo_copies.most_of_one > PDO_FRAMES_PER_SYNC_MAX {
+                0
+            } else {
+                self.limits.pdo_duplicate_cycles
+            };
         count(
             found,
             CauseKind::PdoDuplicate,

@@ -1816,6 +1816,25 @@ fn duplicated_tpdos_trip_on_the_third_consecutive_cycle_and_the_count_restarts_w
 }
 
 #[test]
+fn a_double_reception_is_tolerated_a_third_frame_of_one_tpdo_after_one_sync_trips_at_once() {
+    let mut rig = Rig::armed();
+    let out = rig.step(|s| {
+        s.pdo_copies.duplicates = 1;
+        s.pdo_copies.most_of_one = super::supervisor::PDO_FRAMES_PER_SYNC_MAX;
+        s.pdo_copies.duplicate_cob_id = Some(0x18A);
+    });
+    assert!(out.new_trip.is_none());
+    rig.step(|_| {});
+    let out = rig.step(|s| {
+        s.pdo_copies.duplicates = 2;
+        s.pdo_copies.most_of_one = super::supervisor::PDO_FRAMES_PER_SYNC_MAX + 1;
+        s.pdo_copies.duplicate_cob_id = Some(0x18A);
+    });
+    assert_eq!(primary_kind(&out), Some(CauseKind::PdoDuplicate));
+    assert!(no_follow(&out));
+}
+
+#[test]
 fn late_tpdos_alone_do_not_trip() {
     let mut rig = Rig::armed();
     for _ in 0..10 {

@@ -628,9 +628,10 @@ fn a_burst_of_tpdo_copies_never_passes_for_a_later_cycle() {
 }
 
 /// A second sender answers every SYNC with its own gauge TPDO (torque A = -77.77 N m), racing
-/// the sensor node's. Whichever comes first, the spoof never becomes data unnoticed: copies
-/// in 3 consecutive cycles trip (`pdo_duplicate`), a spoof taken first is a step no machine
-/// makes (`torque_step_a`), and drive A is stopped as the bus log shows.
+/// the sensor node's. Whichever comes first, the spoof never becomes data unnoticed: two values
+/// for one SYNC trip at once (`pdo_duplicate`), before or after the cycle closed; a spoof taken
+/// first is also a step no machine makes (`torque_step_a`); drive A is stopped as the bus log
+/// shows.
 #[test]
 fn a_spoofed_gauge_tpdo_trips_and_is_never_recorded_as_armed_data() {
     const SPOOF_NM: f64 = -77.77;

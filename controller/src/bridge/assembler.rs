@@ -1,7 +1,8 @@
 //! One [`Sample`] per cycle from the PDOs of that cycle. A field whose PDO did not arrive in the
 //! cycle stays `None` (stale); nothing is carried over from the previous cycle. Only the first
 //! frame of each TPDO after the cycle's SYNC and before its close is taken: a second one is a
-//! duplicate, one after the close is late; both are counted ([`PdoCopies`]) and never used.
+//! duplicate (a conflict when its values differ, before or after the close), one after the
+//! close is late; all are counted ([`PdoCopies`]) and never used.
 
 use firmware_bridge::cia402::{PowerState, Statusword};
 use protocols::{DriveFeedback, DriveStatus, NodeState, PdoCopies, Sample};
@@ -22,6 +23,8 @@ pub struct SampleAssembler {
     sim: SimValues,
     /// Bit i: `signals.expected_tpdos[i]` arrived since this cycle's SYNC.
     arrived: u64,
+    /// Frames heard on `signals.expected_tpdos[i]` since this cycle's SYNC.
+    heard: Vec<u32>,
     all: u64,
     /// Between `begin` and `close`: TPDOs are taken as the cycle's data.
     open: bool,
@@ -86,6 +89,7 @@ impl SampleAssembler {
             sample: Sample::default(),
             sim: [None; MAX_EXTRA],
             arrived: 0,
+            heard: vec![0; n],
             all,
             open: false,
             copies: PdoCopies::default(),
@@ -108,6 +112,7 @@ impl SampleAssembler {
         };
         self.sim = [None; MAX_EXTRA];
         self.arrived = 0;
+        self.heard.fill(0);
         self.open = true;
     }
 
@@ -126,12 +131,20 @@ impl SampleAssembler {
         let s = &self.signals;
         if let Some(i) = s.expected_tpdos.iter().position(|c| *c == cob_id) {
             let bit = 1u64 << i.min(63);
+            if let Some(n) = self.heard.get_mut(i) {
+                *n = n.saturating_add(1);
+                self.copies.most_of_one = self.copies.most_of_one.max(*n);
+            }
             if self.arrived & bit != 0 {
                 self.copies.duplicates += 1;
                 self.copies.duplicate_cob_id.get_or_insert(cob_id);
-                if self.open && self.first.get(i) != Some(&value_bits(values)) {
+                // Two values for one SYNC: a second sender, whether or not the cycle was
+                // already closed (a closed cycle's sample is not changed any more).
+                if self.first.get(i) != Some(&value_bits(values)) {
                     self.copies.conflicts += 1;
-                    self.clear(cob_id);
+                    if self.open {
+                        self.clear(cob_id);
+                    }
                 }
                 return;
             }
@@ -320,9 +333,11 @@ mod tests {
         let closed = *a.close();
         assert_eq!(closed.pdo_copies.duplicates, 1);
         assert_eq!(closed.pdo_copies.duplicate_cob_id, Some(gauge));
+        assert_eq!(closed.pdo_copies.conflicts, 0);
+        assert_eq!(closed.pdo_copies.most_of_one, 2);
         // After the close and before the next SYNC: a copy of the same TPDO is a duplicate, the
         // first frame of one that had not arrived is late; neither is used, now or later.
-        a.on_pdo(gauge, &[1.0, 1.0, 1.0, 1.0]);
+        a.on_pdo(gauge, &[12.5, -1.0, -50.0, 3.0]);
         a.on_pdo(s.angle_s_deg.cob_id, &[7.0; 8]);
         assert_eq!(a.sample().angle_s_deg, None);
         a.begin(2, 0.04);
@@ -333,6 +348,11 @@ mod tests {
         assert_eq!(next.torque_a_nm, Some(13.0));
         assert_eq!(next.pdo_copies.duplicates, 1);
         assert_eq!(next.pdo_copies.late, 1);
+        assert_eq!(next.pdo_copies.conflicts, 0);
+        assert_eq!(
+            next.pdo_copies.most_of_one, 3,
+            "the third gauge frame after SYNC 1 (counted before SYNC 2 reset it)"
+        );
         // A clean cycle counts none.
         a.begin(3, 0.06);
         assert!(a.close().pdo_copies.is_empty());
@@ -355,6 +375,30 @@ mod tests {
         assert_eq!(x.drive_a.torque_actual_nm, Some(11.9), "another TPDO");
         assert_eq!(x.pdo_copies.duplicates, 2);
         assert_eq!(x.pdo_copies.conflicts, 1);
+    }
+
+    #[test]
+    fn a_differing_copy_after_the_close_is_a_conflict_of_the_next_sample_and_changes_nothing() {
+        let mut a = assembler();
+        let gauge = a.signals().torque_a_nm.cob_id;
+        a.begin(1, 0.02);
+        a.on_pdo(gauge, &[12.5, -1.0, -50.0, 3.0]);
+        let closed = *a.close();
+        assert_eq!(closed.pdo_copies.conflicts, 0);
+        // A second sender's gauge frame for the same SYNC, heard after the close.
+        a.on_pdo(gauge, &[-77.77, -1.0, -50.0, 3.0]);
+        assert_eq!(
+            a.sample().torque_a_nm,
+            Some(12.5),
+            "the closed sample stays"
+        );
+        a.begin(2, 0.04);
+        a.on_pdo(gauge, &[12.6, -1.0, -50.0, 3.0]);
+        let next = *a.close();
+        assert_eq!(next.torque_a_nm, Some(12.6));
+        assert_eq!(next.pdo_copies.duplicates, 1);
+        assert_eq!(next.pdo_copies.conflicts, 1);
+        assert_eq!(next.pdo_copies.duplicate_cob_id, Some(gauge));
     }
 
     #[test]

@@ -557,6 +557,7 @@ impl CycleHandler for Executor {
                     t_s: sample.t_s,
                     duplicates: copies.duplicates,
                     cob_id: copies.duplicate_cob_id,
+                    conflicts: copies.conflicts,
                     late: copies.late,
                 }));
             }

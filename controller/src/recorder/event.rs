@@ -67,6 +67,8 @@ pub enum Event {
         /// The first duplicated COB-ID.
         #[serde(skip_serializing_if = "Option::is_none")]
         cob_id: Option<u16>,
+        /// Duplicates whose values differed from the first frame's (a second sender).
+        conflicts: u32,
         /// Frames first heard after their cycle closed.
         late: u32,
     },
