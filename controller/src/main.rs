@@ -48,6 +48,11 @@ enum Command {
         /// The controller instance to attach to.
         #[arg(long, default_value = "machine", value_parser = ipc::parse_instance)]
         instance: ipc::Instance,
+        /// The control socket of a simulated plant run as its own process (`tbm-sim run
+        /// --control PATH`): the keys act as the investigator's hands on its table (default: the
+        /// embedded plant's, when the controller has one).
+        #[arg(long, value_name = "PATH")]
+        plant_control: Option<std::path::PathBuf>,
     },
     /// Fit the passive torque-angle characteristic (eq. 2) of recorded trials and report it.
     Analyze(commands::analyze::AnalyzeArgs),
@@ -67,9 +72,16 @@ fn main() -> ExitCode {
         Some(Command::Bench { command }) => done(commands::bench::run(command)),
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Analyze(args)) => done(commands::analyze::run(args)),
-        Some(Command::Ui { instance }) => {
-            done(tui::run(&instance).context("the operator UI's terminal"))
-        }
+        Some(Command::Ui {
+            instance,
+            plant_control,
+        }) => done(
+            tui::run_with(tui::UiOptions {
+                plant_control,
+                ..tui::UiOptions::new(&instance)
+            })
+            .context("the operator UI's terminal"),
+        ),
         Some(Command::Status { instance, trials }) => {
             done(commands::status::run(&instance, &trials))
         }

@@ -1,9 +1,12 @@
 //! The simulated plant embedded in `tbm` when no machine is found: `sim-plant`'s runner on a
 //! thread of its own, attached to a private virtual bus. The controller talks to it only through
 //! that bus, with the same frames as to the machine; linking it here only saves starting a
-//! second program.
+//! second program. Its simulation-only control channel (the investigator's hands, the subject's
+//! effort, faults: `sim_plant::runner::control`) listens on a Unix socket of the instance, which
+//! the operator's UI uses in rehearsal.
 
 use std::{
+    path::{Path, PathBuf},
     sync::{
         Arc,
         atomic::{AtomicBool, Ordering},
@@ -34,6 +37,14 @@ pub enum PlantError {
     /// The plant's thread could not be started.
     #[error("plant thread: {0}")]
     Thread(#[from] std::io::Error),
+    /// The control socket could not be opened.
+    #[error("control socket {}: {source}", path.display())]
+    Control {
+        /// The socket's path.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
 }
 
 /// A running embedded plant.
@@ -42,16 +53,20 @@ pub struct EmbeddedPlant {
     thread: Option<JoinHandle<Result<RunReport, BusError>>>,
     /// The bus it is attached to.
     pub url: String,
+    /// Its control socket, removed when the plant stops.
+    pub control: Option<PathBuf>,
 }
 
 impl EmbeddedPlant {
     /// Start the plant for the virtual subject `subject` on `url`, in lock-step or real time; a
-    /// `virtual:` bus in the IPC root `ipc_root` (`None`: the one in force).
+    /// `virtual:` bus in the IPC root `ipc_root` (`None`: the one in force); its control
+    /// channel on the socket `control` (an old socket there is replaced; `None`: none).
     pub fn start(
         url: &str,
         lockstep: bool,
         subject: &str,
-        ipc_root: Option<&std::path::Path>,
+        ipc_root: Option<&Path>,
+        control: Option<&Path>,
     ) -> Result<Self, PlantError> {
         let params = PlantParams::subject(subject)?;
         let machine = SimMachine::new(MachineConfig::new(params))?;
@@ -65,6 +80,15 @@ impl EmbeddedPlant {
             },
         )?;
         let period = machine.sync_period();
+        let requests = match control {
+            Some(path) => Some(sim_plant::runner::control::serve(path).map_err(|source| {
+                PlantError::Control {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?),
+            None => None,
+        };
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
         let thread = std::thread::Builder::new()
@@ -75,12 +99,17 @@ impl EmbeddedPlant {
                 } else {
                     Pacing::RealTime { tick: period }
                 };
-                Runner::new(machine, bus.as_mut(), pacing).run(&s)
+                let mut runner = Runner::new(machine, bus.as_mut(), pacing);
+                if let Some(rx) = requests {
+                    runner = runner.with_control(rx);
+                }
+                runner.run(&s)
             })?;
         Ok(Self {
             stop,
             thread: Some(thread),
             url: url.to_string(),
+            control: control.map(Path::to_path_buf),
         })
     }
 
@@ -91,6 +120,9 @@ impl EmbeddedPlant {
 
     fn shutdown(&mut self) -> Option<RunReport> {
         self.stop.store(true, Ordering::Relaxed);
+        if let Some(path) = self.control.take() {
+            let _ = std::fs::remove_file(path);
+        }
         let t = self.thread.take()?;
         match t.join() {
             Ok(Ok(r)) => Some(r),

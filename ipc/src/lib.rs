@@ -137,6 +137,16 @@ impl Instance {
         &self.root
     }
 
+    /// The control socket of the simulated plant embedded in this instance's controller
+    /// (`<root>/<name>.plant`; the investigator's hands and the subject's effort in rehearsal,
+    /// `tbm-sim hand --control`), the root created or checked first. It exists only while an
+    /// embedded plant runs.
+    pub fn plant_control_path(
+        &self,
+    ) -> Result<PathBuf, firmware_bridge::bus::ipc_root::IpcRootError> {
+        self.file("plant")
+    }
+
     /// The file `<root>/<name>.<extension>`, the root created or checked first.
     pub(crate) fn file(
         &self,

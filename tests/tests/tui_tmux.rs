@@ -2,7 +2,9 @@
 //! the screen by `capture-pane`) against `tbm run --serve --paced` and `tbm-sim --lockstep` on a
 //! private virtual bus: lock-step at the operator's pace (50 cycles per second of wall time), as
 //! `tbm` in a terminal runs the simulated plant. Set up a subject, run a cyclic flexion, see its
-//! progress move, press Space, see the trip banner, acknowledge, quit.
+//! progress move, press Space, see the trip banner, acknowledge, quit; and the paper's whole
+//! sequence (sect. 2.2) rehearsed by hand on the embedded plant, the keys as the investigator's
+//! hands.
 //!
 //! Lock-step, because in real time this machine's scheduling gaps (up to ~110 ms, `tbm bench
 //! machine`) trip the loop on overruns, rightly, before the operator's Space: one run in five
@@ -14,7 +16,7 @@
 //! wall time.
 
 use std::{
-    path::Path,
+    path::{Path, PathBuf},
     process::{Command, Stdio},
     time::{Duration, Instant},
 };
@@ -139,6 +141,48 @@ impl Session {
     }
 }
 
+/// `tbm run --serve --paced` (with `run_args`) as instance `name<pid>` in `root`, its trials in
+/// `<root>/out/trials`, and `tbm ui` attached to it in a tmux pane of 80x24. The presence
+/// watchdog at 250 cycles (5 s paced): a UI slowed by the test's tmux polling is not taken for
+/// absent.
+fn operator_set_up(
+    root: &IpcRoot,
+    name: &str,
+    run_args: &[&str],
+) -> (KillOnDrop, Session, PathBuf) {
+    let out = root.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let trials = out.join("trials");
+    let instance = format!("{name}{}", std::process::id());
+    let limits = write_file(&out, "limits.toml", "operator_watchdog_cycles = 250\n");
+    let log = out.join("controller.log");
+    let controller = KillOnDrop(
+        root.command("tbm")
+            .unwrap()
+            .args(["run", "--serve", "--paced", "--instance", &instance])
+            .args(run_args)
+            .args(["--limits", &limits, "--out"])
+            .arg(&trials)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    let tbm = bin_path("tbm").unwrap();
+    let shell = format!(
+        "env TBM_IPC_ROOT='{}' TBM_TRIALS_DIR='{}' '{}' ui --instance {instance}; echo UI-EXITED $?; sleep 60",
+        root.path().display(),
+        trials.display(),
+        tbm.display()
+    );
+    let socket = format!("tbm-{name}-{}", std::process::id());
+    let session = Session {
+        tmux: Tmux::start(socket, 80, 24, &shell),
+        log,
+    };
+    (controller, session, trials)
+}
+
 /// `elapsed 12.3 s` on the live screen.
 fn elapsed_s(screen: &str) -> Option<f64> {
     let rest = screen.split("elapsed ").nth(1)?;
@@ -157,47 +201,10 @@ fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
         return;
     }
     let root = IpcRoot::new("tuitmux");
-    let out = root.path().join("out");
-    std::fs::create_dir_all(&out).unwrap();
-    let trials = out.join("trials");
     let bus = format!("virtual:e2e{}", std::process::id() % 100_000);
-    let instance = format!("e2e{}", std::process::id());
-    // The presence watchdog at 250 cycles (5 s paced): a UI slowed by the test's tmux polling
-    // is not taken for absent.
-    let limits = write_file(&out, "limits.toml", "operator_watchdog_cycles = 250\n");
     let _sim = start_plant(&root, &bus, &["--lockstep"]).unwrap();
-    let log = out.join("controller.log");
-    let mut controller = KillOnDrop(
-        root.command("tbm")
-            .unwrap()
-            .args([
-                "run",
-                "--serve",
-                "--paced",
-                "--bus",
-                &bus,
-                "--instance",
-                &instance,
-            ])
-            .args(["--limits", &limits, "--rom-flexion-deg=-30", "--out"])
-            .arg(&trials)
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .unwrap(),
-    );
-    let tbm = bin_path("tbm").unwrap();
-    let shell = format!(
-        "env TBM_IPC_ROOT='{}' TBM_TRIALS_DIR='{}' '{}' ui --instance {instance}; echo UI-EXITED $?; sleep 60",
-        root.path().display(),
-        trials.display(),
-        tbm.display()
-    );
-    let socket = format!("tbm-e2e-{}", std::process::id());
-    let s = Session {
-        tmux: Tmux::start(socket, 80, 24, &shell),
-        log,
-    };
+    let (mut controller, s, trials) =
+        operator_set_up(&root, "e2e", &["--bus", &bus, "--rom-flexion-deg=-30"]);
 
     // Attached; the start interlock acknowledged once the nodes are up.
     s.wait_text("SIMULATED PLANT");
@@ -350,4 +357,194 @@ fn tbm_alone_without_a_terminal_runs_the_default_job_headless() {
             .any(|l| l.starts_with("tbm: trial ") && l.contains("completed")),
         "{stderr}"
     );
+}
+
+/// The number after `label` on the screen (`phi_A now -29.0 deg`, `M_A       19.4 N m`).
+fn number_after(screen: &str, label: &str) -> Option<f64> {
+    let rest = screen.split(label).nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+/// `ROM -64.9 .. -28.1 deg` of the Setup screen, once captured.
+fn rom_of(screen: &str) -> Option<(f64, f64)> {
+    let line = screen.lines().find(|l| l.contains("│       ROM "))?;
+    let rest = line.split("ROM ").nth(1)?;
+    let (lo, hi) = rest.split_once(" .. ")?;
+    Some((
+        lo.trim().parse().ok()?,
+        hi.split_whitespace().next()?.parse().ok()?,
+    ))
+}
+
+/// The paper's sequence (sect. 2.2) rehearsed from the UI alone at 80x24, the keys acting as the
+/// investigator's hands on the embedded simulated plant: the idle mode with the neutral posture
+/// marked and the ROM moved by hand, the submaximal contraction against a static hold, a cyclic
+/// flexion at 80 % of that ROM stopped with Space, acknowledged, and the three trials reviewed.
+/// With `TBM_E2E_SCREENS=<dir>` set, each step's screen is written there.
+#[test]
+fn operator_rehearses_the_papers_sequence_by_hand_at_80x24() {
+    if !tmux_available() {
+        println!("SKIPPED tmux rehearsal of the paper's sequence: tmux is not installed");
+        return;
+    }
+    let root = IpcRoot::new("rehearse");
+    // The embedded plant (no --bus): its control socket is the instance's, found by the UI.
+    let (mut controller, s, _trials) = operator_set_up(&root, "rh", &[]);
+    let shots = std::env::var_os("TBM_E2E_SCREENS").map(std::path::PathBuf::from);
+    let mut step = 0;
+    let mut shot = |name: &str, screen: &str| {
+        step += 1;
+        if let Some(dir) = &shots {
+            std::fs::create_dir_all(dir).unwrap();
+            std::fs::write(dir.join(format!("{step:02}-{name}.txt")), screen).unwrap();
+        }
+    };
+    let setup_angle = |x: &str| number_after(x, "phi_A now ");
+
+    s.wait("the nodes ready", None, |x| {
+        x.contains("SIMULATED PLANT") && x.contains(" ready ")
+    });
+    s.wait("ARMED after acknowledge", Some("a"), armed);
+
+    // 1. The subject, and the idle mode: the table is the investigator's.
+    s.tmux.keys(&["F3"]);
+    let setup = s.wait_text("Subject set-up");
+    assert!(setup.contains("REHEARSAL: Lt/Rt your hands"), "{setup}");
+    s.tmux.keys(&["Enter"]);
+    s.tmux.type_text("rh01");
+    s.tmux.keys(&["Enter"]);
+    s.wait_text("Subject id: rh01");
+    s.tmux.keys(&["i"]);
+    shot("idle-confirm", &s.wait_text("Start idle for subject rh01"));
+    s.tmux.keys(&["y"]);
+    s.wait_text("protocol idle RUNNING");
+    s.tmux.keys(&["F3"]);
+    s.wait_text("protocol idle running");
+
+    // 2. The neutral posture: where the relaxed subject rests.
+    s.tmux.keys(&["n"]);
+    let marked = s.wait("neutral marked", None, |x| {
+        !x.contains("neutral not marked") && x.contains("neutral -")
+    });
+    let neutral = number_after(&marked, ", neutral ").unwrap();
+
+    // 3. The ROM, by hand: flex, extend, hands off, end.
+    s.tmux.keys(&["b"]);
+    s.wait_text("RECORDING");
+    s.tmux.keys(&["Right"; 14]);
+    shot(
+        "rom-flexed-by-hand",
+        &s.wait("the table flexed by hand", None, |x| {
+            setup_angle(x).is_some_and(|a| a > neutral + 15.0)
+        }),
+    );
+    s.tmux.keys(&["Left"; 22]);
+    s.wait("the table extended by hand", None, |x| {
+        setup_angle(x).is_some_and(|a| a < neutral - 8.0)
+    });
+    s.tmux.keys(&["o"]);
+    s.wait_text("Now: hands off");
+    s.tmux.keys(&["e"]);
+    let captured = s.wait("the ROM captured", None, |x| rom_of(x).is_some());
+    shot("rom-captured", &captured);
+    let (lo, hi) = rom_of(&captured).unwrap();
+    assert!(
+        lo < neutral - 8.0 && hi > neutral + 15.0,
+        "ROM {lo} .. {hi}, neutral {neutral}\n{captured}"
+    );
+    // Idle ends with a Stop, acknowledged as every stop is.
+    s.tmux.keys(&["Space"]);
+    s.wait_text("[!] TRIPPED");
+    s.wait("ARMED after stopping idle", Some("a"), armed);
+    // The next start once the trial is closed (the end-of-trial banner says so).
+    s.tmux.keys(&["F2"]);
+    s.wait_text("  rh01-idle-");
+
+    // 4. The submaximal contraction against a static hold at the neutral posture.
+    s.tmux.keys(&["F4"]);
+    for _ in 0..5 {
+        if s.tmux.capture().contains("<static_hold>") {
+            break;
+        }
+        s.tmux.keys(&["Right"]);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    s.wait_text("<static_hold>");
+    s.tmux.keys(&["s"]);
+    s.wait_text("Start static_hold for subject rh01");
+    s.tmux.keys(&["y"]);
+    s.wait_text("static_hold RUNNING");
+    s.tmux.keys(&["c"]);
+    let contracting = s.wait("M_A from the contraction", None, |x| {
+        x.contains("C relax") && number_after(x, "│M_A ").is_some_and(|m| m > 10.0)
+    });
+    shot("submaximal-contraction", &contracting);
+    s.tmux.keys(&["c"]);
+    s.wait_text("C contract");
+    s.tmux.keys(&["Space"]);
+    s.wait_text("[!] TRIPPED");
+    s.wait("ARMED after the hold", Some("a"), armed);
+    s.tmux.keys(&["F2"]);
+    s.wait_text("  rh01-static_hold-");
+
+    // 5. The cyclic flexion at 80 % of that ROM, stopped with Space and acknowledged.
+    s.tmux.keys(&["F4"]);
+    s.tmux.keys(&["Right"]);
+    s.wait_text("<cyclic_flexion>");
+    s.tmux.keys(&["s"]);
+    let confirm = s.wait_text("Start cyclic_flexion for subject rh01");
+    shot("cyclic-confirm", &confirm);
+    assert!(
+        confirm.contains("(80 % of the ROM from neutral)")
+            && confirm.contains("check against that set-up and the limits: ok"),
+        "{confirm}"
+    );
+    s.tmux.keys(&["y"]);
+    shot(
+        "cyclic-running",
+        &s.wait("the second cycle", None, |x| {
+            x.contains("cyclic_flexion RUNNING") && x.contains("cycle 2 of 20")
+        }),
+    );
+    s.tmux.keys(&["Space"]);
+    let banner = s.wait_text("[!] TRIPPED");
+    shot("stopped", &banner);
+    assert!(banner.contains("operator stop"), "{banner}");
+    s.wait("ARMED after the stop", Some("a"), armed);
+    s.tmux.keys(&["F2"]);
+    s.wait_text("  rh01-cyclic_flexion-");
+
+    // 6. Review: the three trials, newest first.
+    // The list was read again when the trial closed: no trial in it is still being recorded.
+    s.tmux.keys(&["F5"]);
+    let list = s.wait("the three trials listed", None, |x| {
+        x.contains("rh01 cyclic") && x.contains("rh01 static_hold") && x.contains("rh01 idle")
+    });
+    assert!(!list.contains("died"), "{list}");
+    shot("trials", &list);
+    let at = |t: &str| list.find(t).unwrap();
+    assert!(
+        at("rh01 cyclic") < at("rh01 static_hold") && at("rh01 static_hold") < at("rh01 idle"),
+        "{list}"
+    );
+
+    s.tmux.keys(&["q"]);
+    s.wait_text("quit?");
+    s.tmux.keys(&["y"]);
+    s.wait_text("UI-EXITED 0");
+    let term = Command::new("kill")
+        .args(["-TERM", &controller.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(term.success());
+    let exit = controller.0.wait().unwrap();
+    assert!(exit.success(), "controller: {exit}");
+    // The embedded plant's control socket went with it.
+    let sockets: Vec<_> = std::fs::read_dir(root.path())
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "plant"))
+        .collect();
+    assert!(sockets.is_empty(), "left behind: {sockets:?}");
 }

@@ -10,12 +10,13 @@ use std::collections::VecDeque;
 use std::path::PathBuf;
 
 use protocols::Sample;
-use protocols::protocol::{RomCapture, SubjectSetup};
+use protocols::protocol::{ProtocolSpec, RomCapture, SubjectSetup};
 
 use super::field_edit::CheckedForm;
 use super::form::ProtocolForm;
 use super::history::{History, phase};
 use super::limits::LimitsForm;
+use super::rehearsal::{Channel, PlantRequest, Rehearsal};
 use super::trials::TrialEntry;
 use ipc::{LiveState, RequestKind};
 use safety::DemandBounds;
@@ -125,10 +126,13 @@ pub struct Command {
 }
 
 /// Work for the shell.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum UiAction {
     /// Send a command to the controller; answer with [`App::handle_reply`].
     Send(Command),
+    /// Send a request to the simulated plant's control channel; answer with
+    /// [`App::handle_plant_reply`].
+    Plant(PlantRequest),
     /// Read the trial folders again; answer with [`App::set_trials`].
     ReloadTrials,
     /// Leave the UI.
@@ -267,6 +271,7 @@ pub struct App {
     pub(super) link: Link,
     pub(super) message: Option<Message>,
     pub(super) paused: bool,
+    pub(super) rehearsal: Rehearsal,
     actions: VecDeque<UiAction>,
 }
 
@@ -295,6 +300,7 @@ impl App {
             link: Link::Connecting("starting".into()),
             message: None,
             paused: false,
+            rehearsal: Rehearsal::default(),
             actions: VecDeque::new(),
         }
     }
@@ -378,6 +384,40 @@ impl App {
     /// The subject steps.
     pub fn subject(&self) -> &SubjectSteps {
         &self.subject
+    }
+
+    /// The rehearsal's hands and subject.
+    pub fn rehearsal(&self) -> &Rehearsal {
+        &self.rehearsal
+    }
+
+    /// The simulated plant's control channel as the shell found it (looked for again and again).
+    pub fn set_plant_channel(&mut self, channel: Channel) {
+        if channel != self.rehearsal.channel {
+            match &channel {
+                Channel::Present(path) => self.push_log(format!(
+                    "rehearsal: the simulated plant's hands and subject answer on {path}"
+                )),
+                Channel::Absent(_) if self.rehearsal.available() => {
+                    self.rehearsal = Rehearsal::default();
+                    self.push_log("rehearsal: the simulated plant's channel is gone".into());
+                }
+                _ => {}
+            }
+        }
+        self.rehearsal.channel = channel;
+    }
+
+    /// The simulated plant's answer to a request (`Err`: refused, or the channel failed).
+    pub fn handle_plant_reply(&mut self, request: PlantRequest, answer: Result<String, String>) {
+        let failed = answer.is_err();
+        let text = self.rehearsal.answered(request, answer);
+        self.push_log(text.clone());
+        if failed {
+            self.refuse(&text);
+        } else {
+            self.note(&text);
+        }
     }
 
     /// The message under the screen.
@@ -493,6 +533,9 @@ impl App {
             } else {
                 self.refuse(&text);
             }
+            // The closed trial appears in the list with its outcome and analysis (read once
+            // it is closed: before, its folder holds a trial still being recorded).
+            self.reload_trials();
         }
         let prev_phase = prev.map_or(phase::NONE, |p| p.phase);
         if s.phase != prev_phase {
@@ -541,8 +584,6 @@ impl App {
         if was_running && s.protocol_running != 1 {
             self.paused = false;
             self.push_log_at(s.t_s, format!("protocol {} ended", s.protocol.as_str()));
-            // The new trial folder appears in the list with its analysis.
-            self.reload_trials();
         } else if !was_running && s.protocol_running == 1 {
             self.push_log_at(s.t_s, format!("protocol {} running", s.protocol.as_str()));
         }
@@ -664,6 +705,9 @@ impl App {
         if self.key_global(key) {
             return;
         }
+        if matches!(self.screen, Screen::Live | Screen::Setup) && self.key_hands(key) {
+            return;
+        }
         match self.screen {
             Screen::Live => {}
             Screen::Setup => self.key_setup(key),
@@ -717,6 +761,56 @@ impl App {
             _ => return false,
         }
         true
+    }
+
+    /// The rehearsal's keys (Live and Setup): Left/Right the hands extend/flex the table, O hands
+    /// off, C the subject contracts or relaxes. True when the key was one of them.
+    fn key_hands(&mut self, key: Key) -> bool {
+        let request = match key {
+            Key::Left | Key::Right => {
+                let direction = if key == Key::Right { 1.0 } else { -1.0 };
+                let angle = match self.latest {
+                    Some(s) if !self.state_stale() => s.angle_a_deg,
+                    _ => f64::NAN,
+                };
+                match self.rehearsal.step(direction, angle) {
+                    Some(r) => r,
+                    None => {
+                        self.refuse(
+                            "hands: phi_A is stale, the hands need to know where the table is",
+                        );
+                        return true;
+                    }
+                }
+            }
+            Key::Char('o') => PlantRequest::HandsOff,
+            Key::Char('c') => self.rehearsal.toggle_effort(),
+            _ => return false,
+        };
+        self.plant(request);
+        true
+    }
+
+    /// Queue a request for the simulated plant, or say why there is none.
+    fn plant(&mut self, request: PlantRequest) {
+        match &self.rehearsal.channel {
+            Channel::Present(_) => {
+                self.rehearsal.requested(request);
+                self.push_log(format!("operator (rehearsal): {}", request.words()));
+                self.actions.push_back(UiAction::Plant(request));
+            }
+            Channel::Absent(path) => {
+                let why = if self.latest.is_some_and(|s| s.simulated == 1) {
+                    format!(
+                        "no hands for this simulated plant: no control socket at {path}                          (start tbm-sim with --control and tbm ui with --plant-control)"
+                    )
+                } else {
+                    "no simulated plant here: on the machine, move the table by hand".to_string()
+                };
+                self.refuse(&why);
+            }
+            Channel::Unknown => self.refuse("the simulated plant's channel is not known yet"),
+        }
     }
 
     fn key_subject_id(&mut self, key: Key) {
@@ -865,6 +959,17 @@ impl App {
             Key::Char('y') | Key::Char('Y') => {
                 let id = self.subject.id.clone();
                 let body = self.form.body_toml();
+                // Rehearsal: the investigator lets go of a table the motor is to move, and the
+                // subject relaxes for every test but the contraction's hold (sect. 2.2).
+                let spec = self.form.spec();
+                let moves_a = !matches!(spec, ProtocolSpec::Idle(_) | ProtocolSpec::LengthSetup(_));
+                let hold = matches!(spec, ProtocolSpec::StaticHold(_));
+                if moves_a && self.rehearsal.guide_deg.is_some() {
+                    self.plant(PlantRequest::HandsOff);
+                }
+                if !hold && self.rehearsal.contracting {
+                    self.plant(PlantRequest::Relax);
+                }
                 self.push_log(format!(
                     "operator: start {} for subject {id}",
                     self.form.spec().name()

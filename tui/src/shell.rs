@@ -1,17 +1,22 @@
 //! The thin shell: the crossterm terminal (restored on exit, on error and on panic), the 20 Hz
 //! loop that feeds the [`App`] with keys and live states and executes its [`UiAction`]s, and a
 //! command thread that owns the [`CommandClient`] and sends operator presence regularly (the
-//! controller's watchdog stops a protocol when the UI goes away).
+//! controller's watchdog stops a protocol when the UI goes away), and a rehearsal thread that
+//! carries the hands' and the subject's requests to the simulated plant's control socket.
 //!
 //! Nothing here decides anything: a missing controller is shown by the app, not an error here.
 
-use std::path::PathBuf;
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::fs::FileTypeExt;
+use std::os::unix::net::UnixStream;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::time::{Duration, Instant};
 
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use super::app::{App, Command, Key, Link, Reply, UiAction};
+use super::rehearsal::{Channel, PlantRequest, parse_answer};
 use super::trials::{TrialEntry, load_trials};
 use super::view;
 use ipc::{CommandClient, Instance, RequestKind, SessionToken, StateSubscriber};
@@ -32,8 +37,12 @@ pub struct UiOptions {
     pub presence_period: Duration,
     /// How long a command waits for its answer.
     pub reply_timeout: Duration,
-    /// Pause between attempts to attach to a missing controller.
+    /// Pause between attempts to attach to a missing controller (and between looks for the
+    /// simulated plant's control socket).
     pub retry_period: Duration,
+    /// The simulated plant's control socket (`None`: the embedded plant's of this instance,
+    /// [`Instance::plant_control_path`]).
+    pub plant_control: Option<PathBuf>,
 }
 
 impl UiOptions {
@@ -48,6 +57,7 @@ impl UiOptions {
             presence_period: Duration::from_millis(200),
             reply_timeout: Duration::from_millis(500),
             retry_period: Duration::from_secs(1),
+            plant_control: None,
         }
     }
 }
@@ -76,6 +86,7 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
 
     let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
     let (event_tx, event_rx) = mpsc::channel::<WorkerEvent>();
+    let plant_events = event_tx.clone();
     let worker = {
         let options = options.clone();
         std::thread::Builder::new()
@@ -83,6 +94,20 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
             .spawn(move || command_worker(&options, &cmd_rx, &event_tx))?
     };
     let (trials_tx, trials_rx) = mpsc::channel::<Result<Vec<TrialEntry>, String>>();
+    let plant_path = match &options.plant_control {
+        Some(p) => Some(p.clone()),
+        None => options.instance.plant_control_path().ok(),
+    };
+    let (plant_tx, plant_rx) = mpsc::channel::<PlantRequest>();
+    let plant_worker = {
+        let path = plant_path.clone();
+        let events = plant_events;
+        let timeout = options.reply_timeout;
+        std::thread::Builder::new()
+            .name("tbm-ui-rehearsal".into())
+            .spawn(move || plant_worker(path.as_deref(), timeout, &plant_rx, &events))?
+    };
+    let mut next_plant_look = Instant::now();
 
     let start = Instant::now();
     let mut subscriber: Option<StateSubscriber> = None;
@@ -95,6 +120,10 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
         let now_s = now.duration_since(start).as_secs_f64();
         app.tick(now_s);
 
+        if now >= next_plant_look {
+            next_plant_look = now + options.retry_period;
+            app.set_plant_channel(look_for_plant(plant_path.as_deref()));
+        }
         if subscriber.is_none() && now >= next_attach {
             match StateSubscriber::attach(&options.instance) {
                 Ok(s) => {
@@ -122,6 +151,7 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
             match ev {
                 WorkerEvent::Reply(kind, reply) => app.handle_reply(kind, reply),
                 WorkerEvent::Link(link) => app.set_link(link),
+                WorkerEvent::Plant(request, answer) => app.handle_plant_reply(request, answer),
             }
         }
         for trials in trials_rx.try_iter() {
@@ -142,20 +172,22 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
                 app.handle_key(key);
             }
             while let Some(action) = app.poll_action() {
-                if execute(action, &mut app, &cmd_tx, &trials_tx) {
+                if execute(action, &mut app, &cmd_tx, &plant_tx, &trials_tx) {
                     break 'outer;
                 }
             }
         }
         while let Some(action) = app.poll_action() {
-            if execute(action, &mut app, &cmd_tx, &trials_tx) {
+            if execute(action, &mut app, &cmd_tx, &plant_tx, &trials_tx) {
                 break 'outer;
             }
         }
     }
     // Hand the last commands (a stop on quit) to the worker and let it send them.
     drop(cmd_tx);
+    drop(plant_tx);
     let _ = worker.join();
+    let _ = plant_worker.join();
     drop(terminal);
     Ok(())
 }
@@ -165,12 +197,18 @@ fn execute(
     action: UiAction,
     app: &mut App,
     commands: &Sender<Command>,
+    plant: &Sender<PlantRequest>,
     trials: &Sender<Result<Vec<TrialEntry>, String>>,
 ) -> bool {
     match action {
         UiAction::Send(c) => {
             if commands.send(c).is_err() {
                 app.report("command thread ended: commands cannot be sent");
+            }
+        }
+        UiAction::Plant(r) => {
+            if plant.send(r).is_err() {
+                app.handle_plant_reply(r, Err("the rehearsal thread ended".into()));
             }
         }
         UiAction::ReloadTrials => {
@@ -216,12 +254,57 @@ pub fn map_key(k: &KeyEvent) -> Option<Key> {
     })
 }
 
-/// What the command thread tells the loop.
+/// What the command and rehearsal threads tell the loop.
 enum WorkerEvent {
     /// The answer to a command.
     Reply(RequestKind, Reply),
     /// The channel's condition changed or was checked.
     Link(Link),
+    /// The simulated plant's answer to a rehearsal request.
+    Plant(PlantRequest, Result<String, String>),
+}
+
+/// Whether the simulated plant's control socket is at `path`.
+fn look_for_plant(path: Option<&Path>) -> Channel {
+    let Some(path) = path else {
+        return Channel::Absent("(the IPC root cannot be used)".into());
+    };
+    let shown = path.display().to_string();
+    match std::fs::metadata(path) {
+        Ok(m) if m.file_type().is_socket() => Channel::Present(shown),
+        _ => Channel::Absent(shown),
+    }
+}
+
+/// One request line to the plant's control socket and its answer, within `timeout`.
+pub fn ask_plant(path: &Path, line: &str, timeout: Duration) -> Result<String, String> {
+    let fail = |e: std::io::Error| format!("control socket {}: {e}", path.display());
+    let mut s = UnixStream::connect(path).map_err(fail)?;
+    s.set_read_timeout(Some(timeout)).map_err(fail)?;
+    s.set_write_timeout(Some(timeout)).map_err(fail)?;
+    writeln!(s, "{line}").map_err(fail)?;
+    let mut answer = String::new();
+    BufReader::new(s).read_line(&mut answer).map_err(fail)?;
+    parse_answer(&answer)
+}
+
+/// Carries rehearsal requests to the plant's socket, one at a time, in order; ends when the
+/// loop drops its sender.
+fn plant_worker(
+    path: Option<&Path>,
+    timeout: Duration,
+    rx: &Receiver<PlantRequest>,
+    tx: &Sender<WorkerEvent>,
+) {
+    for request in rx {
+        let answer = match path {
+            Some(p) => ask_plant(p, &request.line(), timeout),
+            None => Err("no control socket: the IPC root cannot be used".into()),
+        };
+        if tx.send(WorkerEvent::Plant(request, answer)).is_err() {
+            return;
+        }
+    }
 }
 
 /// Owns the command client: sends the loop's commands (stops first) and presence every

@@ -9,6 +9,7 @@ use ratatui::backend::TestBackend;
 use super::app::{App, Key, Link, Reply, Screen, UiAction};
 use super::field_edit::CheckedForm;
 use super::history::{History, phase};
+use super::rehearsal::{Channel, PlantRequest};
 use super::trials::{TrialEntry, analyse_trial};
 use super::view;
 use ipc::{LiveState, RequestKind, Text};
@@ -502,15 +503,15 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 [F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
 ┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
-│M_A       -2.0 N m [.........|] 80.0    ││31.4 |                          *   │
-│M_B   ┌Help (keys)─────────────────────────────────────────────────────┐  **  │
-│phi_A │Space / Esc   STOP: trips at once, torque removed (always)      │ * *  │
-│phi_B │A             acknowledge a trip (only while tripped)           │** *  │
-│phi_S │S             start: shows limits, Y confirms                   │*---**│
-│lumbar│P / R         pause / resume the running protocol               │     *│
-│      │F2..F6        Live, Setup, Protocol, Trials, Log                │   now│
-│protoc│Tab / S-Tab   next / previous screen                            │──────┘
-│phase │Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │old───┐
+│M_A   ┌Help (keys)─────────────────────────────────────────────────────┐  *   │
+│M_B   │Space / Esc   STOP: trips at once, torque removed (always)      │  **  │
+│phi_A │A             acknowledge a trip (only while tripped)           │ * *  │
+│phi_B │S             start: shows limits, Y confirms                   │** *  │
+│phi_S │P / R         pause / resume the running protocol               │*---**│
+│lumbar│F2..F6        Live, Setup, Protocol, Trials, Log                │     *│
+│      │Tab / S-Tab   next / previous screen                            │   now│
+│protoc│Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │──────┘
+│phase │Lt/Rt, O, C   rehearsal: hands extend/flex, hands off; contract │old───┐
 │elapse│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │   +++│
 │comman│typing        Enter take, Tab drop, Backspace                   │++++o │
 │      │F1 / ? / h    this help (F1, ?, Enter close)                    │o     │
@@ -1004,7 +1005,13 @@ fn acknowledge_only_offered_while_tripped() {
     s.protocol_running = 0;
     a.handle_state(&s, 102.0);
     assert!(!a.can_acknowledge() && a.trip().is_none());
-    // the protocol ended: the trial list is read again
+    // the protocol ended, its trial not closed yet: the list is not read (it would show a
+    // trial still being recorded)
+    assert!(drain(&mut a).is_empty());
+    // the trial closed: the list is read again
+    s.cycle += 25;
+    s.trials_ended += 1;
+    a.handle_state(&s, 102.5);
     assert_eq!(drain(&mut a), vec![UiAction::ReloadTrials]);
 }
 
@@ -1718,3 +1725,201 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 P pause | R resume | Q quit
 "#;
+
+// ---- rehearsal: the keys as the investigator's hands ----
+
+fn plant(actions: &[UiAction]) -> Vec<PlantRequest> {
+    actions
+        .iter()
+        .filter_map(|a| match a {
+            UiAction::Plant(r) => Some(*r),
+            _ => None,
+        })
+        .collect()
+}
+
+fn rehearsing() -> App {
+    let mut a = app();
+    set_up(&mut a);
+    a.set_plant_channel(Channel::Present("/run/user/1000/tbm/tbm0.plant".into()));
+    a
+}
+
+#[test]
+fn the_hand_keys_guide_the_table_step_by_step_from_where_it_is() {
+    let mut a = rehearsing();
+    // phi_A is -50.0 deg: Right flexes one step from there.
+    let sent = plant(&press(&mut a, &[Key::Right]));
+    assert_eq!(sent, [PlantRequest::Guide { angle_a_deg: -48.0 }]);
+    a.handle_plant_reply(sent[0], Ok("hand angle_a_deg=-48".into()));
+    assert_eq!(a.rehearsal().guide_deg, Some(-48.0));
+    // The next steps go on from the hands' target, not from where the table lags behind.
+    let sent = plant(&press(&mut a, &[Key::Right]));
+    assert_eq!(sent, [PlantRequest::Guide { angle_a_deg: -46.0 }]);
+    a.handle_plant_reply(sent[0], Ok(String::new()));
+    a.show(Screen::Live);
+    let sent = plant(&press(&mut a, &[Key::Left, Key::Char('o')]));
+    assert_eq!(
+        sent,
+        [
+            PlantRequest::Guide { angle_a_deg: -48.0 },
+            PlantRequest::HandsOff
+        ]
+    );
+    a.handle_plant_reply(sent[0], Ok(String::new()));
+    a.handle_plant_reply(sent[1], Ok(String::new()));
+    assert_eq!(a.rehearsal().guide_deg, None);
+    // The subject contracts and relaxes.
+    let sent = plant(&press(&mut a, &[Key::Char('c')]));
+    assert_eq!(sent, [PlantRequest::Contract]);
+    a.handle_plant_reply(sent[0], Ok("effort u=0.2".into()));
+    assert!(a.rehearsal().contracting);
+    assert_eq!(
+        plant(&press(&mut a, &[Key::Char('c')])),
+        [PlantRequest::Relax]
+    );
+}
+
+#[test]
+fn a_refused_hand_request_changes_nothing_and_says_why() {
+    let mut a = rehearsing();
+    let sent = plant(&press(&mut a, &[Key::Right]));
+    a.handle_plant_reply(sent[0], Err("the plant did not answer".into()));
+    assert_eq!(a.rehearsal().guide_deg, None);
+    let m = a.message().unwrap();
+    assert!(
+        m.error && m.text.contains("the plant did not answer"),
+        "{m:?}"
+    );
+}
+
+#[test]
+fn without_a_plant_channel_the_hand_keys_say_so_and_send_nothing() {
+    let mut a = app();
+    set_up(&mut a);
+    a.set_plant_channel(Channel::Absent("/tmp/x/tbm0.plant".into()));
+    assert!(plant(&press(&mut a, &[Key::Right, Key::Char('c')])).is_empty());
+    let m = a.message().unwrap().text.clone();
+    assert!(
+        m.contains("--plant-control") && m.contains("/tmp/x/tbm0.plant"),
+        "simulated without a socket: {m}"
+    );
+    let mut hw = running(100);
+    hw.simulated = 0;
+    hw.protocol_running = 0;
+    a.handle_state(&hw, 3.0);
+    press(&mut a, &[Key::Left]);
+    assert!(
+        a.message()
+            .unwrap()
+            .text
+            .contains("on the machine, move the table by hand"),
+        "{:?}",
+        a.message()
+    );
+}
+
+#[test]
+fn a_start_that_moves_the_table_lets_go_of_it_and_relaxes_the_subject() {
+    let mut a = rehearsing();
+    let sent = plant(&press(&mut a, &[Key::Right, Key::Char('c')]));
+    for r in sent {
+        a.handle_plant_reply(r, Ok(String::new()));
+    }
+    // A static hold (the submaximal contraction): the hands let go, the subject keeps
+    // contracting.
+    a.show(Screen::Protocol);
+    while a.form().spec().name() != "static_hold" {
+        press(&mut a, &[Key::Right]);
+    }
+    let actions = press(&mut a, &[Key::Char('s'), Key::Char('y')]);
+    assert_eq!(plant(&actions), [PlantRequest::HandsOff]);
+    assert!(matches!(actions.last(), Some(UiAction::Send(c)) if c.kind == RequestKind::Start));
+    a.handle_plant_reply(PlantRequest::HandsOff, Ok(String::new()));
+    // A cyclic flexion: the subject relaxes (sect. 2.2).
+    a.show(Screen::Protocol);
+    while a.form().spec().name() != "cyclic_flexion" {
+        press(&mut a, &[Key::Right]);
+    }
+    let actions = press(&mut a, &[Key::Char('s'), Key::Char('y')]);
+    assert_eq!(plant(&actions), [PlantRequest::Relax]);
+}
+
+#[test]
+fn every_rehearsal_request_is_a_line_the_plant_takes() {
+    use sim_plant::nodes::machine::{MachineConfig, SimMachine};
+    use sim_plant::physics::params::PlantParams;
+    let mut m = SimMachine::new(MachineConfig::new(PlantParams::default())).unwrap();
+    for r in [
+        PlantRequest::Guide { angle_a_deg: -48.0 },
+        PlantRequest::HandsOff,
+        PlantRequest::Contract,
+        PlantRequest::Relax,
+    ] {
+        let answer =
+            sim_plant::runner::control::answer(&mut m, &r.line(), std::time::Duration::ZERO);
+        assert!(
+            crate::rehearsal::parse_answer(&answer).is_ok(),
+            "{r:?}: {answer}"
+        );
+    }
+    assert_eq!(
+        crate::rehearsal::parse_answer("error hand \"x\": expected off"),
+        Err("hand \"x\": expected off".to_string())
+    );
+}
+
+#[test]
+fn snapshot_setup_in_rehearsal() {
+    let mut a = rehearsing();
+    let sent = plant(&press(&mut a, &[Key::Right]));
+    a.handle_plant_reply(sent[0], Ok(String::new()));
+    assert_screen(
+        "setup_rehearsal",
+        &render(&a, 80, 24),
+        r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+┌Subject set-up (idle mode)────────────────────────────────────────────────────┐
+│Subject id: S07                                                               │
+│                                                                              │
+│Idle mode: no force on A; the investigator moves the table by hand.           │
+│REHEARSAL: Lt/Rt your hands extend/flex the table 2 deg, O hands off,         │
+│C subject contracts/relaxes. Now: hands guide to -48.0 deg, subject relaxed   │
+│machine: phase IDLE, protocol idle not running                                │
+│                                                                              │
+│[x] 1. Subject id typed (Enter)                                               │
+│[x] 2. Neutral: move the table to the neutral posture, press N                │
+│       phi_A now -50.0 deg, neutral -50.0 deg                                 │
+│[x] 3. ROM: press B, move to full flexion and extension, press E              │
+│       ROM -55.0 .. -10.0 deg                                                 │
+│[ ] 4. Choose the protocol (F4), check limits (L) and start (S)               │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+rehearsal: hands guide the table to phi_A -48.0 deg
+Enter id | N neutral | B/E ROM | I idle | L limits | S start | Q quit
+"#,
+    );
+}
+
+#[test]
+fn hand_keys_faster_than_the_plant_answers_add_up() {
+    let mut a = rehearsing();
+    let sent = plant(&press(&mut a, &[Key::Right, Key::Right, Key::Right]));
+    assert_eq!(
+        sent,
+        [-48.0, -46.0, -44.0].map(|angle_a_deg| PlantRequest::Guide { angle_a_deg })
+    );
+    // A refusal of the last one: the next key steps on from what the plant confirmed.
+    a.handle_plant_reply(sent[0], Ok(String::new()));
+    a.handle_plant_reply(sent[1], Ok(String::new()));
+    a.handle_plant_reply(sent[2], Err("no".into()));
+    assert_eq!(
+        plant(&press(&mut a, &[Key::Right])),
+        [PlantRequest::Guide { angle_a_deg: -44.0 }]
+    );
+}

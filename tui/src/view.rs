@@ -303,6 +303,14 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
         "typing: Enter take | Tab drop | Backspace | Space/Esc STOP".to_string()
     } else {
         let mut k = match app.screen {
+            Screen::Live if app.rehearsal.available() => format!(
+                "Lt/Rt hands | O off | C {} | ",
+                if app.rehearsal.contracting {
+                    "relax"
+                } else {
+                    "contract"
+                }
+            ),
             Screen::Live => String::new(),
             Screen::Setup => "Enter id | N neutral | B/E ROM | I idle | L limits | ".into(),
             Screen::Limits => "Up/Dn field | Enter edit | Y set | D reload | N back | ".into(),
@@ -628,6 +636,21 @@ fn draw_setup(frame: &mut Frame, area: Rect, app: &App) {
         ]),
         Line::raw(""),
         Line::raw("Idle mode: no force on A; the investigator moves the table by hand."),
+    ];
+    if app.rehearsal.available() {
+        lines.push(Line::styled(
+            "REHEARSAL: Lt/Rt your hands extend/flex the table 2 deg, O hands off,",
+            caution(),
+        ));
+        lines.push(Line::styled(
+            format!(
+                "C subject contracts/relaxes. Now: {}",
+                app.rehearsal.status()
+            ),
+            caution(),
+        ));
+    }
+    lines.extend([
         Line::raw(match s {
             None => "machine: unknown (no live data)".to_string(),
             Some(s) => format!(
@@ -661,7 +684,7 @@ fn draw_setup(frame: &mut Frame, area: Rect, app: &App) {
             "{} 3. ROM: press B, move to full flexion and extension, press E",
             check(sub.rom_done.is_some())
         )),
-    ];
+    ]);
     let rom = match (sub.rom_running, sub.rom_done, sub.rom.extremes_deg()) {
         (true, _, Some((lo, hi))) => format!("       RECORDING: seen {lo:.1} .. {hi:.1} deg"),
         (true, _, None) => "       RECORDING: no angle seen yet".to_string(),
@@ -1029,6 +1052,10 @@ pub const HELP: &[(&str, &str)] = &[
     ("F2..F6", "Live, Setup, Protocol, Trials, Log"),
     ("Tab / S-Tab", "next / previous screen"),
     ("Setup", "Enter id, N neutral, B/E ROM, I idle, L limits"),
+    (
+        "Lt/Rt, O, C",
+        "rehearsal: hands extend/flex, hands off; contract",
+    ),
     ("Protocol", "Up/Dn field, Lt/Rt protocol, Enter edit"),
     ("typing", "Enter take, Tab drop, Backspace"),
     ("F1 / ? / h", "this help (F1, ?, Enter close)"),

@@ -74,7 +74,7 @@ pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
         }
     };
     let url = format!("virtual:lb{}", std::process::id() % 100_000);
-    let plant = EmbeddedPlant::start(&url, paced, "default", None)?;
+    let plant = EmbeddedPlant::start(&url, paced, "default", None, None)?;
     let map = BusMap::builtin();
     let mut control = Control::new(&map, true)?;
     let settings = TrialSettings {

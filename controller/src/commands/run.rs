@@ -209,11 +209,13 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
         }),
         ProbeResult::NotFound { .. } => {
             let url = format!("virtual:tbm{}", std::process::id() % 100_000);
+            let control = args.instance.plant_control_path()?;
             let embedded = EmbeddedPlant::start(
                 &url,
                 lockstep,
                 &args.plant_subject,
                 Some(args.instance.root()),
+                Some(&control),
             )
             .context("cannot start the simulated plant")?;
             let mode = match (lockstep, args.paced) {
@@ -289,6 +291,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         None => ProtocolSpec::from_toml("protocol = \"torque_ramp\"\n")?,
     };
+    // One controller per instance; the lock is held until this process ends (taken before the
+    // embedded plant opens the instance's control socket).
+    let _instance = InstanceLock::acquire(&args.instance)?;
     let plant = choose_plant(&args, &map)?;
     let lockstep = args.lockstep
         || (args.paced && plant.simulated)
@@ -320,8 +325,6 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         sim_columns: controller::bridge::sim_columns(&map),
         timing,
     };
-    // One controller per instance; the lock is held until this process ends.
-    let _instance = InstanceLock::acquire(&args.instance)?;
     let token = SessionToken::create(&args.instance)?;
     let server = CommandServer::create(&args.instance, token)?;
     let publisher = StatePublisher::create(&args.instance)?;

@@ -79,9 +79,10 @@ enum Cmd {
         control: PathBuf,
     },
     /// The subject's voluntary contraction of the back muscles on a running plant: `u=U`
-    /// (stimulation 0..=1, the submaximal contraction of sect. 2.2) or `off`.
+    /// (stimulation 0..=1), `submaximal` (the contraction of sect. 2.2 at the rehearsal's level)
+    /// or `off`.
     Effort {
-        /// `u=U` or `off`.
+        /// `u=U`, `submaximal` or `off`.
         how: String,
         /// The plant's control socket.
         #[arg(long)]

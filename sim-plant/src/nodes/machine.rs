@@ -34,6 +34,12 @@ use crate::physics::{
 /// standstill) within one such cycle, not once per SYNC.
 pub const DRIVE_CYCLE_S: f64 = 1e-3;
 
+/// The rehearsal's submaximal contraction of the back muscles (`effort submaximal`), stimulation
+/// u. **CHOICE**: sect. 2.2 asks for a submaximal contraction against the fixed machine and
+/// gives no level; 0.2 pushes the held table at neutral with about 21 N m on the default
+/// subject, below the stimulation's saturation (about 26 N m from 0.3 up) and far below 80 N m.
+pub const SUBMAXIMAL_EFFORT_U: f64 = 0.2;
+
 /// Everything the machine is built from.
 #[derive(Debug, Clone)]
 pub struct MachineConfig {

@@ -11,6 +11,7 @@
 //! | `hand angle_a_deg=A` | the investigator's hands guide the table towards angle A of axis A |
 //! | `hand off` | hands off the table |
 //! | `effort u=U` | the subject contracts the back muscles, stimulation U in 0..=1 (sect. 2.2) |
+//! | `effort submaximal` | the same at the rehearsal's submaximal level ([`SUBMAXIMAL_EFFORT_U`]) |
 //! | `effort off` | the subject relaxes (the paper's resting stimulation, sect. 2.5.5) |
 //!
 //! `hand` and `effort` answer `ok hand ...`/`ok effort ...` with what holds now; alone they only
@@ -25,6 +26,7 @@ use std::time::Duration;
 
 use crate::faults::parse_spec;
 use crate::nodes::SimMachine;
+use crate::nodes::machine::SUBMAXIMAL_EFFORT_U;
 use crate::physics::{HAND_MAX_TORQUE_NM, Hand};
 
 /// One request line and where its answer goes.
@@ -80,6 +82,8 @@ pub fn answer(machine: &mut SimMachine, line: &str, now: Duration) -> String {
             let arg = req[7..].trim();
             let u = if arg == "off" {
                 Ok(machine.plant_params().muscles.stimulation)
+            } else if arg == "submaximal" {
+                Ok(SUBMAXIMAL_EFFORT_U)
             } else {
                 value_of(arg, "u")
             };
@@ -265,5 +269,9 @@ mod tests {
         assert!(answer(&mut m, "effort u=1.5", t).starts_with("error "));
         assert_eq!(m.effort(), 0.3);
         assert_eq!(answer(&mut m, "effort off", t), "ok effort u=0.02");
+        assert_eq!(
+            answer(&mut m, "effort submaximal", t),
+            format!("ok effort u={SUBMAXIMAL_EFFORT_U}")
+        );
     }
 }

@@ -450,3 +450,25 @@ fn bad_periods_are_ignored() {
     plant.step(&free, -1.0);
     assert_eq!(plant.time_s(), t0);
 }
+
+/// The rehearsal's submaximal contraction (sect. 2.2) against the held machine: a clear torque,
+/// well below the stimulation's saturation and the 80 N m limit.
+#[test]
+fn the_submaximal_effort_pushes_the_held_machine_below_saturation() {
+    let (sub, _) = hold_with(Some((
+        MuscleSet::Dorsal,
+        crate::nodes::machine::SUBMAXIMAL_EFFORT_U,
+    )));
+    let (full, _) = hold_with(Some((MuscleSet::Dorsal, 1.0)));
+    assert!(
+        (12.0..40.0).contains(&sub.torque_a_nm),
+        "submaximal {}",
+        sub.torque_a_nm
+    );
+    assert!(
+        sub.torque_a_nm < 0.9 * full.torque_a_nm,
+        "submaximal {} vs full {}",
+        sub.torque_a_nm,
+        full.torque_a_nm
+    );
+}
