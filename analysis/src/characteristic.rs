@@ -188,6 +188,23 @@ impl BranchAnalysis {
     pub fn accepted(&self) -> Option<&BranchFit> {
         self.outcome.as_ref().ok().filter(|b| b.fit.accepted)
     }
+
+    /// Why the branch is not accepted, in a few words that group alike branches (`None`:
+    /// accepted); the report's `reason` column has the details.
+    pub fn why_not(&self) -> Option<String> {
+        let words = match &self.outcome {
+            Ok(f) if f.fit.accepted => return None,
+            Ok(_) => return Some(format!("R >= {} N m", crate::fit::ACCEPT_R_NM)),
+            Err(BranchFailure::CutShort(CutShort::Trip { .. })) => "cut short by a trip",
+            Err(BranchFailure::CutShort(CutShort::Stop { .. })) => "cut short by a stop",
+            Err(BranchFailure::CutShort(CutShort::Pause { .. })) => "cut short by a pause",
+            Err(BranchFailure::CutShort(CutShort::EndOfRecord)) => "cut at the record's end",
+            Err(BranchFailure::TooShort { .. }) => "too short",
+            Err(BranchFailure::MissingSamples { .. }) => "samples missing",
+            Err(BranchFailure::Fit(_)) => "no fit",
+        };
+        Some(words.to_string())
+    }
 }
 
 /// The analysis of one trial.

@@ -148,6 +148,9 @@ pub struct TrialInfo {
     pub start_time: String,
     /// How it ended.
     pub outcome: TrialOutcome,
+    /// How it ended in the operator's words (`outcome_words`; absent in folders written before
+    /// it was recorded).
+    pub outcome_words: Option<String>,
 }
 
 /// The word `trial.json` carries while a trial runs (the recorder's `TrialMeta::RUNNING`).
@@ -176,6 +179,7 @@ impl TrialInfo {
             subject: field("subject").unwrap_or_default(),
             protocol: field("protocol").unwrap_or_default(),
             start_time: field("start_time").unwrap_or_default(),
+            outcome_words: field("outcome_words"),
             outcome,
         }
     }

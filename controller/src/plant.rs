@@ -91,7 +91,7 @@ impl EmbeddedPlant {
         };
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
-        let thread = std::thread::Builder::new()
+        let spawned = std::thread::Builder::new()
             .name("tbm-plant".into())
             .spawn(move || {
                 let pacing = if lockstep {
@@ -104,7 +104,16 @@ impl EmbeddedPlant {
                     runner = runner.with_control(rx);
                 }
                 runner.run(&s)
-            })?;
+            });
+        let thread = match spawned {
+            Ok(t) => t,
+            Err(e) => {
+                if let Some(path) = control {
+                    let _ = std::fs::remove_file(path);
+                }
+                return Err(e.into());
+            }
+        };
         Ok(Self {
             stop,
             thread: Some(thread),

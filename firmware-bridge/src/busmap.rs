@@ -466,6 +466,18 @@ impl BusMap {
                         format!("{} is reserved (0..=240, 252..=255)", p.transmission),
                     ));
                 }
+                // The controller takes each cycle's values from the first frame of each TPDO
+                // after its SYNC, and a second frame with other values is a second sender.
+                if dir == Direction::Tpdo && p.transmission != 1 {
+                    return Err(invalid(
+                        format!("{pat}.transmission"),
+                        format!(
+                            "{}: a TPDO must be sent on every SYNC (1), the controller reads one \
+                             frame of it per cycle",
+                            p.transmission
+                        ),
+                    ));
+                }
                 let cob = p.resolved_cob_id(node, dir).unwrap_or(0);
                 if !(0x181..=0x57F).contains(&cob) {
                     return Err(invalid(
@@ -747,6 +759,11 @@ mod tests {
             (
                 "number = 1\n",
                 "number = 1\ntransmission = 250\n",
+                "node[0].tpdo[0].transmission",
+            ),
+            (
+                "number = 1\n",
+                "number = 1\ntransmission = 255\n",
                 "node[0].tpdo[0].transmission",
             ),
             (

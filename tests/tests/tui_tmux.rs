@@ -517,16 +517,24 @@ fn operator_rehearses_the_papers_sequence_by_hand_at_80x24() {
     // 6. Review: the three trials, newest first.
     // The list was read again when the trial closed: no trial in it is still being recorded.
     s.tmux.keys(&["F5"]);
+    let row = |x: &str, protocol: &str| {
+        x.lines()
+            .position(|l| l.contains(" rh01 ") && l.contains(&format!(" {protocol} ")))
+    };
     let list = s.wait("the three trials listed", None, |x| {
-        x.contains("rh01 cyclic") && x.contains("rh01 static_hold") && x.contains("rh01 idle")
+        ["cyclic", "hold", "idle"]
+            .iter()
+            .all(|p| row(x, p).is_some())
     });
-    assert!(!list.contains("died"), "{list}");
     shot("trials", &list);
-    let at = |t: &str| list.find(t).unwrap();
+    assert!(!list.contains("died"), "{list}");
+    // Newest first; the selected (newest) trial's outcome in words, its branches' fate.
     assert!(
-        at("rh01 cyclic") < at("rh01 static_hold") && at("rh01 static_hold") < at("rh01 idle"),
+        row(&list, "cyclic") < row(&list, "hold") && row(&list, "hold") < row(&list, "idle"),
         "{list}"
     );
+    assert!(list.contains("outcome: tripped: operator stop"), "{list}");
+    assert!(list.contains("not accepted: "), "{list}");
 
     s.tmux.keys(&["q"]);
     s.wait_text("quit?");

@@ -391,6 +391,13 @@ impl App {
         &self.rehearsal
     }
 
+    /// The keys act as hands: the plant's control channel is there and the controller says its
+    /// plant is simulated (a socket left behind by a killed controller never makes the machine
+    /// look like a rehearsal).
+    pub fn hands_available(&self) -> bool {
+        self.rehearsal.available() && self.latest.is_some_and(|s| s.simulated == 1)
+    }
+
     /// The simulated plant's control channel as the shell found it (looked for again and again).
     pub fn set_plant_channel(&mut self, channel: Channel) {
         if channel != self.rehearsal.channel {
@@ -793,6 +800,10 @@ impl App {
 
     /// Queue a request for the simulated plant, or say why there is none.
     fn plant(&mut self, request: PlantRequest) {
+        if self.latest.is_some_and(|s| s.simulated == 0) {
+            self.refuse("no simulated plant here: on the machine, move the table by hand");
+            return;
+        }
         match &self.rehearsal.channel {
             Channel::Present(_) => {
                 self.rehearsal.requested(request);
@@ -802,7 +813,8 @@ impl App {
             Channel::Absent(path) => {
                 let why = if self.latest.is_some_and(|s| s.simulated == 1) {
                     format!(
-                        "no hands for this simulated plant: no control socket at {path}                          (start tbm-sim with --control and tbm ui with --plant-control)"
+                        "no hands for this simulated plant: no control socket at {path} \
+                         (start tbm-sim with --control and tbm ui with --plant-control)"
                     )
                 } else {
                     "no simulated plant here: on the machine, move the table by hand".to_string()
@@ -964,10 +976,10 @@ impl App {
                 let spec = self.form.spec();
                 let moves_a = !matches!(spec, ProtocolSpec::Idle(_) | ProtocolSpec::LengthSetup(_));
                 let hold = matches!(spec, ProtocolSpec::StaticHold(_));
-                if moves_a && self.rehearsal.guide_deg.is_some() {
+                if moves_a && self.rehearsal.hands_on() {
                     self.plant(PlantRequest::HandsOff);
                 }
-                if !hold && self.rehearsal.contracting {
+                if !hold && self.rehearsal.effort_on() {
                     self.plant(PlantRequest::Relax);
                 }
                 self.push_log(format!(

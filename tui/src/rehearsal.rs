@@ -72,6 +72,8 @@ pub struct Rehearsal {
     /// The guide target last asked for, deg (`None`: hands off asked); the next key steps on
     /// from it, so that keys pressed faster than the plant answers add up.
     pub asked_deg: Option<f64>,
+    /// The contraction last asked for.
+    pub asked_contracting: bool,
     /// The subject contracts (as the plant confirmed).
     pub contracting: bool,
     /// Requests sent and not answered yet.
@@ -101,13 +103,24 @@ impl Rehearsal {
         match request {
             PlantRequest::Guide { angle_a_deg } => self.asked_deg = Some(angle_a_deg),
             PlantRequest::HandsOff => self.asked_deg = None,
-            PlantRequest::Contract | PlantRequest::Relax => {}
+            PlantRequest::Contract => self.asked_contracting = true,
+            PlantRequest::Relax => self.asked_contracting = false,
         }
+    }
+
+    /// The hands are on the table or asked to be.
+    pub fn hands_on(&self) -> bool {
+        self.asked_deg.is_some() || self.guide_deg.is_some()
+    }
+
+    /// The subject contracts or is asked to.
+    pub fn effort_on(&self) -> bool {
+        self.asked_contracting || self.contracting
     }
 
     /// The effort key: contract when relaxed, relax when contracting.
     pub fn toggle_effort(&self) -> PlantRequest {
-        if self.contracting {
+        if self.asked_contracting {
             PlantRequest::Relax
         } else {
             PlantRequest::Contract
@@ -129,9 +142,11 @@ impl Rehearsal {
                 format!("rehearsal: {}", request.words())
             }
             Err(why) => {
-                // The hands stay where the plant has them.
+                // The hands and the subject stay as the plant has them.
                 if matches!(request, PlantRequest::Guide { .. } | PlantRequest::HandsOff) {
                     self.asked_deg = self.guide_deg;
+                } else {
+                    self.asked_contracting = self.contracting;
                 }
                 format!("rehearsal: not done ({}): {why}", request.words())
             }

@@ -187,7 +187,8 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
     drop(cmd_tx);
     drop(plant_tx);
     let _ = worker.join();
-    let _ = plant_worker.join();
+    // Not joined: rehearsal requests still queued are not worth a wait at quit.
+    drop(plant_worker);
     drop(terminal);
     Ok(())
 }

@@ -746,7 +746,10 @@ fn snapshot_trials() {
                 subject: "S07".into(),
                 protocol: "cyclic_flexion".into(),
                 start_time: "2026-12-12T07:00:00Z".into(),
-                outcome: analysis::trial::TrialOutcome::Ended("completed".into()),
+                outcome: analysis::trial::TrialOutcome::Ended(
+                    "tripped: {\"cause\":\"operator_stop\"}".into(),
+                ),
+                outcome_words: Some("tripped: operator stop".into()),
             },
             summary: Ok(super::trials::TrialSummary {
                 rows: 4050,
@@ -755,6 +758,7 @@ fn snapshot_trials() {
                 quantities,
                 torn_last_line: true,
                 issues: 0,
+                not_accepted: vec![("cut short by a stop".into(), 2)],
             }),
         },
         TrialEntry {
@@ -764,6 +768,7 @@ fn snapshot_trials() {
                 protocol: "cyclic_flexion".into(),
                 start_time: "2026-12-12T06:40:00Z".into(),
                 outcome: analysis::trial::TrialOutcome::NoOutcomeYet,
+                outcome_words: None,
             },
             summary: Err("samples.csv has no column \"lumbar_deg\"".into()),
         },
@@ -778,23 +783,23 @@ nodes: unknown
 SAFETY  [?] UNKNOWN   controller: answering
 [?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
  F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
-┌Trials in /data/trials──────────┐┌Analysis summary────────────────────────────┐
-│>   S07 cyclic 12-12 07:00 done ││folder /data/trials/2026-12-12T07-00-00_S07 │
-│ [!]S07 cyclic 12-12 06:40 died ││outcome: completed                          │
-│                                ││4050 rows; accepted: flexion 0/0, ext. 0/0  │
-│                                ││angle lumbar; torn last line dropped        │
-│                                ││median              flexion  extens.       p│
-│                                ││C [N m deg^-nu]           -        -       -│
-│                                ││phi_TP [deg]              -        -       -│
-│                                ││nu                        -        -       -│
-│                                ││M_TP [N m]                -        -       -│
-│                                ││k_TP [N m/deg]            -        -       -│
-│                                ││k_lin [N m/deg]           -        -       -│
-│                                ││k_TP+5 [N m/deg]          -        -       -│
-│                                ││k_TP+15 [N m/deg]         -        -       -│
-│                                ││k_M0 [N m/deg]            -        -       -│
-│                                ││phi_M0 [deg]              -        -       -│
-└────────────────────────────────┘└────────────────────────────────────────────┘
+┌Trials in /data/trials───────────────┐┌Analysis summary───────────────────────┐
+│> 12-12 07:00:00 S07      cyclic trip││2026-12-12T07-00-00_S07                │
+│ !12-12 06:40:00 S07      cyclic died││outcome: tripped: operator stop        │
+│                                     ││4050 rows; accepted flex 0/0, ext 0/0  │
+│                                     ││not accepted: 2 cut short by a stop    │
+│                                     ││torn last line dropped                 │
+│                                     ││median, lumbar    flexion extens.     p│
+│                                     ││C [N m deg^-nu]         -       -     -│
+│                                     ││phi_TP [deg]            -       -     -│
+│                                     ││nu                      -       -     -│
+│                                     ││M_TP [N m]              -       -     -│
+│                                     ││k_TP [N m/deg]          -       -     -│
+│                                     ││k_lin [N m/deg]         -       -     -│
+│                                     ││k_TP+5 [N m/deg]        -       -     -│
+│                                     ││k_TP+15 [N m/deg]       -       -     -│
+│                                     ││k_M0 [N m/deg]          -       -     -│
+└─────────────────────────────────────┘└───────────────────────────────────────┘
 
 Up/Dn | L reload | S start | Q quit
 "#,
@@ -809,23 +814,23 @@ nodes: unknown
 SAFETY  [?] UNKNOWN   controller: answering
 [?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
  F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
-┌Trials in /data/trials──────────┐┌Analysis summary────────────────────────────┐
-│    S07 cyclic 12-12 07:00 done ││folder /data/trials/2026-12-12T06-40-00_S07 │
-│>[!]S07 cyclic 12-12 06:40 died ││outcome: died: ended without an outcome     │
-│                                ││[!] cannot be analysed:                     │
-│                                ││samples.csv has no column "lumbar_deg"      │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-│                                ││                                            │
-└────────────────────────────────┘└────────────────────────────────────────────┘
+┌Trials in /data/trials───────────────┐┌Analysis summary───────────────────────┐
+│  12-12 07:00:00 S07      cyclic trip││2026-12-12T06-40-00_S07                │
+│>!12-12 06:40:00 S07      cyclic died││outcome: died: ended without an outcome│
+│                                     ││[!] cannot be analysed:                │
+│                                     ││samples.csv has no column "lumbar_deg" │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+│                                     ││                                       │
+└─────────────────────────────────────┘└───────────────────────────────────────┘
 
 Up/Dn | L reload | S start | Q quit
 "#,
@@ -1366,7 +1371,7 @@ fn trial_folders_are_analysed_or_say_why_not() {
     a.set_trials(Ok(entries));
     press(&mut a, &[Key::F(5)]);
     let screen = render(&a, 100, 30);
-    assert!(screen.contains("accepted: flexion 2/2, ext."), "{screen}");
+    assert!(screen.contains("accepted flex 2/2, ext "), "{screen}");
     assert!(screen.contains("2026-12-12T07-00-00_S07"), "{screen}");
     press(&mut a, &[Key::Down]);
     assert!(render(&a, 100, 30).contains("cannot be analysed"));
@@ -1921,5 +1926,42 @@ fn hand_keys_faster_than_the_plant_answers_add_up() {
     assert_eq!(
         plant(&press(&mut a, &[Key::Right])),
         [PlantRequest::Guide { angle_a_deg: -44.0 }]
+    );
+}
+
+#[test]
+fn a_socket_left_behind_never_makes_the_machine_a_rehearsal() {
+    let mut a = rehearsing();
+    let mut hw = running(200);
+    hw.simulated = 0;
+    hw.protocol_running = 0;
+    a.handle_state(&hw, 3.0);
+    assert!(!a.hands_available());
+    assert!(plant(&press(&mut a, &[Key::Right])).is_empty());
+    assert!(
+        a.message()
+            .unwrap()
+            .text
+            .contains("on the machine, move the table by hand"),
+        "{:?}",
+        a.message()
+    );
+    a.show(Screen::Setup);
+    assert!(!render(&a, 80, 24).contains("REHEARSAL"));
+}
+
+#[test]
+fn a_start_lets_go_of_hands_and_effort_still_on_their_way() {
+    let mut a = rehearsing();
+    // Asked, not answered yet.
+    press(&mut a, &[Key::Right, Key::Char('c')]);
+    a.show(Screen::Protocol);
+    while a.form().spec().name() != "cyclic_flexion" {
+        press(&mut a, &[Key::Right]);
+    }
+    let actions = press(&mut a, &[Key::Char('s'), Key::Char('y')]);
+    assert_eq!(
+        plant(&actions),
+        [PlantRequest::HandsOff, PlantRequest::Relax]
     );
 }

@@ -25,6 +25,19 @@ pub struct TrialSummary {
     pub torn_last_line: bool,
     /// Values missing or not finite.
     pub issues: usize,
+    /// Why branches were not accepted, with how many of each (in order of first appearance).
+    pub not_accepted: Vec<(String, usize)>,
+}
+
+impl TrialSummary {
+    /// The reasons in one line: `1 cut short by a stop, 2 R >= 0.6 N m` (empty: none).
+    pub fn not_accepted_words(&self) -> String {
+        self.not_accepted
+            .iter()
+            .map(|(why, n)| format!("{n} {why}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }
 
 /// One trial folder.
@@ -39,7 +52,9 @@ pub struct TrialEntry {
 }
 
 impl TrialEntry {
-    /// A label that tells trials apart at 80 columns: subject, protocol, start `MM-DD hh:mm`.
+    /// A label that tells trials apart at 80 columns, in columns: the start `MM-DD hh:mm:ss`,
+    /// the subject (8 characters), the protocol in short (`idle`, `length`, `hold`, `cyclic`,
+    /// `ramp`); the folder's name where `trial.json` says neither.
     pub fn label(&self) -> String {
         let i = &self.info;
         if i.subject.is_empty() && i.protocol.is_empty() {
@@ -48,13 +63,16 @@ impl TrialEntry {
                 |n| n.to_string_lossy().into_owned(),
             );
         }
-        // 2026-12-18T13:32:38Z -> 12-18 13:32
-        let when = i.start_time.get(5..16).unwrap_or("").replace('T', " ");
-        let protocol = i
-            .protocol
-            .replace("cyclic_flexion", "cyclic")
-            .replace("torque_ramp", "ramp");
-        format!("{} {protocol} {when}", i.subject)
+        // 2026-12-18T13:32:38.123Z -> 12-18 13:32:38
+        let when = i.start_time.get(5..19).unwrap_or("").replace('T', " ");
+        let protocol = match i.protocol.as_str() {
+            "cyclic_flexion" => "cyclic",
+            "torque_ramp" => "ramp",
+            "static_hold" => "hold",
+            "length_setup" => "length",
+            other => other,
+        };
+        format!("{when:<14} {:<8.8} {protocol:.6}", i.subject)
     }
 
     /// The outcome in at most 5 characters for the list: `done`, `stop`, `trip`, `run`, `died`, `?`.
@@ -74,7 +92,7 @@ impl TrialEntry {
     /// is running a protocol now) and it is the newest such trial, else its controller died.
     pub fn outcome_word(&self, running_now: bool) -> String {
         match &self.info.outcome {
-            TrialOutcome::Ended(o) => o.clone(),
+            TrialOutcome::Ended(o) => self.info.outcome_words.clone().unwrap_or_else(|| o.clone()),
             TrialOutcome::NoOutcomeYet if running_now => "running".into(),
             TrialOutcome::NoOutcomeYet => "died: ended without an outcome".into(),
             TrialOutcome::Unknown => "no trial.json".into(),
@@ -98,7 +116,15 @@ pub fn analyse_trial(dir: &Path) -> TrialEntry {
                 ));
             }
             let (counts, quantities) = summarize(&analysis.branches);
+            let mut not_accepted: Vec<(String, usize)> = Vec::new();
+            for why in analysis.branches.iter().filter_map(|b| b.why_not()) {
+                match not_accepted.iter_mut().find(|(w, _)| *w == why) {
+                    Some((_, n)) => *n += 1,
+                    None => not_accepted.push((why, 1)),
+                }
+            }
             Ok(TrialSummary {
+                not_accepted,
                 rows: samples.len(),
                 angle: analysis.angle,
                 counts,
@@ -186,7 +212,7 @@ mod tests {
             .map(|e| e.path.file_name().unwrap().to_str().unwrap())
             .collect();
         assert_eq!(names, ["a", "b", "c", "d"]);
-        assert_eq!(entries[0].label(), "s01 cyclic 12-18 13:40");
+        assert_eq!(entries[0].label(), "12-18 13:40:00 s01      cyclic");
         assert_eq!(entries[0].outcome_short(false), "died");
         assert_eq!(
             entries[0].outcome_word(false),

@@ -303,7 +303,7 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
         "typing: Enter take | Tab drop | Backspace | Space/Esc STOP".to_string()
     } else {
         let mut k = match app.screen {
-            Screen::Live if app.rehearsal.available() => format!(
+            Screen::Live if app.hands_available() => format!(
                 "Lt/Rt hands | O off | C {} | ",
                 if app.rehearsal.contracting {
                     "relax"
@@ -637,7 +637,7 @@ fn draw_setup(frame: &mut Frame, area: Rect, app: &App) {
         Line::raw(""),
         Line::raw("Idle mode: no force on A; the investigator moves the table by hand."),
     ];
-    if app.rehearsal.available() {
+    if app.hands_available() {
         lines.push(Line::styled(
             "REHEARSAL: Lt/Rt your hands extend/flex the table 2 deg, O hands off,",
             caution(),
@@ -914,7 +914,7 @@ fn draw_confirm(frame: &mut Frame, area: Rect, app: &App) {
 fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
     let t = &app.trials;
     let [left, right] =
-        Layout::horizontal([Constraint::Length(34), Constraint::Min(20)]).areas(area);
+        Layout::horizontal([Constraint::Length(39), Constraint::Min(20)]).areas(area);
     let mut items = Vec::new();
     if t.loading {
         items.push(Line::raw("reading..."));
@@ -933,7 +933,8 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
         .position(|e| e.info.outcome == analysis::trial::TrialOutcome::NoOutcomeYet)
         .filter(|_| protocol_running);
     for (i, e) in t.entries.iter().enumerate() {
-        let mark = if e.summary.is_ok() { "   " } else { "[!]" };
+        // `!`: the folder cannot be analysed (the summary says why).
+        let mark = if e.summary.is_ok() { " " } else { "!" };
         let sel = if i == t.selected { ">" } else { " " };
         let style = if i == t.selected {
             bold()
@@ -942,7 +943,7 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
         };
         let outcome = e.outcome_short(running_index == Some(i));
         items.push(Line::styled(
-            format!("{sel}{mark}{:<22.22} {outcome}", e.label()),
+            format!("{sel}{mark}{:<30.30} {outcome}", e.label()),
             style,
         ));
     }
@@ -955,7 +956,12 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
     match t.entries.get(t.selected) {
         None => lines.push(Line::raw("no trial selected")),
         Some(e) => {
-            lines.push(Line::raw(format!("folder {}", e.path.display())));
+            // The folder's name (the directory is the list's title).
+            let folder = e.path.file_name().map_or_else(
+                || e.path.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            lines.push(Line::styled(folder, bold()));
             lines.push(Line::raw(format!(
                 "outcome: {}",
                 e.outcome_word(running_index == Some(t.selected))
@@ -968,25 +974,31 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
                 Ok(sum) => {
                     let c = sum.counts;
                     lines.push(Line::raw(format!(
-                        "{} rows; accepted: flexion {}/{}, ext. {}/{}",
+                        "{} rows; accepted flex {}/{}, ext {}/{}",
                         sum.rows, c.flexion_accepted, c.flexion, c.extension_accepted, c.extension
                     )));
-                    let mut notes = vec![format!(
-                        "angle {}",
-                        match sum.angle {
-                            analysis::characteristic::AngleSource::Lumbar => "lumbar",
-                            analysis::characteristic::AngleSource::MachineA => "phi_A",
-                        }
-                    )];
+                    if !sum.not_accepted.is_empty() {
+                        lines.push(Line::raw(format!(
+                            "not accepted: {}",
+                            sum.not_accepted_words()
+                        )));
+                    }
+                    let mut notes = Vec::new();
                     if sum.torn_last_line {
-                        notes.push("torn last line dropped".into());
+                        notes.push("torn last line dropped".to_string());
                     }
                     if sum.issues > 0 {
                         notes.push(format!("{} values missing", sum.issues));
                     }
-                    lines.push(Line::raw(notes.join("; ")));
+                    if !notes.is_empty() {
+                        lines.push(Line::raw(notes.join("; ")));
+                    }
+                    let angle = match sum.angle {
+                        analysis::characteristic::AngleSource::Lumbar => "median, lumbar",
+                        analysis::characteristic::AngleSource::MachineA => "median, phi_A",
+                    };
                     lines.push(Line::styled(
-                        format!("{:<18}{:>9}{:>9}{:>8}", "median", "flexion", "extens.", "p"),
+                        format!("{angle:<17}{:>8}{:>8}{:>6}", "flexion", "extens.", "p"),
                         bold(),
                     ));
                     for q in &sum.quantities {
@@ -999,7 +1011,7 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
                             .as_ref()
                             .map_or("-".to_string(), |r| format!("{:.3}", r.p_two_sided));
                         lines.push(Line::raw(format!(
-                            "{:<18}{:>9}{:>9}{:>8}",
+                            "{:<17}{:>8}{:>8}{:>6}",
                             quantity_label(q.quantity),
                             med(&q.flexion),
                             med(&q.extension),

@@ -294,6 +294,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     // One controller per instance; the lock is held until this process ends (taken before the
     // embedded plant opens the instance's control socket).
     let _instance = InstanceLock::acquire(&args.instance)?;
+    // A plant control socket left by a controller of this instance that was killed: gone
+    // before the plant is chosen (on the machine there must be none).
+    if let Ok(stale) = args.instance.plant_control_path() {
+        let _ = std::fs::remove_file(stale);
+    }
     let plant = choose_plant(&args, &map)?;
     let lockstep = args.lockstep
         || (args.paced && plant.simulated)

@@ -558,6 +558,7 @@ impl CycleHandler for Executor {
                     duplicates: copies.duplicates,
                     cob_id: copies.duplicate_cob_id,
                     conflicts: copies.conflicts,
+                    most_of_one: copies.most_of_one,
                     late: copies.late,
                 }));
             }

@@ -222,7 +222,7 @@ fn serve(
     let mut open: Option<RunningTrial> = None;
     let close = |trial: RunningTrial, outcome: TrialOutcome| {
         let dir = trial.recorder.dir().to_path_buf();
-        let fault = trial.finish(&outcome.to_string());
+        let fault = trial.finish(&outcome);
         let outcome = outcome.with_recorder_fault(fault);
         tracing::info!(dir = %dir.display(), "trial ended: {outcome}");
         let folder = dir

@@ -13,6 +13,8 @@ use crate::{
 };
 use safety::Limits;
 
+use super::outcome::TrialOutcome;
+
 /// What to run: a protocol for a subject.
 #[derive(Debug, Clone)]
 pub struct TrialPlan {
@@ -133,9 +135,10 @@ impl RunningTrial {
 
     /// Write the outcome into `trial.json`, drain and close the files (waits for the disk: the
     /// trial shell's thread only).
-    pub(super) fn finish(mut self, outcome: &str) -> Option<RecorderFault> {
+    pub(super) fn finish(mut self, outcome: &TrialOutcome) -> Option<RecorderFault> {
         self.meta.end_time = Some(timestamp::rfc3339_utc(SystemTime::now()));
         self.meta.outcome = Some(outcome.to_string());
+        self.meta.outcome_words = Some(outcome.words());
         // Waits behind a full queue (a trip): the final meta must not be lost.
         if self
             .recorder

@@ -69,6 +69,8 @@ pub enum Event {
         cob_id: Option<u16>,
         /// Duplicates whose values differed from the first frame's (a second sender).
         conflicts: u32,
+        /// The most frames heard on one TPDO's COB-ID after one SYNC.
+        most_of_one: u32,
         /// Frames first heard after their cycle closed.
         late: u32,
     },

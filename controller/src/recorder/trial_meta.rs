@@ -32,6 +32,10 @@ pub struct TrialMeta {
     /// How it ended (completed, stopped, tripped: cause, recorder fault, ...); [`Self::RUNNING`]
     /// from the start until then, so that a trial whose controller died says so.
     pub outcome: Option<String>,
+    /// The same outcome in the operator's words (a trip by its cause's words, not its JSON), for
+    /// the trial list; written with the outcome at the end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcome_words: Option<String>,
 }
 
 impl TrialMeta {
