@@ -98,6 +98,9 @@ pub struct LiveState {
     pub trials_ended: u32,
     /// The folder name of the last trial that ended (under the controller's `--out`).
     pub last_trial: Text,
+    /// The controller's trials directory (`--out`), absolute (empty: longer than a text holds);
+    /// the UI's trial list follows it.
+    pub trials_dir: Text,
     /// How the last trial ended, in the operator's words.
     pub last_outcome: Text,
     /// 1 when the last trial completed.
@@ -148,6 +151,7 @@ impl Default for LiveState {
             bus: Text::default(),
             trials_ended: 0,
             last_trial: Text::default(),
+            trials_dir: Text::default(),
             last_outcome: Text::default(),
             last_completed: 0,
         }

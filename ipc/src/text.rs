@@ -14,6 +14,11 @@ impl Text {
     /// Most bytes a text holds.
     pub const CAPACITY: usize = 191;
 
+    /// `s` whole, or `None` when it is longer than the capacity (a path must not be cut).
+    pub fn whole(s: &str) -> Option<Self> {
+        (s.len() <= Self::CAPACITY).then(|| Self::new(s))
+    }
+
     /// `s`, cut to the capacity at a character boundary.
     pub fn new(s: &str) -> Self {
         let mut end = s.len().min(Self::CAPACITY);

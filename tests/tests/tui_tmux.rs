@@ -142,7 +142,8 @@ impl Session {
 }
 
 /// `tbm run --serve --paced` (with `run_args`) as instance `name<pid>` in `root`, its trials in
-/// `<root>/out/trials`, and `tbm ui` attached to it in a tmux pane of 80x24. The presence
+/// `<root>/out/recorded`, and `tbm ui` attached to it in a tmux pane of 80x24 (in `<root>/out`,
+/// where the UI's own default `trials` is not the controller's directory). The presence
 /// watchdog at 250 cycles (5 s paced): a UI slowed by the test's tmux polling is not taken for
 /// absent.
 fn operator_set_up(
@@ -152,7 +153,7 @@ fn operator_set_up(
 ) -> (KillOnDrop, Session, PathBuf) {
     let out = root.path().join("out");
     std::fs::create_dir_all(&out).unwrap();
-    let trials = out.join("trials");
+    let trials = out.join("recorded");
     let instance = format!("{name}{}", std::process::id());
     let limits = write_file(&out, "limits.toml", "operator_watchdog_cycles = 250\n");
     let log = out.join("controller.log");
@@ -169,10 +170,11 @@ fn operator_set_up(
             .unwrap(),
     );
     let tbm = bin_path("tbm").unwrap();
+    // No TBM_TRIALS_DIR: the UI's trial list follows the controller's --out.
     let shell = format!(
-        "env TBM_IPC_ROOT='{}' TBM_TRIALS_DIR='{}' '{}' ui --instance {instance}; echo UI-EXITED $?; sleep 60",
+        "cd '{}' && env -u TBM_TRIALS_DIR TBM_IPC_ROOT='{}' '{}' ui --instance {instance}; echo UI-EXITED $?; sleep 60",
+        out.display(),
         root.path().display(),
-        trials.display(),
         tbm.display()
     );
     let socket = format!("tbm-{name}-{}", std::process::id());

@@ -476,6 +476,18 @@ impl App {
             .min(self.trials.entries.len().saturating_sub(1));
     }
 
+    /// The trial folders of `dir` were read: taken when `dir` is still the list's directory
+    /// (a reading of the directory the list left is dropped).
+    pub fn set_trials_of(
+        &mut self,
+        dir: &std::path::Path,
+        entries: Result<Vec<TrialEntry>, String>,
+    ) {
+        if dir == self.trials.dir {
+            self.set_trials(entries);
+        }
+    }
+
     /// The directory of the trial folders.
     pub fn trials_dir(&self) -> &std::path::Path {
         &self.trials.dir
@@ -512,6 +524,18 @@ impl App {
         .iter()
         .all(|v| v.is_finite());
         self.form.set_bounds(known.then_some(bounds));
+        // The trial list follows the controller's trials directory.
+        let dir = s.trials_dir.as_str();
+        if !dir.is_empty() && std::path::Path::new(dir) != self.trials.dir {
+            self.trials.dir = PathBuf::from(dir);
+            self.push_log_at(
+                s.t_s,
+                format!("trial list: the controller's trials in {dir}"),
+            );
+            // A reading of the old directory may be on its way: it is dropped when it lands.
+            self.trials.loading = false;
+            self.reload_trials();
+        }
         let prev = self.latest;
         match &prev {
             None => self.push_log_at(

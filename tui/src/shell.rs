@@ -93,7 +93,7 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
             .name("tbm-ui-commands".into())
             .spawn(move || command_worker(&options, &cmd_rx, &event_tx))?
     };
-    let (trials_tx, trials_rx) = mpsc::channel::<Result<Vec<TrialEntry>, String>>();
+    let (trials_tx, trials_rx) = mpsc::channel::<TrialsRead>();
     let plant_path = match &options.plant_control {
         Some(p) => Some(p.clone()),
         None => options.instance.plant_control_path().ok(),
@@ -154,8 +154,8 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
                 WorkerEvent::Plant(request, answer) => app.handle_plant_reply(request, answer),
             }
         }
-        for trials in trials_rx.try_iter() {
-            app.set_trials(trials);
+        for (dir, trials) in trials_rx.try_iter() {
+            app.set_trials_of(&dir, trials);
         }
 
         terminal.draw(|f| view::draw(f, &app))?;
@@ -193,13 +193,16 @@ pub fn run_with(options: UiOptions) -> std::io::Result<()> {
     Ok(())
 }
 
+/// A trials directory and what reading it gave.
+type TrialsRead = (PathBuf, Result<Vec<TrialEntry>, String>);
+
 /// Carry out one action; true to quit.
 fn execute(
     action: UiAction,
     app: &mut App,
     commands: &Sender<Command>,
     plant: &Sender<PlantRequest>,
-    trials: &Sender<Result<Vec<TrialEntry>, String>>,
+    trials: &Sender<TrialsRead>,
 ) -> bool {
     match action {
         UiAction::Send(c) => {
@@ -218,7 +221,8 @@ fn execute(
             let spawned = std::thread::Builder::new()
                 .name("tbm-ui-trials".into())
                 .spawn(move || {
-                    let _ = tx.send(load_trials(&dir));
+                    let read = load_trials(&dir);
+                    let _ = tx.send((dir, read));
                 });
             if let Err(e) = spawned {
                 app.set_trials(Err(format!("cannot start the reader: {e}")));

@@ -1965,3 +1965,38 @@ fn a_start_lets_go_of_hands_and_effort_still_on_their_way() {
         [PlantRequest::HandsOff, PlantRequest::Relax]
     );
 }
+
+#[test]
+fn the_trial_list_follows_the_controllers_trials_directory() {
+    let mut a = App::new("tbm0", PathBuf::from("trials"));
+    a.reload_trials();
+    assert_eq!(drain(&mut a), vec![UiAction::ReloadTrials]);
+    let mut s = running(10);
+    s.trials_dir = Text::new("/data/run7/trials");
+    a.handle_state(&s, 0.1);
+    assert_eq!(a.trials_dir(), std::path::Path::new("/data/run7/trials"));
+    assert_eq!(drain(&mut a), vec![UiAction::ReloadTrials]);
+    // The reading of the old directory lands late: dropped; the new one is taken.
+    a.set_trials_of(std::path::Path::new("trials"), Err("old".into()));
+    assert!(a.trials.error.is_none() && a.trials.loading);
+    a.set_trials_of(std::path::Path::new("/data/run7/trials"), Ok(Vec::new()));
+    assert!(!a.trials.loading);
+    // The same directory again: nothing read again.
+    s.cycle += 1;
+    a.handle_state(&s, 0.2);
+    assert!(drain(&mut a).is_empty());
+}
+
+#[test]
+fn a_long_trials_directory_keeps_its_end_in_the_title() {
+    let mut a = app();
+    let mut s = running(10);
+    s.trials_dir = Text::new("/tmp/tbm-sys-6984-rehearse/out/recorded");
+    a.handle_state(&s, 0.1);
+    press(&mut a, &[Key::F(5)]);
+    let screen = render(&a, 80, 24);
+    assert!(
+        screen.contains("Trials in ...84-rehearse/out/recorded┐"),
+        "{screen}"
+    );
+}

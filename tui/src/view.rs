@@ -948,8 +948,7 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
         ));
     }
     frame.render_widget(
-        Paragraph::new(items)
-            .block(Block::bordered().title(format!("Trials in {}", t.dir.display()))),
+        Paragraph::new(items).block(Block::bordered().title(trials_title(&t.dir, left.width))),
         left,
     );
     let mut lines = Vec::new();
@@ -1028,6 +1027,19 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
             .block(Block::bordered().title("Analysis summary")),
         right,
     );
+}
+
+/// `Trials in <dir>`, the directory's start cut (`...`) to fit a pane `width` wide: its end
+/// names it.
+fn trials_title(dir: &std::path::Path, width: u16) -> String {
+    let dir = dir.display().to_string();
+    let room = usize::from(width.saturating_sub(2)).saturating_sub("Trials in ".len());
+    let n = dir.chars().count();
+    if n <= room {
+        return format!("Trials in {dir}");
+    }
+    let tail: String = dir.chars().skip(n + 3 - room.min(n + 3)).collect();
+    format!("Trials in ...{tail}")
 }
 
 fn draw_log(frame: &mut Frame, area: Rect, app: &App) {

@@ -123,6 +123,10 @@ impl Executor {
             simulated: u8::from(settings.simulated),
             timing: settings.timing.kind().code(),
             bus: ipc::Text::new(&settings.bus_url),
+            trials_dir: std::path::absolute(&settings.out_dir)
+                .ok()
+                .and_then(|d| ipc::Text::whole(&d.to_string_lossy()))
+                .unwrap_or_default(),
             ..LiveState::default()
         };
         live::limits_into(&mut live, supervisor.limits());
