@@ -34,9 +34,10 @@ pub struct Field {
     pub hint: Option<&'static str>,
 }
 
-/// The protocol form.
+/// The protocol form. Each protocol keeps the values taken for it while another is chosen.
 #[derive(Debug, Clone)]
 pub struct ProtocolForm {
+    /// Every protocol as last edited (the paper's defaults until a value is taken).
     choices: Vec<ProtocolSpec>,
     choice: usize,
     spec: ProtocolSpec,
@@ -118,11 +119,12 @@ impl ProtocolForm {
         self.selected
     }
 
-    /// Choose the protocol `delta` places on (wrapping), with its defaults.
+    /// Choose the protocol `delta` places on (wrapping), with the values last taken for it.
     pub fn cycle_protocol(&mut self, delta: isize) {
         if self.is_editing() || self.choices.is_empty() {
             return;
         }
+        self.choices[self.choice] = self.spec.clone();
         let n = self.choices.len() as isize;
         self.choice = (self.choice as isize + delta).rem_euclid(n) as usize;
         self.spec = self.choices[self.choice].clone();
@@ -131,11 +133,13 @@ impl ProtocolForm {
         self.refill();
     }
 
-    /// Choose a protocol by name with its defaults; false if there is none of that name.
+    /// Choose a protocol by name, with the values last taken for it; false if there is none of
+    /// that name.
     pub fn choose(&mut self, name: &str) -> bool {
         match self.choices.iter().position(|s| s.name() == name) {
             Some(i) => {
                 self.editor.reset();
+                self.choices[self.choice] = self.spec.clone();
                 self.choice = i;
                 self.spec = self.choices[i].clone();
                 self.selected = 0;
@@ -146,10 +150,17 @@ impl ProtocolForm {
         }
     }
 
-    /// Back to the chosen protocol's defaults.
+    /// Back to the chosen protocol's defaults (the paper's).
     pub fn reset(&mut self) {
         self.editor.reset();
-        self.spec = self.choices[self.choice].clone();
+        let name = self.spec.name();
+        if let Some(d) = ProtocolSpec::all_defaults()
+            .into_iter()
+            .find(|d| d.name() == name)
+        {
+            self.spec = d;
+        }
+        self.choices[self.choice] = self.spec.clone();
         self.refill();
     }
 

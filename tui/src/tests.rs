@@ -2000,3 +2000,40 @@ fn a_long_trials_directory_keeps_its_end_in_the_title() {
         "{screen}"
     );
 }
+
+#[test]
+fn values_taken_for_a_protocol_survive_choosing_another_and_d_restores_the_papers() {
+    let mut a = app();
+    a.show(Screen::Protocol);
+    let value = |a: &App, k: &str| {
+        a.form()
+            .fields()
+            .iter()
+            .find(|x| x.key == k)
+            .map(|x| x.value.clone())
+    };
+    // velocity_deg_s is the first field of the cyclic flexion.
+    assert_eq!(a.form().fields()[0].key, "velocity_deg_s");
+    press(
+        &mut a,
+        &[
+            Key::Enter,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+            Key::Backspace,
+        ],
+    );
+    press(&mut a, &typed("5.0"));
+    press(&mut a, &[Key::Enter]);
+    assert_eq!(value(&a, "velocity_deg_s").as_deref(), Some("5.0"));
+    press(&mut a, &[Key::Right, Key::Right, Key::Left, Key::Left]);
+    assert_eq!(a.form().spec().name(), "cyclic_flexion");
+    assert_eq!(value(&a, "velocity_deg_s").as_deref(), Some("5.0"), "kept");
+    press(&mut a, &[Key::Char('d')]);
+    assert_eq!(
+        value(&a, "velocity_deg_s").as_deref(),
+        Some("10.0"),
+        "the paper's"
+    );
+}
