@@ -31,9 +31,10 @@ pub struct LiveState {
     pub angle_s_deg: f64,
     /// Lumbar angle, deg (simulated instrument only).
     pub lumbar_deg: f64,
-    /// Commanded torque A (after the supervisor), N m.
+    /// Commanded torque A (after the supervisor), N m; NaN unless A follows a torque target.
     pub command_torque_a_nm: f64,
-    /// Commanded position A (after the supervisor), deg.
+    /// Commanded position A (after the supervisor), deg; NaN unless A follows a position
+    /// target.
     pub command_angle_a_deg: f64,
     /// Torque limit of A, N m.
     pub limit_torque_a_nm: f64,

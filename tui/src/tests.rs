@@ -2037,3 +2037,18 @@ fn values_taken_for_a_protocol_survive_choosing_another_and_d_restores_the_paper
         "the paper's"
     );
 }
+
+#[test]
+fn the_live_screen_shows_only_the_target_drive_a_follows() {
+    let mut a = app();
+    let mut s = running(10);
+    s.command_torque_a_nm = f64::NAN; // position-controlled flexion
+    a.handle_state(&s, 0.1);
+    let screen = render(&a, 80, 24);
+    assert!(screen.contains("command phi_A -41.9 deg"), "{screen}");
+    assert!(!screen.contains("command M_A"), "{screen}");
+    s.cycle += 1;
+    s.command_angle_a_deg = f64::NAN; // quick stop or disabled
+    a.handle_state(&s, 0.2);
+    assert!(render(&a, 80, 24).contains("command A: none (stopped or off)"));
+}

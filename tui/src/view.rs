@@ -497,11 +497,7 @@ fn protocol_lines(app: &App, s: Option<&LiveState>) -> Vec<Line<'static>> {
                 "?".into()
             }
         )),
-        Line::raw(format!(
-            "command M_A {} N m  phi_A {} deg",
-            value(s.command_torque_a_nm, 1),
-            value(s.command_angle_a_deg, 1)
-        )),
+        Line::raw(command_text(s)),
     ];
     if s.protocol_running != 1 && s.trials_ended > 0 {
         let style = if s.last_completed == 1 {
@@ -610,6 +606,22 @@ fn draw_live(frame: &mut Frame, area: Rect, app: &App) {
         },
         bottom,
     );
+}
+
+/// What drive A follows: its torque or its position target, or none (quick stop, disabled).
+fn command_text(s: &LiveState) -> String {
+    let mut parts = Vec::new();
+    if s.command_torque_a_nm.is_finite() {
+        parts.push(format!("M_A {:.1} N m", s.command_torque_a_nm));
+    }
+    if s.command_angle_a_deg.is_finite() {
+        parts.push(format!("phi_A {:.1} deg", s.command_angle_a_deg));
+    }
+    if parts.is_empty() {
+        "command A: none (stopped or off)".to_string()
+    } else {
+        format!("command {}", parts.join("  "))
+    }
 }
 
 fn check(done: bool) -> &'static str {

@@ -2,12 +2,10 @@
 
 use protocols::{DriveStatus, Phase, Sample, protocol::Protocol};
 
-use crate::{
-    control::{AxisCommand, Connection},
-    rt::CycleInfo,
-};
+use crate::{control::Connection, rt::CycleInfo};
 use ipc::{LiveState, Text};
-use safety::{CycleOutput, Limits, SafetyState};
+use protocols::AxisSetpoint;
+use safety::{CycleOutput, DriveCommand, Limits, SafetyState};
 
 fn nan(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
@@ -42,7 +40,6 @@ pub(super) fn update(
     s: &Sample,
     info: &CycleInfo,
     out: &CycleOutput,
-    commands: &[AxisCommand; 2],
     protocol: Option<&dyn Protocol>,
     paused: bool,
 ) {
@@ -55,8 +52,16 @@ pub(super) fn update(
     live.angle_b_deg = nan(s.angle_b_deg);
     live.angle_s_deg = nan(s.angle_s_deg);
     live.lumbar_deg = nan(s.lumbar_deg);
-    live.command_torque_a_nm = commands[0].torque_nm;
-    live.command_angle_a_deg = commands[0].position_deg;
+    // Only the target drive A follows (a quick stop or a disabled drive follows none).
+    let (torque_nm, angle_deg) = match out.commands[0] {
+        DriveCommand::Follow(AxisSetpoint::Torque { torque_nm }) => (torque_nm, f64::NAN),
+        DriveCommand::Follow(
+            AxisSetpoint::Position { angle_deg, .. } | AxisSetpoint::Profile { angle_deg, .. },
+        ) => (f64::NAN, angle_deg),
+        _ => (f64::NAN, f64::NAN),
+    };
+    live.command_torque_a_nm = torque_nm;
+    live.command_angle_a_deg = angle_deg;
     live.drive_status = [status(s.drive_a.status), status(s.drive_b.status)];
     live.heartbeat_age_ms = info.heartbeat_age.map(|a| {
         a.map_or(u32::MAX, |d| {

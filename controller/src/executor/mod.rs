@@ -637,7 +637,6 @@ impl CycleHandler for Executor {
             sample,
             info,
             &out,
-            &commands,
             self.protocol.as_deref(),
             self.paused,
         );
