@@ -4,6 +4,10 @@
 //! `k_TP+5`, `k_TP+15` at `phi_TP + 5 deg` and `+ 15 deg`, and the zero-torque angle `phi_M0` with its
 //! slope `k_M0`. `phi_M0` is searched in and near the data: over `[min(phi) - Δphi, max(phi) + Δphi]`,
 //! on a grid of [`ROOT_GRID_CELLS`] cells, then refined by bisection to [`ROOT_TOL_DEG`].
+//!
+//! The working-point figures exist only where the branch has data: a slope at `phi_TP + 15 deg`
+//! of a branch that ends before it would be eq. (2) extrapolated, not the subject's stiffness
+//! (`None`: beyond the data).
 
 use super::eq2::Eq2Params;
 
@@ -44,12 +48,13 @@ pub enum NoRoot {
 pub struct Figures {
     /// `k_TP`, the fitted parameter, N m / deg (the slope at TP for `nu > 1`).
     pub k_tp: f64,
-    /// Finite-difference slope between `phi_TP` and `phi_TP + 5 deg`, N m / deg.
-    pub k_lin: f64,
-    /// Slope at `phi_TP + 5 deg`, N m / deg.
-    pub k_tp_plus5: f64,
-    /// Slope at `phi_TP + 15 deg`, N m / deg.
-    pub k_tp_plus15: f64,
+    /// Finite-difference slope between `phi_TP` and `phi_TP + 5 deg`, N m / deg (`None`: one of
+    /// the two beyond the data).
+    pub k_lin: Option<f64>,
+    /// Slope at `phi_TP + 5 deg`, N m / deg (`None`: beyond the data).
+    pub k_tp_plus5: Option<f64>,
+    /// Slope at `phi_TP + 15 deg`, N m / deg (`None`: beyond the data).
+    pub k_tp_plus15: Option<f64>,
     /// Slope at the zero-torque angle, N m / deg.
     pub k_m0: Result<f64, NoRoot>,
     /// Zero-torque angle `phi_M0`, deg.
@@ -61,11 +66,13 @@ impl Figures {
     pub fn of(p: &Eq2Params, phi_min_deg: f64, phi_max_deg: f64) -> Self {
         let tp = p.phi_tp_deg;
         let phi_m0_deg = zero_torque_deg(p, phi_min_deg, phi_max_deg);
+        let inside = |phi: f64| (phi_min_deg..=phi_max_deg).contains(&phi);
+        let (tp5, tp15) = (tp + TP_PLUS_5_DEG, tp + TP_PLUS_15_DEG);
         Self {
             k_tp: p.k_tp,
-            k_lin: (p.eval(tp + TP_PLUS_5_DEG) - p.eval(tp)) / TP_PLUS_5_DEG,
-            k_tp_plus5: p.slope(tp + TP_PLUS_5_DEG),
-            k_tp_plus15: p.slope(tp + TP_PLUS_15_DEG),
+            k_lin: (inside(tp) && inside(tp5)).then(|| (p.eval(tp5) - p.eval(tp)) / TP_PLUS_5_DEG),
+            k_tp_plus5: inside(tp5).then(|| p.slope(tp5)),
+            k_tp_plus15: inside(tp15).then(|| p.slope(tp15)),
             k_m0: phi_m0_deg.map(|phi| p.slope(phi)),
             phi_m0_deg,
         }
@@ -144,9 +151,9 @@ mod tests {
         };
         let f = Figures::of(&p, -30.0, 10.0);
         assert_eq!(f.k_tp, 0.2);
-        assert!((f.k_lin - (0.01 * 5.0 + 0.2)).abs() < 1e-12);
-        assert!((f.k_tp_plus5 - (0.01 * 2.0 * 5.0 + 0.2)).abs() < 1e-12);
-        assert!((f.k_tp_plus15 - (0.01 * 2.0 * 15.0 + 0.2)).abs() < 1e-12);
+        assert!((f.k_lin.unwrap() - (0.01 * 5.0 + 0.2)).abs() < 1e-12);
+        assert!((f.k_tp_plus5.unwrap() - (0.01 * 2.0 * 5.0 + 0.2)).abs() < 1e-12);
+        assert!((f.k_tp_plus15.unwrap() - (0.01 * 2.0 * 15.0 + 0.2)).abs() < 1e-12);
         let phi0 = f.phi_m0_deg.unwrap();
         assert!(p.eval(phi0).abs() < 1e-9, "M(phi0) = {}", p.eval(phi0));
         // Below TP: -0.01 x² + 0.2 x + 2 = 0 with x < 0  ->  x = 10 - sqrt(300)

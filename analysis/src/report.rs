@@ -212,6 +212,14 @@ impl BranchRow {
                         fit.iterations
                     ));
                 }
+                let g = &f.figures;
+                if g.k_tp_plus15.is_none() || g.k_tp_plus5.is_none() || g.k_lin.is_none() {
+                    remarks.push(format!(
+                        "a working point phi_TP + 5/15 deg lies beyond the branch's data \
+                         ({:.1} .. {:.1} deg): its stiffness is left empty",
+                        fit.phi_min_deg, fit.phi_max_deg
+                    ));
+                }
                 row.remark = (!remarks.is_empty()).then(|| remarks.join("; "));
                 if !fit.accepted {
                     row.reason = Some(format!(
@@ -228,10 +236,9 @@ impl BranchRow {
                 row.r_raw_nm = Some(f.residual_median_raw_nm);
                 row.sum_sq_nm2 = Some(fit.sum_sq_nm2);
                 row.second_run = Some(fit.second_run);
-                let g = &f.figures;
-                row.k_lin = Some(g.k_lin);
-                row.k_tp_plus5 = Some(g.k_tp_plus5);
-                row.k_tp_plus15 = Some(g.k_tp_plus15);
+                row.k_lin = g.k_lin;
+                row.k_tp_plus5 = g.k_tp_plus5;
+                row.k_tp_plus15 = g.k_tp_plus15;
                 row.k_m0 = g.k_m0.ok();
                 row.phi_m0_deg = g.phi_m0_deg.ok();
                 row.phi_m0_note = g.phi_m0_deg.err().map(|e| e.to_string());

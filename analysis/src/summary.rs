@@ -49,7 +49,8 @@ impl Quantity {
         Quantity::PhiM0,
     ];
 
-    /// Value for a fitted branch (NaN when there is no zero-torque angle).
+    /// Value for a fitted branch (NaN when there is no zero-torque angle, or the working point
+    /// lies beyond the branch's data: left out of the quartiles).
     pub fn of(self, b: &BranchFit) -> f64 {
         let f = &b.figures;
         match self {
@@ -58,9 +59,9 @@ impl Quantity {
             Quantity::Nu => b.fit.nu,
             Quantity::MTp => b.fit.m_tp_nm,
             Quantity::KTp => b.fit.k_tp,
-            Quantity::KLin => f.k_lin,
-            Quantity::KTpPlus5 => f.k_tp_plus5,
-            Quantity::KTpPlus15 => f.k_tp_plus15,
+            Quantity::KLin => f.k_lin.unwrap_or(f64::NAN),
+            Quantity::KTpPlus5 => f.k_tp_plus5.unwrap_or(f64::NAN),
+            Quantity::KTpPlus15 => f.k_tp_plus15.unwrap_or(f64::NAN),
             Quantity::KM0 => f.k_m0.unwrap_or(f64::NAN),
             Quantity::PhiM0 => f.phi_m0_deg.unwrap_or(f64::NAN),
         }

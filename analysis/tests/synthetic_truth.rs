@@ -57,7 +57,9 @@ fn truth(kind: BranchKind) -> Eq2Params {
 }
 
 fn k15_truth(kind: BranchKind) -> f64 {
-    Figures::of(&truth(kind), RANGE_DEG.0, RANGE_DEG.1).k_tp_plus15
+    Figures::of(&truth(kind), RANGE_DEG.0, RANGE_DEG.1)
+        .k_tp_plus15
+        .expect("the truth's phi_TP + 15 lies in the synthetic range")
 }
 
 /// A fitted curve judged against the truth on one branch.
@@ -74,7 +76,8 @@ impl Judged {
         let t = truth(kind);
         Self {
             sq_err: phi.iter().map(|&x| (p.eval(x) - t.eval(x)).powi(2)).sum(),
-            k15: Figures::of(p, RANGE_DEG.0, RANGE_DEG.1).k_tp_plus15,
+            // The fitted curve's own slope there (judged against the truth's, in range).
+            k15: p.slope(p.phi_tp_deg + analysis::figures::TP_PLUS_15_DEG),
         }
     }
 

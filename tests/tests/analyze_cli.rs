@@ -91,10 +91,18 @@ fn a_recorded_cyclic_trial_is_analysed_through_the_cli() {
         assert!(["accepted", "rejected", "failed"].contains(&status), "{b}");
         if status == "accepted" {
             assert!(b["r_nm"].as_f64().unwrap() < 0.6, "{b}");
-            assert!(
-                b["k_lin"].as_f64().unwrap() > 0.0,
-                "a passive spine resists: {b}"
-            );
+            // Where the branch has data at phi_TP and phi_TP + 5 deg (else empty, with a
+            // remark that says so).
+            match b["k_lin"].as_f64() {
+                Some(k) => assert!(k > 0.0, "a passive spine resists: {b}"),
+                None => assert!(
+                    b["remark"]
+                        .as_str()
+                        .unwrap()
+                        .contains("beyond the branch's data"),
+                    "{b}"
+                ),
+            }
         } else {
             assert!(b["reason"].is_string(), "{b}");
         }

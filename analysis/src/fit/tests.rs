@@ -183,9 +183,9 @@ fn figures_of_a_recovered_fit_match_the_truth() {
     let f = fit_branch(&phi, &m).unwrap().figures();
     let t = Figures::of(&truth, -35.0, 5.0);
     for (a, b) in [
-        (f.k_lin, t.k_lin),
-        (f.k_tp_plus5, t.k_tp_plus5),
-        (f.k_tp_plus15, t.k_tp_plus15),
+        (f.k_lin.unwrap(), t.k_lin.unwrap()),
+        (f.k_tp_plus5.unwrap(), t.k_tp_plus5.unwrap()),
+        (f.k_tp_plus15.unwrap(), t.k_tp_plus15.unwrap()),
         (f.k_m0.unwrap(), t.k_m0.unwrap()),
         (f.phi_m0_deg.unwrap(), t.phi_m0_deg.unwrap()),
     ] {
@@ -267,7 +267,9 @@ mod properties {
                 Ok(fit) => {
                     let f = fit.figures();
                     prop_assert!(fit.residual_median_nm.is_finite());
-                    prop_assert!(f.k_lin.is_finite());
+                    // In the data wherever phi_TP + 5 is (phi_TP itself may lie outside).
+                    prop_assert!(f.k_tp_plus5.is_none_or(f64::is_finite));
+                    prop_assert!(f.k_lin.is_none_or(f64::is_finite));
                     for i in 0..N_PARAMS {
                         let v = fit.params().to_array()[i];
                         prop_assert!(v >= fit.bounds.lower[i] && v <= fit.bounds.upper[i]);

@@ -233,12 +233,6 @@ pub fn ramp_fit_of(
     analysis::fit_branch(&phi, &m).map_err(|e| e.to_string())
 }
 
-/// The eq. (2) figures of the ramp's L4/5 characteristic: (k_TP+5, k_TP+15, phi_M0).
-pub fn ramp_fit(trial: &RampTrial) -> Result<(f64, f64, Option<f64>), String> {
-    let fig = ramp_fit_of(trial, |o| o.l45_torque_nm)?.figures();
-    Ok((fig.k_tp_plus5, fig.k_tp_plus15, fig.phi_m0_deg.ok()))
-}
-
 /// `value` ± `share` of it (the band of a stiffness, velocity or force figure).
 fn within_share(value: f64, share: f64) -> (f64, f64) {
     let (a, b) = (value * (1.0 - share), value * (1.0 + share));
@@ -384,21 +378,21 @@ fn fit_rows(
             "k_lin",
             "N m/deg",
             paper.k_lin,
-            fig.map(|f| f.k_lin),
+            fig.and_then(|f| f.k_lin),
             within_share(paper.k_lin, share),
         ),
         (
             "k_TP+5",
             "N m/deg",
             paper.k_tp_plus5,
-            fig.map(|f| f.k_tp_plus5),
+            fig.and_then(|f| f.k_tp_plus5),
             within_share(paper.k_tp_plus5, share),
         ),
         (
             "k_TP+15",
             "N m/deg",
             paper.k_tp_plus15,
-            fig.map(|f| f.k_tp_plus15),
+            fig.and_then(|f| f.k_tp_plus15),
             within_share(paper.k_tp_plus15, share),
         ),
         (
@@ -553,7 +547,7 @@ pub fn run_with(params: &PlantParams) -> Vec<ValidationRow> {
             SHARE_QUANTITY[k].0,
             "N m/deg",
             k5,
-            fig.map(|f| f.k_tp_plus5),
+            fig.and_then(|f| f.k_tp_plus5),
             within_share(k5, FIGURE_BAND_SHARE),
             note.clone(),
         ));
@@ -562,7 +556,7 @@ pub fn run_with(params: &PlantParams) -> Vec<ValidationRow> {
             SHARE_QUANTITY[k].1,
             "N m/deg",
             k15,
-            fig.map(|f| f.k_tp_plus15),
+            fig.and_then(|f| f.k_tp_plus15),
             within_share(k15, FIGURE_BAND_SHARE),
             note,
         ));
