@@ -185,6 +185,22 @@ fn operator_set_up(
     (controller, session, trials)
 }
 
+/// Quit the UI (Q, Y: it exits with 0), then stop the controller with SIGTERM (it exits with
+/// 0: stopped safely, the trial's files closed).
+fn quit_and_stop(s: &Session, controller: &mut KillOnDrop) {
+    s.tmux.keys(&["q"]);
+    s.wait_text("quit?");
+    s.tmux.keys(&["y"]);
+    s.wait_text("UI-EXITED 0");
+    let term = Command::new("kill")
+        .args(["-TERM", &controller.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(term.success());
+    let exit = controller.0.wait().unwrap();
+    assert!(exit.success(), "controller: {exit}");
+}
+
 /// `elapsed 12.3 s` on the live screen.
 fn elapsed_s(screen: &str) -> Option<f64> {
     let rest = screen.split("elapsed ").nth(1)?;
@@ -258,21 +274,9 @@ fn operator_runs_a_cyclic_flexion_stops_it_with_space_and_acknowledges() {
     let cleared = s.wait("ARMED after the trip", Some("a"), armed);
     assert!(!cleared.contains("[!] TRIPPED"), "{cleared}");
 
-    // Quit: the UI ends cleanly.
-    s.tmux.keys(&["q"]);
-    s.wait_text("quit?");
-    s.tmux.keys(&["y"]);
-    s.wait_text("UI-EXITED 0");
-
-    // The controller stops safely on SIGTERM (the trial's files closed); the trial folder tells
-    // the same story.
-    let term = Command::new("kill")
-        .args(["-TERM", &controller.0.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(term.success());
-    let exit = controller.0.wait().unwrap();
-    assert!(exit.success(), "controller: {exit}");
+    // Quit: the UI ends cleanly; the controller stops safely on SIGTERM (the trial's files
+    // closed); the trial folder tells the same story.
+    quit_and_stop(&s, &mut controller);
     let dirs: Vec<_> = std::fs::read_dir(&trials)
         .unwrap()
         .filter_map(Result::ok)
@@ -538,17 +542,7 @@ fn operator_rehearses_the_papers_sequence_by_hand_at_80x24() {
     assert!(list.contains("outcome: tripped: operator stop"), "{list}");
     assert!(list.contains("not accepted: "), "{list}");
 
-    s.tmux.keys(&["q"]);
-    s.wait_text("quit?");
-    s.tmux.keys(&["y"]);
-    s.wait_text("UI-EXITED 0");
-    let term = Command::new("kill")
-        .args(["-TERM", &controller.0.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(term.success());
-    let exit = controller.0.wait().unwrap();
-    assert!(exit.success(), "controller: {exit}");
+    quit_and_stop(&s, &mut controller);
     // The embedded plant's control socket went with it.
     let sockets: Vec<_> = std::fs::read_dir(root.path())
         .unwrap()
