@@ -111,7 +111,8 @@ pub struct BranchRow {
     /// Why the branch is not accepted.
     pub reason: Option<String>,
     /// What else a reader must know of an accepted fit: bounds touched by the paper's 0.001 rule,
-    /// a stop on the iteration cap.
+    /// a stop on the iteration cap, stiffness figures left empty (their working point beyond the
+    /// branch's data).
     pub remark: Option<String>,
     /// `C`, N m deg^-nu.
     pub c: Option<f64>,
@@ -213,11 +214,22 @@ impl BranchRow {
                     ));
                 }
                 let g = &f.figures;
-                if g.k_tp_plus15.is_none() || g.k_tp_plus5.is_none() || g.k_lin.is_none() {
+                let empty: Vec<&str> = [
+                    (g.k_lin.is_none(), "k_lin"),
+                    (g.k_tp_plus5.is_none(), "k_TP+5"),
+                    (g.k_tp_plus15.is_none(), "k_TP+15"),
+                ]
+                .into_iter()
+                .filter_map(|(none, name)| none.then_some(name))
+                .collect();
+                if !empty.is_empty() {
                     remarks.push(format!(
-                        "a working point phi_TP + 5/15 deg lies beyond the branch's data \
-                         ({:.1} .. {:.1} deg): its stiffness is left empty",
-                        fit.phi_min_deg, fit.phi_max_deg
+                        "{} left empty: phi_TP = {:.1} deg, and its working point (phi_TP, + 5, + 15 \
+                         deg) lies beyond the branch's data ({:.1} .. {:.1} deg)",
+                        empty.join(", "),
+                        fit.phi_tp_deg,
+                        fit.phi_min_deg,
+                        fit.phi_max_deg
                     ));
                 }
                 row.remark = (!remarks.is_empty()).then(|| remarks.join("; "));

@@ -99,8 +99,8 @@ pub struct LiveState {
     pub trials_ended: u32,
     /// The folder name of the last trial that ended (under the controller's `--out`).
     pub last_trial: Text,
-    /// The controller's trials directory (`--out`), absolute (empty: longer than a text holds);
-    /// the UI's trial list follows it.
+    /// The controller's trials directory (`--out`), absolute (empty: longer than a text holds,
+    /// or not UTF-8); the UI's trial list follows it.
     pub trials_dir: Text,
     /// How the last trial ended, in the operator's words.
     pub last_outcome: Text,

@@ -63,8 +63,14 @@ impl TrialEntry {
                 |n| n.to_string_lossy().into_owned(),
             );
         }
-        // 2026-12-18T13:32:38.123Z -> 12-18 13:32:38
-        let when = i.start_time.get(5..19).unwrap_or("").replace('T', " ");
+        // 2026-12-18T13:32:38.123Z -> 12-18 13:32:38 (12-18 13:32 without seconds)
+        let when = i
+            .start_time
+            .get(5..19)
+            .filter(|t| !t.ends_with('Z'))
+            .or_else(|| i.start_time.get(5..16))
+            .unwrap_or("")
+            .replace('T', " ");
         let protocol = match i.protocol.as_str() {
             "cyclic_flexion" => "cyclic",
             "torque_ramp" => "ramp",
@@ -186,6 +192,22 @@ mod tests {
         if let Some(j) = json {
             std::fs::write(dir.join("trial.json"), j).unwrap();
         }
+    }
+
+    #[test]
+    fn a_start_time_without_seconds_keeps_its_date() {
+        let e = TrialEntry {
+            path: PathBuf::from("x"),
+            info: TrialInfo {
+                subject: "s01".into(),
+                protocol: "static_hold".into(),
+                start_time: "2026-12-18T13:32Z".into(),
+                outcome: TrialOutcome::Unknown,
+                outcome_words: None,
+            },
+            summary: Err(String::new()),
+        };
+        assert_eq!(e.label(), "12-18 13:32    s01      hold");
     }
 
     #[test]

@@ -125,7 +125,7 @@ impl Executor {
             bus: ipc::Text::new(&settings.bus_url),
             trials_dir: std::path::absolute(&settings.out_dir)
                 .ok()
-                .and_then(|d| ipc::Text::whole(&d.to_string_lossy()))
+                .and_then(|d| d.to_str().and_then(ipc::Text::whole))
                 .unwrap_or_default(),
             ..LiveState::default()
         };
