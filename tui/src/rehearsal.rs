@@ -76,8 +76,6 @@ pub struct Rehearsal {
     pub asked_contracting: bool,
     /// The subject contracts (as the plant confirmed).
     pub contracting: bool,
-    /// Requests sent and not answered yet.
-    pub in_flight: usize,
 }
 
 impl Rehearsal {
@@ -99,7 +97,6 @@ impl Rehearsal {
 
     /// `request` goes to the plant.
     pub fn requested(&mut self, request: PlantRequest) {
-        self.in_flight += 1;
         match request {
             PlantRequest::Guide { angle_a_deg } => self.asked_deg = Some(angle_a_deg),
             PlantRequest::HandsOff => self.asked_deg = None,
@@ -130,7 +127,6 @@ impl Rehearsal {
     /// The plant's answer to `request` (`Err`: it refused, or the channel failed). Returns the
     /// message for the operator.
     pub fn answered(&mut self, request: PlantRequest, answer: Result<String, String>) -> String {
-        self.in_flight = self.in_flight.saturating_sub(1);
         match answer {
             Ok(_) => {
                 match request {
