@@ -1,6 +1,8 @@
 //! From a recorded trial to one eq. (2) fit and its figures per branch.
 //!
-//! The trial is cut into branches first ([`split_branches`]); then each branch's angle and torque
+//! The trial is cut into branches first ([`split_branches`]), and of each cyclic branch only its
+//! constant-velocity core is used ([`constant_velocity_rows`], sect. 2.3.1: the jerk-limited start
+//! and stop of a stroke carry the inertia of machine and trunk); then each branch's angle and torque
 //! are smoothed **on their own** (sect. 2.3.3: first-order Savitzky-Golay, 51 / 21 samples, with the
 //! filter polynomial's own fit at the branch's first and last half window; every finite run
 //! separately, [`savgol::smooth_finite_runs`]) and fitted ([`fit_branch_with`]). A filter window
@@ -15,7 +17,7 @@
 //! with [`TorqueSource::JointL45`]). The angle is the lumbar angle when the
 //! trial has one, else the machine angle `phi_A` ([`AngleSource`]).
 
-use super::branches::{Branch, BranchKind, split_branches};
+use super::branches::{Branch, BranchKind, constant_velocity_rows, split_branches};
 use super::figures::Figures;
 use super::fit::{Eq2Fit, FitError, FitOptions, fit_branch_with};
 use super::savgol::{self, ANGLE_WINDOW, TORQUE_WINDOW};
@@ -251,8 +253,22 @@ pub fn analyze_torque(
     let mut branches = split_branches(&samples.cycle[..n.min(samples.cycle.len())], &samples.phase);
     branches.extend(ramp_branches(&samples.phase, &torque_nm[..n]));
     branches.sort_by_key(|b| b.rows.start);
-    let phi = smooth_by_branch(&raw_angle[..n], &branches, options.angle_window);
-    let torque = smooth_by_branch(&torque_nm[..n], &branches, options.torque_window);
+    // What is smoothed and fitted: the constant-velocity core of a cyclic branch (a torque ramp
+    // is torque-controlled: all of it).
+    let fitted: Vec<Branch> = branches
+        .iter()
+        .map(|b| {
+            let ramp = samples.phase.get(b.rows.start) == Some(&Phase::Ramp);
+            let rows = if ramp {
+                b.rows.clone()
+            } else {
+                constant_velocity_rows(&samples.angle_a_deg, &samples.t_s, b.rows.clone())
+            };
+            Branch { rows, ..b.clone() }
+        })
+        .collect();
+    let phi = smooth_by_branch(&raw_angle[..n], &fitted, options.angle_window);
+    let torque = smooth_by_branch(&torque_nm[..n], &fitted, options.torque_window);
     let cuts: Vec<Option<CutShort>> = branches.iter().map(|b| cut_short(samples, b, n)).collect();
     let span_a = |b: &Branch| {
         let (lo, hi) = samples.angle_a_deg[b.rows.clone()]
@@ -280,8 +296,9 @@ pub fn analyze_torque(
     let branches = branches
         .into_iter()
         .zip(cuts)
-        .map(|(branch, cut)| {
-            let rows = branch.rows.start.min(n)..branch.rows.end.min(n);
+        .zip(&fitted)
+        .map(|((branch, cut), core)| {
+            let rows = core.rows.start.min(n)..core.rows.end.min(n);
             let bad: Vec<usize> = rows
                 .clone()
                 .filter(|&i| !phi[i].is_finite() || !torque[i].is_finite())

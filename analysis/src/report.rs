@@ -106,6 +106,8 @@ pub struct BranchRow {
     pub first_row: usize,
     /// Samples in the branch.
     pub n_samples: usize,
+    /// Samples fitted: the branch's constant-velocity core (sect. 2.3.1; a torque ramp's are all).
+    pub n_fitted: Option<usize>,
     /// Accepted, rejected (R too large, cut short, too short) or failed (no fit).
     pub status: BranchStatus,
     /// Why the branch is not accepted.
@@ -154,6 +156,7 @@ impl BranchRow {
             branch: kind_word(b.branch.kind),
             first_row: b.branch.rows.start,
             n_samples: b.branch.rows.len(),
+            n_fitted: None,
             status: BranchStatus::Failed,
             reason: None,
             remark: None,
@@ -239,6 +242,7 @@ impl BranchRow {
                         fit.residual_median_nm
                     ));
                 }
+                row.n_fitted = Some(fit.n_samples);
                 row.c = Some(fit.c);
                 row.phi_tp_deg = Some(fit.phi_tp_deg);
                 row.nu = Some(fit.nu);
@@ -886,6 +890,7 @@ pub fn branches_csv(report: &Report, subjects: &[Subject]) -> String {
         "branch",
         "first_row",
         "n_samples",
+        "n_fitted",
         "status",
         "reason",
         "remark",
@@ -927,6 +932,7 @@ pub fn branches_csv(report: &Report, subjects: &[Subject]) -> String {
                 b.branch.to_string(),
                 b.first_row.to_string(),
                 b.n_samples.to_string(),
+                b.n_fitted.map_or(String::new(), |n| n.to_string()),
                 b.status.to_string(),
                 b.reason.clone().unwrap_or_default(),
                 b.remark.clone().unwrap_or_default(),
