@@ -263,6 +263,9 @@ impl SimMachine {
         for f in config.faults {
             m.inject(f)?;
         }
+        let at_rest = sensed(&m.outputs);
+        m.sensor
+            .with_app(Duration::ZERO, |app, _| app.set_truth(at_rest));
         m.share_outputs(Duration::ZERO);
         Ok(m)
     }
@@ -477,10 +480,16 @@ impl SimMachine {
         let ticks = (dt / DRIVE_CYCLE_S).ceil().max(1.0) as u32;
         let h = dt / f64::from(ticks);
         let start = now.saturating_sub(period);
+        let mut sum = [0.0; 5];
         for i in 1..=ticks {
             let t = start + period.mul_f64(f64::from(i) / f64::from(ticks));
             self.tick(h, t);
+            for (s, v) in sum.iter_mut().zip(sensed(&self.outputs)) {
+                *s += v;
+            }
         }
+        let mean = sum.map(|s| s / f64::from(ticks));
+        self.sensor.with_app(now, |app, _| app.integrate(mean, dt));
         self.share_outputs(now);
         self.collect();
     }
@@ -533,17 +542,10 @@ impl SimMachine {
         });
     }
 
+    /// The instrument's values at `now` (the model's own state, not filtered; the sensor node
+    /// integrates over the period in [`advance`](Self::advance)).
     fn share_outputs(&mut self, now: Duration) {
         let o = self.outputs;
-        self.sensor.with_app(now, |app, _| {
-            app.set_truth([
-                o.torque_a_nm,
-                o.torque_b_nm,
-                o.angle_a_deg,
-                o.angle_b_deg,
-                o.angle_s_deg,
-            ])
-        });
         if let Some(i) = &mut self.instrument {
             i.with_app(now, |app, _| {
                 app.set_values(InstrumentValues {
@@ -878,6 +880,17 @@ impl SimMachine {
 /// A drive's fixed properties, its scaling taken from the bus map (the rated torque from the
 /// scale of 0x6077, N m per mille; the increments per revolution from that of 0x6064, deg per
 /// increment), so that the drive and the map's engineering units agree.
+/// What the sensor node's five channels measure, in [`CHANNELS`](super::sensor::CHANNELS) order.
+fn sensed(o: &PlantOutputs) -> [f64; 5] {
+    [
+        o.torque_a_nm,
+        o.torque_b_nm,
+        o.angle_a_deg,
+        o.angle_b_deg,
+        o.angle_s_deg,
+    ]
+}
+
 fn drive_config(
     section: &firmware_bridge::busmap::NodeSection,
     peak_torque_nm: f64,

@@ -3,7 +3,8 @@
 //! e-stop as a CiA 401 input (0x6020:1), the sync pulse as a CiA 401 output (0x6220:1, RPDO),
 //! and a status byte (0x2100). Measurement model in `sim-plant/MODEL.md`, "Sensor node".
 //!
-//! Each SYNC the node samples the true values the physics gave it: offset, drift and Gaussian
+//! Each SYNC the node samples the true values the physics gave it, averaged over the period since
+//! the last SYNC (an integrating converter: [`SensorApp::integrate`]): offset, drift and Gaussian
 //! noise from a seeded PRNG, the ADC's resolution and saturation, then the bus resolution.
 
 use firmware_bridge::canopen::emcy::ErrorRegister;
@@ -94,6 +95,7 @@ pub struct SensorApp {
     seed: u64,
     rng: Rng,
     truth: [f64; 5],
+    window: Window,
     raw: [i16; 5],
     saturated: u8,
     faults: [ChannelFault; 5],
@@ -109,6 +111,7 @@ impl SensorApp {
             seed,
             rng: Rng::new(seed),
             truth: [0.0; 5],
+            window: Window::default(),
             raw: [0; 5],
             saturated: 0,
             faults: [ChannelFault::default(); 5],
@@ -117,9 +120,30 @@ impl SensorApp {
         }
     }
 
-    /// Set the true values (torque A, torque B in N m; angles A, B, S in deg) of the plant.
+    /// Set the true values (torque A, torque B in N m; angles A, B, S in deg) of the plant, held
+    /// until the next sample: a step with no time over it (what [`integrate`](Self::integrate)
+    /// collected so far is dropped).
     pub fn set_truth(&mut self, truth: [f64; 5]) {
         self.truth = truth;
+        self.window = Window::default();
+    }
+
+    /// Add `span_s` seconds over which the true values had the time mean `mean` (in
+    /// [`set_truth`](Self::set_truth)'s order) to the conversion under way. A sample is the mean
+    /// over everything integrated since the last SYNC: the integrating (sinc1) converter of a
+    /// strain-gauge amplifier whose output rate is the SYNC rate, and the encoders oversampled at
+    /// the drive cycle and averaged in the node, so that all five channels share one window and
+    /// one delay. Its first notch at the sample rate removes what is phase-locked to the SYNC
+    /// (the drives' set-point steps), which an instantaneous sample would alias to a constant
+    /// (MODEL.md, "Sensor node").
+    pub fn integrate(&mut self, mean: [f64; 5], span_s: f64) {
+        if !(span_s.is_finite() && span_s > 0.0) || mean.iter().any(|v| !v.is_finite()) {
+            return;
+        }
+        for (sum, v) in self.window.sum.iter_mut().zip(mean) {
+            *sum += v * span_s;
+        }
+        self.window.span_s += span_s;
     }
 
     /// The last samples in bus increments.
@@ -143,6 +167,11 @@ impl SensorApp {
     }
 
     fn sample(&mut self, now_s: f64) {
+        if self.window.span_s > 0.0 {
+            let span = self.window.span_s;
+            self.truth = self.window.sum.map(|sum| sum / span);
+            self.window = Window::default();
+        }
         for k in 0..5 {
             let m = self.model.channels[k];
             let f = self.faults[k];
@@ -249,12 +278,21 @@ impl Application for SensorApp {
         let faults = self.faults;
         let estop = self.estop;
         let truth = self.truth;
+        let window = self.window;
         *self = Self::new(self.model, self.seed);
         // Faults and the e-stop are the world's, not the node's: they survive its reset.
         self.faults = faults;
         self.estop = estop;
         self.truth = truth;
+        self.window = window;
     }
+}
+
+/// The conversion under way: the time integral of the true values since the last sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Window {
+    sum: [f64; 5],
+    span_s: f64,
 }
 
 #[cfg(test)]
@@ -292,5 +330,34 @@ mod tests {
         s.sample(0.0);
         assert!(f64::from(s.raw()[0]) * BUS_LSB < 200.0);
         assert_eq!(s.read(0x2100, 0), Some(Value::Int(1)));
+    }
+
+    /// A sample is the time mean of the period since the last one, whatever the pieces: a
+    /// ripple locked to the SYNC (here a step at mid-period) gives its mean, not its last value.
+    #[test]
+    fn a_sample_is_the_mean_over_the_period() {
+        let model = SensorModel {
+            channels: [ChannelModel {
+                noise_rms: 0.0,
+                offset: 0.0,
+                ..SensorModel::default().channels[0]
+            }; 5],
+        };
+        let mut s = SensorApp::new(model, 1);
+        s.integrate([10.0, 0.0, 1.0, 0.0, 0.0], 0.010);
+        s.integrate([20.0, 0.0, 3.0, 0.0, 0.0], 0.005);
+        s.integrate([40.0, 0.0, 5.0, 0.0, 0.0], 0.005);
+        s.sample(0.02);
+        let v = s.raw().map(|r| f64::from(r) * BUS_LSB);
+        assert!((v[0] - 20.0).abs() < 0.01, "{v:?}");
+        assert!((v[2] - 2.5).abs() < 0.01, "{v:?}");
+        // No time since: the last mean is held.
+        s.sample(0.02);
+        assert!((f64::from(s.raw()[0]) * BUS_LSB - 20.0).abs() < 0.01);
+        // Non-finite or empty pieces are not counted.
+        s.integrate([f64::NAN; 5], 0.02);
+        s.integrate([99.0; 5], 0.0);
+        s.sample(0.04);
+        assert!((f64::from(s.raw()[0]) * BUS_LSB - 20.0).abs() < 0.01);
     }
 }

@@ -3,8 +3,9 @@
 //! acceleration and jerk bounds) between the rest angle of A and `amplitude_deg` above it, one
 //! target per SYNC, each reached by drive A's linear CSP interpolation over the period in 1 ms
 //! control cycles (`nodes::drive`, 0x60C2) when `interpolate`, else taken at the SYNC as the
-//! emulated drive does by default; drive B holds. The samples are taken at the SYNC, as
-//! the sensor node takes them.
+//! emulated drive does by default; drive B holds. The samples are the outputs at each SYNC; the
+//! gauge's are the means over the period before it, as the sensor node's integrating converter
+//! gives them (`nodes::sensor`, [`Gauge`]).
 
 use protocols::protocol::cyclic::{DEFAULT_ACCEL_DEG_S2, DEFAULT_JERK_DEG_S3};
 use protocols::protocol::scurve::{MotionLimits, Move};
@@ -31,11 +32,23 @@ pub enum Stroke {
     Extension,
 }
 
+/// What the sensor node reports of axis A for one period: the means over the period ending at
+/// the SYNC.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Gauge {
+    /// Strain-gauge torque on axis A, N m.
+    pub torque_a_nm: f64,
+    /// Angle of axis A, deg.
+    pub angle_a_deg: f64,
+}
+
 /// The samples of a cyclic trial, each with its cycle (1-based) and move.
 #[derive(Debug, Clone, Default)]
 pub struct CyclicTrial {
     /// The outputs at each SYNC, the first at the start of the first flexion.
     pub samples: Vec<PlantOutputs>,
+    /// The sensor node's values of axis A for each sample.
+    pub gauge: Vec<Gauge>,
     /// Cycle (1-based) and move of each sample.
     pub label: Vec<(usize, Stroke)>,
     /// Index of the first sample after each flexion-to-extension reversal (the extension
@@ -58,7 +71,7 @@ impl CyclicTrial {
         rows.extend(self.rows(cycle, Stroke::Extension));
         rows.windows(2)
             .map(|w| {
-                let (a, b) = (&self.samples[w[0]], &self.samples[w[1]]);
+                let (a, b) = (&self.gauge[w[0]], &self.gauge[w[1]]);
                 0.5 * (a.torque_a_nm + b.torque_a_nm) * (b.angle_a_deg - a.angle_a_deg).to_radians()
             })
             .sum()
@@ -104,6 +117,7 @@ pub fn cyclic_trial(
             for k in 0..n {
                 // The target of this period, interpolated from the last one in 1 ms cycles.
                 let target = path.at((k + 1) as f64 * SAMPLE_PERIOD_S).angle_deg;
+                let mut gauge = Gauge::default();
                 for i in 1..=ticks {
                     let a = if interpolate {
                         demand_deg + (target - demand_deg) * i as f64 / ticks as f64
@@ -117,7 +131,9 @@ pub fn cyclic_trial(
                         },
                         b: hold_b,
                     };
-                    plant.step(&cmd, DRIVE_CYCLE_S);
+                    let o = plant.step(&cmd, DRIVE_CYCLE_S);
+                    gauge.torque_a_nm += o.torque_a_nm / ticks as f64;
+                    gauge.angle_a_deg += o.angle_a_deg / ticks as f64;
                 }
                 demand_deg = target;
                 if mv == Stroke::Extension
@@ -127,6 +143,7 @@ pub fn cyclic_trial(
                     trial.reversal_end.push(trial.samples.len());
                 }
                 trial.samples.push(*plant.outputs());
+                trial.gauge.push(gauge);
                 trial.label.push((cycle, mv));
             }
         }

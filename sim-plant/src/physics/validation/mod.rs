@@ -259,8 +259,8 @@ pub const SETTLED_RESIDUAL_NM: f64 = 0.25;
 /// paper's 2.4 s strokes at 10 deg/s).
 pub const SETTLE_SAMPLES_MAX: f64 = 10.0;
 /// With damping and friction off, the loop work per cycle is within this of 0, J (CHOICE: the
-/// undamped plant rings after each reversal, which the loop does not close exactly; the damped
-/// plant takes 0.4-0.9 J per cycle at 5-20 deg/s).
+/// undamped plant rings after each reversal, which the loop does not close exactly: -0.04 J at
+/// 10 deg/s; the damped plant takes 0.42-0.84 J per cycle at 5-20 deg/s).
 pub const CONSERVATIVE_LOOP_WORK_J: f64 = 0.1;
 /// Whether the cyclic rows' drive A interpolates its CSP targets (as the emulated drive does
 /// with 0x60C2 set); false: the emulated drive's default, each target taken at the SYNC.
@@ -284,15 +284,13 @@ pub fn settle_samples(trial: &cyclic::CyclicTrial, cycle: usize) -> Option<f64> 
     let t = |i: usize| (i - start) as f64 * SAMPLE_PERIOD_S;
     let fit_rows = &rows[skip.min(rows.len() - 3)..];
     let a = nalgebra::DMatrix::from_fn(fit_rows.len(), 3, |r, c| t(fit_rows[r]).powi(c as i32));
-    let b = nalgebra::DVector::from_fn(fit_rows.len(), |r, _| {
-        trial.samples[fit_rows[r]].torque_a_nm
-    });
+    let b = nalgebra::DVector::from_fn(fit_rows.len(), |r, _| trial.gauge[fit_rows[r]].torque_a_nm);
     let coef = a.svd(true, true).solve(&b, 1e-12).ok()?;
     let trend = |i: usize| coef[0] + coef[1] * t(i) + coef[2] * t(i) * t(i);
     let last_off = rows
         .iter()
         .enumerate()
-        .filter(|&(_, &i)| (trial.samples[i].torque_a_nm - trend(i)).abs() > SETTLED_RESIDUAL_NM)
+        .filter(|&(_, &i)| (trial.gauge[i].torque_a_nm - trend(i)).abs() > SETTLED_RESIDUAL_NM)
         .map(|(k, _)| k + 1)
         .max()
         .unwrap_or(0);
@@ -685,6 +683,9 @@ fn cyclic_rows(rows: &mut Vec<ValidationRow>, params: &PlantParams) {
     let shift = at10.as_ref().and_then(|t| {
         let mut d: Vec<f64> = (2..=cyclic::CYCLIC_CYCLES)
             .filter_map(|c| {
+                // Whole strokes, not the analysis' constant-velocity cores: fitted on the cores
+                // (session 11), the flexion branch's phi_M0 lies 6 deg below its first sample
+                // (-30.5 against -24.5 deg), an extrapolation that gave a shift of 6.9 deg.
                 let m0 = |mv| {
                     let rows = t.rows(c, mv);
                     let phi: Vec<f64> = rows
@@ -711,7 +712,7 @@ fn cyclic_rows(rows: &mut Vec<ValidationRow>, params: &PlantParams) {
         0.5 * (lo + hi),
         shift,
         (lo, hi),
-        format!("table 9 medians: females {lo:.2}, males {hi:.2} deg (sect. 3.1.3); M_L4/5(phi) fits of cycles 2-3"),
+        format!("table 9 medians: females {lo:.2}, males {hi:.2} deg (sect. 3.1.3); M_L4/5(phi) fits of cycles 2-3, whole strokes"),
     ));
     let settle = at10.as_ref().and_then(|t| {
         (2..=cyclic::CYCLIC_CYCLES)
@@ -738,7 +739,7 @@ mod tests {
     /// band. A row that starts to pass must leave this list (the second test says so).
     const OPEN: &[&str] = &[
         "2b", "2c", "2d", "3a", "3b", "3c", "3d", "3e", "3f", "3g", "3i", "3j", "3k", "3l", "3m",
-        "3o", "3p", "3q", "3r", "4a", "4b", "7a", "7b", "7c", "7d", "8", "9",
+        "3o", "3p", "3q", "3r", "4a", "4b", "8", "9",
     ];
 
     fn rows() -> &'static [ValidationRow] {
