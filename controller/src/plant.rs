@@ -16,6 +16,7 @@ use std::{
 };
 
 use firmware_bridge::bus::{self, AttachOptions, BusError};
+use firmware_bridge::busmap::BusMap;
 use sim_plant::{
     nodes::machine::{MachineConfig, MachineError, SimMachine},
     physics::params::{ParamsError, PlantParams},
@@ -67,9 +68,13 @@ impl EmbeddedPlant {
         subject: &str,
         ipc_root: Option<&Path>,
         control: Option<&Path>,
+        busmap: &BusMap,
     ) -> Result<Self, PlantError> {
         let params = PlantParams::subject(subject)?;
-        let machine = SimMachine::new(MachineConfig::new(params))?;
+        let machine = SimMachine::new(MachineConfig {
+            busmap: busmap.clone(),
+            ..MachineConfig::new(params)
+        })?;
         let mut bus = bus::open(
             url,
             &AttachOptions {

@@ -340,6 +340,7 @@ fn a_cycle_allocates_nothing_and_makes_no_file_system_call() {
         simulated: true,
         bus_url: url.clone(),
         bus_iface: "test".into(),
+        busmap: serde_json::Value::Null,
         sim_columns: controller::bridge::sim_columns(&map),
         timing,
     };

@@ -269,6 +269,27 @@ pub enum BusMapError {
     },
 }
 
+/// Why a bus map file could not be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BusMapFileError {
+    /// The file cannot be read.
+    #[error("cannot read the bus map {}: {reason}", path.display())]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The system's words.
+        reason: String,
+    },
+    /// The file is not a valid map.
+    #[error("{}: {error}", path.display())]
+    Refused {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The broken rule.
+        error: BusMapError,
+    },
+}
+
 fn invalid(key: impl Into<String>, problem: impl Into<String>) -> BusMapError {
     BusMapError::Invalid {
         key: key.into(),
@@ -367,6 +388,22 @@ impl BusMap {
         let map: Self = toml::from_str(text).map_err(|e| BusMapError::Parse(e.to_string()))?;
         map.validate()?;
         Ok(map)
+    }
+
+    /// Read, parse and validate the map in `path`, or the built-in map for `None`: what every
+    /// program that takes `--busmap` uses, so that each refuses a map in the same words.
+    pub fn load(path: Option<&std::path::Path>) -> Result<Self, BusMapFileError> {
+        let Some(path) = path else {
+            return Ok(Self::builtin());
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| BusMapFileError::Read {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        Self::from_toml(&text).map_err(|error| BusMapFileError::Refused {
+            path: path.to_path_buf(),
+            error,
+        })
     }
 
     /// The map as TOML.

@@ -44,6 +44,9 @@ pub enum BenchCommand {
         /// Paced lock-step (as `tbm` in a terminal runs the simulated plant).
         #[arg(long)]
         paced: bool,
+        /// The bus map (TOML) of the controller and the embedded plant (default: built in).
+        #[arg(long, value_name = "FILE")]
+        busmap: Option<std::path::PathBuf>,
     },
     /// This machine's own scheduling gaps: a thread spinning on the clock, at real-time priority
     /// where granted; the floor under every latency the other benches measure.
@@ -70,7 +73,11 @@ pub enum BenchCommand {
 /// Run a benchmark.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
-        BenchCommand::Loop { seconds, paced } => super::bench_loop::run(seconds, paced),
+        BenchCommand::Loop {
+            seconds,
+            paced,
+            busmap,
+        } => super::bench_loop::run(seconds, paced, busmap.as_deref()),
         BenchCommand::Machine { seconds, normal } => super::bench_machine::run(seconds, normal),
         BenchCommand::BusPeer { bus, spin_us } => {
             let mut b = bus::open(

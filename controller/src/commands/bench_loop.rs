@@ -62,7 +62,7 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
 }
 
 /// Run the loop for `seconds` in real time on the embedded plant and print the numbers.
-pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
+pub fn run(seconds: f64, paced: bool, busmap: Option<&std::path::Path>) -> anyhow::Result<()> {
     let timing = if paced {
         Timing::LockStep {
             guard: Duration::from_secs(2),
@@ -74,8 +74,8 @@ pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
         }
     };
     let url = format!("virtual:lb{}", std::process::id() % 100_000);
-    let plant = EmbeddedPlant::start(&url, paced, "default", None, None)?;
-    let map = BusMap::builtin();
+    let map = BusMap::load(busmap)?;
+    let plant = EmbeddedPlant::start(&url, paced, "default", None, None, &map)?;
     let mut control = Control::new(&map, true)?;
     let settings = TrialSettings {
         out_dir: std::env::temp_dir(),
@@ -83,6 +83,7 @@ pub fn run(seconds: f64, paced: bool) -> anyhow::Result<()> {
         bus_url: url.clone(),
         bus_iface: "bench".into(),
         sim_columns: controller::bridge::sim_columns(&map),
+        busmap: serde_json::to_value(&map).unwrap_or_default(),
         timing,
     };
     let executor = Executor::new(Limits::default(), settings, Presence::Headless)?;

@@ -44,6 +44,11 @@ pub struct RunArgs {
     /// Folder for trial folders.
     #[arg(long, default_value = "trials")]
     pub out: PathBuf,
+    /// The machine's bus map (TOML: node ids, PDO mappings, scaling; the format of
+    /// `firmware-bridge/busmap/default.toml`). Without it: the built-in map. The embedded
+    /// simulated plant speaks the same map; every trial records it in trial.json.
+    #[arg(long, value_name = "FILE")]
+    pub busmap: Option<PathBuf>,
     /// Lock-step with the simulated plant: deterministic, as fast as possible.
     #[arg(long)]
     pub lockstep: bool,
@@ -216,6 +221,7 @@ fn choose_plant(args: &RunArgs, map: &BusMap) -> anyhow::Result<Plant> {
                 &args.plant_subject,
                 Some(args.instance.root()),
                 Some(&control),
+                map,
             )
             .context("cannot start the simulated plant")?;
             let mode = match (lockstep, args.paced) {
@@ -274,7 +280,7 @@ fn progress_line(s: &LiveState) -> String {
 /// Run the protocol headless and print a summary of the trial; the exit status tells how the
 /// trials ended (`tbm run --help`).
 pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
-    let map = BusMap::builtin();
+    let map = BusMap::load(args.busmap.as_deref())?;
     let limits = match &args.limits {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -328,6 +334,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         bus_url: plant.url.clone(),
         bus_iface,
         sim_columns: controller::bridge::sim_columns(&map),
+        busmap: serde_json::to_value(&map).unwrap_or_default(),
         timing,
     };
     let token = SessionToken::create(&args.instance)?;

@@ -289,6 +289,7 @@ mod tests {
             simulated: true,
             bus_url: "virtual:test".into(),
             bus_iface: "test".into(),
+            busmap: serde_json::Value::Null,
             sim_columns: Vec::new(),
             timing: Timing::RealTime {
                 collect: Duration::from_millis(15),

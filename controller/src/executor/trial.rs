@@ -45,6 +45,8 @@ pub struct TrialSettings {
     /// The `sim_` columns of `samples.csv` (the bus map's simulation-only values; empty cells
     /// on hardware).
     pub sim_columns: Vec<String>,
+    /// The bus map in use, for trial.json.
+    pub busmap: serde_json::Value,
     /// How the loop keeps time (real time, lock-step, paced lock-step).
     pub timing: Timing,
 }
@@ -106,6 +108,7 @@ impl RunningTrial {
             .into(),
             software_version: concat!("tbm ", env!("CARGO_PKG_VERSION")).into(),
             bus: settings.bus_url.clone(),
+            busmap: settings.busmap.clone(),
             timing: settings.timing.kind().name().into(),
             start_time: timestamp::rfc3339_utc(now),
             // Replaced atomically at the end: a folder still saying this lost its controller.

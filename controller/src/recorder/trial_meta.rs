@@ -19,6 +19,10 @@ pub struct TrialMeta {
     pub software_version: String,
     /// The bus URL.
     pub bus: String,
+    /// The bus map the trial ran with (node ids, PDO mappings, scaling); null in trials
+    /// recorded before it was written.
+    #[serde(default)]
+    pub busmap: serde_json::Value,
     /// How the loop kept time: `real time`, `lock-step` or `paced lock-step` (empty in folders
     /// written before it was recorded).
     #[serde(default)]

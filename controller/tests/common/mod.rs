@@ -25,6 +25,7 @@ pub fn static_hold_executor(
         simulated: true,
         bus_url: url.to_string(),
         bus_iface: "test".into(),
+        busmap: serde_json::Value::Null,
         sim_columns: controller::bridge::sim_columns(&map),
         timing,
     };

@@ -208,12 +208,7 @@ fn params(subject: &str, file: Option<&PathBuf>) -> Result<PlantParams> {
 }
 
 fn run(a: RunArgs) -> Result<ExitCode> {
-    let busmap = match &a.busmap {
-        Some(f) => BusMap::from_toml(
-            &std::fs::read_to_string(f).with_context(|| format!("{}", f.display()))?,
-        )?,
-        None => BusMap::builtin(),
-    };
+    let busmap = BusMap::load(a.busmap.as_deref())?;
     let mut faults = vec![];
     if let Some(f) = &a.scenario {
         let text = std::fs::read_to_string(f).with_context(|| format!("{}", f.display()))?;
