@@ -235,6 +235,22 @@ impl BranchRow {
                         fit.phi_max_deg
                     ));
                 }
+                if let Ok(phi) = g.phi_m0_deg {
+                    let beyond = if phi < fit.phi_min_deg {
+                        Some((fit.phi_min_deg - phi, "below"))
+                    } else if phi > fit.phi_max_deg {
+                        Some((phi - fit.phi_max_deg, "above"))
+                    } else {
+                        None
+                    };
+                    if let Some((by_deg, side)) = beyond {
+                        remarks.push(format!(
+                            "phi_M0 = {phi:.1} deg and k_M0 are eq. (2) extrapolated: {by_deg:.1} deg \
+                             {side} the branch's data ({:.1} .. {:.1} deg)",
+                            fit.phi_min_deg, fit.phi_max_deg
+                        ));
+                    }
+                }
                 row.remark = (!remarks.is_empty()).then(|| remarks.join("; "));
                 if !fit.accepted {
                     row.reason = Some(format!(

@@ -235,3 +235,44 @@ fn summary_lines_for_a_ui() {
         "{lines:?}"
     );
 }
+
+/// A zero-torque angle outside the fitted angles is kept (table 9 reports it) but named as eq. (2)
+/// extrapolated, with how far; inside them it is not remarked on.
+#[test]
+fn an_extrapolated_phi_m0_says_so() {
+    let phi_m0 = crate::figures::zero_torque_deg(&FLEX, -35.0, 5.0).unwrap();
+    let remarks = |lo_deg: f64| {
+        let (s, a) = analysed(&cyclic_trial_csv(
+            1,
+            &FLEX,
+            &FLEX,
+            (lo_deg, 5.0),
+            200,
+            0.05,
+            9,
+        ));
+        let input = TrialInput {
+            name: "t1",
+            subject: "s01",
+            samples: &s,
+            analysis: &a,
+        };
+        build(&[input], &[]).trials[0]
+            .branches
+            .iter()
+            .map(|b| b.remark.clone().unwrap_or_default())
+            .collect::<Vec<_>>()
+    };
+    for r in remarks(-35.0) {
+        assert!(!r.contains("phi_M0"), "{phi_m0} inside -35 .. 5 deg: {r}");
+    }
+    let cut = phi_m0 + 4.0;
+    for r in remarks(cut) {
+        assert!(
+            r.contains("phi_M0")
+                && r.contains("extrapolated")
+                && r.contains("below the branch's data"),
+            "{phi_m0} below {cut}: {r}"
+        );
+    }
+}

@@ -408,7 +408,20 @@ fn fit_rows(
             within(paper.phi_m0_deg, ANGLE_BAND_DEG),
         ),
     ];
+    const FIGURES: [Figure; 10] = [
+        Figure::Parameter,
+        Figure::Parameter,
+        Figure::Parameter,
+        Figure::Parameter,
+        Figure::Parameter,
+        Figure::KLin,
+        Figure::KTpPlus5,
+        Figure::KTpPlus15,
+        Figure::ZeroTorque,
+        Figure::ZeroTorque,
+    ];
     for (k, (quantity, unit, value, model, band)) in table.into_iter().enumerate() {
+        let missing = fit.as_ref().ok().and_then(|f| why_missing(f, FIGURES[k]));
         let cite = if band.1 - band.0 == 2.0 * ANGLE_BAND_DEG {
             "table 10 right, +-1 deg"
         } else if k == 4 {
@@ -423,9 +436,51 @@ fn fit_rows(
             value,
             model,
             band,
-            note(cite),
+            match missing {
+                Some(why) => format!("{}; {why}", note(cite)),
+                None => note(cite),
+            },
         ));
     }
+}
+
+use analysis::figures::{TP_PLUS_5_DEG, TP_PLUS_15_DEG};
+
+/// Which figure of a fit a row judges, for [`why_missing`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Figure {
+    /// A parameter of eq. (2): always there when the fit is.
+    Parameter,
+    /// `k_lin`, between `phi_TP` and `phi_TP + 5 deg`.
+    KLin,
+    /// The slope at `phi_TP + 5 deg`.
+    KTpPlus5,
+    /// The slope at `phi_TP + 15 deg`.
+    KTpPlus15,
+    /// `phi_M0` or `k_M0`.
+    ZeroTorque,
+}
+
+/// Why a fitted branch has no value for `figure`: its working point beyond the fit's data, or
+/// no zero of eq. (2); `None` when it has one.
+fn why_missing(f: &analysis::Eq2Fit, figure: Figure) -> Option<String> {
+    let g = f.figures();
+    let (present, offset_deg) = match figure {
+        Figure::Parameter => return None,
+        Figure::ZeroTorque => return g.phi_m0_deg.err().map(|e| format!("no value: {e}")),
+        Figure::KLin => (g.k_lin.is_some(), TP_PLUS_5_DEG),
+        Figure::KTpPlus5 => (g.k_tp_plus5.is_some(), TP_PLUS_5_DEG),
+        Figure::KTpPlus15 => (g.k_tp_plus15.is_some(), TP_PLUS_15_DEG),
+    };
+    (!present).then(|| {
+        format!(
+            "no value: phi_TP = {:.1} deg, and phi_TP + {offset_deg} deg = {:.1} deg lies beyond the fit's data ({:.1} .. {:.1} deg)",
+            f.phi_tp_deg,
+            f.phi_tp_deg + offset_deg,
+            f.phi_min_deg,
+            f.phi_max_deg
+        )
+    })
 }
 
 /// Run every validation row on `params`.
@@ -536,8 +591,11 @@ pub fn run_with(params: &PlantParams) -> Vec<ValidationRow> {
     {
         let fit = ramp_fit_of(&trial, share);
         let fig = fit.as_ref().ok().map(|f| f.figures());
-        let note = match &fit {
-            Ok(_) => "table 10 right, +-10 %".to_string(),
+        let note = |figure: Figure| match &fit {
+            Ok(f) => match why_missing(f, figure) {
+                Some(why) => format!("table 10 right, +-10 %; {why}"),
+                None => "table 10 right, +-10 %".to_string(),
+            },
             Err(e) => format!("table 10 right; fit failed: {e}"),
         };
         rows.push(ValidationRow::judged(
@@ -547,7 +605,7 @@ pub fn run_with(params: &PlantParams) -> Vec<ValidationRow> {
             k5,
             fig.and_then(|f| f.k_tp_plus5),
             within_share(k5, FIGURE_BAND_SHARE),
-            note.clone(),
+            note(Figure::KTpPlus5),
         ));
         rows.push(ValidationRow::judged(
             id15,
@@ -556,7 +614,7 @@ pub fn run_with(params: &PlantParams) -> Vec<ValidationRow> {
             k15,
             fig.and_then(|f| f.k_tp_plus15),
             within_share(k15, FIGURE_BAND_SHARE),
-            note,
+            note(Figure::KTpPlus15),
         ));
     }
     let rest = s[trial.ramp_start].l45_ivd_compression_n;
@@ -773,6 +831,20 @@ mod tests {
         for r in rows() {
             assert!(r.lower <= r.upper, "{r:?}");
             assert!(!r.note.is_empty(), "{r:?}");
+        }
+    }
+
+    /// A row without a value says why (a working point beyond the data, no zero, a failed fit,
+    /// a ramp that stops short), never a bare "-".
+    #[test]
+    fn a_row_without_a_value_says_why() {
+        for r in rows().iter().filter(|r| r.model.is_none()) {
+            assert!(
+                ["no value", "fit failed", "short of"]
+                    .iter()
+                    .any(|why| r.note.contains(why)),
+                "{r:?}"
+            );
         }
     }
 }
