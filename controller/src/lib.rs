@@ -7,6 +7,7 @@
 //! - [`plant`]: the simulated plant embedded on a private virtual bus when no machine is found
 //!   (cargo feature `embedded-plant`, on by default).
 //! - [`probe`]: hardware or simulation: listen for the machine's heartbeats on SocketCAN.
+//! - [`scan`]: `tbm bus scan`: the nodes that answer, their identity, against the bus map.
 //! - [`recorder`]: the trial folder (`samples.csv`, `trial.json`, `events.jsonl`, `bus.log`),
 //!   written off the real-time thread.
 //!
@@ -26,6 +27,7 @@ pub mod plant;
 pub mod probe;
 pub mod recorder;
 pub mod rt;
+pub mod scan;
 
 #[cfg(test)]
 mod one_source_of_each_fact {

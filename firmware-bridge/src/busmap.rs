@@ -19,7 +19,8 @@ use crate::cia402::{Mode, StartupConfig};
 
 /// What a node is to the machine: the role the controller and the simulated plant know it by.
 /// The bus map names each node's section after its role ([`NodeRole::name`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum NodeRole {
     /// Motor A's drive: bends the lumbar spine through the mobile table.
     DriveA,

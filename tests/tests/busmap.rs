@@ -142,3 +142,87 @@ fn a_map_that_breaks_a_rule_is_refused_by_both_in_the_same_words() {
     );
     assert!(missing.contains("No such file"), "{missing}");
 }
+
+/// `tbm bus scan --json` against `rig`'s plant with `busmap` (built in: `None`): exit status and
+/// the report.
+fn scan(rig: &Rig, busmap: Option<&str>) -> (bool, serde_json::Value) {
+    let mut c = rig.root.command("tbm").unwrap();
+    c.args(["bus", "scan", "--bus", &rig.bus, "--json"]);
+    if let Some(m) = busmap {
+        c.args(["--busmap", m]);
+    }
+    let out = c.output().unwrap();
+    let report = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{e}: {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (out.status.success(), report)
+}
+
+/// The scan finds the plant's four nodes with their CiA profiles and names before any master
+/// has started them (their heartbeats still off), and against a map that moved drive A to 11
+/// it names both differences: node 1 unknown to the map, node 11 silent.
+#[test]
+fn a_scan_lists_the_nodes_against_the_bus_map() {
+    let rig = Rig::start("busscan", &[]).unwrap();
+    let (ok, r) = scan(&rig, None);
+    assert!(ok, "{r:#}");
+    let nodes = r["nodes"].as_array().unwrap();
+    let ids: Vec<u64> = nodes.iter().map(|n| n["id"].as_u64().unwrap()).collect();
+    assert_eq!(ids, [1, 2, 3, 10]);
+    for (n, role, profile) in [
+        (&nodes[0], "drive_a", 402),
+        (&nodes[1], "drive_b", 402),
+        (&nodes[2], "sensor", 404),
+    ] {
+        assert_eq!(n["role"], role, "{n}");
+        assert_eq!(n["device_type"].as_u64().unwrap() & 0xFFFF, profile, "{n}");
+        assert!(
+            n["device_name"].as_str().unwrap().starts_with("tbm-sim"),
+            "{n}"
+        );
+        assert_eq!(n["error_register"], 0, "{n}");
+        assert!(n["problems"].as_array().unwrap().is_empty(), "{n}");
+    }
+
+    let dir = std::env::temp_dir().join(format!("tbm-busscan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let moved = dir.join("moved.toml");
+    std::fs::write(
+        &moved,
+        DEFAULT_TOML.replacen(
+            "name = \"drive_a\"\nid = 1\n",
+            "name = \"drive_a\"\nid = 11\n",
+            1,
+        ),
+    )
+    .unwrap();
+    let (ok, r) = scan(&rig, moved.to_str());
+    assert!(!ok, "a bus other than the map is an error: {r:#}");
+    let node = |id: u64| {
+        r["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|n| n["id"] == id)
+            .unwrap_or_else(|| panic!("node {id} in {r:#}"))
+            .clone()
+    };
+    assert!(node(1)["role"].is_null());
+    assert!(
+        node(1)["problems"][0]
+            .as_str()
+            .unwrap()
+            .contains("names no node 1")
+    );
+    assert!(
+        node(11)["problems"][0]
+            .as_str()
+            .unwrap()
+            .contains("does not answer")
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,5 +1,6 @@
-//! `tbm bus ...`: the socketcand gateway, a candump-format dump, replay of a `bus.log`, and the
-//! frame-for-frame comparison of a node's log with a log of the whole bus.
+//! `tbm bus ...`: the socketcand gateway, a candump-format dump, replay of a `bus.log`, the
+//! frame-for-frame comparison of a node's log with a log of the whole bus, and the scan of the
+//! nodes that answer against the bus map.
 
 use std::{
     fs::File,
@@ -12,8 +13,10 @@ use std::{
 
 use anyhow::{Context, bail};
 use clap::Subcommand;
+use controller::scan::{OBJECTS, Scanner};
 use firmware_bridge::{
     bus::{self, AttachOptions, BusEvent, BusUrl},
+    busmap::BusMap,
     gateway::{Gateway, GatewayConfig},
     log::{LogEntry, LogWriter, ReplayPace, compare, read_log, replay},
 };
@@ -77,6 +80,24 @@ pub enum BusCommand {
         #[arg(long)]
         fast: bool,
     },
+    /// List the nodes that answer (NMT state from their heartbeats; device type, error register,
+    /// name, software version and identity 0x1018 over SDO) against what the bus map expects;
+    /// exit 1 when the bus differs. Sends SDO reads only (no NMT command), and none at all when
+    /// a master is running the bus (a SYNC heard while listening).
+    Scan {
+        /// The bus to scan (`socketcan:IFACE`, `virtual:NAME`).
+        #[arg(long)]
+        bus: String,
+        /// The bus map to compare with (default: the built-in map).
+        #[arg(long, value_name = "FILE")]
+        busmap: Option<PathBuf>,
+        /// How long to listen for heartbeats before asking, ms.
+        #[arg(long, default_value_t = 350)]
+        listen_ms: u64,
+        /// JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Check that each LOG (a trial's bus.log) agrees frame for frame with REFERENCE, a log of the
     /// whole bus (e.g. `candump -L vcan0`); exit 1 when one does not.
     Compare {
@@ -132,6 +153,17 @@ pub fn run(cmd: BusCommand) -> anyhow::Result<()> {
             logs,
             window,
         } => compare_logs(&reference, &logs, window),
+        BusCommand::Scan {
+            bus,
+            busmap,
+            listen_ms,
+            json,
+        } => scan(
+            &bus,
+            busmap.as_deref(),
+            Duration::from_millis(listen_ms),
+            json,
+        ),
         BusCommand::Replay { bus, log, fast } => {
             let file =
                 File::open(&log).with_context(|| format!("cannot open {}", log.display()))?;
@@ -266,4 +298,64 @@ fn compare_logs(
 
 fn frame_text(e: &LogEntry) -> String {
     firmware_bridge::log::format_line(e.timestamp, &e.iface, &e.frame)
+}
+
+/// `tbm bus scan`: the [`Scanner`] core over a bus, bounded in time: the listening, then every
+/// read's SDO timeout once more, then it reports whatever it has.
+fn scan(
+    url: &str,
+    busmap: Option<&std::path::Path>,
+    listen: Duration,
+    json: bool,
+) -> anyhow::Result<()> {
+    let map = BusMap::load(busmap)?;
+    let sdo_timeout = Duration::from_millis(u64::from(map.master.sdo_timeout_ms.max(1)));
+    let mut b = bus::open(
+        url,
+        &AttachOptions {
+            node_name: "tbm-scan".into(),
+            queue_len: 4096,
+            ..Default::default()
+        },
+    )?;
+    let start = Instant::now();
+    let mut scanner = Scanner::new(&map, Duration::ZERO, listen, sdo_timeout);
+    let deadline = listen + sdo_timeout * (OBJECTS.len() as u32 + 2);
+    // A frame the interface's queue had no room for (ENOBUFS: 127 requests go out at once),
+    // sent again on the next turn.
+    let mut held: Option<firmware_bridge::frame::CanFrame> = None;
+    while !scanner.is_done() && start.elapsed() < deadline {
+        while let Some(f) = held.take().or_else(|| scanner.poll_transmit()) {
+            match b.send(&f) {
+                Ok(()) => {}
+                Err(e) if e.kind == firmware_bridge::bus::BusErrorKind::TxQueueFull => {
+                    held = Some(f);
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let now = start.elapsed();
+        let wait = scanner
+            .poll_timeout()
+            .map_or(Duration::from_millis(10), |t| t.saturating_sub(now))
+            .clamp(Duration::from_millis(1), Duration::from_millis(10));
+        if let Some(BusEvent::Frame(f)) = b.recv(wait)? {
+            scanner.handle_frame(&f, start.elapsed());
+        }
+        scanner.handle_timeout(start.elapsed());
+    }
+    let report = scanner.report();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.render());
+    }
+    if !report.is_ok() {
+        bail!(
+            "the bus differs from the bus map {}",
+            busmap.map_or("(built in)".to_string(), |p| p.display().to_string())
+        );
+    }
+    Ok(())
 }
