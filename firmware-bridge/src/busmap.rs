@@ -158,6 +158,10 @@ pub struct NodeSection {
     /// Present only on the simulated plant's bus.
     #[serde(default)]
     pub simulation_only: bool,
+    /// The identity the node must report (0x1018), checked at every start-up before anything is
+    /// written to it; absent: not checked (the built-in map names no vendor).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identity: Option<IdentitySection>,
     /// Start-up values of a drive.
     #[serde(default)]
     pub drive: Option<DriveSection>,
@@ -167,6 +171,19 @@ pub struct NodeSection {
     /// PDOs the node receives.
     #[serde(default)]
     pub rpdo: Vec<PdoSection>,
+}
+
+/// `[node.identity]`: what the node's identity object 0x1018 must hold (CiA 301 §7.5.2.37).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IdentitySection {
+    /// Vendor-ID, 0x1018:1.
+    pub vendor_id: u32,
+    /// Product code, 0x1018:2.
+    pub product_code: u32,
+    /// Revision number, 0x1018:3 (absent: any).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<u32>,
 }
 
 /// A mode of operation as written in the map.

@@ -226,3 +226,61 @@ fn a_scan_lists_the_nodes_against_the_bus_map() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The built-in map with drive A's identity required to be `product_code` (vendor 0, as the
+/// emulated drives report).
+fn with_identity(product_code: u32) -> String {
+    let at = "[node.drive]\nmode = \"csp\"";
+    assert!(DEFAULT_TOML.contains(at));
+    DEFAULT_TOML.replacen(
+        at,
+        &format!("[node.identity]\nvendor_id = 0\nproduct_code = {product_code:#x}\n\n{at}"),
+        1,
+    )
+}
+
+/// A drive other than the one the map names is refused at start-up, before anything is written
+/// to it, with the difference in the operator's view; the right one starts.
+#[test]
+fn a_drive_of_another_identity_is_refused() {
+    let dir = std::env::temp_dir().join(format!("tbm-identity-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rig = Rig::start("identity", &[]).unwrap();
+    let protocol = write_file(
+        &rig.out,
+        "hold.toml",
+        "protocol = \"static_hold\"\nrepetitions = 1\nhold_s = 0.5\nrest_s = 0.5\n",
+    );
+    let run = |product: u32| {
+        let map = dir.join(format!("identity-{product:x}.toml"));
+        std::fs::write(&map, with_identity(product)).unwrap();
+        rig.run_tbm(&[
+            protocol.as_str(),
+            "--subject",
+            "s01",
+            "--busmap",
+            map.to_str().unwrap(),
+            "--start-timeout-s",
+            "10",
+        ])
+        .unwrap()
+    };
+    let r = run(0x999);
+    assert!(!r.success, "{}", r.stderr);
+    assert!(
+        r.stderr.contains(
+            "product code (0x1018:2): the bus map expects 0x00000999, the node reports 0x00000402"
+        ),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.trials.is_empty(),
+        "no trial on another drive: {:?}",
+        r.trials
+    );
+    let r = run(0x402);
+    assert!(r.success, "{}", r.stderr);
+    assert_eq!(r.trials.last().map(|t| t.1.as_str()), Some("completed"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -7,7 +7,9 @@
 use std::time::Duration;
 
 use super::drive::{DEFAULT_TRANSITION_TIMEOUT, DriveClient};
-use super::startup::{Startup, StartupStatus, producer_heartbeat_step, startup_steps};
+use super::startup::{
+    Startup, StartupStatus, identity_steps, producer_heartbeat_step, startup_steps,
+};
 use crate::busmap::{BusMap, Direction, NodeRole};
 use crate::canopen::heartbeat::HeartbeatEvent;
 use crate::canopen::sdo::{SdoEvent, SdoOp, TransferId};
@@ -62,10 +64,17 @@ impl DriveLink {
                 })
         };
         let statusword = slot(format!("{name}_statusword"), Direction::Tpdo)?;
+        let mut steps = map
+            .node(role)?
+            .identity
+            .as_ref()
+            .map(identity_steps)
+            .unwrap_or_default();
+        steps.extend(startup_steps(&startup));
         let mut link = Self::new(
             node,
             statusword,
-            Startup::new(startup_steps(&startup)),
+            Startup::new(steps),
             DriveClient::new(startup.mode, DEFAULT_TRANSITION_TIMEOUT),
         );
         link.mode_display = slot(format!("{name}_mode_display"), Direction::Tpdo);
@@ -163,10 +172,9 @@ impl NodeStartupLink {
     /// The start-up of the node in the role `role` in a bus map (`None` if it has no valid id).
     pub fn from_busmap(map: &BusMap, role: NodeRole) -> Option<Self> {
         let n = map.node(role)?;
-        Some(Self::new(
-            n.node_id()?,
-            Startup::new(vec![producer_heartbeat_step(n.producer_heartbeat_ms)]),
-        ))
+        let mut steps = n.identity.as_ref().map(identity_steps).unwrap_or_default();
+        steps.push(producer_heartbeat_step(n.producer_heartbeat_ms));
+        Some(Self::new(n.node_id()?, Startup::new(steps)))
     }
 
     /// A link for `node` running `startup`.

@@ -16,8 +16,8 @@ pub use drive::{DriveClient, DriveEvent, Goal};
 pub use link::{DriveLink, NodeStartupLink, PdoSlot};
 pub use mode::Mode;
 pub use startup::{
-    Startup, StartupConfig, StartupError, StartupStatus, StartupStep, producer_heartbeat_step,
-    startup_steps,
+    IDENTITY, Startup, StartupConfig, StartupError, StartupStatus, StartupStep, identity_steps,
+    producer_heartbeat_step, startup_steps,
 };
 pub use state::{Command, PowerState, TRANSITIONS, Transition, Trigger, transition};
 pub use words::{Controlword, Statusword};

@@ -1,9 +1,11 @@
 //! The start-up sequence of a drive: the SDO writes safety relies on (DESIGN.md, "Safety",
-//! layer 1), each read back and compared. A differing read-back is a typed error.
+//! layer 1), each read back and compared, after the node's identity is checked against the bus
+//! map's (when it names one). A differing read-back or identity is a typed error.
 
 use std::time::Duration;
 
 use super::mode::{MODES_OF_OPERATION, MODES_OF_OPERATION_DISPLAY, Mode};
+use crate::busmap::IdentitySection;
 use crate::canopen::NodeId;
 use crate::canopen::sdo::{SdoDone, SdoError, SdoEvent, SdoOp};
 
@@ -51,6 +53,8 @@ pub struct StartupStep {
     pub value: Vec<u8>,
     /// Object read back (0x6061 for 0x6060, otherwise the one written).
     pub read_back: (u16, u8),
+    /// Only read and compared, never written (the node's identity).
+    pub check_only: bool,
 }
 
 /// The steps in order: torque limit and stop behaviour first, then heartbeats, then the mode.
@@ -61,6 +65,7 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
         sub,
         value,
         read_back: (index, sub),
+        check_only: false,
     };
     let consumer = u32::from(c.master.get()) << 16 | u32::from(c.consumer_time_ms);
     vec![
@@ -95,6 +100,7 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
             sub: 0,
             value: vec![c.mode.to_i8() as u8],
             read_back: (MODES_OF_OPERATION_DISPLAY, 0),
+            check_only: false,
         },
     ]
 }
@@ -108,7 +114,32 @@ pub fn producer_heartbeat_step(producer_time_ms: u16) -> StartupStep {
         sub: 0,
         value: producer_time_ms.to_le_bytes().to_vec(),
         read_back: (PRODUCER_HEARTBEAT_TIME, 0),
+        check_only: false,
     }
+}
+
+/// Identity object (CiA 301 §7.5.2.37): 1 vendor-ID, 2 product code, 3 revision (u32).
+pub const IDENTITY: u16 = 0x1018;
+
+/// The reads that check a node's identity against `expected`, first in its start-up: a node other
+/// than the map's is refused before anything is written to it.
+pub fn identity_steps(expected: &IdentitySection) -> Vec<StartupStep> {
+    let check = |what, sub, value: u32| StartupStep {
+        what,
+        index: IDENTITY,
+        sub,
+        value: value.to_le_bytes().to_vec(),
+        read_back: (IDENTITY, sub),
+        check_only: true,
+    };
+    let mut steps = vec![
+        check("vendor-ID", 1, expected.vendor_id),
+        check("product code", 2, expected.product_code),
+    ];
+    if let Some(r) = expected.revision {
+        steps.push(check("revision", 3, r));
+    }
+    steps
 }
 
 /// Why the start-up failed.
@@ -140,6 +171,41 @@ pub enum StartupError {
         /// Bytes read.
         read: Vec<u8>,
     },
+    /// The node is not the one the bus map names.
+    #[error(
+        "{what} ({index:#06x}:{sub}): the bus map expects {expected:#010x}, the node reports {read:#010x}"
+    )]
+    Identity {
+        /// The step.
+        what: &'static str,
+        /// Object read.
+        index: u16,
+        /// Sub-index read.
+        sub: u8,
+        /// The map's value.
+        expected: u32,
+        /// The node's.
+        read: u32,
+    },
+}
+
+impl StartupError {
+    /// A failed check of an identity read (`check_only` step).
+    fn identity(step: &StartupStep, read: Vec<u8>) -> Self {
+        let word = |b: &[u8]| {
+            let mut w = [0u8; 4];
+            let n = b.len().min(4);
+            w[..n].copy_from_slice(&b[..n]);
+            u32::from_le_bytes(w)
+        };
+        StartupError::Identity {
+            what: step.what,
+            index: step.read_back.0,
+            sub: step.read_back.1,
+            expected: word(&step.value),
+            read: word(&read),
+        }
+    }
 }
 
 /// Where a start-up stands.
@@ -223,6 +289,13 @@ impl Startup {
         }
         let step = self.steps.get(self.at)?;
         match self.phase {
+            Phase::Write if step.check_only => {
+                self.phase = Phase::AwaitRead;
+                Some(SdoOp::Read {
+                    index: step.read_back.0,
+                    sub: step.read_back.1,
+                })
+            }
             Phase::Write => {
                 self.phase = Phase::AwaitWrite;
                 Some(SdoOp::Write {
@@ -276,6 +349,10 @@ impl Startup {
                     SdoDone::Read(r) => r.clone(),
                     SdoDone::Written => vec![],
                 };
+                if step.check_only {
+                    self.status = StartupStatus::Failed(StartupError::identity(step, read));
+                    return true;
+                }
                 self.status = StartupStatus::Failed(StartupError::Mismatch {
                     what: step.what,
                     index: awaited.0,

@@ -774,3 +774,56 @@ fn node_startup_link_writes_and_reads_back_the_producer_heartbeat() {
         .retain(|n| n.name != NodeRole::Instrument.name());
     assert!(NodeStartupLink::from_busmap(&without, NodeRole::Instrument).is_none());
 }
+
+/// With an identity in the map, the start-up first reads 0x1018 (never writes it) and refuses
+/// another node before anything is written, naming the difference; the right node starts.
+#[test]
+fn startup_checks_the_identity_first() {
+    use crate::busmap::IdentitySection;
+    let expected = IdentitySection {
+        vendor_id: 0x0000_0195,
+        product_code: 0x402,
+        revision: None,
+    };
+    let steps = || {
+        let mut v = identity_steps(&expected);
+        v.extend(startup_steps(&startup_config()));
+        v
+    };
+    let mut d = TestDrive::new(PowerState::SwitchOnDisabled);
+    d.od.insert((0x1018, 1), 0x195u32.to_le_bytes().to_vec());
+    d.od.insert((0x1018, 2), 0x402u32.to_le_bytes().to_vec());
+    let mut s = Startup::new(steps());
+    assert!(matches!(
+        s.poll_sdo(),
+        Some(SdoOp::Read {
+            index: 0x1018,
+            sub: 1
+        })
+    ));
+    let mut s2 = Startup::new(steps());
+    run_startup(&mut s2, &mut d);
+    assert_eq!(s2.status(), &StartupStatus::Done);
+    assert_eq!(d.od[&(0x1018, 2)], 0x402u32.to_le_bytes(), "never written");
+
+    let mut other = TestDrive::new(PowerState::SwitchOnDisabled);
+    other
+        .od
+        .insert((0x1018, 1), 0x195u32.to_le_bytes().to_vec());
+    other
+        .od
+        .insert((0x1018, 2), 0x999u32.to_le_bytes().to_vec());
+    let mut s = Startup::new(steps());
+    run_startup(&mut s, &mut other);
+    match s.status() {
+        StartupStatus::Failed(e) => assert_eq!(
+            e.to_string(),
+            "product code (0x1018:2): the bus map expects 0x00000402, the node reports 0x00000999"
+        ),
+        st => panic!("{st:?}"),
+    }
+    assert!(
+        !other.od.contains_key(&(0x6072, 0)),
+        "nothing written to another node"
+    );
+}
