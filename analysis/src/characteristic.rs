@@ -115,6 +115,19 @@ pub enum BranchFailure {
         /// The median span of the trial's branches of the same kind that were not cut short, deg.
         reference_deg: f64,
     },
+    /// Too little of the branch is at constant velocity to smooth and fit (sect. 2.3.1): a fast
+    /// stroke whose jerk-limited start and stop take nearly all of it.
+    #[error(
+        "only {samples} of its {branch_samples} samples are at constant velocity, fewer than the {needed} the smoothing needs"
+    )]
+    ShortSteady {
+        /// Samples at constant velocity.
+        samples: usize,
+        /// Samples of the whole branch.
+        branch_samples: usize,
+        /// The longer of the two filter windows.
+        needed: usize,
+    },
     /// The fit failed.
     #[error("fit: {0}")]
     Fit(FitError),
@@ -124,7 +137,10 @@ impl BranchFailure {
     /// Whether the branch was left out on purpose (cut short or too short) rather than failing:
     /// the report calls it *rejected*.
     pub fn is_rejection(&self) -> bool {
-        matches!(self, Self::CutShort(_) | Self::TooShort { .. })
+        matches!(
+            self,
+            Self::CutShort(_) | Self::TooShort { .. } | Self::ShortSteady { .. }
+        )
     }
 }
 
@@ -202,6 +218,7 @@ impl BranchAnalysis {
             Err(BranchFailure::CutShort(CutShort::Pause { .. })) => "cut short by a pause",
             Err(BranchFailure::CutShort(CutShort::EndOfRecord)) => "cut at the record's end",
             Err(BranchFailure::TooShort { .. }) => "too short",
+            Err(BranchFailure::ShortSteady { .. }) => "too little constant velocity",
             Err(BranchFailure::MissingSamples { .. }) => "samples missing",
             Err(BranchFailure::Fit(_)) => "no fit",
         };
@@ -313,6 +330,14 @@ pub fn analyze_torque(
                 Err(BranchFailure::TooShort {
                     span_deg,
                     reference_deg,
+                })
+            } else if rows.len() < branch.rows.len()
+                && rows.len() < options.angle_window.max(options.torque_window)
+            {
+                Err(BranchFailure::ShortSteady {
+                    samples: rows.len(),
+                    branch_samples: branch.rows.len(),
+                    needed: options.angle_window.max(options.torque_window),
                 })
             } else if let Some(&first_row) = bad.first() {
                 Err(BranchFailure::MissingSamples {

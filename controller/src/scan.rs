@@ -4,8 +4,10 @@
 //! A sans-IO core ([`Scanner`]) fed with frames and time: it first only listens for a while
 //! (heartbeats give each node's NMT state; it sends nothing onto the bus then), then asks every node
 //! id its device type and reads each expected, heard or answering node's identity over SDO (0x1000 device type, 0x1001 error register, 0x1008
-//! name, 0x100A software version, 0x1018:1..4 identity). It never sends NMT commands: a scan leaves
-//! every node in the state it found it. The report ([`ScanReport`]) compares each node with the
+//! name, 0x100A software version, 0x1017 heartbeat time, 0x1018:1..4 identity). It sends SDO reads
+//! and the aborts of those left unanswered (CiA 301), never an NMT command: a scan leaves every
+//! node in the state it found it. Whenever another master shows (a SYNC, an NMT command, an SDO
+//! request), it stops asking at once and reports what it has. The report ([`ScanReport`]) compares each node with the
 //! bus map: silent expected nodes, nodes the map does not name, a device profile other than the
 //! node's kind (CiA 402 for a drive, CiA 404 for the sensor node) and a set error register are
 //! named as problems.
@@ -24,6 +26,10 @@ use serde::Serialize;
 /// How long the scan listens before it asks anything: a few of the machine's 100 ms heartbeat
 /// periods.
 pub const DEFAULT_LISTEN: Duration = Duration::from_millis(350);
+
+/// The least listening: two SYNC periods of 50 Hz (a running master is heard before the scan
+/// asks anything, whatever `--listen-ms` says).
+pub const MIN_LISTEN: Duration = Duration::from_millis(40);
 
 /// The objects read of every node, in this order.
 pub const OBJECTS: [(Field, u16, u8); 9] = [
@@ -176,6 +182,7 @@ struct Found {
 #[derive(Debug)]
 pub struct Scanner {
     map: BusMap,
+    listen: Duration,
     listen_until: Duration,
     sdo_timeout: Duration,
     asked: bool,
@@ -192,7 +199,8 @@ impl Scanner {
     pub fn new(map: &BusMap, start: Duration, listen: Duration, sdo_timeout: Duration) -> Self {
         Self {
             map: map.clone(),
-            listen_until: start + listen,
+            listen: listen.max(MIN_LISTEN),
+            listen_until: start + listen.max(MIN_LISTEN),
             sdo_timeout,
             asked: false,
             sync_heard: false,
@@ -214,8 +222,12 @@ impl Scanner {
                     self.found.entry(node.get()).or_default().nmt = Some(state);
                 }
             }
-            Some(CobFunction::Sync) => self.sync_heard |= !self.asked,
-            Some(CobFunction::SdoResponse(node)) => {
+            // Another master at work (its SYNC, an NMT command, an SDO request: the scan's own
+            // frames are not heard back): the scan stops asking at once, whenever that is.
+            Some(CobFunction::Sync | CobFunction::Nmt | CobFunction::SdoRequest(_)) => {
+                self.stand_down(now);
+            }
+            Some(CobFunction::SdoResponse(node)) if !self.sync_heard => {
                 if let Some(c) = self.clients.get_mut(&node.get()) {
                     let _ = c.handle_response(frame.payload(), now);
                 }
@@ -225,16 +237,31 @@ impl Scanner {
         }
     }
 
+    /// A master runs the bus: every read still to come is dropped unsent (its SDO requests and
+    /// the scan's would meet on the nodes' one SDO server); what was read is kept.
+    fn stand_down(&mut self, now: Duration) {
+        if self.sync_heard {
+            return;
+        }
+        self.sync_heard = true;
+        for c in self.clients.values_mut() {
+            c.cancel_all();
+            while c.poll_transmit().is_some() {}
+        }
+        self.collect(now);
+        for n in &self.map.nodes {
+            self.found.entry(n.id).or_default();
+        }
+    }
+
     /// Time passed: the listening ends, SDO reads time out.
     pub fn handle_timeout(&mut self, now: Duration) {
+        if self.sync_heard {
+            self.asked = true;
+            return;
+        }
         if !self.asked && now >= self.listen_until {
             self.asked = true;
-            if self.sync_heard {
-                for n in &self.map.nodes {
-                    self.found.entry(n.id).or_default();
-                }
-                return;
-            }
             // Every node id is asked its device type, as CANopen scanners do (python-canopen's
             // `NodeScanner.search`): a node whose heartbeat is still off (0x1017 = 0 until a
             // master sets it) answers that. Expected and heard nodes are asked everything.
@@ -271,6 +298,9 @@ impl Scanner {
 
     /// The next frame to send (SDO requests only).
     pub fn poll_transmit(&mut self) -> Option<CanFrame> {
+        if self.sync_heard {
+            return None;
+        }
         self.clients.values_mut().find_map(SdoClient::poll_transmit)
     }
 
@@ -335,7 +365,7 @@ impl Scanner {
         let nodes = self
             .found
             .iter()
-            .map(|(&id, f)| node_report(&self.map, id, f, self.sync_heard))
+            .map(|(&id, f)| node_report(&self.map, id, f, self.sync_heard, self.listen))
             .collect();
         ScanReport {
             nodes,
@@ -344,7 +374,13 @@ impl Scanner {
     }
 }
 
-fn node_report(map: &BusMap, id: u8, f: &Found, listened_only: bool) -> NodeReport {
+fn node_report(
+    map: &BusMap,
+    id: u8,
+    f: &Found,
+    listened_only: bool,
+    listened: Duration,
+) -> NodeReport {
     let section = map.nodes.iter().find(|n| n.id == id);
     let int = |field| {
         f.values
@@ -372,10 +408,30 @@ fn node_report(map: &BusMap, id: u8, f: &Found, listened_only: bool) -> NodeRepo
         .collect();
     let answered = f.values.values().any(Result::is_ok);
     let device_type = int(Field::DeviceType);
-    let error_register = int(Field::ErrorRegister).map(|v| v as u8);
-    let heartbeat_ms = int(Field::HeartbeatMs).map(|v| v as u16);
-    let mut problems = Vec::new();
+    let error_register = int(Field::ErrorRegister).and_then(|v| u8::try_from(v).ok());
+    let heartbeat_ms = int(Field::HeartbeatMs).and_then(|v| u16::try_from(v).ok());
+    let sized = |field: Field, bytes: usize| {
+        f.values
+            .get(&field)
+            .and_then(|v| v.as_ref().ok())
+            .filter(|b| b.len() > bytes && b[bytes..].iter().any(|&x| x != 0))
+            .map(|b| {
+                format!(
+                    "node {id}: {field:?} is {} bytes, {b:02x?}; CiA 301 says {bytes}",
+                    b.len()
+                )
+            })
+    };
+    let mut problems: Vec<String> = [
+        sized(Field::DeviceType, 4),
+        sized(Field::ErrorRegister, 1),
+        sized(Field::HeartbeatMs, 2),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     match section {
+        None if id == map.master.node_id => {}
         None => problems.push(format!(
             "node {id} answers but the bus map names no node {id}"
         )),
@@ -423,8 +479,10 @@ fn node_report(map: &BusMap, id: u8, f: &Found, listened_only: bool) -> NodeRepo
     if listened_only && f.nmt.is_none() {
         problems.push(format!("node {id}: no heartbeat heard"));
     }
+    // Only where the scan listened for two of its periods.
     if let Some(period) = heartbeat_ms.filter(|&p| p > 0)
         && f.nmt.is_none()
+        && Duration::from_millis(2 * u64::from(period)) <= listened
     {
         problems.push(format!(
             "node {id} should send a heartbeat every {period} ms (0x1017) but none was heard"
@@ -593,5 +651,79 @@ mod tests {
         assert_eq!(r.nodes[0].nmt.as_deref(), Some("operational"));
         assert!(r.nodes[0].problems.is_empty(), "{:?}", r.nodes[0]);
         assert!(r.render().contains("a master runs this bus"));
+    }
+
+    /// A master that starts while the scan is asking (its NMT command or SDO request) stops
+    /// the scan at once: nothing more is sent, what was read is kept.
+    #[test]
+    fn a_master_starting_mid_scan_stops_it() {
+        for intruder in [
+            CanFrame::data(firmware_bridge::frame::std_id(0x000).unwrap(), &[0x81, 0]).unwrap(),
+            CanFrame::data(
+                firmware_bridge::frame::std_id(0x601).unwrap(),
+                &[0x40, 0, 0x10, 0, 0, 0, 0, 0],
+            )
+            .unwrap(),
+            CanFrame::data(firmware_bridge::frame::std_id(0x080).unwrap(), &[]).unwrap(),
+        ] {
+            let map = BusMap::builtin();
+            let mut s = Scanner::new(&map, ms(0), ms(350), ms(100));
+            s.handle_timeout(ms(350));
+            let first = s.poll_transmit().expect("asking");
+            s.handle_frame(&answer(1, &first, &0x0002_0192u32.to_le_bytes()), ms(355));
+            s.handle_frame(&intruder, ms(356));
+            assert!(
+                s.poll_transmit().is_none(),
+                "{intruder:?}: nothing more is sent"
+            );
+            s.handle_timeout(ms(5000));
+            assert!(s.poll_transmit().is_none());
+            assert!(s.is_done());
+            let r = s.report();
+            assert!(r.master_running);
+            let d = r.nodes.iter().find(|n| n.id == 1).unwrap();
+            assert_eq!(d.device_type, Some(0x0002_0192), "kept: {d:?}");
+        }
+    }
+
+    /// The master's own heartbeat is not a stranger; a value longer than its object is a
+    /// problem, not a truncated number.
+    #[test]
+    fn the_master_is_no_stranger_and_sizes_are_checked() {
+        let map = BusMap::builtin();
+        let mut s = Scanner::new(&map, ms(0), ms(350), ms(100));
+        let master = NodeId::new(map.master.node_id).unwrap();
+        s.handle_frame(&encode_heartbeat(master, NmtState::Operational), ms(10));
+        s.handle_timeout(ms(350));
+        let mut sent = Vec::new();
+        while let Some(f) = s.poll_transmit() {
+            sent.push(f);
+        }
+        for f in &sent {
+            let node = (f.std_id().unwrap() - 0x600) as u8;
+            if node == 1 {
+                s.handle_frame(&answer(1, f, &0x0002_0192u32.to_le_bytes()), ms(360));
+            }
+        }
+        let mut more = Vec::new();
+        while let Some(f) = s.poll_transmit() {
+            more.push(f);
+        }
+        let er = more
+            .iter()
+            .find(|f| f.payload()[1] == 0x01 && f.payload()[2] == 0x10)
+            .unwrap();
+        s.handle_frame(&answer(1, er, &[0x00, 0x01]), ms(370));
+        let r = s.report();
+        let m = r.nodes.iter().find(|n| n.id == map.master.node_id).unwrap();
+        assert!(m.problems.is_empty(), "{m:?}");
+        let d = r.nodes.iter().find(|n| n.id == 1).unwrap();
+        assert_eq!(d.error_register, None, "{d:?}");
+        assert!(
+            d.problems
+                .iter()
+                .any(|p| p.contains("ErrorRegister is 2 bytes")),
+            "{d:?}"
+        );
     }
 }

@@ -317,3 +317,61 @@ fn a_torque_ramp_yields_its_rise_and_release() {
         assert!(err.abs() < 0.2, "{phi}: {err}");
     }
 }
+
+/// A stroke whose constant velocity lasts 30 samples (a fast stroke between jerk-limited start
+/// and stop) is rejected for that, not for "missing samples": the smoothing needs 51.
+#[test]
+fn a_branch_with_too_little_constant_velocity_says_so() {
+    // Rows: 50 idle, then 200 flexion; its angle of A accelerates for 85 samples, runs at
+    // constant velocity for 30 and decelerates for 85 (symmetric, 0.02 s apart).
+    let (start, n, ramp) = (50usize, 200usize, 85usize);
+    let angle = |k: usize| -> f64 {
+        let (a, dt) = (1.0, 0.02);
+        let t = k as f64 * dt;
+        let t_ramp = ramp as f64 * dt;
+        let v = a * t_ramp;
+        let x_ramp = 0.5 * a * t_ramp * t_ramp;
+        if k <= ramp {
+            0.5 * a * t * t
+        } else if k <= n - ramp {
+            x_ramp + v * (t - t_ramp)
+        } else {
+            let u = t - (n - ramp) as f64 * dt;
+            x_ramp + v * ((n - 2 * ramp) as f64 * dt) + v * u - 0.5 * a * u * u
+        }
+    };
+    let text = edited(&trial_csv(1, None), |row, f| {
+        if (start..start + n).contains(&row) {
+            f[5] = format!("{:.4}", angle(row - start) - 75.0);
+        }
+    });
+    let a = analyze(
+        &read_samples(text.as_bytes()).unwrap(),
+        &AnalysisOptions::default(),
+    );
+    let flexion = a
+        .branches
+        .iter()
+        .find(|b| b.branch.kind == BranchKind::Flexion)
+        .unwrap();
+    match &flexion.outcome {
+        Err(
+            e @ BranchFailure::ShortSteady {
+                samples,
+                branch_samples: 200,
+                needed: 51,
+            },
+        ) => {
+            // The 30 samples plus those of the ends within 5 % of the velocity (1 deg/s^2 at
+            // 1.7 deg/s: about 0.085 s either side) and the central difference's reach.
+            assert!((30..=45).contains(samples), "{e}");
+            assert!(e.is_rejection());
+            assert!(e.to_string().contains("at constant velocity"), "{e}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        flexion.why_not().as_deref(),
+        Some("too little constant velocity")
+    );
+}

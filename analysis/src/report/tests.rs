@@ -263,6 +263,7 @@ fn an_extrapolated_phi_m0_says_so() {
             .map(|b| b.remark.clone().unwrap_or_default())
             .collect::<Vec<_>>()
     };
+    assert!(!remarks(-35.0).is_empty() && !remarks(phi_m0 + 4.0).is_empty());
     for r in remarks(-35.0) {
         assert!(!r.contains("phi_M0"), "{phi_m0} inside -35 .. 5 deg: {r}");
     }

@@ -81,9 +81,10 @@ pub enum BusCommand {
         fast: bool,
     },
     /// List the nodes that answer (NMT state from their heartbeats; device type, error register,
-    /// name, software version and identity 0x1018 over SDO) against what the bus map expects;
-    /// exit 1 when the bus differs. Sends SDO reads only (no NMT command), and none at all when
-    /// a master is running the bus (a SYNC heard while listening).
+    /// heartbeat time, name, software version and identity 0x1018 over SDO) against what the bus
+    /// map expects; exit 1 when the bus differs. Sends SDO reads (and the aborts of unanswered
+    /// ones), never an NMT command; asks nothing when a master runs the bus and stops at once when
+    /// one shows (a SYNC, an NMT command or an SDO request from elsewhere).
     Scan {
         /// The bus to scan (`socketcan:IFACE`, `virtual:NAME`).
         #[arg(long)]
@@ -350,6 +351,9 @@ fn scan(
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", report.render());
+    }
+    if report.master_running {
+        bail!("a master runs this bus: stop it (tbm run) to scan");
     }
     if !report.is_ok() {
         bail!(

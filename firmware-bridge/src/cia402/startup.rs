@@ -238,6 +238,20 @@ pub fn same_value(wrote: &[u8], read: &[u8]) -> bool {
     rest.iter().all(|b| *b == sign) || rest.iter().all(|b| *b == 0)
 }
 
+/// Whether an identity read is the expected u32 exactly: 1 to 4 bytes, zero-extended (never
+/// sign-extended, as [`same_value`] allows for a written value).
+fn same_identity(expected: &[u8], read: &[u8]) -> bool {
+    if read.is_empty() || read.len() > 4 || expected.len() > 4 {
+        return false;
+    }
+    let word = |b: &[u8]| {
+        let mut w = [0u8; 4];
+        w[..b.len()].copy_from_slice(b);
+        u32::from_le_bytes(w)
+    };
+    word(expected) == word(read)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Phase {
     Write,
@@ -337,7 +351,10 @@ impl Startup {
         match (&event.result, self.phase) {
             (Err(e), _) => self.status = StartupStatus::Failed(fail(*e)),
             (Ok(_), Phase::AwaitWrite) => self.phase = Phase::Read,
-            (Ok(SdoDone::Read(read)), _) if same_value(&step.value, read) => {
+            (Ok(SdoDone::Read(read)), _)
+                if (step.check_only && same_identity(&step.value, read))
+                    || (!step.check_only && same_value(&step.value, read)) =>
+            {
                 self.at += 1;
                 self.phase = Phase::Write;
                 if self.at == self.steps.len() {

@@ -801,10 +801,36 @@ fn startup_checks_the_identity_first() {
             sub: 1
         })
     ));
+    // The identity is only read: a start-up whose every write is seen never writes 0x1018.
     let mut s2 = Startup::new(steps());
-    run_startup(&mut s2, &mut d);
+    let mut written = Vec::new();
+    while let Some(op) = s2.poll_sdo() {
+        if let SdoOp::Write { index, sub, .. } = &op {
+            written.push((*index, *sub));
+        }
+        let ev = d.sdo(op);
+        assert!(s2.handle_sdo(&ev, Duration::ZERO));
+    }
     assert_eq!(s2.status(), &StartupStatus::Done);
-    assert_eq!(d.od[&(0x1018, 2)], 0x402u32.to_le_bytes(), "never written");
+    assert!(!written.iter().any(|w| w.0 == 0x1018), "{written:x?}");
+    assert!(written.contains(&(0x6072, 0)), "{written:x?}");
+    // Exactly the u32: two bytes 95 81 are 0x8195, not a sign-extended 0xFFFF8195.
+    let odd = IdentitySection {
+        vendor_id: 0xFFFF_8195,
+        ..expected
+    };
+    let mut s3 = Startup::new(identity_steps(&odd));
+    let mut short = TestDrive::new(PowerState::SwitchOnDisabled);
+    short.od.insert((0x1018, 1), vec![0x95, 0x81]);
+    run_startup(&mut s3, &mut short);
+    assert!(
+        matches!(
+            s3.status(),
+            StartupStatus::Failed(StartupError::Identity { .. })
+        ),
+        "{:?}",
+        s3.status()
+    );
 
     let mut other = TestDrive::new(PowerState::SwitchOnDisabled);
     other

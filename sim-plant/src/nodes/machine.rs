@@ -203,7 +203,11 @@ impl SimMachine {
             sb,
             DriveApp::new(NodeRole::DriveB.name(), drive_config(sb, peak[1])),
         )?;
-        let sensor = CanopenNode::new(ss, SensorApp::new(config.sensor, config.seed))?;
+        let window_s = f64::from(map.master.sync_period_ms.max(1)) * 1e-3;
+        let sensor = CanopenNode::new(
+            ss,
+            SensorApp::new(config.sensor, config.seed).with_window_s(window_s),
+        )?;
         let instrument = match (config.instrument, find(NodeKind::Instrument, 0)) {
             (true, Ok(si)) => Some(CanopenNode::new(si, InstrumentApp::new())?),
             _ => None,
@@ -471,7 +475,8 @@ impl SimMachine {
     /// Advance the physics by `period` ending at `now`, in ticks of the drives' own control
     /// cycle ([`DRIVE_CYCLE_S`]): per tick the drives' commands, one physics step, the actual
     /// values back into the drives (which may finish a quick stop or fault reaction within the
-    /// period, as a real drive does); then the sensor and instrument sample the last state.
+    /// period, as a real drive does); the sensor node integrates each tick into its conversion (a
+    /// sample at the next SYNC is the period's mean), the instrument takes the last state.
     pub fn advance(&mut self, period: Duration, now: Duration) {
         let dt = period.as_secs_f64();
         if dt <= 0.0 {
@@ -877,9 +882,6 @@ impl SimMachine {
     }
 }
 
-/// A drive's fixed properties, its scaling taken from the bus map (the rated torque from the
-/// scale of 0x6077, N m per mille; the increments per revolution from that of 0x6064, deg per
-/// increment), so that the drive and the map's engineering units agree.
 /// What the sensor node's five channels measure, in [`CHANNELS`](super::sensor::CHANNELS) order.
 fn sensed(o: &PlantOutputs) -> [f64; 5] {
     [
@@ -891,6 +893,9 @@ fn sensed(o: &PlantOutputs) -> [f64; 5] {
     ]
 }
 
+/// A drive's fixed properties, its scaling taken from the bus map (the rated torque from the
+/// scale of 0x6077, N m per mille; the increments per revolution from that of 0x6064, deg per
+/// increment), so that the drive and the map's engineering units agree.
 fn drive_config(
     section: &firmware_bridge::busmap::NodeSection,
     peak_torque_nm: f64,

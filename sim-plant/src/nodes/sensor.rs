@@ -21,6 +21,9 @@ pub const CHANNELS: [&str; 5] = ["torque_a", "torque_b", "angle_a", "angle_b", "
 /// Bus resolution of 0x7130: 0.01 N m or deg per increment (bus map).
 pub const BUS_LSB: f64 = 0.01;
 
+/// The conversion window without a bus map's SYNC period, s (50 Hz).
+pub const DEFAULT_WINDOW_S: f64 = 0.02;
+
 /// Status byte 0x2100 bits 0..=4: the channel saturated (ADC at full scale).
 pub const STATUS_SATURATED: u8 = 0x1F;
 /// Status byte 0x2100 bit 6: the sync pulse output is high.
@@ -96,6 +99,7 @@ pub struct SensorApp {
     rng: Rng,
     truth: [f64; 5],
     window: Window,
+    window_max_s: f64,
     raw: [i16; 5],
     saturated: u8,
     faults: [ChannelFault; 5],
@@ -112,12 +116,23 @@ impl SensorApp {
             rng: Rng::new(seed),
             truth: [0.0; 5],
             window: Window::default(),
+            window_max_s: DEFAULT_WINDOW_S,
             raw: [0; 5],
             saturated: 0,
             faults: [ChannelFault::default(); 5],
             estop: false,
             sync_out: false,
         }
+    }
+
+    /// The longest conversion, s: the SYNC period (default [`DEFAULT_WINDOW_S`]). While no SYNC
+    /// comes (before the master starts, in NMT Stopped, a plant running on the wall clock) the
+    /// converter keeps converting: a sample then is the mean of the last period, not of the gap.
+    pub fn with_window_s(mut self, seconds: f64) -> Self {
+        if seconds.is_finite() && seconds > 0.0 {
+            self.window_max_s = seconds;
+        }
+        self
     }
 
     /// Set the true values (torque A, torque B in N m; angles A, B, S in deg) of the plant, held
@@ -139,6 +154,10 @@ impl SensorApp {
     pub fn integrate(&mut self, mean: [f64; 5], span_s: f64) {
         if !(span_s.is_finite() && span_s > 0.0) || mean.iter().any(|v| !v.is_finite()) {
             return;
+        }
+        // A conversion longer than the period starts again (1e-9: rounding of equal ticks).
+        if self.window.span_s + span_s > self.window_max_s * (1.0 + 1e-9) {
+            self.window = Window::default();
         }
         for (sum, v) in self.window.sum.iter_mut().zip(mean) {
             *sum += v * span_s;
@@ -279,7 +298,9 @@ impl Application for SensorApp {
         let estop = self.estop;
         let truth = self.truth;
         let window = self.window;
+        let window_max_s = self.window_max_s;
         *self = Self::new(self.model, self.seed);
+        self.window_max_s = window_max_s;
         // Faults and the e-stop are the world's, not the node's: they survive its reset.
         self.faults = faults;
         self.estop = estop;
@@ -359,5 +380,15 @@ mod tests {
         s.integrate([99.0; 5], 0.0);
         s.sample(0.04);
         assert!((f64::from(s.raw()[0]) * BUS_LSB - 20.0).abs() < 0.01);
+        // A gap without SYNC: the sample is the last period's mean, not the gap's.
+        for k in 0..50 {
+            s.integrate([f64::from(k), 0.0, 0.0, 0.0, 0.0], 0.010);
+        }
+        s.sample(0.6);
+        assert!(
+            (f64::from(s.raw()[0]) * BUS_LSB - 48.5).abs() < 0.01,
+            "{:?}",
+            s.raw()
+        );
     }
 }

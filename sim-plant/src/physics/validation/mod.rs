@@ -472,14 +472,18 @@ fn why_missing(f: &analysis::Eq2Fit, figure: Figure) -> Option<String> {
         Figure::KTpPlus5 => (g.k_tp_plus5.is_some(), TP_PLUS_5_DEG),
         Figure::KTpPlus15 => (g.k_tp_plus15.is_some(), TP_PLUS_15_DEG),
     };
-    (!present).then(|| {
-        format!(
-            "no value: phi_TP = {:.1} deg, and phi_TP + {offset_deg} deg = {:.1} deg lies beyond the fit's data ({:.1} .. {:.1} deg)",
-            f.phi_tp_deg,
-            f.phi_tp_deg + offset_deg,
-            f.phi_min_deg,
-            f.phi_max_deg
-        )
+    let (tp, at) = (f.phi_tp_deg, f.phi_tp_deg + offset_deg);
+    let data = format!(
+        "the fit's data ({:.1} .. {:.1} deg)",
+        f.phi_min_deg, f.phi_max_deg
+    );
+    (!present).then(|| match figure {
+        Figure::KLin => format!(
+            "no value: phi_TP = {tp:.1} deg or phi_TP + {offset_deg} deg = {at:.1} deg lies beyond {data}"
+        ),
+        _ => format!(
+            "no value: phi_TP = {tp:.1} deg, and phi_TP + {offset_deg} deg = {at:.1} deg lies beyond {data}"
+        ),
     })
 }
 
