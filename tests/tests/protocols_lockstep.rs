@@ -286,6 +286,58 @@ fn a_slow_plant_after_a_silent_instrument_is_waited_for() {
     assert_eq!(empty, 1, "one cycle without the instrument");
 }
 
+/// A cycle in which no node answers (a plant held up: here every node silent for one SYNC), then
+/// a slow plant for 3 cycles: the nodes that answered before the empty cycle are still waited for
+/// in full (`EMPTY_CYCLES_WAITED_IN_FULL`), so the slow answers are taken, not cut off after the
+/// short wait meant for one silent node. The empty cycle trips (no field may be missing on the
+/// machine); the 25 cycles recorded after the trip are complete, slow ones included.
+#[test]
+fn a_slow_plant_after_an_empty_cycle_is_waited_for() {
+    let rig = Rig::start(
+        "empty",
+        &[
+            "--fault",
+            "silence:node=drive_a,at=40,for=1",
+            "--fault",
+            "silence:node=drive_b,at=40,for=1",
+            "--fault",
+            "silence:node=sensor,at=40,for=1",
+            "--fault",
+            "silence:node=instrument,at=40,for=1",
+            "--fault",
+            "lag:ms=150,at=41,for=3",
+        ],
+    )
+    .unwrap();
+    let file = write_file(
+        &rig.out,
+        "protocol.toml",
+        "protocol = \"idle\"\nduration_s = 1.5\n",
+    );
+    let r = rig.run_tbm(&[file.as_str(), "--subject", "s01"]).unwrap();
+    assert_eq!(r.trials.len(), 1, "{}", r.stderr);
+    assert!(
+        r.trials[0].1.starts_with("tripped") && r.trials[0].1.contains("stale"),
+        "the empty cycle trips: {}",
+        r.stderr
+    );
+    assert!(r.stderr.contains(" cycles, 1 incomplete,"), "{}", r.stderr);
+    let s = read_trial_dir(&r.trials[0].0).unwrap();
+    let empty: Vec<usize> = (0..s.t_s.len())
+        .filter(|&k| s.lumbar_deg[k].is_nan())
+        .collect();
+    assert_eq!(
+        empty.len(),
+        1,
+        "one cycle without any answer: rows {empty:?}"
+    );
+    assert!(
+        s.t_s.len() > empty[0] + 20,
+        "recorded on after the trip: {} rows",
+        s.t_s.len()
+    );
+}
+
 /// `--paced` (how `tbm` in a terminal runs the simulated plant) is the lock-step run at the
 /// operator's pace: the same trial, row for row, and no faster than one SYNC period of wall time
 /// per cycle (a lower bound, which a busy machine cannot break).

@@ -122,6 +122,11 @@ pub const UNKNOWN_FRAMES_NAMED: u64 = 10;
 /// Cycles between two counts of frames not understood (1 s at 50 Hz).
 const UNKNOWN_REPORT_CYCLES: u64 = 50;
 
+/// Lock-step: cycles in a row without any TPDO after which the nodes that answered before are no
+/// longer waited for in full (a held-up plant is waited for; a silent bus costs the guard only
+/// this often).
+pub const EMPTY_CYCLES_WAITED_IN_FULL: u32 = 3;
+
 /// The nodes that are not drives and get a start-up (0x1017) when on the bus.
 const OTHER_NODES: [NodeRole; 2] = [NodeRole::Sensor, NodeRole::Instrument];
 
@@ -152,8 +157,11 @@ pub struct Control {
     /// The cycle's SYNC went out with the nodes operational, so its PDOs are due.
     awaiting_pdos: bool,
     /// The expected TPDOs that answered the previous cycle that awaited PDOs (all of them
-    /// before the first): a TPDO missing there is waited for only briefly in lock-step.
+    /// before the first): a TPDO missing there is waited for only briefly in lock-step. A cycle
+    /// in which nothing answered keeps the set before it (see [`EMPTY_CYCLES_WAITED_IN_FULL`]).
     answered_last: u64,
+    /// Consecutive cycles that awaited PDOs and got none.
+    empty_cycles: u32,
     /// Frames not understood: since the start, as of the last report, and the cycle of that.
     unknown_total: u64,
     unknown_reported: u64,
@@ -207,6 +215,7 @@ impl Control {
             started: false,
             awaiting_pdos: false,
             answered_last: u64::MAX,
+            empty_cycles: 0,
             unknown_total: 0,
             unknown_reported: 0,
             unknown_report_cycle: 0,
@@ -268,11 +277,19 @@ impl Control {
         }
         self.master.handle_timeout(now);
         self.process(now);
-        self.answered_last = if self.awaiting_pdos {
-            self.assembler.arrived()
+        if !self.awaiting_pdos {
+            self.answered_last = self.assembler.all();
+        } else if self.assembler.arrived() != 0 {
+            self.answered_last = self.assembler.arrived();
+            self.empty_cycles = 0;
         } else {
-            self.assembler.all()
-        };
+            // Nothing at all: the plant (or this process) was held up, or the whole bus fell
+            // silent. The first is waited for in full, a few cycles long; then the second.
+            self.empty_cycles = self.empty_cycles.saturating_add(1);
+            if self.empty_cycles > EMPTY_CYCLES_WAITED_IN_FULL {
+                self.answered_last = 0;
+            }
+        }
         self.assembler.begin(cycle, now.as_secs_f64());
         self.emcy = [None; 2];
         self.awaiting_pdos = self.connection == Connection::Ready;
