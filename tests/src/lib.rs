@@ -177,20 +177,31 @@ impl Rig {
     /// [`TEST_BUS_VAR`]'s bus, taking turns); the plant's own bus log goes to `out/plant.log`
     /// (stamped with plant time). Returns once the plant is on the bus.
     pub fn start(test: &str, sim_args: &[&str]) -> Result<Self, String> {
-        let (bus, shared) = match std::env::var(TEST_BUS_VAR) {
-            Ok(bus) if !bus.is_empty() => {
-                let guard = SHARED_BUS.lock().unwrap_or_else(|p| p.into_inner());
-                (bus, Some(guard))
-            }
+        match std::env::var(TEST_BUS_VAR) {
+            Ok(bus) if !bus.is_empty() => Self::start_on(test, &bus, sim_args),
             _ => {
                 let name: String = test
                     .chars()
                     .filter(|c| c.is_ascii_alphanumeric())
                     .take(12)
                     .collect();
-                (format!("virtual:{name}"), None)
+                Self::start_private(test, format!("virtual:{name}"), None, sim_args)
             }
-        };
+        }
+    }
+
+    /// [`Rig::start`] on the bus `bus` (a shared one: the rigs on it take turns).
+    pub fn start_on(test: &str, bus: &str, sim_args: &[&str]) -> Result<Self, String> {
+        let guard = SHARED_BUS.lock().unwrap_or_else(|p| p.into_inner());
+        Self::start_private(test, bus.to_string(), Some(guard), sim_args)
+    }
+
+    fn start_private(
+        test: &str,
+        bus: String,
+        shared: Option<MutexGuard<'static, ()>>,
+        sim_args: &[&str],
+    ) -> Result<Self, String> {
         let root = IpcRoot::new(test);
         let out = root.path().join("out");
         std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;

@@ -67,6 +67,16 @@ export TBM_TEST_HOSTILE_CANSEND=vcan0
 step hostile_bus /t/deps/hostile_bus --test-threads=1 \
   --skip tpdo_copies_on_consecutive_syncs_trip_as_duplicates
 
+# The interface going down under a run: on vcan1, an interface of its own (candump records vcan0,
+# whose logs are compared with the trials'; these trials, under /out/vcan1-system, are not).
+bus_down() {
+  ip link add dev vcan1 type vcan && ip link set up dev vcan1 || return 1
+  TBM_TEST_BUS_DOWN_IFACE=vcan1 TBM_TEST_BUS=socketcan:vcan1 TMPDIR=/out/vcan1-system \
+    /t/deps/bus_down --test-threads=1
+}
+mkdir -p /out/vcan1-system
+step bus_down bus_down
+
 if kill -INT "$CANDUMP" 2>/dev/null; then
   wait "$CANDUMP"
   cp /tmp/candump.log /out/candump.log

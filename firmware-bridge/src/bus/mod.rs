@@ -117,6 +117,12 @@ impl BusError {
             message: message.into(),
         }
     }
+
+    /// A failure the bus recovers from by itself (bus-off, the interface down, a full transmit
+    /// queue): the frame is lost, the endpoint stays usable. A CAN node rides these out.
+    pub fn is_transient(&self) -> bool {
+        matches!(self.kind, BusErrorKind::BusOff | BusErrorKind::TxQueueFull)
+    }
 }
 
 /// Options for attaching to a bus.

@@ -58,6 +58,8 @@ pub struct RunReport {
     pub frames_in: u64,
     /// Frames sent.
     pub frames_out: u64,
+    /// Frames that could not be sent while the bus was down (bus-off, the interface down).
+    pub frames_lost: u64,
     /// Real time: deadlines missed (late wake-ups, in ticks).
     pub missed_ticks: u64,
     /// Real time: ticks skipped beyond the catch-up limit (physics time lags wall time by these).
@@ -76,6 +78,8 @@ pub struct Runner<'a> {
     max_syncs: Option<u64>,
     idle: Option<Duration>,
     report: RunReport,
+    /// The bus failed and has not carried a frame since (logged once per outage).
+    bus_down: bool,
 }
 
 impl<'a> Runner<'a> {
@@ -90,6 +94,7 @@ impl<'a> Runner<'a> {
             max_syncs: None,
             idle: Some(DEFAULT_LOCKSTEP_IDLE),
             report: RunReport::default(),
+            bus_down: false,
         }
     }
 
@@ -132,13 +137,61 @@ impl<'a> Runner<'a> {
         }
     }
 
+    /// Send what the machine has to send. While the bus is down (bus-off, the interface down)
+    /// frames are lost, as a CAN controller loses them, and the plant goes on: its nodes keep
+    /// their state and their deadlines, and answer again once the bus is back.
     fn flush(&mut self, now: Duration) -> Result<(), BusError> {
         while let Some(f) = self.machine.poll_transmit() {
-            self.bus.send(&f)?;
-            self.report.frames_out += 1;
-            self.log(now, &f);
+            match self.bus.send(&f) {
+                Ok(()) => {
+                    self.bus_up();
+                    self.report.frames_out += 1;
+                    self.log(now, &f);
+                }
+                Err(e) if e.is_transient() => {
+                    self.report.frames_lost += 1;
+                    self.bus_failed(&e);
+                }
+                Err(e) => return Err(e),
+            }
         }
         Ok(())
+    }
+
+    /// Receive, riding out a bus that is down (waits out `timeout` instead of spinning).
+    fn recv(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
+        match self.bus.recv(timeout) {
+            Ok(event) => {
+                if event.is_some() {
+                    self.bus_up();
+                }
+                Ok(event)
+            }
+            Err(e) if e.is_transient() => {
+                self.bus_failed(&e);
+                std::thread::sleep(timeout.min(POLL));
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    fn bus_failed(&mut self, e: &BusError) {
+        if !self.bus_down {
+            self.bus_down = true;
+            tracing::warn!(error = %e, "the bus is down: frames are lost until it is back");
+        }
+    }
+
+    fn bus_up(&mut self) {
+        if self.bus_down {
+            self.bus_down = false;
+            tracing::info!(
+                lost = self.report.frames_lost,
+                "the bus is back (frames lost so far: {})",
+                self.report.frames_lost
+            );
+        }
     }
 
     fn serve_control(&mut self, now: Duration) {
@@ -177,7 +230,7 @@ impl<'a> Runner<'a> {
         while !self.done(stop) {
             self.serve_control(now);
             self.flush(now)?;
-            match self.bus.recv(POLL)? {
+            match self.recv(POLL)? {
                 Some(BusEvent::Frame(f)) => {
                     self.report.frames_in += 1;
                     self.log(now, &f);
@@ -257,7 +310,7 @@ impl<'a> Runner<'a> {
             let t = clock();
             if t < next {
                 self.serve_control(t);
-                match self.bus.recv((next - t).min(POLL))? {
+                match self.recv((next - t).min(POLL))? {
                     Some(BusEvent::Frame(f)) => {
                         let now = clock();
                         self.report.frames_in += 1;
@@ -302,5 +355,79 @@ impl<'a> Runner<'a> {
             self.flush(clock())?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use firmware_bridge::bus::{BusErrorKind, BusStats};
+
+    use super::*;
+    use crate::nodes::MachineConfig;
+    use crate::physics::PlantParams;
+
+    /// A bus that delivers an NMT start, then `syncs` SYNCs, and is down (bus-off) for the sends
+    /// numbered `down`.
+    struct DownBus {
+        started: bool,
+        syncs: u32,
+        sends: u32,
+        down: std::ops::Range<u32>,
+    }
+
+    impl Bus for DownBus {
+        fn send(&mut self, _frame: &CanFrame) -> Result<(), BusError> {
+            self.sends += 1;
+            if self.down.contains(&self.sends) {
+                return Err(BusError::new(
+                    BusErrorKind::BusOff,
+                    "test",
+                    "network is down",
+                ));
+            }
+            Ok(())
+        }
+        fn recv(&mut self, _timeout: Duration) -> Result<Option<BusEvent>, BusError> {
+            if !self.started {
+                self.started = true;
+                return Ok(Some(BusEvent::Frame(
+                    CanFrame::std(0x000, &[0x01, 0x00]).unwrap(),
+                )));
+            }
+            if self.syncs == 0 {
+                return Ok(None);
+            }
+            self.syncs -= 1;
+            Ok(Some(BusEvent::Frame(CanFrame::std(0x080, &[]).unwrap())))
+        }
+        fn stats(&self) -> BusStats {
+            BusStats::default()
+        }
+        fn url(&self) -> &str {
+            "test"
+        }
+    }
+
+    /// A bus that goes down loses the plant's frames, not the plant: the run goes on, and the
+    /// nodes' frames flow again once it is back.
+    #[test]
+    fn the_plant_rides_out_a_bus_that_is_down() {
+        let machine =
+            SimMachine::new(MachineConfig::new(PlantParams::subject("default").unwrap())).unwrap();
+        let mut bus = DownBus {
+            started: false,
+            syncs: 50,
+            sends: 0,
+            down: 1..6,
+        };
+        let report = Runner::new(machine, &mut bus, Pacing::LockStep)
+            .with_max_syncs(50)
+            .run(&AtomicBool::new(false))
+            .expect("a bus that is down does not end the plant");
+        assert_eq!(report.syncs, 50);
+        assert_eq!(report.frames_lost, 5, "{report:?}");
+        // The boot-ups and the first TPDOs were lost; every SYNC after that was answered.
+        assert!(report.frames_out > 100, "frames flow again: {report:?}");
+        assert_eq!(u64::from(bus.sends), report.frames_out + 5);
     }
 }
