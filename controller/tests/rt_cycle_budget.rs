@@ -7,9 +7,11 @@
 //!   file-system, fork/clone/exec and sync call into a SIGSYS, whose handler notes the call.
 //!
 //! Watched are the trial's cycles from the filter on ([`FILTER_AFTER_CYCLES`]: by then the drives
-//! are enabled and the start-up SDOs are done; those allocate, as a state change may). Cycles
-//! that write an event (a phase change) may allocate too: formatting an event is what they do.
-//! Every other watched cycle must allocate nothing. Opening and closing the
+//! are enabled and the start-up SDOs are done; those allocate, as a state change may). Every
+//! watched cycle must allocate nothing, those that write an event (a phase change, the end)
+//! included: events are typed values, serialised by the recorder's writer, and their log lines
+//! are written by the log relay's thread. Only a cycle that answers an operator command may
+//! allocate (it parses the command's TOML); a headless run has none. Opening and closing the
 //! trial folder happen on the trial shell's thread, which the filter does not cover.
 //!
 //! The bus itself is left out of the allocation count (not out of the system-call filter): the
@@ -307,12 +309,27 @@ fn a_cycle_allocates_nothing_and_makes_no_file_system_call() {
     .expect("the watch works");
     #[cfg(not(target_arch = "x86_64"))]
     eprintln!("SKIPPED: the system-call filter (x86_64 only); allocations are still counted");
+    // A trial that completes, then one that trips mid-motion (the trip, its further causes, the
+    // stop and the close 25 cycles later are all watched).
+    watch_a_trial("completes", Limits::default(), |o| {
+        *o == TrialOutcome::Completed
+    });
+    let mut low = Limits::default();
+    low.axis_a.torque_limit_nm = 6.0;
+    watch_a_trial("trips", low, |o| matches!(o, TrialOutcome::Tripped { .. }));
+}
+
+/// Run a cyclic flexion on the simulated plant with the loop's thread watched; its outcome must
+/// satisfy `outcome`, and no watched cycle may allocate or make a forbidden call.
+fn watch_a_trial(name: &str, limits: Limits, outcome: impl Fn(&TrialOutcome) -> bool) {
     TRAPPED.store(0, Ordering::Relaxed);
     FIRST_TRAPPED.store(-1, Ordering::Relaxed);
     ALLOCATIONS.store(0, Ordering::Relaxed);
+    BUS_ALLOCATIONS.store(0, Ordering::Relaxed);
 
-    let url = format!("virtual:rtb{}", std::process::id() % 1_000_000);
-    let out: PathBuf = std::env::temp_dir().join(format!("tbm-rt-budget-{}", std::process::id()));
+    let url = format!("virtual:rt{}{}", &name[..1], std::process::id() % 1_000_000);
+    let out: PathBuf =
+        std::env::temp_dir().join(format!("tbm-rt-budget-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let map = BusMap::builtin();
     let machine =
@@ -345,7 +362,7 @@ fn a_cycle_allocates_nothing_and_makes_no_file_system_call() {
         timing,
     };
     let spec = ProtocolSpec::from_toml("protocol = \"cyclic_flexion\"\nrepetitions = 2\n").unwrap();
-    let executor = Executor::new(Limits::default(), settings, Presence::Headless)
+    let executor = Executor::new(limits, settings, Presence::Headless)
         .unwrap()
         .with_plan(vec![TrialPlan {
             spec,
@@ -385,7 +402,7 @@ fn a_cycle_allocates_nothing_and_makes_no_file_system_call() {
     plant_stop.store(true, Ordering::Relaxed);
     plant.join().unwrap();
     assert_eq!(trials.len(), 1, "{trials:?}");
-    assert_eq!(trials[0].1, TrialOutcome::Completed, "{trials:?}");
+    assert!(outcome(&trials[0].1), "{name}: {trials:?}");
 
     // The trial's cycles, from its rows; the cycles that wrote an event, from events.jsonl.
     let dir = &trials[0].0;
@@ -395,43 +412,65 @@ fn a_cycle_allocates_nothing_and_makes_no_file_system_call() {
         .skip(1)
         .filter_map(|l| l.split(',').nth(10)?.parse().ok())
         .collect();
-    let event_cycles: Vec<u64> = std::fs::read_to_string(dir.join("events.jsonl"))
+    let events: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("events.jsonl"))
         .unwrap()
         .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["cycle"].as_u64())
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let event_cycles = events.len();
+    // The cycles that answered an operator command (none in a headless run).
+    let command_cycles: Vec<u64> = events
+        .iter()
+        .filter(|e| e["event"] == "operator")
+        .filter_map(|e| e["cycle"].as_u64())
         .collect();
     let (first, last) = (rows[0], *rows.last().unwrap());
     let filtered_from = watched.filtered_from.expect("the filter went on");
     // A cycle's decision is counted at the next cycle's entry.
-    let quiet: Vec<(u64, u64)> = watched
+    let watched_cycles: Vec<(u64, u64)> = watched
         .per_cycle
         .iter()
         .copied()
         .filter(|(c, _)| *c > filtered_from && *c <= last)
-        .filter(|(c, _)| !event_cycles.iter().any(|e| *c == *e || *c == e + 1))
+        .filter(|(c, _)| !command_cycles.iter().any(|e| *c == *e || *c == e + 1))
         .collect();
-    let allocating: Vec<&(u64, u64)> = quiet.iter().filter(|(_, n)| *n > 0).collect();
+    let allocating: Vec<&(u64, u64)> = watched_cycles.iter().filter(|(_, n)| *n > 0).collect();
     let trapped = TRAPPED.load(Ordering::Relaxed);
     eprintln!(
-        "{} cycles in the loop, trial cycles {first}..={last}; {} quiet cycles watched, {} of \
-         them allocated; {} event cycles; forbidden calls from cycle {filtered_from} on: {trapped}; \
+        "{name}: {} cycles in the loop, trial cycles {first}..={last}; {} cycles watched, {} of \
+         them allocated; {} events; forbidden calls from cycle {filtered_from} on: {trapped}; \
          the virtual bus's own allocations: {} ({:.1} per cycle)",
         report.cycles,
-        quiet.len(),
+        watched_cycles.len(),
         allocating.len(),
-        event_cycles.len(),
+        event_cycles,
         BUS_ALLOCATIONS.load(Ordering::Relaxed),
         BUS_ALLOCATIONS.load(Ordering::Relaxed) as f64 / report.cycles.max(1) as f64
     );
     let _ = std::fs::remove_dir_all(&out);
-    assert!(quiet.len() > 400, "too few cycles watched: {}", quiet.len());
+    let trip_cycle = events
+        .iter()
+        .find(|e| e["event"] == "trip")
+        .and_then(|e| e["cycle"].as_u64());
+    match trip_cycle {
+        // The trip's cycle and the 25 recorded after it, to the close, are watched.
+        Some(at) => assert!(
+            at > filtered_from && last >= at + 25,
+            "{name}: the trip at cycle {at} is not watched (from cycle {filtered_from}, to {last})"
+        ),
+        None => assert!(
+            watched_cycles.len() > 400,
+            "{name}: too few cycles watched: {}",
+            watched_cycles.len()
+        ),
+    }
     assert!(
         watched.per_cycle.len() < watched.per_cycle.capacity(),
         "the record of cycles filled up: some were not watched"
     );
     assert!(
         allocating.is_empty(),
-        "cycles that allocated (cycle, allocations): {allocating:?}"
+        "{name}: cycles that allocated (cycle, allocations): {allocating:?}; events: {events:?}"
     );
     assert_eq!(
         trapped,

@@ -33,10 +33,34 @@ impl Text {
         }
     }
 
+    /// `value` as `Display` writes it, cut to the capacity at a character boundary; formats into
+    /// the text's own bytes (no allocation: a cycle that trips may say why).
+    pub fn display(value: &impl std::fmt::Display) -> Self {
+        use std::fmt::Write as _;
+        let mut t = Self::new("");
+        // `write_str` below never fails: what does not fit is cut.
+        let _ = write!(t, "{value}");
+        t
+    }
+
     /// The text (empty if the bytes are not UTF-8, which `new` never produces).
     pub fn as_str(&self) -> &str {
         let n = usize::from(self.len).min(Self::CAPACITY);
         std::str::from_utf8(&self.bytes[..n]).unwrap_or("")
+    }
+}
+
+impl std::fmt::Write for Text {
+    /// Appends what fits, cut at a character boundary; the rest is dropped.
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        let len = usize::from(self.len);
+        let mut end = s.len().min(Self::CAPACITY - len);
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.bytes[len..len + end].copy_from_slice(&s.as_bytes()[..end]);
+        self.len = (len + end) as u8;
+        Ok(())
     }
 }
 
@@ -63,5 +87,17 @@ mod tests {
         assert!(t.as_str().len() <= Text::CAPACITY);
         assert!(t.as_str().chars().all(|c| c == 'ä'));
         assert_eq!(Text::new("trip: torque").as_str(), "trip: torque");
+    }
+
+    #[test]
+    fn display_formats_in_place_and_cuts() {
+        assert_eq!(
+            Text::display(&format_args!("{} N m", 81.5)).as_str(),
+            "81.5 N m"
+        );
+        let long = Text::display(&format_args!("{}", "ö".repeat(150)));
+        assert!(long.as_str().len() <= Text::CAPACITY);
+        assert!(long.as_str().chars().all(|c| c == 'ö'));
+        assert_eq!(long.as_str().chars().count(), Text::CAPACITY / 2);
     }
 }

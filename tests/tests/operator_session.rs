@@ -454,7 +454,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         .iter()
         .find(|e| e["event"] == "trip")
         .expect("a trip event");
-    let cause: serde_json::Value = serde_json::from_str(trip["cause"].as_str().unwrap()).unwrap();
+    let cause = &trip["cause"];
     assert_eq!(cause["cause"], "operator_absent", "{trip}");
     assert_eq!(cause["cycles_ago"], WATCHDOG_CYCLES + 1, "{trip}");
     let trip_cycle = trip["cycle"].as_u64().unwrap();

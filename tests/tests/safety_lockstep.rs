@@ -161,7 +161,7 @@ fn a_spastic_stiff_subject_over_the_limit_trips_on_that_sample_and_torque_falls(
     );
     let causes = trip_causes(&dir);
     assert!(
-        causes[0].contains("torque_over_limit") && causes[0].contains(r#"\"axis\":\"a\""#),
+        causes[0].contains("torque_over_limit") && causes[0].contains(r#""axis":"a""#),
         "{causes:?}"
     );
     // Row k+2 is the first the quick stop can act on (RPDO applied at SYNC k+1): the motor

@@ -209,7 +209,9 @@ impl Control {
             booted: Vec::new(),
             emcy: [None; 2],
             boot_ups: [0; 2],
-            events: Default::default(),
+            events: std::collections::VecDeque::with_capacity(
+                firmware_bridge::canopen::QUEUE_CAPACITY,
+            ),
             rpdo,
             pp: Default::default(),
             started: false,

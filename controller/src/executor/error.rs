@@ -10,7 +10,7 @@ pub enum ExecutorError {
     #[error("limits: {0}")]
     Limits(#[from] LimitsError),
     /// The trial shell's thread could not be started.
-    #[error("cannot start the trial shell's thread: {0}")]
+    #[error("cannot start the trial shell's threads: {0}")]
     Shell(#[from] std::io::Error),
 }
 

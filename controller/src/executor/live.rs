@@ -90,7 +90,7 @@ pub(super) fn update(
     };
     // In the operator's words (events.jsonl keeps the JSON form); the UI shows the cycle.
     if let Some(t) = out.new_trip {
-        live.trip_cause = Text::new(&t.cause.to_string());
+        live.trip_cause = Text::display(&t.cause);
     }
     if live.safety != 2 {
         live.trip_cause = Text::default();
@@ -98,7 +98,7 @@ pub(super) fn update(
         && let SafetyState::Tripped { primary, .. } = out.state
     {
         // Tripped before any trip event of this run was seen (the start interlock).
-        live.trip_cause = Text::new(&primary.to_string());
+        live.trip_cause = Text::display(&primary);
     }
     match protocol {
         Some(p) => {

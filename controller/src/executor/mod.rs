@@ -12,6 +12,7 @@
 mod commands;
 mod error;
 mod live;
+mod log_relay;
 mod outcome;
 mod shell;
 mod trial;
@@ -64,6 +65,8 @@ pub struct Executor {
     opening: Option<Opening>,
     /// Opens and closes trial folders off the real-time thread.
     shell: shell::TrialShell,
+    /// Writes the log lines of trips, causes and notes off the real-time thread.
+    log: log_relay::LogRelay,
     /// Lock-step: the cycle waits for its trial folder (time is virtual), so that a run is the
     /// same cycle for cycle whatever the disk's speed.
     wait_for_open: Option<std::time::Duration>,
@@ -132,6 +135,7 @@ impl Executor {
         live::limits_into(&mut live, supervisor.limits());
         let wait_for_open = settings.timing.is_lockstep().then_some(LOCKSTEP_OPEN_WAIT);
         let shell = shell::TrialShell::spawn(settings)?;
+        let log = log_relay::LogRelay::spawn()?;
         Ok(Self {
             supervisor,
             subject: SubjectSetup {
@@ -146,6 +150,7 @@ impl Executor {
             trial: None,
             opening: None,
             shell,
+            log,
             wait_for_open,
             open_id: 0,
             pending_close: None,
@@ -223,10 +228,19 @@ impl Executor {
         }
     }
 
-    fn note(&mut self, text: String) {
-        tracing::info!("{text}");
+    fn note(&mut self, text: impl Into<std::borrow::Cow<'static, str>>) {
         let (cycle, t_s) = (self.last_sample.cycle, self.last_sample.t_s);
-        self.record(Record::Event(Event::Note { cycle, t_s, text }));
+        self.logged(Event::Note {
+            cycle,
+            t_s,
+            text: text.into(),
+        });
+    }
+
+    /// Record `event` and have its log line written off the real-time thread.
+    fn logged(&mut self, event: Event) {
+        self.log.log(&event, self.trial.is_some());
+        self.record(Record::Event(event));
     }
 
     /// What the protocol proposes this cycle (no protocol: drives off).
@@ -264,7 +278,7 @@ impl Executor {
                 }
                 return;
             }
-            self.note("start interlock acknowledged by the command line".into());
+            self.note("start interlock acknowledged by the command line");
             self.live.start_blocked = ipc::Text::default();
         }
         if self.supervisor.is_tripped() {
@@ -588,23 +602,16 @@ impl CycleHandler for Executor {
         let primary = out.new_trip.map(|t| t.cause.kind());
         for kind in out.new_causes.iter().filter(|k| Some(*k) != primary) {
             if let Some(trip) = self.supervisor.trip(kind) {
-                let (cycle, t_s, cause) =
-                    (trip.cycle, trip.sample.t_s, describe_cause(&trip.cause));
-                if self.trial.is_some() {
-                    tracing::warn!(cycle, "further cause: {}", trip.cause);
-                } else {
-                    tracing::debug!(cycle, "further cause: {}", trip.cause);
-                }
-                self.record(Record::Event(Event::Cause { cycle, t_s, cause }));
+                let (cycle, t_s, cause) = (trip.cycle, trip.sample.t_s, trip.cause);
+                self.logged(Event::Cause { cycle, t_s, cause });
             }
         }
         if let Some(trip) = out.new_trip {
-            tracing::warn!(cycle = trip.cycle, "TRIP: {}", trip.cause);
-            self.record(Record::Event(Event::Trip {
+            self.logged(Event::Trip {
                 cycle: trip.cycle,
                 t_s: trip.sample.t_s,
-                cause: describe_cause(&trip.cause),
-            }));
+                cause: trip.cause,
+            });
             self.paused = false;
             if self.protocol.take().is_some() {
                 // Keep recording while the drives stop: the rows after a trip are the proof
@@ -684,9 +691,9 @@ impl CycleHandler for Executor {
                 ));
             }
             ControlEvent::HeartbeatSilenced(silenced) => self.note(if *silenced {
-                "stop ladder: master heartbeat silenced (the drives' 0x1016 reaction fires)".into()
+                "stop ladder: master heartbeat silenced (the drives' 0x1016 reaction fires)"
             } else {
-                "stop ladder: every drive confirmed; master heartbeat resumed".into()
+                "stop ladder: every drive confirmed; master heartbeat resumed"
             }),
             other => tracing::info!("{other:?}"),
         }

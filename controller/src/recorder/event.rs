@@ -1,5 +1,9 @@
-//! Entries of `events.jsonl`.
+//! Entries of `events.jsonl`. Typed values, so that the cycle that produces one formats
+//! nothing: the recorder's writer serialises it (a cause as its JSON object: kind and values).
 
+use std::borrow::Cow;
+
+use safety::TripCause;
 use serde::Serialize;
 
 /// Something that happened during a trial, with the cycle it happened in.
@@ -23,8 +27,8 @@ pub enum Event {
         cycle: u64,
         /// Time since the loop started, s.
         t_s: f64,
-        /// The cause, in words.
-        cause: String,
+        /// The cause, with its values.
+        cause: TripCause,
     },
     /// A further cause latched while the supervisor was tripped already.
     Cause {
@@ -32,8 +36,8 @@ pub enum Event {
         cycle: u64,
         /// Time since the loop started, s.
         t_s: f64,
-        /// The cause, in words.
-        cause: String,
+        /// The cause, with its values.
+        cause: TripCause,
     },
     /// The operator did something (start, pause, stop, acknowledge, ...).
     Operator {
@@ -80,7 +84,7 @@ pub enum Event {
         cycle: u64,
         /// Time since the loop started, s.
         t_s: f64,
-        /// The message.
-        text: String,
+        /// The message (most are fixed words: no allocation in the cycle).
+        text: Cow<'static, str>,
     },
 }

@@ -3,6 +3,7 @@
 //! A consumer watches one node. Monitoring begins with the node's first heartbeat; a boot-up
 //! message seen after the node was alive is a reboot.
 
+use super::QUEUE_CAPACITY;
 use std::collections::VecDeque;
 use std::time::Duration;
 
@@ -143,7 +144,7 @@ impl HeartbeatConsumer {
             state: None,
             last_seen: Duration::ZERO,
             heard_at: None,
-            events: VecDeque::new(),
+            events: VecDeque::with_capacity(QUEUE_CAPACITY),
         }
     }
 

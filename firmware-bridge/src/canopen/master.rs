@@ -4,6 +4,7 @@
 //! frames to send come out of [`Master::poll_transmit`], events out of [`Master::poll_event`],
 //! and [`Master::poll_timeout`] says when to call back. The caller owns the bus and the clock.
 
+use super::QUEUE_CAPACITY;
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
 
@@ -230,8 +231,8 @@ impl Master {
             tpdos,
             rpdos,
             next_transfer: 0,
-            transmit: VecDeque::new(),
-            events: VecDeque::new(),
+            transmit: VecDeque::with_capacity(QUEUE_CAPACITY),
+            events: VecDeque::with_capacity(QUEUE_CAPACITY),
             config,
         }
     }

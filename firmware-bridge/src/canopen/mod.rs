@@ -19,5 +19,10 @@ pub mod pdo;
 pub mod sdo;
 pub mod sync;
 
+/// Room every event and transmit queue of the state machines is made with: a real-time cycle
+/// drains them each cycle, so the first event of a kind (a trip's quick stop, a reset) never
+/// allocates in it.
+pub const QUEUE_CAPACITY: usize = 32;
+
 pub use master::{Master, MasterConfig, MasterEvent, NodeConfig, PdoConfig, RxError, TxError};
 pub use node_id::{NodeId, NodeIdError};

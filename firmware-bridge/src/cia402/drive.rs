@@ -7,6 +7,7 @@
 //! own), the client does not chase it again: it commands disable voltage until the next
 //! [`DriveClient::set_goal`], so no fault is reset and no drive re-enabled without a caller.
 
+use crate::canopen::QUEUE_CAPACITY;
 use std::collections::VecDeque;
 use std::time::Duration;
 
@@ -164,14 +165,14 @@ impl DriveClient {
             last_statusword: None,
             mode,
             mode_state: ModeState::Unconfirmed,
-            sdo_out: VecDeque::new(),
+            sdo_out: VecDeque::with_capacity(QUEUE_CAPACITY),
             last_cw: Controlword::empty(),
             halt: false,
             mode_bits: Controlword::empty(),
             timeout: transition_timeout,
             progress_at: None,
             stuck_reported: false,
-            events: VecDeque::new(),
+            events: VecDeque::with_capacity(QUEUE_CAPACITY),
         }
     }
 
