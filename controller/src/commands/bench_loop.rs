@@ -155,7 +155,7 @@ pub fn run(seconds: f64, paced: bool, busmap: Option<&std::path::Path>) -> anyho
         "  wake-up lateness      p50 {l50:8.1} us  p99 {l99:8.1} us  max {lmax:8.1} us   (aim p99 < 1000 us)"
     );
     println!(
-        "  last PDO -> RPDOs out p50 {p50:8.1} us  p99 {p99:8.1} us  max {pmax:8.1} us   ({} complete cycles; aim p99 < 100 us)",
+        "  last PDO -> RPDOs out p50 {p50:8.1} us  p99 {p99:8.1} us  max {pmax:8.1} us   ({} complete cycles; aim p99 < 50 us)",
         h.pdo_to_rpdo_us.len()
     );
     println!(
