@@ -475,7 +475,8 @@ impl Control {
                     self.events
                         .push_back(ControlEvent::ForeignFrame { cob_id: *cob_id });
                 }
-                MasterEvent::Emergency { node, emergency } => {
+                // An error reset (0x0000) says an error is over: no cause to trip on.
+                MasterEvent::Emergency { node, emergency } if !emergency.is_reset() => {
                     if let Some(i) = self.drive_nodes.iter().position(|n| n == node) {
                         self.emcy[i] = Some(emergency.code);
                     }

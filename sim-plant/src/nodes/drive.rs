@@ -29,8 +29,19 @@ pub const DEVICE_TYPE_SERVO: u32 = 0x0002_0192;
 pub const EMCY_FOLLOWING_ERROR: u16 = 0x8611;
 /// EMCY: continuous over-current (the default of an injected drive fault).
 pub const EMCY_OVER_CURRENT: u16 = 0x2310;
-/// EMCY: error reset or no error (CiA 301 table 21).
-pub const EMCY_RESET: u16 = 0x0000;
+/// The error register bit an error code belongs to (CiA 301 table 21's code ranges).
+fn register_of(code: u16) -> ErrorRegister {
+    if code == EMCY_FOLLOWING_ERROR {
+        ErrorRegister::DEVICE_PROFILE
+    } else if code & 0xF000 == 0x2000 {
+        ErrorRegister::CURRENT
+    } else if matches!(code & 0xFF00, 0x8100 | 0x8200) {
+        ErrorRegister::COMMUNICATION
+    } else {
+        ErrorRegister::MANUFACTURER
+    }
+}
+
 /// Mode values of 0x6060 the drive supports: PP, CSP, CSV, CST (CiA 402-2 §8.4.3).
 pub const SUPPORTED_MODES: [i8; 4] = [1, 8, 9, 10];
 
@@ -324,7 +335,7 @@ impl DriveApp {
             15 => {
                 self.error_code = 0;
                 self.following_error = false;
-                ctx.emcy(EMCY_RESET, ErrorRegister::empty());
+                ctx.emcy(super::node::EMCY_ERROR_RESET, ErrorRegister::empty());
             }
             _ => {}
         }
@@ -350,17 +361,8 @@ impl DriveApp {
             "drive fault"
         );
         self.error_code = code;
-        let register = if code == EMCY_FOLLOWING_ERROR {
-            ErrorRegister::DEVICE_PROFILE
-        } else if code & 0xF000 == 0x2000 {
-            ErrorRegister::CURRENT
-        } else if code & 0xFF00 == 0x8100 {
-            ErrorRegister::COMMUNICATION
-        } else {
-            ErrorRegister::MANUFACTURER
-        };
         if send_emcy {
-            ctx.emcy(code, register);
+            ctx.emcy(code, register_of(code));
         }
         let powered = self.state.may_produce_torque();
         self.trigger(Trigger::Fault, ctx);
@@ -681,10 +683,8 @@ impl Application for DriveApp {
     fn error_register(&self) -> ErrorRegister {
         if self.error_code == 0 {
             ErrorRegister::empty()
-        } else if self.error_code == EMCY_FOLLOWING_ERROR {
-            ErrorRegister::GENERIC | ErrorRegister::DEVICE_PROFILE
         } else {
-            ErrorRegister::GENERIC
+            ErrorRegister::GENERIC | register_of(self.error_code)
         }
     }
 

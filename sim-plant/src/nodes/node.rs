@@ -37,6 +37,18 @@ pub const EMCY_PDO_LENGTH: u16 = 0x8210;
 pub const EMCY_PDO_TOO_LONG: u16 = 0x8220;
 /// EMCY: unexpected SYNC data length.
 pub const EMCY_SYNC_LENGTH: u16 = 0x8240;
+/// EMCY: error reset or no error (sent when an error is over; its register shows what is left).
+pub const EMCY_ERROR_RESET: u16 = 0x0000;
+
+/// The communication errors a node has (CiA 301 error register bit 4), each over with an EMCY
+/// 0x0000 (besides an RPDO's length error, kept on the PDO).
+#[derive(Debug, Clone, Copy, Default)]
+struct CommErrors {
+    /// The master's heartbeat is lost (0x8130), until it is heard again.
+    heartbeat: bool,
+    /// A SYNC with data came (0x8240), until a plain SYNC.
+    sync_length: bool,
+}
 /// Controlword (CiA 402-2 §8.4.1): applied after the other fields of its PDO.
 pub const CONTROLWORD: u16 = 0x6040;
 
@@ -140,6 +152,7 @@ pub struct CanopenNode<A> {
     consumer_word: u32,
     consumer: Option<HeartbeatConsumer>,
     comm_error: u8,
+    comm_errors: CommErrors,
     sdo: SdoServer,
     tpdos: Vec<Pdo>,
     rpdos: Vec<Pdo>,
@@ -217,6 +230,7 @@ impl<A: Application> CanopenNode<A> {
             consumer_word: 0,
             consumer: None,
             comm_error: COMM_ERROR_PRE_OPERATIONAL,
+            comm_errors: CommErrors::default(),
             sdo: SdoServer::new(),
             tpdos,
             rpdos,
@@ -281,6 +295,7 @@ impl<A: Application> CanopenNode<A> {
         self.consumer_word = 0;
         self.consumer = None;
         self.comm_error = COMM_ERROR_PRE_OPERATIONAL;
+        self.comm_errors = CommErrors::default();
         self.sdo.reset();
         for p in self.tpdos.iter_mut().chain(self.rpdos.iter_mut()) {
             p.syncs = 0;
@@ -314,9 +329,16 @@ impl<A: Application> CanopenNode<A> {
         if cob == COB_NMT {
             self.handle_nmt(payload, now);
         } else if cob == COB_SYNC {
-            if payload.len() > 1 && self.nmt == Some(NmtState::Operational) {
+            let bad_length = payload.len() > 1;
+            if self.nmt == Some(NmtState::Operational) && bad_length != self.comm_errors.sync_length
+            {
+                self.comm_errors.sync_length = bad_length;
                 let mut ctx = Ctx::at(now);
-                ctx.emcy(EMCY_SYNC_LENGTH, ErrorRegister::COMMUNICATION);
+                if bad_length {
+                    ctx.emcy(EMCY_SYNC_LENGTH, ErrorRegister::COMMUNICATION);
+                } else {
+                    ctx.emcy(EMCY_ERROR_RESET, ErrorRegister::empty());
+                }
                 self.flush(ctx);
             }
             self.on_sync(now);
@@ -373,8 +395,9 @@ impl<A: Application> CanopenNode<A> {
             if payload.len() > dlc && !p.length_error {
                 p.length_error = true;
                 ctx.emcy(EMCY_PDO_TOO_LONG, ErrorRegister::COMMUNICATION);
-            } else if payload.len() == dlc {
+            } else if payload.len() == dlc && p.length_error {
                 p.length_error = false;
+                ctx.emcy(EMCY_ERROR_RESET, ErrorRegister::empty());
             }
             let mut b = [0u8; 8];
             b[..dlc].copy_from_slice(&payload[..dlc]);
@@ -536,7 +559,7 @@ impl<A: Application> CanopenNode<A> {
         let int = Value::Int;
         match index {
             0x1000 => int(i64::from(self.app.device_type())),
-            0x1001 => int(i64::from(self.app.error_register().bits())),
+            0x1001 => int(i64::from(self.error_register().bits())),
             0x1008 => Value::Str(self.app.device_name().into()),
             0x1009 => Value::Str("1.0".into()),
             0x100A => Value::Str(env!("CARGO_PKG_VERSION").into()),
@@ -622,19 +645,32 @@ impl<A: Application> CanopenNode<A> {
             return;
         };
         let mut lost = false;
+        let mut recovered = false;
         while let Some(e) = c.poll_event() {
-            if let HeartbeatEvent::Lost { node, .. } = e {
-                tracing::warn!(
-                    node = %self.name,
-                    master = %node,
-                    "heartbeat of the master lost: EMCY 0x8130 and the abort connection reaction"
-                );
-                lost = true;
+            match e {
+                HeartbeatEvent::Lost { node, .. } => {
+                    tracing::warn!(
+                        node = %self.name,
+                        master = %node,
+                        "heartbeat of the master lost: EMCY 0x8130 and the abort connection reaction"
+                    );
+                    lost = true;
+                }
+                HeartbeatEvent::Recovered { .. } => recovered = true,
+                _ => {}
             }
+        }
+        if recovered && self.comm_errors.heartbeat && !lost {
+            // The error is over (the reaction it caused, e.g. a drive's fault, stays).
+            self.comm_errors.heartbeat = false;
+            let mut ctx = Ctx::at(now);
+            ctx.emcy(EMCY_ERROR_RESET, ErrorRegister::empty());
+            self.flush(ctx);
         }
         if !lost {
             return;
         }
+        self.comm_errors.heartbeat = true;
         let mut ctx = Ctx::at(now);
         ctx.emcy(EMCY_HEARTBEAT, ErrorRegister::COMMUNICATION);
         self.flush(ctx);
@@ -656,11 +692,11 @@ impl<A: Application> CanopenNode<A> {
             return;
         }
         for (code, register) in ctx.emergencies {
-            let register = self.app.error_register() | register | ErrorRegister::GENERIC;
-            let register = if code == 0 {
-                self.app.error_register()
+            // The register the EMCY carries is the one 0x1001 reads from now on.
+            let register = if code == EMCY_ERROR_RESET {
+                self.error_register()
             } else {
-                register
+                self.error_register() | register | ErrorRegister::GENERIC
             };
             let e = Emergency {
                 code,
@@ -669,6 +705,20 @@ impl<A: Application> CanopenNode<A> {
             };
             self.tx.push_back(e.to_frame(self.id));
         }
+    }
+
+    /// The error register, object 0x1001 (CiA 301 §7.5.2.2): the application's errors and the
+    /// node's communication errors that are not over, with bit 0 (generic) whenever any is set.
+    pub fn error_register(&self) -> ErrorRegister {
+        let mut r = self.app.error_register();
+        let c = self.comm_errors;
+        if c.heartbeat || c.sync_length || self.rpdos.iter().any(|p| p.length_error) {
+            r |= ErrorRegister::COMMUNICATION;
+        }
+        if !r.is_empty() {
+            r |= ErrorRegister::GENERIC;
+        }
+        r
     }
 
     /// The next frame to send.
@@ -785,6 +835,97 @@ mod tests {
         n.handle_frame(&encode_nmt(NmtCommand::Stop, NmtTarget::All), t);
         n.handle_timeout(Duration::from_millis(100));
         assert_eq!(frames(&mut n), ["701#04"]);
+    }
+
+    /// The master (node 0x7F) heartbeats at `t` ms; drive A consumes it with 100 ms.
+    fn consuming_drive(abort_connection_option: i16) -> CanopenNode<super::super::drive::DriveApp> {
+        let mut n = builtin_drive_a().unwrap();
+        let t = Duration::ZERO;
+        n.write_bytes(0x6007, 0, &abort_connection_option.to_le_bytes(), t)
+            .unwrap();
+        n.write_bytes(0x1016, 1, &((0x7Fu32 << 16) | 100).to_le_bytes(), t)
+            .unwrap();
+        n.handle_frame(&encode_nmt(NmtCommand::Start, NmtTarget::All), t);
+        n.handle_frame(&CanFrame::std(0x77F, &[0x05]).unwrap(), t);
+        let _ = frames(&mut n);
+        n
+    }
+
+    fn master_heartbeat(n: &mut CanopenNode<super::super::drive::DriveApp>, ms: u64) {
+        n.handle_frame(
+            &CanFrame::std(0x77F, &[0x05]).unwrap(),
+            Duration::from_millis(ms),
+        );
+    }
+
+    fn error_register(n: &CanopenNode<super::super::drive::DriveApp>) -> i64 {
+        match n.value(0x1001, 0) {
+            Value::Int(v) => v,
+            other => panic!("0x1001 reads {other:?}"),
+        }
+    }
+
+    /// CiA 301 §7.2.7: the error register reads what the last EMCY said, and an error that is over
+    /// is followed by EMCY 0x0000 with the register left.
+    #[test]
+    fn a_lost_master_heartbeat_sets_the_error_register_until_it_is_back() {
+        // 0x6007 = 3: quick stop, no fault of the drive's own.
+        let mut n = consuming_drive(3);
+        assert_eq!(error_register(&n), 0);
+        n.handle_timeout(Duration::from_millis(150));
+        assert_eq!(
+            frames(&mut n)[0],
+            "081#3081110000000000",
+            "EMCY 0x8130, register 0x11"
+        );
+        assert_eq!(error_register(&n), 0x11, "0x1001 as the EMCY said");
+        master_heartbeat(&mut n, 200);
+        assert_eq!(
+            frames(&mut n),
+            ["081#0000000000000000"],
+            "error reset, nothing left"
+        );
+        assert_eq!(error_register(&n), 0);
+    }
+
+    #[test]
+    fn a_fault_the_loss_caused_stays_in_the_register_until_it_is_reset() {
+        // 0x6007 = 1: the drive faults with 0x8130.
+        let mut n = consuming_drive(1);
+        n.handle_timeout(Duration::from_millis(150));
+        assert_eq!(frames(&mut n)[0], "081#3081110000000000");
+        assert_eq!(error_register(&n), 0x11);
+        master_heartbeat(&mut n, 200);
+        // The loss is over, the drive's fault is not: the reset says what is left.
+        assert_eq!(frames(&mut n), ["081#0000110000000000"]);
+        assert_eq!(error_register(&n), 0x11);
+        // Fault reset (controlword bit 7): nothing left.
+        n.write_bytes(
+            0x6040,
+            0,
+            &0x0080u16.to_le_bytes(),
+            Duration::from_millis(220),
+        )
+        .unwrap();
+        assert!(
+            frames(&mut n).contains(&"081#0000000000000000".to_string()),
+            "error reset after the fault reset"
+        );
+        assert_eq!(error_register(&n), 0);
+    }
+
+    #[test]
+    fn a_good_pdo_after_a_length_error_resets_it() {
+        let mut n = builtin_drive_a().unwrap();
+        let t = Duration::ZERO;
+        n.handle_frame(&encode_nmt(NmtCommand::Start, NmtTarget::All), t);
+        let _ = frames(&mut n);
+        n.handle_frame(&CanFrame::std(0x201, &[1, 2, 3]).unwrap(), t);
+        assert_eq!(frames(&mut n), ["081#1082110000000000"]);
+        assert_eq!(n.value(0x1001, 0), Value::Int(0x11));
+        n.handle_frame(&CanFrame::std(0x201, &[0; 8]).unwrap(), t);
+        assert_eq!(frames(&mut n), ["081#0000000000000000"]);
+        assert_eq!(n.value(0x1001, 0), Value::Int(0));
     }
 
     #[test]
