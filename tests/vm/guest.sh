@@ -72,7 +72,7 @@ step hostile_bus /t/deps/hostile_bus --test-threads=1 \
 bus_down() {
   ip link add dev vcan1 type vcan && ip link set up dev vcan1 || return 1
   TBM_TEST_BUS_DOWN_IFACE=vcan1 TBM_TEST_BUS=socketcan:vcan1 TMPDIR=/out/vcan1-system \
-    /t/deps/bus_down --test-threads=1
+    /t/deps/bus_down --test-threads=1 --nocapture
 }
 mkdir -p /out/vcan1-system
 step bus_down bus_down

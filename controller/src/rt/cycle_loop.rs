@@ -293,7 +293,11 @@ impl CycleLoop {
             }
             // 3. SYNC out.
             control.begin_cycle(cycle, now);
+            let failures_before_sync = watch.failures();
             Self::flush(control, bus, handler, &mut watch);
+            // A SYNC that could not be sent has no answers to wait for (lock-step would wait out
+            // its guard for nothing while the trip's stop waits to go out).
+            let sync_failed = watch.failures() != failures_before_sync;
             // 4. Collect the cycle's PDOs.
             // Lock-step: a node that stopped answering is not waited for in full every cycle
             // (the supervisor has tripped on its first missing cycle already), but the nodes
@@ -316,7 +320,7 @@ impl CycleLoop {
             // cycle whose answers wait in its own queue. Real time keeps its deadline.
             let mut window_closed = false;
             let mut taken_after_close = 0usize;
-            while !control.cycle_complete() {
+            while !sync_failed && !control.cycle_complete() {
                 let now_wall = Instant::now();
                 if now_wall >= window_end {
                     if !lockstep || taken_after_close >= DRAIN_MAX_FRAMES {
