@@ -2,6 +2,7 @@
 //!
 //! - [`bridge`]: PDO values to one `Sample` per cycle, drive commands to RPDO values.
 //! - [`control`]: the control core: CANopen master, drive links, bring-up, one sample per cycle.
+//! - [`doctor`]: `tbm doctor`'s judgement of the host (PREEMPT_RT, limits, the CAN interface).
 //! - [`executor`]: each cycle: protocol step, supervisor, recorder, live state, operator commands.
 //! - [`rt`]: clocks, absolute-deadline pacing, the real-time thread.
 //! - [`plant`]: the simulated plant embedded on a private virtual bus when no machine is found
@@ -18,6 +19,7 @@
 
 pub mod bridge;
 pub mod control;
+pub mod doctor;
 pub mod executor;
 #[cfg(feature = "embedded-plant")]
 pub mod plant;

@@ -56,6 +56,10 @@ enum Command {
     },
     /// Fit the passive torque-angle characteristic (eq. 2) of recorded trials and report it.
     Analyze(commands::analyze::AnalyzeArgs),
+    /// Check this host for the machine: PREEMPT_RT, CPU isolation, SCHED_FIFO and memlock, SocketCAN,
+    /// the CAN interface (up, bitrate, controller state, txqueuelen), its scheduling gaps. Exit
+    /// status 1 when something the machine needs is missing.
+    Doctor(commands::doctor::DoctorArgs),
     /// Benchmarks that print their numbers.
     Bench {
         #[command(subcommand)]
@@ -72,6 +76,7 @@ fn main() -> ExitCode {
         Some(Command::Bench { command }) => done(commands::bench::run(command)),
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Analyze(args)) => done(commands::analyze::run(args)),
+        Some(Command::Doctor(args)) => done(commands::doctor::run(&args)),
         Some(Command::Ui {
             instance,
             plant_control,

@@ -131,3 +131,48 @@ fn the_paced_loop_bench_prints_a_rate_of_at_most_50_per_second() {
     assert!(rate > 0.0 && rate <= 50.5, "rate {rate}\n{text}");
     assert!(text.contains("between decisions"), "{text}");
 }
+
+/// `tbm doctor` on whatever host this is: one line per check, each problem with its fix, and
+/// exit status 1 exactly when something is MISSING (this development VM lacks PREEMPT_RT and
+/// SocketCAN; a machine set up as the README says passes).
+#[test]
+fn the_doctor_reports_every_check_and_fails_on_what_is_missing() {
+    let out = tbm()
+        .args(["doctor", "--gap-seconds", "0.2"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let checks: Vec<&str> = text.lines().filter(|l| l.starts_with("  [")).collect();
+    assert_eq!(
+        checks.len(),
+        controller::doctor::Check::ALL.len(),
+        "{text}"
+    );
+    for c in controller::doctor::Check::ALL {
+        assert!(
+            checks.iter().any(|l| l.contains(c.name())),
+            "{} not reported:\n{text}",
+            c.name()
+        );
+    }
+    let missing = checks.iter().filter(|l| l.contains("[MISSING]")).count();
+    let fixes = text.lines().filter(|l| l.contains(" fix: ")).count();
+    let problems = checks.iter().filter(|l| !l.contains("[     ok]")).count();
+    assert_eq!(fixes, problems, "every problem says what to do:\n{text}");
+    assert_eq!(out.status.success(), missing == 0, "{text}\n{err}");
+    if missing > 0 {
+        assert!(err.contains(&format!("{missing} of 8 checks MISSING")), "{err}");
+    }
+    // A bus that is not SocketCAN is refused with a reason.
+    let out = tbm()
+        .args(["doctor", "--bus", "virtual:x", "--gap-seconds", "0"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("checks a SocketCAN interface"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

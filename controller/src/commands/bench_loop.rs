@@ -97,21 +97,26 @@ pub fn run(seconds: f64, paced: bool, busmap: Option<&std::path::Path>) -> anyho
     )?;
     let cycles = (seconds * 50.0).round().max(10.0) as u64;
     let stop = Arc::new(AtomicBool::new(false));
-    let rt = spawn_rt("tbm-rt-bench", !paced, 80, move |setup| {
-        let mut h = Measured {
-            inner: executor,
-            cycles_left: cycles,
-            lateness_us: Vec::with_capacity(cycles as usize),
-            pdo_to_rpdo_us: Vec::with_capacity(cycles as usize),
-            decided_at: Vec::with_capacity(cycles as usize),
-        };
-        let l = CycleLoop {
-            period: Duration::from_millis(20),
-            timing,
-        };
-        let report = l.run(bus.as_mut(), &mut control, &mut h, &stop);
-        (setup, report, h)
-    })?;
+    let rt = spawn_rt(
+        "tbm-rt-bench",
+        !paced,
+        controller::rt::LOOP_PRIORITY,
+        move |setup| {
+            let mut h = Measured {
+                inner: executor,
+                cycles_left: cycles,
+                lateness_us: Vec::with_capacity(cycles as usize),
+                pdo_to_rpdo_us: Vec::with_capacity(cycles as usize),
+                decided_at: Vec::with_capacity(cycles as usize),
+            };
+            let l = CycleLoop {
+                period: Duration::from_millis(20),
+                timing,
+            };
+            let report = l.run(bus.as_mut(), &mut control, &mut h, &stop);
+            (setup, report, h)
+        },
+    )?;
     let (setup, report, mut h) = rt
         .join()
         .map_err(|_| anyhow::anyhow!("the loop thread panicked"))?;

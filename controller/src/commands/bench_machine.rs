@@ -14,7 +14,75 @@ use std::time::{Duration, Instant};
 use controller::rt::spawn_rt;
 
 /// Gap thresholds reported (microseconds).
-const THRESHOLDS_US: [u64; 4] = [10, 100, 1_000, 10_000];
+pub const THRESHOLDS_US: [u64; 4] = [10, 100, 1_000, 10_000];
+
+/// What one spin measured.
+pub struct Spin {
+    /// What the spinning thread got from the system.
+    pub setup: controller::rt::RtSetup,
+    /// Clock readings taken.
+    pub reads: u64,
+    /// Gaps of at least each of [`THRESHOLDS_US`].
+    pub counts: [u64; THRESHOLDS_US.len()],
+    /// Time lost in those gaps.
+    pub lost: [Duration; THRESHOLDS_US.len()],
+    /// The longest gap.
+    pub max_gap: Duration,
+    /// How long it spun.
+    pub elapsed: Duration,
+}
+
+impl Spin {
+    /// Share of the time lost in gaps of at least 100 us.
+    pub fn share_over_100us(&self) -> f64 {
+        self.lost[1].as_secs_f64() / self.elapsed.as_secs_f64().max(1e-9)
+    }
+}
+
+/// Spin on the monotonic clock for `span` on a thread of its own (SCHED_FIFO when `fifo` and
+/// granted).
+pub fn spin(span: Duration, fifo: bool) -> anyhow::Result<Spin> {
+    let handle = spawn_rt(
+        "bench-machine",
+        fifo,
+        controller::rt::LOOP_PRIORITY,
+        move |setup| {
+            let mut counts = [0u64; THRESHOLDS_US.len()];
+            let mut lost = [Duration::ZERO; THRESHOLDS_US.len()];
+            let mut max_gap = Duration::ZERO;
+            let mut reads = 0u64;
+            let start = Instant::now();
+            let mut last = start;
+            loop {
+                let now = Instant::now();
+                reads += 1;
+                let gap = now - last;
+                last = now;
+                for (i, &t) in THRESHOLDS_US.iter().enumerate() {
+                    if gap >= Duration::from_micros(t) {
+                        counts[i] += 1;
+                        lost[i] += gap;
+                    }
+                }
+                max_gap = max_gap.max(gap);
+                if now - start >= span {
+                    break;
+                }
+            }
+            Spin {
+                setup,
+                reads,
+                counts,
+                lost,
+                max_gap,
+                elapsed: last - start,
+            }
+        },
+    )?;
+    handle
+        .join()
+        .map_err(|_| anyhow::anyhow!("the spinning thread panicked"))
+}
 
 /// Spin for `seconds` (at SCHED_FIFO unless `normal`) and print the gaps.
 pub fn run(seconds: f64, normal: bool) -> anyhow::Result<()> {
@@ -22,36 +90,15 @@ pub fn run(seconds: f64, normal: bool) -> anyhow::Result<()> {
         seconds.is_finite() && seconds > 0.0 && seconds <= 600.0,
         "--seconds must be in (0, 600]"
     );
-    let span = Duration::from_secs_f64(seconds);
     let steal_before = steal_ticks();
-    let handle = spawn_rt("bench-machine", !normal, 80, move |setup| {
-        let mut counts = [0u64; THRESHOLDS_US.len()];
-        let mut lost = [Duration::ZERO; THRESHOLDS_US.len()];
-        let mut max_gap = Duration::ZERO;
-        let mut reads = 0u64;
-        let start = Instant::now();
-        let mut last = start;
-        loop {
-            let now = Instant::now();
-            reads += 1;
-            let gap = now - last;
-            last = now;
-            for (i, &t) in THRESHOLDS_US.iter().enumerate() {
-                if gap >= Duration::from_micros(t) {
-                    counts[i] += 1;
-                    lost[i] += gap;
-                }
-            }
-            max_gap = max_gap.max(gap);
-            if now - start >= span {
-                break;
-            }
-        }
-        (setup, reads, counts, lost, max_gap, last - start)
-    })?;
-    let (setup, reads, counts, lost, max_gap, elapsed) = handle
-        .join()
-        .map_err(|_| anyhow::anyhow!("the spinning thread panicked"))?;
+    let Spin {
+        setup,
+        reads,
+        counts,
+        lost,
+        max_gap,
+        elapsed,
+    } = spin(Duration::from_secs_f64(seconds), !normal)?;
     if normal {
         println!("tbm bench machine: normal scheduling, as asked (--normal)");
     } else {

@@ -6,6 +6,7 @@ mod bench_loop;
 mod bench_machine;
 pub mod bus;
 mod cyclictest;
+pub mod doctor;
 pub mod operator;
 pub mod run;
 mod signals;

@@ -401,16 +401,22 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let loop_stop = Arc::new(AtomicBool::new(false));
     let ls = loop_stop.clone();
     let realtime = !lockstep;
-    let rt = spawn_rt("tbm-rt", realtime, 80, move |_setup| {
-        let mut executor = executor;
-        let l = CycleLoop {
-            period: sync_period,
-            timing,
-        };
-        let report = l.run(bus.as_mut(), &mut control, &mut executor, &ls);
-        executor.wait_for_trials();
-        (report, executor)
-    })?;
+    let rt = spawn_rt(
+        "tbm-rt",
+        realtime,
+        controller::rt::LOOP_PRIORITY,
+        move |setup| {
+            tracing::info!("{}", setup.describe());
+            let mut executor = executor;
+            let l = CycleLoop {
+                period: sync_period,
+                timing,
+            };
+            let report = l.run(bus.as_mut(), &mut control, &mut executor, &ls);
+            executor.wait_for_trials();
+            (report, executor)
+        },
+    )?;
 
     // The operator's view: a progress line from the published state, off the real-time thread.
     let monitor = StateSubscriber::attach(&args.instance).ok();

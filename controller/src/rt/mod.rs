@@ -10,4 +10,4 @@ mod thread;
 pub use clock::MonotonicClock;
 pub use cycle_loop::{CycleHandler, CycleInfo, CycleLoop, Decision, LoopReport, Timing};
 pub use pacer::{Pacer, Wake};
-pub use thread::{RtSetup, spawn_rt};
+pub use thread::{LOOP_PRIORITY, RtSetup, spawn_rt};

@@ -3,6 +3,9 @@
 
 use std::thread::{self, JoinHandle};
 
+/// The SCHED_FIFO priority the real-time loop (and the benches that stand for it) asks for.
+pub const LOOP_PRIORITY: i32 = 80;
+
 /// What the thread got from the system.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RtSetup {
@@ -55,6 +58,7 @@ pub fn spawn_rt<T: Send + 'static>(
     priority: i32,
     body: impl FnOnce(RtSetup) -> T + Send + 'static,
 ) -> std::io::Result<JoinHandle<T>> {
+    let name_for_log = name.to_string();
     thread::Builder::new().name(name.into()).spawn(move || {
         let setup = if realtime {
             make_realtime(priority)
@@ -64,7 +68,7 @@ pub fn spawn_rt<T: Send + 'static>(
                 memory_locked: false,
             }
         };
-        tracing::info!("{}", setup.describe());
+        tracing::debug!(thread = name_for_log, "{}", setup.describe());
         body(setup)
     })
 }
