@@ -144,11 +144,7 @@ fn the_doctor_reports_every_check_and_fails_on_what_is_missing() {
     let text = String::from_utf8_lossy(&out.stdout);
     let err = String::from_utf8_lossy(&out.stderr);
     let checks: Vec<&str> = text.lines().filter(|l| l.starts_with("  [")).collect();
-    assert_eq!(
-        checks.len(),
-        controller::doctor::Check::ALL.len(),
-        "{text}"
-    );
+    assert_eq!(checks.len(), controller::doctor::Check::ALL.len(), "{text}");
     for c in controller::doctor::Check::ALL {
         assert!(
             checks.iter().any(|l| l.contains(c.name())),
@@ -162,7 +158,10 @@ fn the_doctor_reports_every_check_and_fails_on_what_is_missing() {
     assert_eq!(fixes, problems, "every problem says what to do:\n{text}");
     assert_eq!(out.status.success(), missing == 0, "{text}\n{err}");
     if missing > 0 {
-        assert!(err.contains(&format!("{missing} of 8 checks MISSING")), "{err}");
+        assert!(
+            err.contains(&format!("{missing} of 8 checks MISSING")),
+            "{err}"
+        );
     }
     // A bus that is not SocketCAN is refused with a reason.
     let out = tbm()

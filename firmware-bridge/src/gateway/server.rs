@@ -231,10 +231,24 @@ impl Session {
                         stream.write_all(reply.as_bytes())?;
                     }
                     Ok(Ok(ClientMsg::RawMode)) if opened => {
+                        // The client's endpoint is on the bus before it is told so: every frame
+                        // sent after its "< ok >" reaches it (attaching takes milliseconds on the
+                        // shared-memory bus; frames sent meanwhile were lost before). What came
+                        // before the "< ok >" is not the client's.
+                        let mut bus = match self.attach() {
+                            Ok(bus) => bus,
+                            Err(e) => {
+                                let reply =
+                                    format!("< error {} >", e.to_string().replace(['<', '>'], ""));
+                                stream.write_all(reply.as_bytes())?;
+                                return Ok(());
+                            }
+                        };
+                        while let Ok(Some(_)) = bus.recv(Duration::ZERO) {}
                         stream.write_all(b"< ok >")?;
                         // Let the client read "< ok >" on its own before frames follow.
                         thread::sleep(Duration::from_millis(20));
-                        return self.raw_mode(stream, splitter);
+                        return self.raw_mode(stream, splitter, bus);
                     }
                     Ok(Ok(ClientMsg::Echo)) => stream.write_all(b"< echo >")?,
                     Ok(Ok(_)) => {
@@ -250,15 +264,23 @@ impl Session {
         }
     }
 
-    fn raw_mode(self, mut stream: TcpStream, mut splitter: MessageSplitter) -> std::io::Result<()> {
-        let mut bus = bus::open(
+    /// This client's endpoint on the bus.
+    fn attach(&self) -> Result<Box<dyn bus::Bus>, bus::BusError> {
+        bus::open(
             &self.url,
             &AttachOptions {
                 node_name: "gateway".into(),
                 ..Default::default()
             },
         )
-        .map_err(|e| std::io::Error::other(e.to_string()))?;
+    }
+
+    fn raw_mode(
+        self,
+        mut stream: TcpStream,
+        mut splitter: MessageSplitter,
+        mut bus: Box<dyn bus::Bus>,
+    ) -> std::io::Result<()> {
         stream.set_nonblocking(true)?;
         let mut buf = [0u8; 1024];
         let mut out = String::with_capacity(4096);
