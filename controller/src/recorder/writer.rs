@@ -125,7 +125,7 @@ fn write_meta(dir: &Path, meta: &TrialMeta) -> io::Result<()> {
 
 fn classify(e: &io::Error) -> RecorderFault {
     match e.raw_os_error() {
-        Some(28) | Some(122) => RecorderFault::DiskFull, // ENOSPC, EDQUOT
+        Some(libc::ENOSPC | libc::EDQUOT) => RecorderFault::DiskFull,
         _ => RecorderFault::WriteFailed,
     }
 }

@@ -30,8 +30,8 @@ pub struct SocketCanBus {
 /// Explain an `open` failure in operator words.
 fn open_error(iface: &str, url: &str, e: &io::Error) -> BusError {
     match e.raw_os_error() {
-        // EAFNOSUPPORT: the kernel has no CAN protocol family (no can.ko / CONFIG_CAN).
-        Some(97) => BusError::new(
+        // The kernel has no CAN protocol family (no can.ko / CONFIG_CAN).
+        Some(libc::EAFNOSUPPORT) => BusError::new(
             BusErrorKind::Unsupported,
             url,
             format!(
@@ -39,8 +39,7 @@ fn open_error(iface: &str, url: &str, e: &io::Error) -> BusError {
                  use --bus virtual:NAME for the shared-memory bus, or a kernel with the can and can-raw modules"
             ),
         ),
-        // ENODEV
-        Some(19) => BusError::new(
+        Some(libc::ENODEV) => BusError::new(
             BusErrorKind::NotFound,
             url,
             format!(
@@ -48,7 +47,9 @@ fn open_error(iface: &str, url: &str, e: &io::Error) -> BusError {
                  ip link add dev {iface} type vcan && ip link set up {iface}"
             ),
         ),
-        Some(1) | Some(13) => BusError::new(BusErrorKind::Permission, url, e.to_string()),
+        Some(libc::EPERM | libc::EACCES) => {
+            BusError::new(BusErrorKind::Permission, url, e.to_string())
+        }
         _ => BusError::new(BusErrorKind::Io, url, format!("cannot open {iface}: {e}")),
     }
 }
@@ -92,9 +93,11 @@ impl SocketCanBus {
 
     fn io_error(&self, what: &str, e: &io::Error) -> BusError {
         let kind = match e.raw_os_error() {
-            Some(105) => BusErrorKind::TxQueueFull,       // ENOBUFS
-            Some(100) => BusErrorKind::BusOff,            // ENETDOWN: interface down or bus-off
-            Some(6) | Some(19) => BusErrorKind::PeerGone, // ENXIO, ENODEV: interface removed
+            Some(libc::ENOBUFS) => BusErrorKind::TxQueueFull,
+            // The interface is down, or the controller bus-off.
+            Some(libc::ENETDOWN) => BusErrorKind::BusOff,
+            // The interface was removed.
+            Some(libc::ENXIO | libc::ENODEV) => BusErrorKind::PeerGone,
             _ => BusErrorKind::Io,
         };
         BusError::new(kind, &self.url, format!("{what}: {e}"))
