@@ -179,15 +179,19 @@ impl Rig {
     pub fn start(test: &str, sim_args: &[&str]) -> Result<Self, String> {
         match std::env::var(TEST_BUS_VAR) {
             Ok(bus) if !bus.is_empty() => Self::start_on(test, &bus, sim_args),
-            _ => {
-                let name: String = test
-                    .chars()
-                    .filter(|c| c.is_ascii_alphanumeric())
-                    .take(12)
-                    .collect();
-                Self::start_private(test, format!("virtual:{name}"), None, sim_args)
-            }
+            _ => Self::start_private_bus(test, sim_args),
         }
+    }
+
+    /// [`Rig::start`] on a private `virtual:` bus whatever [`TEST_BUS_VAR`] says (a test that
+    /// needs the gateway, which serves virtual buses).
+    pub fn start_private_bus(test: &str, sim_args: &[&str]) -> Result<Self, String> {
+        let name: String = test
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric())
+            .take(12)
+            .collect();
+        Self::start_private(test, format!("virtual:{name}"), None, sim_args)
     }
 
     /// [`Rig::start`] on the bus `bus` (a shared one: the rigs on it take turns).
