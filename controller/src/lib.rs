@@ -18,6 +18,7 @@
 #![deny(missing_docs)]
 
 pub mod bridge;
+pub mod commission;
 pub mod control;
 pub mod doctor;
 pub mod executor;

@@ -56,6 +56,11 @@ enum Command {
     },
     /// Fit the passive torque-angle characteristic (eq. 2) of recorded trials and report it.
     Analyze(commands::analyze::AnalyzeArgs),
+    /// Write the machine's limits to each drive (0x6072 max torque, 0x607D position limits,
+    /// 0x6065 following error window, 0x605A/0x6007 stop behaviour, 0x1016/0x1017 heartbeats),
+    /// have it store them (0x1010), read them back after a reset node, and keep a record beside
+    /// the bus map that every `tbm run` checks the drives against. No master may run the bus.
+    Commission(commands::commission::CommissionArgs),
     /// Check this host for the machine: PREEMPT_RT, CPU isolation, SCHED_FIFO and memlock, SocketCAN,
     /// the CAN interface (up, bitrate, controller state, txqueuelen), its scheduling gaps. Exit
     /// status 1 when something the machine needs is missing.
@@ -77,6 +82,7 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Analyze(args)) => done(commands::analyze::run(args)),
         Some(Command::Doctor(args)) => done(commands::doctor::run(&args)),
+        Some(Command::Commission(args)) => done(commands::commission::run(&args)),
         Some(Command::Ui {
             instance,
             plant_control,

@@ -212,7 +212,7 @@ impl From<ModeName> for Mode {
 }
 
 /// `[node.drive]`: what the start-up sequence writes and reads back.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DriveSection {
     /// Mode of operation (0x6060).
@@ -225,6 +225,15 @@ pub struct DriveSection {
     pub abort_connection_option: i16,
     /// The drive's consumer time for the master's heartbeat, ms (0x1016 sub 1).
     pub consumer_heartbeat_ms: u16,
+    /// Following error window, in the drive's position signal's unit (0x6065; absent: the
+    /// drive's own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub following_error_window_deg: Option<f64>,
+    /// Software position limits, min and max, deg (0x607D). Not read from a map file: the
+    /// controller sets them from its limits (the machine's angle range of the axis), the one
+    /// source; shown where the map in use is recorded.
+    #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
+    pub position_limit_deg: Option<[f64; 2]>,
 }
 
 /// `[[node.tpdo]]` / `[[node.rpdo]]`.
@@ -487,6 +496,14 @@ impl BusMap {
                 }
                 _ => {}
             }
+            if let Some(w) = n.drive.and_then(|d| d.following_error_window_deg)
+                && !(w.is_finite() && w > 0.0)
+            {
+                return Err(invalid(
+                    format!("{at}.drive.following_error_window_deg"),
+                    format!("{w} must be a positive number"),
+                ));
+            }
             let producer_ms = u32::from(n.producer_heartbeat_ms);
             if n.heartbeat_timeout_ms > 0 && producer_ms == 0 {
                 return Err(invalid(
@@ -685,6 +702,8 @@ impl BusMap {
     pub fn startup_config(&self, role: NodeRole) -> Option<StartupConfig> {
         let n = self.node(role)?;
         let d = n.drive?;
+        let scale = self.position_scale(role);
+        let increments = |deg: f64| scale.map(|s| (deg / s).round());
         Some(StartupConfig {
             master: NodeId::new(self.master.node_id).ok()?,
             consumer_time_ms: d.consumer_heartbeat_ms,
@@ -693,7 +712,39 @@ impl BusMap {
             quick_stop_option: d.quick_stop_option,
             abort_connection_option: d.abort_connection_option,
             mode: d.mode.into(),
+            position_limits_inc: d.position_limit_deg.and_then(|[min, max]| {
+                let clamp = |v: f64| v.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
+                Some([clamp(increments(min)?), clamp(increments(max)?)])
+            }),
+            following_error_window_inc: d
+                .following_error_window_deg
+                .and_then(increments)
+                .map(|w| w.clamp(0.0, f64::from(u32::MAX)) as u32),
         })
+    }
+
+    /// Degrees per increment of the drive in `role`'s position (the TPDO signal
+    /// `<name>_position_deg`).
+    pub fn position_scale(&self, role: NodeRole) -> Option<f64> {
+        let name = format!("{}_position_deg", role.name());
+        self.signals()
+            .into_iter()
+            .find(|(e, _)| e.signal == name)
+            .map(|(e, _)| e.scale)
+            .filter(|s| s.is_finite() && *s != 0.0)
+    }
+
+    /// Set the software position limits the drive in `role` gets at start-up (0x607D), deg:
+    /// the machine's angle range of its axis.
+    pub fn set_position_limits(&mut self, role: NodeRole, min_deg: f64, max_deg: f64) {
+        if let Some(d) = self
+            .nodes
+            .iter_mut()
+            .find(|n| n.name == role.name())
+            .and_then(|n| n.drive.as_mut())
+        {
+            d.position_limit_deg = Some([min_deg, max_deg]);
+        }
     }
 }
 

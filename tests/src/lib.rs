@@ -280,6 +280,16 @@ impl Rig {
         })
     }
 
+    /// Stop the plant and start a new one on the same bus with `sim_args` (a power-off of the
+    /// whole machine: what the nodes kept is only what their store folder holds).
+    pub fn restart_plant(&mut self, sim_args: &[&str]) -> Result<(), String> {
+        self.sim = None;
+        let mut args = vec!["--lockstep"];
+        args.extend_from_slice(sim_args);
+        self.sim = Some(start_plant(&self.root, &self.bus, &args)?);
+        Ok(())
+    }
+
     /// Stop the plant and return its bus log (plant time).
     pub fn stop_plant(&mut self) -> String {
         self.sim = None;

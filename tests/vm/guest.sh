@@ -59,6 +59,8 @@ step safety_lockstep /t/deps/safety_lockstep --test-threads=1
 step command_bounds /t/deps/command_bounds --test-threads=1
 # Node ids other than the built-in map's on both sides, and the scan of the nodes against it.
 step busmap /t/deps/busmap --test-threads=1
+# tbm commission against drives with a store, their limits across a power-off, the refusals.
+step commissioning /t/deps/commissioning --test-threads=1
 # The hostile second client, now can-utils' cansend on vcan0 (a process per frame): NMT stop-all
 # and of one drive, a foreign RPDO and SYNC, a spoofed gauge TPDO, a burst of TPDO copies and a
 # full disk. The replay of every TPDO on 10 SYNCs in a row needs 7 frames per SYNC, more than a

@@ -5,6 +5,7 @@ pub mod bench;
 mod bench_loop;
 mod bench_machine;
 pub mod bus;
+pub mod commission;
 mod cyclictest;
 pub mod doctor;
 pub mod operator;

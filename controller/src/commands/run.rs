@@ -22,6 +22,7 @@ use controller::{
 use firmware_bridge::{
     bus::{self, AttachOptions, BusUrl, socketcan},
     busmap::BusMap,
+    cia402::commissioning::CommissioningRecord,
 };
 use ipc::{CommandServer, InstanceLock, LiveState, SessionToken, StatePublisher, StateSubscriber};
 use protocols::protocol::{ProtocolSpec, SubjectSetup};
@@ -49,6 +50,12 @@ pub struct RunArgs {
     /// simulated plant speaks the same map; every trial records it in trial.json.
     #[arg(long, value_name = "FILE")]
     pub busmap: Option<PathBuf>,
+    /// The drives' commissioning record (`tbm commission`; default: beside the bus map,
+    /// `<map>.commissioning.toml`). Every start-up reads each drive's identity and stored limits
+    /// against it before writing anything, and refuses a difference. A hardware bus
+    /// (`socketcan:` other than vcan) needs one.
+    #[arg(long, value_name = "FILE")]
+    pub commissioning: Option<PathBuf>,
     /// Lock-step with the simulated plant: deterministic, as fast as possible.
     #[arg(long)]
     pub lockstep: bool,
@@ -277,6 +284,32 @@ fn progress_line(s: &LiveState) -> String {
     )
 }
 
+/// The drives' commissioning record in force: `--commissioning FILE` (which must exist), or the
+/// record beside the bus map when there is one. A hardware bus without a record is refused.
+fn commissioning_record(args: &RunArgs, url: &str) -> anyhow::Result<Option<CommissioningRecord>> {
+    let path = match (&args.commissioning, &args.busmap) {
+        (Some(p), _) => Some(p.clone()),
+        (None, Some(map)) => Some(CommissioningRecord::path_beside(map)).filter(|p| p.exists()),
+        (None, None) => None,
+    };
+    if let Some(p) = path {
+        return Ok(Some(CommissioningRecord::load(&p)?));
+    }
+    let hardware =
+        matches!(url.parse::<BusUrl>(), Ok(BusUrl::SocketCan(iface)) if !iface.starts_with("vcan"));
+    if hardware {
+        bail!(
+            "the machine's drives are not commissioned: no record {}; run `tbm commission --bus {url}` with the machine's bus map first",
+            args.busmap
+                .as_ref()
+                .map_or("(name it with --commissioning FILE)".to_string(), |m| {
+                    CommissioningRecord::path_beside(m).display().to_string()
+                })
+        );
+    }
+    Ok(None)
+}
+
 /// Run the protocol headless and print a summary of the trial; the exit status tells how the
 /// trials ended (`tbm run --help`).
 pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
@@ -289,6 +322,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         None => Limits::default(),
     };
+    let map = controller::commission::with_machine_limits(map, &limits);
     let spec = match &args.protocol {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -387,6 +421,15 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }]);
     }
     let mut control = Control::new(&map, plant.simulated)?;
+    if let Some(record) = commissioning_record(&args, &plant.url)? {
+        control
+            .check_commissioned(&map, &record)
+            .context("the drives' commissioning record")?;
+        say(&format!(
+            "tbm: drives commissioned {}: their identity and stored limits are checked at start-up",
+            record.commissioned_at
+        ));
+    }
     let mut bus = bus::open(
         &plant.url,
         &AttachOptions {

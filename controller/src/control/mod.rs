@@ -224,6 +224,24 @@ impl Control {
         })
     }
 
+    /// Check each drive against its commissioning record first in every start-up (its identity
+    /// and every stored value read before anything is written); refused when the record does
+    /// not hold what the bus map and limits give now.
+    pub fn check_commissioned(
+        &mut self,
+        map: &BusMap,
+        record: &firmware_bridge::cia402::commissioning::CommissioningRecord,
+    ) -> Result<(), firmware_bridge::cia402::commissioning::RecordError> {
+        for (link, role) in self.drives.iter_mut().zip(NodeRole::DRIVES) {
+            let Some(config) = map.startup_config(role) else {
+                continue;
+            };
+            let node = record.check_config(role.name(), link.node().get(), &config)?;
+            link.check_first(node.checks());
+        }
+        Ok(())
+    }
+
     /// How long ago each node of [`NodeRole::ALL`] was last heard at `now` (heartbeat or
     /// boot-up); `None` when never heard or not on this bus.
     pub fn heartbeat_ages(&self, now: Duration) -> [Option<Duration>; 4] {

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use super::drive::{DEFAULT_TRANSITION_TIMEOUT, DriveClient};
 use super::startup::{
-    Startup, StartupStatus, identity_steps, producer_heartbeat_step, startup_steps,
+    Startup, StartupStatus, StartupStep, identity_steps, producer_heartbeat_step, startup_steps,
 };
 use crate::busmap::{BusMap, Direction, NodeRole};
 use crate::canopen::heartbeat::HeartbeatEvent;
@@ -85,6 +85,12 @@ impl DriveLink {
     /// The drive's node.
     pub fn node(&self) -> NodeId {
         self.base.node
+    }
+
+    /// Make `checks` (reads only: a commissioning record's) the first steps of every start-up of
+    /// this drive, this one and those after a reboot.
+    pub fn check_first(&mut self, checks: Vec<StartupStep>) {
+        self.base.check_first(checks);
     }
 
     /// Where the controlword goes in the RPDO, if the map says.
@@ -189,6 +195,12 @@ impl NodeStartupLink {
     /// The node.
     pub fn node(&self) -> NodeId {
         self.node
+    }
+
+    /// Put `checks` before the start-up's steps (it has not begun: call before the first pump).
+    pub fn check_first(&mut self, mut checks: Vec<StartupStep>) {
+        checks.extend(self.startup.steps().iter().cloned());
+        self.startup = Startup::new(checks);
     }
 
     /// The start-up's status.

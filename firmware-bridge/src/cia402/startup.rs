@@ -19,6 +19,19 @@ pub const MAX_TORQUE: u16 = 0x6072;
 pub const CONSUMER_HEARTBEAT_TIME: u16 = 0x1016;
 /// Producer heartbeat time (CiA 301 §7.5.2.34, u16 ms).
 pub const PRODUCER_HEARTBEAT_TIME: u16 = 0x1017;
+/// Software position limit (CiA 402-2 §12.3.2, i32 array: 1 min, 2 max, position units).
+pub const SOFTWARE_POSITION_LIMIT: u16 = 0x607D;
+/// Following error window (CiA 402-2 §12.3.1, u32 position units).
+pub const FOLLOWING_ERROR_WINDOW: u16 = 0x6065;
+/// Store parameters (CiA 301 §7.5.2.13, sub 1 "save all parameters").
+pub const STORE_PARAMETERS: u16 = 0x1010;
+/// Restore default parameters (CiA 301 §7.5.2.14, sub 1 "all parameters", in force after the
+/// next reset).
+pub const RESTORE_DEFAULT_PARAMETERS: u16 = 0x1011;
+/// The signature written to 0x1010 to store: ASCII "save", little-endian (CiA 301 §7.5.2.13).
+pub const SAVE_SIGNATURE: u32 = u32::from_le_bytes(*b"save");
+/// The signature written to 0x1011 to restore the defaults: ASCII "load" (CiA 301 §7.5.2.14).
+pub const LOAD_SIGNATURE: u32 = u32::from_le_bytes(*b"load");
 
 /// What a drive must hold before it is started.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,6 +51,10 @@ pub struct StartupConfig {
     pub abort_connection_option: i16,
     /// Mode of operation (0x6060, read back from 0x6061).
     pub mode: Mode,
+    /// Software position limits, min and max, position units (0x607D:1, :2).
+    pub position_limits_inc: Option<[i32; 2]>,
+    /// Following error window, position units (0x6065).
+    pub following_error_window_inc: Option<u32>,
 }
 
 /// One write and its read-back.
@@ -53,8 +70,27 @@ pub struct StartupStep {
     pub value: Vec<u8>,
     /// Object read back (0x6061 for 0x6060, otherwise the one written).
     pub read_back: (u16, u8),
-    /// Only read and compared, never written (the node's identity).
-    pub check_only: bool,
+    /// Written and read back, or only read and compared.
+    pub kind: StepKind,
+}
+
+/// What a start-up step does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepKind {
+    /// Write the value, read it back, compare.
+    Write,
+    /// Only read: the node's identity must be the expected u32 (never written).
+    Identity,
+    /// Only read: the value the node holds must be the commissioning record's (never written:
+    /// what a drive holds before the start-up writes anything is what it stored).
+    Stored,
+}
+
+impl StepKind {
+    /// Whether the step only reads.
+    pub fn check_only(self) -> bool {
+        self != StepKind::Write
+    }
 }
 
 /// The steps in order: torque limit and stop behaviour first, then heartbeats, then the mode.
@@ -65,10 +101,10 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
         sub,
         value,
         read_back: (index, sub),
-        check_only: false,
+        kind: StepKind::Write,
     };
     let consumer = u32::from(c.master.get()) << 16 | u32::from(c.consumer_time_ms);
-    vec![
+    let mut steps = vec![
         step(
             "max torque",
             MAX_TORQUE,
@@ -100,9 +136,36 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
             sub: 0,
             value: vec![c.mode.to_i8() as u8],
             read_back: (MODES_OF_OPERATION_DISPLAY, 0),
-            check_only: false,
+            kind: StepKind::Write,
         },
-    ]
+    ];
+    // The drive's own limits, where the machine sets them: after the torque limit, before the
+    // heartbeats (the mode stays last).
+    let mut limits = Vec::new();
+    if let Some([min, max]) = c.position_limits_inc {
+        limits.push(step(
+            "software position limit min",
+            SOFTWARE_POSITION_LIMIT,
+            1,
+            min.to_le_bytes().to_vec(),
+        ));
+        limits.push(step(
+            "software position limit max",
+            SOFTWARE_POSITION_LIMIT,
+            2,
+            max.to_le_bytes().to_vec(),
+        ));
+    }
+    if let Some(w) = c.following_error_window_inc {
+        limits.push(step(
+            "following error window",
+            FOLLOWING_ERROR_WINDOW,
+            0,
+            w.to_le_bytes().to_vec(),
+        ));
+    }
+    steps.splice(3..3, limits);
+    steps
 }
 
 /// The write of a node's own heartbeat period (0x1017), read back: every node's start-up
@@ -114,7 +177,7 @@ pub fn producer_heartbeat_step(producer_time_ms: u16) -> StartupStep {
         sub: 0,
         value: producer_time_ms.to_le_bytes().to_vec(),
         read_back: (PRODUCER_HEARTBEAT_TIME, 0),
-        check_only: false,
+        kind: StepKind::Write,
     }
 }
 
@@ -130,7 +193,7 @@ pub fn identity_steps(expected: &IdentitySection) -> Vec<StartupStep> {
         sub,
         value: value.to_le_bytes().to_vec(),
         read_back: (IDENTITY, sub),
-        check_only: true,
+        kind: StepKind::Identity,
     };
     let mut steps = vec![
         check("vendor-ID", 1, expected.vendor_id),
@@ -171,6 +234,23 @@ pub enum StartupError {
         /// Bytes read.
         read: Vec<u8>,
     },
+    /// The node does not hold what its commissioning record says it stored.
+    #[error(
+        "{what} ({index:#06x}:{sub}): the commissioning record says {recorded}, the drive holds {read}: \
+         commission it again (tbm commission) or bring back the drive that was commissioned"
+    )]
+    NotAsCommissioned {
+        /// The step.
+        what: &'static str,
+        /// Object read.
+        index: u16,
+        /// Sub-index read.
+        sub: u8,
+        /// The record's value, as written for people.
+        recorded: String,
+        /// The node's.
+        read: String,
+    },
     /// The node is not the one the bus map names.
     #[error(
         "{what} ({index:#06x}:{sub}): the bus map expects {expected:#010x}, the node reports {read:#010x}"
@@ -206,6 +286,42 @@ impl StartupError {
             read: word(&read),
         }
     }
+
+    /// A failed check of a stored value (`Stored` step).
+    fn not_as_commissioned(step: &StartupStep, read: &[u8]) -> Self {
+        StartupError::NotAsCommissioned {
+            what: step.what,
+            index: step.read_back.0,
+            sub: step.read_back.1,
+            recorded: shown(step.read_back.0, &step.value),
+            read: shown(step.read_back.0, read),
+        }
+    }
+}
+
+/// A value read from `index` for people: the identity in hex, anything else as a signed number.
+fn shown(index: u16, b: &[u8]) -> String {
+    if index == IDENTITY {
+        let mut w = [0u8; 4];
+        let n = b.len().min(4);
+        w[..n].copy_from_slice(&b[..n]);
+        format!("{:#010x}", u32::from_le_bytes(w))
+    } else {
+        le_signed(b).to_string()
+    }
+}
+
+/// Little-endian bytes (1 to 8) as a sign-extended integer.
+pub fn le_signed(b: &[u8]) -> i64 {
+    let n = b.len().min(8);
+    if n == 0 {
+        return 0;
+    }
+    let mut w = [0u8; 8];
+    w[..n].copy_from_slice(&b[..n]);
+    let v = i64::from_le_bytes(w);
+    let shift = 64 - 8 * n as u32;
+    if shift == 0 { v } else { (v << shift) >> shift }
 }
 
 /// Where a start-up stands.
@@ -303,7 +419,7 @@ impl Startup {
         }
         let step = self.steps.get(self.at)?;
         match self.phase {
-            Phase::Write if step.check_only => {
+            Phase::Write if step.kind.check_only() => {
                 self.phase = Phase::AwaitRead;
                 Some(SdoOp::Read {
                     index: step.read_back.0,
@@ -352,8 +468,10 @@ impl Startup {
             (Err(e), _) => self.status = StartupStatus::Failed(fail(*e)),
             (Ok(_), Phase::AwaitWrite) => self.phase = Phase::Read,
             (Ok(SdoDone::Read(read)), _)
-                if (step.check_only && same_identity(&step.value, read))
-                    || (!step.check_only && same_value(&step.value, read)) =>
+                if match step.kind {
+                    StepKind::Identity => same_identity(&step.value, read),
+                    StepKind::Write | StepKind::Stored => same_value(&step.value, read),
+                } =>
             {
                 self.at += 1;
                 self.phase = Phase::Write;
@@ -366,9 +484,17 @@ impl Startup {
                     SdoDone::Read(r) => r.clone(),
                     SdoDone::Written => vec![],
                 };
-                if step.check_only {
-                    self.status = StartupStatus::Failed(StartupError::identity(step, read));
-                    return true;
+                match step.kind {
+                    StepKind::Identity => {
+                        self.status = StartupStatus::Failed(StartupError::identity(step, read));
+                        return true;
+                    }
+                    StepKind::Stored => {
+                        self.status =
+                            StartupStatus::Failed(StartupError::not_as_commissioned(step, &read));
+                        return true;
+                    }
+                    StepKind::Write => {}
                 }
                 self.status = StartupStatus::Failed(StartupError::Mismatch {
                     what: step.what,

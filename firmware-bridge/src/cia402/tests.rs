@@ -322,6 +322,8 @@ fn startup_config() -> StartupConfig {
         quick_stop_option: 2,
         abort_connection_option: 3,
         mode: Mode::CyclicSyncTorque,
+        position_limits_inc: None,
+        following_error_window_inc: None,
     }
 }
 
@@ -852,4 +854,92 @@ fn startup_checks_the_identity_first() {
         !other.od.contains_key(&(0x6072, 0)),
         "nothing written to another node"
     );
+}
+
+/// A commissioning record: the limits the start-up writes (not the mode), a TOML round trip,
+/// the start-up checks read its values before anything is written and refuse a drive that holds
+/// another, and a config that differs from the record is named.
+#[test]
+fn a_commissioning_record_is_checked_before_anything_is_written() {
+    use super::commissioning::*;
+    let mut config = startup_config();
+    config.position_limits_inc = Some([-136_533, 0]);
+    config.following_error_window_inc = Some(5_689);
+    let steps = commissioning_steps(&config);
+    assert!(
+        steps.iter().all(|s| s.index != 0x6060),
+        "the mode is not commissioned"
+    );
+    assert_eq!(steps.len(), 8, "{steps:?}");
+    let node = NodeRecord {
+        name: "drive_a".into(),
+        id: 1,
+        identity: Identity {
+            vendor_id: 0x195,
+            product_code: 0x402,
+            revision: 0x1_0000,
+            serial_number: 7,
+        },
+        value: steps
+            .iter()
+            .map(|s| StoredValue {
+                what: s.what.into(),
+                index: s.index,
+                sub: s.sub,
+                value: le_signed(&s.value),
+            })
+            .collect(),
+    };
+    let record = CommissioningRecord {
+        commissioned_at: "2026-12-22T08:00:00.000Z".into(),
+        busmap: "machine.toml".into(),
+        node: vec![node],
+    };
+    let dir = std::env::temp_dir().join(format!("tbm-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = CommissioningRecord::path_beside(&dir.join("machine.toml"));
+    assert_eq!(path.file_name().unwrap(), "machine.commissioning.toml");
+    std::fs::write(&path, record.to_toml()).unwrap();
+    let back = CommissioningRecord::load(&path).unwrap();
+    assert_eq!(back, record);
+    let node = back.check_config("drive_a", 1, &config).unwrap();
+    let checks = node.checks();
+    assert!(checks.iter().all(|s| s.kind == StepKind::Stored));
+    assert_eq!(checks.len(), 4 + 8);
+
+    // A drive that holds the record's values passes; one restored to 1000 per mille does not.
+    let mut d = TestDrive::new(PowerState::SwitchOnDisabled);
+    for c in &checks {
+        d.od.insert((c.index, c.sub), c.value.clone());
+    }
+    let mut s = Startup::new(checks.clone());
+    run_startup(&mut s, &mut d);
+    assert_eq!(s.status(), &StartupStatus::Done);
+    d.od.insert((0x6072, 0), 1000u16.to_le_bytes().to_vec());
+    let before = d.od.clone();
+    let mut s = Startup::new(checks);
+    run_startup(&mut s, &mut d);
+    let StartupStatus::Failed(e) = s.status() else {
+        panic!("{:?}", s.status())
+    };
+    assert_eq!(
+        e.to_string(),
+        "max torque (0x6072:0): the commissioning record says 800, the drive holds 1000: \
+         commission it again (tbm commission) or bring back the drive that was commissioned"
+    );
+    assert_eq!(d.od, before, "the checks write nothing");
+
+    // The map changed since: named before the bus is touched.
+    config.max_torque_permille = 700;
+    let e = back.check_config("drive_a", 1, &config).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("the commissioning record says 800, the bus map and limits now give 700"),
+        "{e}"
+    );
+    assert!(matches!(
+        back.check_config("drive_b", 2, &config),
+        Err(RecordError::Missing { .. })
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -142,6 +142,11 @@ struct RunArgs {
     /// Write every frame to a candump log stamped with plant time.
     #[arg(long)]
     bus_log: Option<PathBuf>,
+    /// Keep what the nodes store (0x1010 "save") in this folder, one file per node, and give
+    /// it back to them at start: their non-volatile memory (without it, kept while tbm-sim
+    /// runs).
+    #[arg(long, value_name = "DIR")]
+    store: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -226,7 +231,21 @@ fn run(a: RunArgs) -> Result<ExitCode> {
         presettle_s: a.settle_s,
         ..MachineConfig::new(PlantParams::default())
     };
-    let machine = SimMachine::new(config)?;
+    let node_names: Vec<String> = config.busmap.nodes.iter().map(|n| n.name.clone()).collect();
+    let mut machine = SimMachine::new(config)?;
+    let store = match &a.store {
+        Some(dir) => {
+            let files = sim_plant::runner::store::ParameterFiles::open(dir)
+                .with_context(|| format!("the store folder {}", dir.display()))?;
+            let names: Vec<&str> = node_names.iter().map(String::as_str).collect();
+            let loaded = files
+                .load_into(&mut machine, &names)
+                .with_context(|| format!("the store folder {}", dir.display()))?;
+            tracing::info!(store = %dir.display(), ?loaded, "tbm-sim: stored parameters");
+            Some(files)
+        }
+        None => None,
+    };
     let pacing = if a.realtime {
         Pacing::RealTime {
             tick: a
@@ -258,6 +277,9 @@ fn run(a: RunArgs) -> Result<ExitCode> {
     }
     if let Some(n) = a.cycles {
         runner = runner.with_max_syncs(n);
+    }
+    if let Some(files) = store {
+        runner = runner.with_store(files);
     }
     let stop = Arc::new(AtomicBool::new(false));
     let report = runner.run(&stop)?;

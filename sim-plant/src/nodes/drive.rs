@@ -83,6 +83,8 @@ mod defaults {
     pub const PROFILE_VELOCITY_INC_S: u32 = 11_378;
     /// 0x6065 following error window, increments: 5 deg.
     pub const FOLLOWING_WINDOW_INC: u32 = 5_689;
+    /// 0x607D software position limits, increments: the whole range, no limit.
+    pub const POSITION_LIMIT_INC: [i32; 2] = [i32::MIN, i32::MAX];
     /// 0x6066 following error time out, ms.
     pub const FOLLOWING_TIMEOUT_MS: u16 = 100;
     /// 0x6067 position window, increments: 0.1 deg.
@@ -108,6 +110,8 @@ pub struct DriveApp {
     mode_requested: i8,
     mode_display: i8,
     target_position_inc: i32,
+    /// 0x607D:1, :2: targets are limited to [min, max] (none while min > max).
+    position_limit_inc: [i32; 2],
     target_velocity_inc_s: i32,
     target_torque_permille: i16,
     max_torque_permille: u16,
@@ -183,6 +187,7 @@ impl DriveApp {
             mode_requested: 0,
             mode_display: 0,
             target_position_inc: 0,
+            position_limit_inc: defaults::POSITION_LIMIT_INC,
             target_velocity_inc_s: 0,
             target_torque_permille: 0,
             max_torque_permille: defaults::MAX_TORQUE_PERMILLE,
@@ -233,6 +238,16 @@ impl DriveApp {
             demand_inc: f64::from(target),
         });
         csp.advance(target, span_s, period_s)
+    }
+
+    /// A target position limited to the software position limits (0x607D, CiA 402-2 §12.3.2).
+    fn limited(&self, target_inc: i32) -> i32 {
+        let [min, max] = self.position_limit_inc;
+        if min <= max {
+            target_inc.clamp(min, max)
+        } else {
+            target_inc
+        }
     }
 
     /// The power state.
@@ -557,6 +572,9 @@ fn drive_entries() -> Vec<Entry> {
         Entry::new(0x6061, 0, "Modes of operation display", T::I8, Ro).mappable(),
         Entry::new(0x6064, 0, "Position actual value", T::I32, Ro).mappable(),
         Entry::new(0x6065, 0, "Following error window", T::U32, Rw),
+        Entry::new(0x607D, 0, "Software position limit", T::U8, Const),
+        Entry::new(0x607D, 1, "Min position limit", T::I32, Rw),
+        Entry::new(0x607D, 2, "Max position limit", T::I32, Rw),
         Entry::new(0x6066, 0, "Following error time out", T::U16, Rw),
         Entry::new(0x6067, 0, "Position window", T::U32, Rw),
         Entry::new(0x606C, 0, "Velocity actual value", T::I32, Ro).mappable(),
@@ -606,6 +624,9 @@ impl Application for DriveApp {
             (0x6061, 0) => self.mode_display.into(),
             (0x6064, 0) => self.position_inc.into(),
             (0x6065, 0) => self.following_window_inc.into(),
+            (0x607D, 0) => 2,
+            (0x607D, 1) => self.position_limit_inc[0].into(),
+            (0x607D, 2) => self.position_limit_inc[1].into(),
             (0x6066, 0) => self.following_timeout_ms.into(),
             (0x6067, 0) => self.position_window_inc.into(),
             (0x606C, 0) => self.velocity_inc_s.into(),
@@ -668,7 +689,9 @@ impl Application for DriveApp {
             (0x6067, 0) => self.position_window_inc = v as u32,
             (0x6071, 0) => self.target_torque_permille = v as i16,
             (0x6072, 0) => self.max_torque_permille = v as u16,
-            (0x607A, 0) => self.target_position_inc = v as i32,
+            (0x607A, 0) => self.target_position_inc = self.limited(v as i32),
+            (0x607D, 1) => self.position_limit_inc[0] = v as i32,
+            (0x607D, 2) => self.position_limit_inc[1] = v as i32,
             (0x6081, 0) => self.profile_velocity_inc_s = v as u32,
             (0x6085, 0) => self.quick_stop_decel_inc_s2 = v as u32,
             (0x60C0, 0) => {}

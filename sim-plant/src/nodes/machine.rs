@@ -19,7 +19,7 @@ use firmware_bridge::frame::{CanFrame, FrameKind, ext_id, std_id};
 
 use super::drive::{DriveApp, DriveConfig};
 use super::instrument::{InstrumentApp, InstrumentValues};
-use super::node::{CanopenNode, NodeError};
+use super::node::{CanopenNode, NodeError, StoredParameter};
 use super::prng::Rng;
 use super::sensor::{SensorApp, SensorModel};
 use crate::faults::{Fault, FaultChange, FaultEngine, FaultError, MAX_FRAMES, ScheduledFault};
@@ -440,14 +440,55 @@ impl SimMachine {
     pub fn boot(&mut self, now: Duration) {
         for d in [&mut self.drive_a, &mut self.drive_b] {
             d.with_app(now, |app, _| app.power_on());
+            d.restore_application(now);
             d.boot(now);
         }
+        self.sensor.restore_application(now);
         self.sensor.boot(now);
         if let Some(i) = &mut self.instrument {
+            i.restore_application(now);
             i.boot(now);
         }
         self.run_faults(now);
         self.collect();
+    }
+
+    /// Give the node `name` what its memory held (a plant restarted with its store), before
+    /// [`Self::boot`]; false when there is no such node.
+    pub fn set_stored(&mut self, name: &str, stored: Vec<StoredParameter>) -> bool {
+        match self.names.get(name) {
+            Some(NodeRef::DriveA) => self.drive_a.set_stored(stored),
+            Some(NodeRef::DriveB) => self.drive_b.set_stored(stored),
+            Some(NodeRef::Sensor) => self.sensor.set_stored(stored),
+            Some(NodeRef::Instrument) => match &mut self.instrument {
+                Some(i) => i.set_stored(stored),
+                None => return false,
+            },
+            None => return false,
+        }
+        true
+    }
+
+    /// The nodes whose store changed (0x1010 save, 0x1011 restore) since the last call, by bus
+    /// map name, with what each holds now.
+    pub fn take_store_changes(&mut self) -> Vec<(String, Vec<StoredParameter>)> {
+        let mut out = Vec::new();
+        let mut take = |name: &str, changed: bool, stored: &[StoredParameter]| {
+            if changed {
+                out.push((name.to_string(), stored.to_vec()));
+            }
+        };
+        let c = self.drive_a.take_store_change();
+        take(self.drive_a.name(), c, self.drive_a.stored());
+        let c = self.drive_b.take_store_change();
+        take(self.drive_b.name(), c, self.drive_b.stored());
+        let c = self.sensor.take_store_change();
+        take(self.sensor.name(), c, self.sensor.stored());
+        if let Some(i) = &mut self.instrument {
+            let c = i.take_store_change();
+            take(i.name(), c, i.stored());
+        }
+        out
     }
 
     /// Feed a frame seen on the bus at `now`; returns whether it was a SYNC (the lock-step

@@ -5,7 +5,9 @@
 //! communication), the heartbeat producer (0x1017) and consumer (0x1016, with the
 //! communication-error behaviour 0x1029:1 and EMCY 0x8130 on a loss), the SDO server, the PDOs of
 //! the bus map (communication and mapping objects 0x1400/0x1600/0x1800/0x1A00, read-only), EMCY
-//! production, and the identity objects. RPDOs are latched when they arrive and applied on the
+//! production, the identity objects, and the store of parameters (0x1010 "save" keeps every
+//! settable parameter, taken back at each reset as a drive's non-volatile memory gives them;
+//! 0x1011 "load" brings back the defaults from the next reset on). RPDOs are latched when they arrive and applied on the
 //! next SYNC, the controlword (0x6040) after the other fields; TPDOs are sampled and sent on
 //! SYNC (transmission types 1..=240 every n-th SYNC; 0, 254 and 255 on a change, checked at each
 //! SYNC: no inhibit or event timer yet). PDOs flow only in Operational. Sans-IO: frames and
@@ -24,6 +26,9 @@ use firmware_bridge::canopen::nmt::{
 use firmware_bridge::canopen::node_id::{COB_NMT, COB_SYNC, heartbeat_cob_id, sdo_request_cob_id};
 use firmware_bridge::canopen::pdo::{PdoBytes, PdoMapping};
 use firmware_bridge::canopen::sdo::AbortCode;
+use firmware_bridge::cia402::{
+    LOAD_SIGNATURE, RESTORE_DEFAULT_PARAMETERS, SAVE_SIGNATURE, STORE_PARAMETERS,
+};
 use firmware_bridge::frame::{CanFrame, FrameKind};
 
 use super::od::{Access, DataType as T, Entry, Value, check_write, finish_table, lookup};
@@ -128,6 +133,9 @@ const MAPPED: [&str; 8] = [
     "Mapped object 8",
 ];
 
+/// The communication profile area (CiA 301 §7.4.8): what a reset communication restores.
+const COMMUNICATION_AREA: std::ops::RangeInclusive<u16> = 0x1000..=0x1FFF;
+
 /// Power-on value of 0x1029:1: enter Pre-operational on a communication error (CiA 301 §7.5.2.32).
 const COMM_ERROR_PRE_OPERATIONAL: u8 = 0;
 
@@ -158,7 +166,23 @@ pub struct CanopenNode<A> {
     rpdos: Vec<Pdo>,
     entries: Vec<Entry>,
     tx: VecDeque<CanFrame>,
+    /// What 0x1010 stored, taken back at every reset.
+    stored: Vec<StoredParameter>,
+    /// The store changed since [`CanopenNode::take_store_change`].
+    store_changed: bool,
     app: A,
+}
+
+/// One parameter a node stored on command (0x1010 "save"), as its non-volatile memory holds it.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoredParameter {
+    /// Object.
+    pub index: u16,
+    /// Sub-index.
+    pub sub: u8,
+    /// Its bytes, little-endian.
+    pub bytes: Vec<u8>,
 }
 
 impl<A: Application> CanopenNode<A> {
@@ -236,6 +260,8 @@ impl<A: Application> CanopenNode<A> {
             rpdos,
             entries,
             tx: VecDeque::new(),
+            stored: Vec::new(),
+            store_changed: false,
             app,
         })
     }
@@ -274,20 +300,83 @@ impl<A: Application> CanopenNode<A> {
         r
     }
 
-    /// Power off and on again: the application's state and the communication settings lost,
-    /// then [`Self::boot`] (the `reboot` fault; as NMT Reset Node).
+    /// Power off and on again: the application's state and the communication settings back to
+    /// their power-on values, then what the node stored, then [`Self::boot`] (the `reboot`
+    /// fault; as NMT Reset Node).
     pub fn power_cycle(&mut self, now: Duration) {
         self.app.reset();
+        self.restore_stored(now, |index| !COMMUNICATION_AREA.contains(&index));
         self.boot(now);
     }
 
-    /// Power on (or reset): send the boot-up message and enter Pre-operational.
+    /// Power on (or reset communication): the communication settings back to their power-on
+    /// values and what the node stored of them, the boot-up message, Pre-operational.
     pub fn boot(&mut self, now: Duration) {
         self.reset_communication();
+        self.restore_stored(now, |index| COMMUNICATION_AREA.contains(&index));
         self.tx
             .push_back(encode_heartbeat(self.id, NmtState::BootUp));
         self.set_nmt(NmtState::PreOperational);
         self.restart_producer(now);
+    }
+
+    /// Power on: the application's stored parameters written back (before [`Self::boot`], which
+    /// does the communication's).
+    pub fn restore_application(&mut self, now: Duration) {
+        self.restore_stored(now, |index| !COMMUNICATION_AREA.contains(&index));
+    }
+
+    /// What the node stored (0x1010), in the order it took them.
+    pub fn stored(&self) -> &[StoredParameter] {
+        &self.stored
+    }
+
+    /// Give the node what its memory held (a plant restarted with its store): in force from the
+    /// next [`Self::power_cycle`] or [`Self::boot`] on.
+    pub fn set_stored(&mut self, stored: Vec<StoredParameter>) {
+        self.stored = stored;
+    }
+
+    /// Whether the store changed (a save or a restore of the defaults) since the last call.
+    pub fn take_store_change(&mut self) -> bool {
+        std::mem::take(&mut self.store_changed)
+    }
+
+    /// 0x1010:1 "save": every parameter the master may set (readable and writable, and not
+    /// process data: nothing mapped into one of the node's PDOs), as it is now.
+    fn save_parameters(&mut self) {
+        let mapped: Vec<(u16, u8)> = self
+            .tpdos
+            .iter()
+            .chain(&self.rpdos)
+            .flat_map(|p| p.mapping.entries().iter().map(|m| (m.index, m.sub)))
+            .collect();
+        let keys: Vec<(u16, u8)> = self
+            .entries
+            .iter()
+            .filter(|e| e.access.readable() && e.access.writable())
+            .filter(|e| !mapped.contains(&(e.index, e.sub)))
+            .filter(|e| ![STORE_PARAMETERS, RESTORE_DEFAULT_PARAMETERS].contains(&e.index))
+            .map(|e| (e.index, e.sub))
+            .collect();
+        self.stored = keys
+            .into_iter()
+            .filter_map(|(index, sub)| {
+                let bytes = self.read_bytes(index, sub).ok()?;
+                Some(StoredParameter { index, sub, bytes })
+            })
+            .collect();
+        self.store_changed = true;
+    }
+
+    /// Write back the stored parameters whose index `which` selects (a value the table refuses
+    /// now is left at its default).
+    fn restore_stored(&mut self, now: Duration, which: impl Fn(u16) -> bool) {
+        let stored = std::mem::take(&mut self.stored);
+        for p in stored.iter().filter(|p| which(p.index)) {
+            let _ = self.write_bytes(p.index, p.sub, &p.bytes, now);
+        }
+        self.stored = stored;
     }
 
     fn reset_communication(&mut self) {
@@ -540,6 +629,17 @@ impl<A: Application> CanopenNode<A> {
                 self.comm_error = v as u8;
                 Ok(())
             }
+            (STORE_PARAMETERS, 1) if v as u32 == SAVE_SIGNATURE => {
+                self.save_parameters();
+                Ok(())
+            }
+            (RESTORE_DEFAULT_PARAMETERS, 1) if v as u32 == LOAD_SIGNATURE => {
+                // CiA 301 §7.5.2.14: the defaults are in force after the next reset.
+                self.stored.clear();
+                self.store_changed = true;
+                Ok(())
+            }
+            (STORE_PARAMETERS | RESTORE_DEFAULT_PARAMETERS, 1) => Err(AbortCode::CannotStore),
             _ => {
                 let mut ctx = Ctx::at(now);
                 let r = self.app.write(index, sub, v, &mut ctx);
@@ -576,6 +676,8 @@ impl<A: Application> CanopenNode<A> {
                 4 => i64::from(self.id.get()),
                 _ => 0,
             }),
+            // Sub 0: the highest sub-index; sub 1: saves / restores on command (bit 0).
+            STORE_PARAMETERS | RESTORE_DEFAULT_PARAMETERS => int(1),
             0x1029 => int(if sub == 0 {
                 1
             } else {
@@ -737,6 +839,22 @@ fn comm_entries(tpdos: &[Pdo], rpdos: &[Pdo]) -> Vec<Entry> {
         Entry::new(0x1008, 0, "Manufacturer device name", T::Str, Const),
         Entry::new(0x1009, 0, "Manufacturer hardware version", T::Str, Const),
         Entry::new(0x100A, 0, "Manufacturer software version", T::Str, Const),
+        Entry::new(STORE_PARAMETERS, 0, "Store parameters", T::U8, Const),
+        Entry::new(STORE_PARAMETERS, 1, "Save all parameters", T::U32, Rw),
+        Entry::new(
+            RESTORE_DEFAULT_PARAMETERS,
+            0,
+            "Restore default parameters",
+            T::U8,
+            Const,
+        ),
+        Entry::new(
+            RESTORE_DEFAULT_PARAMETERS,
+            1,
+            "Restore all default parameters",
+            T::U32,
+            Rw,
+        ),
         Entry::new(0x1016, 0, "Consumer heartbeat time", T::U8, Const),
         Entry::new(0x1016, 1, "Consumer heartbeat time 1", T::U32, Rw),
         Entry::new(0x1017, 0, "Producer heartbeat time", T::U16, Rw),
@@ -849,6 +967,47 @@ mod tests {
         n.handle_frame(&CanFrame::std(0x77F, &[0x05]).unwrap(), t);
         let _ = frames(&mut n);
         n
+    }
+
+    /// 0x1010 "save" keeps the parameters across a reset node and a power cycle, process data
+    /// excepted; 0x1011 "load" brings back the defaults from the next reset on; a wrong
+    /// signature is refused.
+    #[test]
+    fn stored_parameters_survive_resets_until_the_defaults_are_restored() {
+        let mut n = builtin_drive_a().unwrap();
+        let t = Duration::ZERO;
+        let read = |n: &CanopenNode<_>, i, s| n.read_bytes(i, s).unwrap();
+        n.write_bytes(0x6072, 0, &800u16.to_le_bytes(), t).unwrap();
+        n.write_bytes(0x1017, 0, &100u16.to_le_bytes(), t).unwrap();
+        n.write_bytes(0x607D, 1, &(-5000i32).to_le_bytes(), t)
+            .unwrap();
+        assert_eq!(
+            n.write_bytes(STORE_PARAMETERS, 1, b"nope", t),
+            Err(AbortCode::CannotStore)
+        );
+        n.write_bytes(STORE_PARAMETERS, 1, b"save", t).unwrap();
+        assert!(n.take_store_change());
+        assert!(
+            n.stored()
+                .iter()
+                .all(|p| p.index != 0x6040 && p.index != 0x607A),
+            "no process data"
+        );
+        n.write_bytes(0x6072, 0, &600u16.to_le_bytes(), t).unwrap();
+        n.handle_frame(&encode_nmt(NmtCommand::ResetNode, NmtTarget::All), t);
+        assert_eq!(read(&n, 0x6072, 0), 800u16.to_le_bytes());
+        assert_eq!(read(&n, 0x1017, 0), 100u16.to_le_bytes());
+        assert_eq!(read(&n, 0x607D, 1), (-5000i32).to_le_bytes());
+        n.power_cycle(t);
+        assert_eq!(read(&n, 0x6072, 0), 800u16.to_le_bytes());
+        // Restore: still in force until the next reset, the defaults after it.
+        n.write_bytes(RESTORE_DEFAULT_PARAMETERS, 1, b"load", t)
+            .unwrap();
+        assert!(n.take_store_change());
+        assert_eq!(read(&n, 0x6072, 0), 800u16.to_le_bytes());
+        n.handle_frame(&encode_nmt(NmtCommand::ResetNode, NmtTarget::All), t);
+        assert_eq!(read(&n, 0x6072, 0), 1000u16.to_le_bytes());
+        assert_eq!(read(&n, 0x1017, 0), 0u16.to_le_bytes());
     }
 
     fn master_heartbeat(n: &mut CanopenNode<super::super::drive::DriveApp>, ms: u64) {

@@ -16,6 +16,7 @@
 //! Fault injection at run time arrives over the [`control`] channel (a local Unix socket).
 
 pub mod control;
+pub mod store;
 
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -80,6 +81,8 @@ pub struct Runner<'a> {
     report: RunReport,
     /// The bus failed and has not carried a frame since (logged once per outage).
     bus_down: bool,
+    /// Where the nodes' stored parameters are kept.
+    store: Option<store::ParameterFiles>,
 }
 
 impl<'a> Runner<'a> {
@@ -95,7 +98,14 @@ impl<'a> Runner<'a> {
             idle: Some(DEFAULT_LOCKSTEP_IDLE),
             report: RunReport::default(),
             bus_down: false,
+            store: None,
         }
+    }
+
+    /// Keep what the nodes store (0x1010) in these files (load them into the machine first).
+    pub fn with_store(mut self, files: store::ParameterFiles) -> Self {
+        self.store = Some(files);
+        self
     }
 
     /// Take run-time requests from this channel (see [`control::serve`]).
@@ -141,6 +151,14 @@ impl<'a> Runner<'a> {
     /// frames are lost, as a CAN controller loses them, and the plant goes on: its nodes keep
     /// their state and their deadlines, and answer again once the bus is back.
     fn flush(&mut self, now: Duration) -> Result<(), BusError> {
+        if let Some(files) = &self.store {
+            for (node, stored) in self.machine.take_store_changes() {
+                match files.save(&node, &stored) {
+                    Ok(()) => tracing::info!(node, parameters = stored.len(), "stored"),
+                    Err(e) => tracing::error!(node, "cannot keep what it stored: {e}"),
+                }
+            }
+        }
         while let Some(f) = self.machine.poll_transmit() {
             match self.bus.send(&f) {
                 Ok(()) => {
