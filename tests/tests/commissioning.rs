@@ -85,10 +85,18 @@ fn commissioned_drives_keep_their_limits_and_others_are_refused() {
     assert_eq!(r.trials.len(), 1, "{}", r.stderr);
     assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
 
-    // Drives that kept nothing: refused by the first stored value read, nothing written.
+    // Drives that kept nothing: refused by the first stored value read, nothing written; the
+    // summary line says why.
     rig.restart_plant(&[]).unwrap();
     let r = idle(&rig, &map);
     assert!(r.trials.is_empty(), "{}", r.stderr);
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("tbm: no trial was run: start-up of node drive_a failed: max torque"),
+        "{}",
+        r.stderr
+    );
     assert!(
         r.stderr.contains(
             "max torque (0x6072:0): the commissioning record says 800, the drive holds 1000"

@@ -551,6 +551,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         if not_started.is_some() {
             return Ok(ExitCode::NotStarted);
         }
+        if let Some(why) = executor.startup_failure() {
+            bail!("no trial was run: {why}");
+        }
         bail!("no trial was run (see the log above)");
     }
     let mut exit = ExitCode::Completed;

@@ -98,6 +98,8 @@ pub struct Executor {
     close_at: Option<(u64, TrialOutcome)>,
     started_any: bool,
     finished: bool,
+    /// The first node start-up that failed, and why (what a run that never started tells).
+    startup_failure: Option<String>,
     finish_at_cycle: Option<u64>,
     exit_when_done: bool,
     completed: Vec<(std::path::PathBuf, TrialOutcome)>,
@@ -174,6 +176,7 @@ impl Executor {
             close_at: None,
             started_any: false,
             finished: false,
+            startup_failure: None,
             finish_at_cycle: None,
             exit_when_done: false,
             completed: Vec::new(),
@@ -447,6 +450,11 @@ impl Executor {
         }
     }
 
+    /// The first node start-up that failed: "start-up of node drive_a failed: ...".
+    pub fn startup_failure(&self) -> Option<&str> {
+        self.startup_failure.as_deref()
+    }
+
     /// Wait for every trial being closed (a trial still open is closed now, as interrupted or
     /// with its pending trip outcome); returns (folder, outcome) of every trial so far.
     pub fn wait_for_trials(&mut self) -> &[(std::path::PathBuf, TrialOutcome)] {
@@ -673,6 +681,10 @@ impl CycleHandler for Executor {
         match event {
             ControlEvent::StartupFailed { node, reason } => {
                 tracing::error!("start-up of node {node} failed: {reason}");
+                if self.startup_failure.is_none() {
+                    self.startup_failure =
+                        Some(format!("start-up of node {node} failed: {reason}"));
+                }
                 if self.exit_when_done {
                     self.finished = true;
                 }
