@@ -18,7 +18,15 @@ mod logging;
 
 /// The trunk-bending machine controller.
 #[derive(Debug, Parser)]
-#[command(name = "tbm", version, about)]
+#[command(
+    name = "tbm",
+    version,
+    about,
+    after_help = "Without a subcommand: with a terminal, the operator UI with the controller beside it \
+(on the machine when one answers on a SocketCAN interface, else on the embedded simulated plant); \
+without a terminal (CI, a pipe), the default protocol, the paper's torque ramp, headless, on the \
+same plant. The protocol files that ship: tbm protocol list."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -65,6 +73,11 @@ enum Command {
     /// the CAN interface (up, bitrate, controller state, txqueuelen), its scheduling gaps. Exit
     /// status 1 when something the machine needs is missing.
     Doctor(commands::doctor::DoctorArgs),
+    /// The protocol files that ship: list, show NAME, new NAME (the paper's values, commented).
+    Protocol {
+        #[command(subcommand)]
+        command: commands::protocol::ProtocolCommand,
+    },
     /// Benchmarks that print their numbers.
     Bench {
         #[command(subcommand)]
@@ -79,6 +92,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Bus { command }) => done(commands::bus::run(command)),
         Some(Command::Bench { command }) => done(commands::bench::run(command)),
+        Some(Command::Protocol { command }) => done(commands::protocol::run(command)),
         Some(Command::Run(args)) => commands::run::run(args),
         Some(Command::Analyze(args)) => done(commands::analyze::run(args)),
         Some(Command::Doctor(args)) => done(commands::doctor::run(&args)),

@@ -8,6 +8,7 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod examples;
 /// The measurement protocols (idle, B set-up, static hold, cyclic flexion, torque ramp) as pure step functions.
 pub mod protocol;
 pub mod sample;

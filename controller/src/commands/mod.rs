@@ -9,6 +9,7 @@ pub mod commission;
 mod cyclictest;
 pub mod doctor;
 pub mod operator;
+pub mod protocol;
 pub mod run;
 mod signals;
 pub mod status;
