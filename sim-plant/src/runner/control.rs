@@ -152,14 +152,36 @@ fn parse_hand(arg: &str) -> Result<Hand, String> {
     ))
 }
 
+/// Bind a Unix socket at `path` that only this user can ever connect to: it is bound inside a
+/// fresh 0700 folder beside `path`, made 0600 there and only then renamed into place (binding at
+/// `path` and then changing its mode left a moment in which another user could connect, and the
+/// socket moves the table).
+fn bind_private(path: &Path) -> std::io::Result<UnixListener> {
+    use std::os::unix::fs::DirBuilderExt;
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let staging = parent.join(format!(".tbm-sim-control.{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&staging);
+    std::fs::DirBuilder::new().mode(0o700).create(&staging)?;
+    let inner = staging.join("socket");
+    let bound = UnixListener::bind(&inner).and_then(|l| {
+        std::fs::set_permissions(&inner, std::fs::Permissions::from_mode(0o600))?;
+        std::fs::rename(&inner, path)?;
+        Ok(l)
+    });
+    let _ = std::fs::remove_dir_all(&staging);
+    bound
+}
+
 /// Listen on `path` (an old socket file there is replaced) and forward requests; the receiver
 /// goes to [`super::Runner::with_control`]. The listener runs on its own thread.
 pub fn serve(path: &Path) -> std::io::Result<Receiver<ControlRequest>> {
     if path.exists() {
         std::fs::remove_file(path)?;
     }
-    let listener = UnixListener::bind(path)?;
-    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))?;
+    let listener = bind_private(path)?;
     let (tx, rx) = mpsc::channel();
     let shown: PathBuf = path.to_path_buf();
     std::thread::Builder::new()
@@ -223,6 +245,35 @@ mod tests {
     use super::*;
     use crate::nodes::MachineConfig;
     use crate::physics::PlantParams;
+
+    /// The socket appears at its path already 0600 (bound in a private folder and moved there),
+    /// answers there, and leaves no staging folder behind.
+    #[test]
+    fn the_socket_is_private_from_its_first_moment() {
+        use std::io::{BufRead, Write};
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("tbm-sim-control-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("plant.sock");
+        let rx = serve(&path).unwrap();
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o600);
+        let left: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
+        assert_eq!(left, [std::ffi::OsString::from("plant.sock")]);
+        let mut s = UnixStream::connect(&path).unwrap();
+        s.write_all(b"hello\n").unwrap();
+        let req = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert_eq!(req.line, "hello");
+        req.reply.send("ok hi".into()).unwrap();
+        let mut line = String::new();
+        std::io::BufReader::new(s).read_line(&mut line).unwrap();
+        assert_eq!(line.trim(), "ok hi");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn requests_and_answers() {
