@@ -358,6 +358,7 @@ fn watch_a_trial(name: &str, limits: Limits, outcome: impl Fn(&TrialOutcome) -> 
         bus_url: url.clone(),
         bus_iface: "test".into(),
         busmap: serde_json::Value::Null,
+        commissioning: serde_json::Value::Null,
         sim_columns: controller::bridge::sim_columns(&map),
         timing,
     };

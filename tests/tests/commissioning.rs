@@ -2,8 +2,9 @@
 //! point 3), against `tbm-sim`'s drives with a store folder (their non-volatile memory):
 //! - the commissioning writes the limits, has each drive store them, resets it and reads them
 //!   back, and writes the record beside the bus map;
-//! - the machine powered off and on (a new plant process on the same store): a trial runs, and
-//!   the drives come up with the machine's 80 N m (800 per mille) before any master wrote it;
+//! - the machine powered off and on (a new plant process on the same store): the start-up finds
+//!   the machine's 80 N m (800 per mille) in the drives before it writes anything, a trial runs,
+//!   and its trial.json holds the record;
 //! - drives that never stored anything (a plant without the store) are refused at start-up,
 //!   before anything is written, in words that name the object and both values;
 //! - a bus map changed since the commissioning is refused before the bus is touched.
@@ -84,6 +85,18 @@ fn commissioned_drives_keep_their_limits_and_others_are_refused() {
     assert!(r.stderr.contains("drives commissioned"), "{}", r.stderr);
     assert_eq!(r.trials.len(), 1, "{}", r.stderr);
     assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
+    // The trial says which drives it ran on and what they held.
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(r.trials[0].0.join("trial.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        meta["commissioning"]["node"][0]["identity"]["serial_number"], 1,
+        "{meta:#}"
+    );
+    assert_eq!(
+        meta["commissioning"]["commissioned_at"],
+        record.commissioned_at.as_str()
+    );
 
     // Drives that kept nothing: refused by the first stored value read, nothing written; the
     // summary line says why.

@@ -84,6 +84,7 @@ pub fn run(seconds: f64, paced: bool, busmap: Option<&std::path::Path>) -> anyho
         bus_iface: "bench".into(),
         sim_columns: controller::bridge::sim_columns(&map),
         busmap: serde_json::to_value(&map).unwrap_or_default(),
+        commissioning: serde_json::Value::Null,
         timing,
     };
     let executor = Executor::new(Limits::default(), settings, Presence::Headless)?;

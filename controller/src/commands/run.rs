@@ -362,6 +362,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             collect: Duration::from_millis(15),
         }
     };
+    let record = commissioning_record(&args, &plant.url)?;
     let settings = TrialSettings {
         out_dir: args.out.clone(),
         simulated: plant.simulated,
@@ -369,6 +370,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         bus_iface,
         sim_columns: controller::bridge::sim_columns(&map),
         busmap: serde_json::to_value(&map).unwrap_or_default(),
+        commissioning: serde_json::to_value(&record).unwrap_or_default(),
         timing,
     };
     let token = SessionToken::create(&args.instance)?;
@@ -421,9 +423,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }]);
     }
     let mut control = Control::new(&map, plant.simulated)?;
-    if let Some(record) = commissioning_record(&args, &plant.url)? {
+    if let Some(record) = &record {
         control
-            .check_commissioned(&map, &record)
+            .check_commissioned(&map, record)
             .context("the drives' commissioning record")?;
         say(&format!(
             "tbm: drives commissioned {}: their identity and stored limits are checked at start-up",

@@ -290,6 +290,7 @@ mod tests {
             bus_url: "virtual:test".into(),
             bus_iface: "test".into(),
             busmap: serde_json::Value::Null,
+            commissioning: serde_json::Value::Null,
             sim_columns: Vec::new(),
             timing: Timing::RealTime {
                 collect: Duration::from_millis(15),

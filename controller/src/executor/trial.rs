@@ -47,6 +47,8 @@ pub struct TrialSettings {
     pub sim_columns: Vec<String>,
     /// The bus map in use, for trial.json.
     pub busmap: serde_json::Value,
+    /// The drives' commissioning record checked at start-up, for trial.json (null: none).
+    pub commissioning: serde_json::Value,
     /// How the loop keeps time (real time, lock-step, paced lock-step).
     pub timing: Timing,
 }
@@ -109,6 +111,7 @@ impl RunningTrial {
             software_version: concat!("tbm ", env!("CARGO_PKG_VERSION")).into(),
             bus: settings.bus_url.clone(),
             busmap: settings.busmap.clone(),
+            commissioning: settings.commissioning.clone(),
             timing: settings.timing.kind().name().into(),
             start_time: timestamp::rfc3339_utc(now),
             // Replaced atomically at the end: a folder still saying this lost its controller.

@@ -23,6 +23,10 @@ pub struct TrialMeta {
     /// recorded before it was written.
     #[serde(default)]
     pub busmap: serde_json::Value,
+    /// The drives' commissioning record the start-up checked them against (`tbm commission`:
+    /// date, each drive's identity and stored limits); null when there was none.
+    #[serde(default, skip_serializing_if = "serde_json::Value::is_null")]
+    pub commissioning: serde_json::Value,
     /// How the loop kept time: `real time`, `lock-step` or `paced lock-step` (empty in folders
     /// written before it was recorded).
     #[serde(default)]

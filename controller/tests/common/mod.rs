@@ -26,6 +26,7 @@ pub fn static_hold_executor(
         bus_url: url.to_string(),
         bus_iface: "test".into(),
         busmap: serde_json::Value::Null,
+        commissioning: serde_json::Value::Null,
         sim_columns: controller::bridge::sim_columns(&map),
         timing,
     };
