@@ -36,10 +36,13 @@ pub enum RequestKind {
     RomBegin = 9,
     /// End the ROM test and keep its extremes.
     RomEnd = 10,
+    /// The subject's length as angle B, deg (a number in `text`): the length set-up's target.
+    /// Refused while a protocol other than idle runs.
+    SetLengthB = 11,
 }
 
 impl RequestKind {
-    const ALL: [RequestKind; 11] = [
+    const ALL: [RequestKind; 12] = [
         RequestKind::Presence,
         RequestKind::Start,
         RequestKind::Pause,
@@ -51,6 +54,7 @@ impl RequestKind {
         RequestKind::MarkNeutral,
         RequestKind::RomBegin,
         RequestKind::RomEnd,
+        RequestKind::SetLengthB,
     ];
 
     /// The kind a wire byte stands for (`None` for an unknown byte: the request is refused).

@@ -52,6 +52,8 @@ pub struct LiveState {
     pub angle_min_a_deg: f64,
     /// Machine range of A: highest angle, deg.
     pub angle_max_a_deg: f64,
+    /// The subject's length as angle B, the length set-up's target, deg (NaN: not given).
+    pub subject_length_b_deg: f64,
     /// Protocol elapsed time, s.
     pub elapsed_s: f64,
     /// Protocol remaining time, s (NaN: unknown).
@@ -129,6 +131,7 @@ impl Default for LiveState {
             max_velocity_b_deg_s: f64::NAN,
             angle_min_a_deg: f64::NAN,
             angle_max_a_deg: f64::NAN,
+            subject_length_b_deg: f64::NAN,
             elapsed_s: 0.0,
             remaining_s: f64::NAN,
             overruns: 0,

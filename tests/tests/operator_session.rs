@@ -168,7 +168,12 @@ fn the_trial(trials: &Path) -> PathBuf {
     assert_eq!(named("-idle-").len(), 1, "one idle trial folder: {dirs:?}");
     let cyclic = named("-cyclic_flexion-");
     assert_eq!(cyclic.len(), 1, "one cyclic flexion trial folder: {dirs:?}");
-    assert_eq!(dirs.len(), 2, "only those two: {dirs:?}");
+    assert_eq!(
+        named("-length_setup-").len(),
+        1,
+        "one length set-up folder: {dirs:?}"
+    );
+    assert_eq!(dirs.len(), 3, "only those three: {dirs:?}");
     cyclic[0].clone()
 }
 
@@ -306,6 +311,20 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         hi - lo > 33.0 && lo < rest_deg - 8.0 && hi > rest_deg + 25.0,
         "ROM {lo} .. {hi} deg by hand, resting at {rest_deg}"
     );
+    // B's target for the subject's length, as the UI sends it (Setup: G): a value that is not a
+    // number or lies beyond B's range is refused by name, a good one is held by the controller
+    // and published (the UI shows that, not what was typed).
+    let why = op.call(RequestKind::SetLengthB, "long", "").unwrap_err();
+    assert!(why.contains("not a number of degrees"), "{why}");
+    let why = op.call(RequestKind::SetLengthB, "500", "").unwrap_err();
+    assert!(why.contains("outside B's range"), "{why}");
+    let b_now = op.wait_for("a state with B", |_| true).angle_b_deg;
+    let b_target = (b_now + 2.0).round();
+    op.call(RequestKind::SetLengthB, &format!("{b_target}"), "")
+        .expect("B's target in idle");
+    op.wait_for("B's target published", |s| {
+        s.subject_length_b_deg == b_target
+    });
     // Hands off, the subject takes the table back near where it rested.
     op.wait_for("the table back within 5 deg of rest", |s| {
         (s.angle_a_deg - rest_deg).abs() < 5.0
@@ -329,7 +348,26 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    // The measuring protocol starts once the idle trial is closed.
+    // The length set-up moves B to the target set above, and ends there.
+    let end = Instant::now() + WAIT;
+    while let Err(why) = op.call(RequestKind::Start, "s01", "protocol = \"length_setup\"\n") {
+        assert!(
+            (why.contains("no operator present") || why.contains("still being recorded"))
+                && Instant::now() < end,
+            "length set-up refused: {why}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    op.wait_for("the length set-up running", |s| {
+        s.protocol_running == 1 && s.protocol.as_str() == "length_setup"
+    });
+    let set_up = op.wait_for("the length set-up ended", |s| s.protocol_running == 0);
+    assert!(
+        (set_up.angle_b_deg - b_target).abs() < 0.3,
+        "B at {} deg, its target {b_target} deg",
+        set_up.angle_b_deg
+    );
+    // The measuring protocol starts once the set-up's trial is closed.
     let end = Instant::now() + WAIT;
     let body = "protocol = \"cyclic_flexion\"\nrepetitions = 2\n";
     while let Err(why) = op.call(RequestKind::Start, "s01", body) {

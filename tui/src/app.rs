@@ -210,6 +210,9 @@ pub struct SubjectSteps {
     pub rom: RomCapture,
     /// Extremes of the finished ROM test (min, max), deg.
     pub rom_done: Option<(f64, f64)>,
+    /// B's target (the subject's length), deg, as it is being typed (G); the controller holds
+    /// the value in force and shows it in the live state.
+    pub typing_length_b: Option<String>,
 }
 
 impl SubjectSteps {
@@ -226,11 +229,8 @@ impl SubjectSteps {
             neutral_angle_a_deg: self.neutral_deg,
             rom_flexion_angle_a_deg: flex,
             rom_extension_angle_a_deg: ext,
-            length_b_deg: if length_b_deg.is_finite() {
-                length_b_deg
-            } else {
-                0.0
-            },
+            // NaN when not given: refused as the controller refuses it, never taken as 0 deg.
+            length_b_deg,
         }
     }
 }
@@ -434,7 +434,10 @@ impl App {
 
     /// A value or a form is being typed into.
     pub fn typing(&self) -> bool {
-        self.subject.editing_id || self.form.is_editing() || self.limits.is_editing()
+        self.subject.editing_id
+            || self.subject.typing_length_b.is_some()
+            || self.form.is_editing()
+            || self.limits.is_editing()
     }
 
     /// The UI's clock moved on (call at every loop turn).
@@ -725,6 +728,10 @@ impl App {
             self.key_subject_id(key);
             return;
         }
+        if self.subject.typing_length_b.is_some() {
+            self.key_length_b(key);
+            return;
+        }
         if self.form.is_editing() {
             self.key_form_edit(key);
             return;
@@ -876,6 +883,41 @@ impl App {
         }
     }
 
+    /// Typing B's target: digits, a sign and a point; Enter sends it, Tab drops it.
+    fn key_length_b(&mut self, key: Key) {
+        let Some(text) = self.subject.typing_length_b.as_mut() else {
+            return;
+        };
+        match key {
+            Key::Enter => {
+                let text = self.subject.typing_length_b.take().unwrap_or_default();
+                if text.is_empty() {
+                    self.note("B's target: nothing typed, nothing sent");
+                } else {
+                    self.push_log(format!("operator: B's target {text} deg"));
+                    self.send(RequestKind::SetLengthB, &text, "");
+                }
+            }
+            Key::Tab => {
+                self.subject.typing_length_b = None;
+                self.note("typed value dropped");
+            }
+            Key::Backspace => {
+                text.pop();
+            }
+            Key::Char(c)
+                if (c.is_ascii_digit() || matches!(c, '-' | '+' | '.')) && text.len() < 16 =>
+            {
+                text.push(c)
+            }
+            Key::Char(c) => {
+                let c = c.escape_debug().to_string();
+                self.refuse(&format!("`{c}` is not part of an angle: digits, - and ."));
+            }
+            _ => {}
+        }
+    }
+
     fn key_form_edit(&mut self, key: Key) {
         let outcome = edit_key(&mut self.form, key);
         self.edit_outcome(outcome, "value taken");
@@ -914,6 +956,7 @@ impl App {
                 self.send(RequestKind::RomBegin, "", "");
             }
             Key::Char('l') => self.open_limits(),
+            Key::Char('g') => self.subject.typing_length_b = Some(String::new()),
             Key::Char('e') => {
                 if self.subject.rom_running {
                     self.push_log("operator: ROM test ends".into());
@@ -1173,5 +1216,6 @@ pub fn kind_name(kind: RequestKind) -> &'static str {
         RequestKind::MarkNeutral => "mark neutral",
         RequestKind::RomBegin => "ROM begin",
         RequestKind::RomEnd => "ROM end",
+        RequestKind::SetLengthB => "B's target",
     }
 }

@@ -511,13 +511,13 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │lumbar│F2..F6        Live, Setup, Protocol, Trials, Log                │     *│
 │      │Tab / S-Tab   next / previous screen                            │   now│
 │protoc│Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │──────┘
-│phase │Lt/Rt, O, C   rehearsal: hands extend/flex, hands off; contract │old───┐
-│elapse│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │   +++│
-│comman│typing        Enter take, Tab drop, Backspace                   │++++o │
-│      │F1 / ? / h    this help (F1, ?, Enter close)                    │o     │
-│      │Q / Ctrl-C    quit (stops a running protocol)                   │      │
-│      └────────────────────────────────────────────────────────────────┘------│
-│                                        ││      -25.0                     -5.2│
+│phase │              G B's target (the subject's length)               │old───┐
+│elapse│Lt/Rt, O, C   rehearsal: hands extend/flex, hands off; contract │   +++│
+│comman│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │++++o │
+│      │typing        Enter take, Tab drop, Backspace                   │o     │
+│      │F1 / ? / h    this help (F1, ?, Enter close)                    │      │
+│      │Q / Ctrl-C    quit (stops a running protocol)                   │------│
+│      └────────────────────────────────────────────────────────────────┘  -5.2│
 └────────────────────────────────────────┘└────────────────────────────────────┘
 
 help: F1/?/Enter closes | Space/Esc STOP
@@ -549,8 +549,8 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │       phi_A now -50.0 deg, neutral -50.0 deg                                 │
 │[x] 3. ROM: press B, move to full flexion and extension, press E              │
 │       ROM -55.0 .. -10.0 deg                                                 │
-│[ ] 4. Choose the protocol (F4), check limits (L) and start (S)               │
-│                                                                              │
+│[ ] 4. B's target (subject length, G): not set, B now 3.0 deg                 │
+│[ ] 5. Choose the protocol (F4), check limits (L) and start (S)               │
 │                                                                              │
 │                                                                              │
 │                                                                              │
@@ -1123,6 +1123,39 @@ fn refused_and_unanswered_commands_are_said_plainly() {
 }
 
 // ---- set-up steps ----
+
+/// G types B's target on the Setup screen: Enter sends it as typed, Tab drops it, a letter is
+/// refused; the screen shows the controller's value (its live state), not the typed one.
+#[test]
+fn bs_target_is_typed_sent_and_shown_as_the_controller_holds_it() {
+    let mut a = app();
+    a.show(Screen::Setup);
+    a.handle_state(&running(5), 0.1);
+    assert!(press(&mut a, &[Key::Char('g'), Key::Char('1'), Key::Char('0')]).is_empty());
+    assert!(a.typing());
+    assert!(press(&mut a, &[Key::Char('x')]).is_empty());
+    assert!(a.message().unwrap().error, "a letter is refused");
+    let actions = press(
+        &mut a,
+        &[Key::Char('8'), Key::Char('.'), Key::Char('5'), Key::Enter],
+    );
+    let [UiAction::Send(c)] = &actions[..] else {
+        panic!("{actions:?}")
+    };
+    assert_eq!(
+        (c.kind, c.text.as_str()),
+        (RequestKind::SetLengthB, "108.5")
+    );
+    assert!(!a.typing());
+    assert!(render(&a, 80, 24).contains("4. B's target (subject length, G): not set"));
+    let mut s = running(6);
+    s.subject_length_b_deg = 108.5;
+    a.handle_state(&s, 0.2);
+    assert!(render(&a, 80, 24).contains("[x] 4. B's target (subject length, G): 108.5 deg"));
+    // Tab drops what was typed, nothing is sent.
+    assert!(press(&mut a, &[Key::Char('g'), Key::Char('9'), Key::Tab]).is_empty());
+    assert!(!a.typing());
+}
 
 #[test]
 fn neutral_and_rom_follow_the_controllers_answers() {
@@ -1901,8 +1934,8 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │       phi_A now -50.0 deg, neutral -50.0 deg                                 │
 │[x] 3. ROM: press B, move to full flexion and extension, press E              │
 │       ROM -55.0 .. -10.0 deg                                                 │
-│[ ] 4. Choose the protocol (F4), check limits (L) and start (S)               │
-│                                                                              │
+│[ ] 4. B's target (subject length, G): not set, B now 3.0 deg                 │
+│[ ] 5. Choose the protocol (F4), check limits (L) and start (S)               │
 │                                                                              │
 └──────────────────────────────────────────────────────────────────────────────┘
 rehearsal: hands guide the table to phi_A -48.0 deg

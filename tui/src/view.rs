@@ -704,8 +704,20 @@ fn draw_setup(frame: &mut Frame, area: Rect, app: &App) {
         (false, None, _) => "       not captured".to_string(),
     };
     lines.push(Line::raw(rom));
+    // B's target as the controller holds it (its live state), or as it is being typed.
+    let target_b = s.map_or(f64::NAN, |s| s.subject_length_b_deg);
+    let b_text = match &sub.typing_length_b {
+        Some(t) => format!("[{t}_] deg, Enter sends"),
+        None if target_b.is_finite() => format!("{target_b:.1} deg"),
+        None => "not set".to_string(),
+    };
+    lines.push(Line::raw(format!(
+        "{} 4. B's target (subject length, G): {b_text}, B now {} deg",
+        check(target_b.is_finite()),
+        value(s.map_or(f64::NAN, |s| s.angle_b_deg), 1)
+    )));
     lines.push(Line::raw(
-        "[ ] 4. Choose the protocol (F4), check limits (L) and start (S)",
+        "[ ] 5. Choose the protocol (F4), check limits (L) and start (S)",
     ));
     frame.render_widget(
         Paragraph::new(lines)
@@ -872,7 +884,11 @@ fn draw_confirm(frame: &mut Frame, area: Rect, app: &App) {
             caution(),
         )),
     }
-    let setup = app.subject.setup(s.map_or(f64::NAN, |s| s.angle_b_deg));
+    // The controller's B target (not B's angle now: a length set-up checked against where B
+    // stands would pass whatever the subject's length).
+    let setup = app
+        .subject
+        .setup(s.map_or(f64::NAN, |s| s.subject_length_b_deg));
     let neutral = setup
         .neutral_angle_a_deg
         .map_or("not marked".to_string(), |n| format!("{n:.1} deg"));
@@ -1088,6 +1104,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("F2..F6", "Live, Setup, Protocol, Trials, Log"),
     ("Tab / S-Tab", "next / previous screen"),
     ("Setup", "Enter id, N neutral, B/E ROM, I idle, L limits"),
+    ("", "G B's target (the subject's length)"),
     (
         "Lt/Rt, O, C",
         "rehearsal: hands extend/flex, hands off; contract",

@@ -99,6 +99,7 @@ impl Executor {
             | RequestKind::MarkNeutral
             | RequestKind::RomBegin
             | RequestKind::RomEnd
+            | RequestKind::SetLengthB
                 if self.opening.is_some() =>
             {
                 OperatorReply::refused(
@@ -117,6 +118,31 @@ impl Executor {
                         OperatorReply::ok("limits set")
                     }
                     Err(e) => OperatorReply::refused(&e.to_string()),
+                }
+            }
+            RequestKind::SetLengthB if self.protocol.is_some() && !self.hand_guided() => {
+                OperatorReply::refused(
+                    "B's target is set with no protocol running, or in idle: stop the running protocol first",
+                )
+            }
+            RequestKind::SetLengthB => {
+                let axis = &self.supervisor.limits().axis_b;
+                let (min, max) = (axis.angle_min_deg, axis.angle_max_deg);
+                match cmd.text.trim().parse::<f64>() {
+                    Ok(b) if b.is_finite() && (min..=max).contains(&b) => {
+                        self.subject.length_b_deg = b;
+                        self.live.subject_length_b_deg = b;
+                        OperatorReply::ok(&format!(
+                            "B's target (the subject's length) {b:.1} deg: the length set-up moves B there"
+                        ))
+                    }
+                    Ok(b) if b.is_finite() => OperatorReply::refused(&format!(
+                        "B's target {b:.1} deg lies outside B's range {min:.1} .. {max:.1} deg (Limits screen)"
+                    )),
+                    _ => OperatorReply::refused(&format!(
+                        "B's target {:?} is not a number of degrees",
+                        cmd.text.trim()
+                    )),
                 }
             }
             RequestKind::MarkNeutral | RequestKind::RomBegin if !self.hand_guided() => {

@@ -206,6 +206,7 @@ impl Executor {
 
     /// The subject's neutral angle and ROM, when known beforehand.
     pub fn with_subject(mut self, subject: SubjectSetup) -> Self {
+        self.live.subject_length_b_deg = subject.length_b_deg;
         self.subject = subject;
         self
     }

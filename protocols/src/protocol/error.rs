@@ -78,7 +78,7 @@ impl SubjectField {
         let ui = match self {
             Self::Neutral => "mark it in idle (Setup: N)",
             Self::RomFlexion | Self::RomExtension => "record the ROM in idle (Setup: B, move, E)",
-            Self::LengthB => "set the subject's length",
+            Self::LengthB => "type B's target for the subject's length (Setup: G)",
         };
         format!("{ui} or give {}", self.cli_option())
     }

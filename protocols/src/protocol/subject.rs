@@ -189,7 +189,7 @@ mod tests {
         assert_eq!(
             tiny.length_b_deg().unwrap_err().to_string(),
             "angle B for the subject's length not set: moving B to the subject's length needs \
-             it; set the subject's length or give --length-b-deg"
+             it; type B's target for the subject's length (Setup: G) or give --length-b-deg"
         );
         let nan = SubjectSetup {
             neutral_angle_a_deg: Some(f64::NAN),
