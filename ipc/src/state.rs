@@ -54,6 +54,12 @@ pub struct LiveState {
     pub angle_max_a_deg: f64,
     /// The subject's length as angle B, the length set-up's target, deg (NaN: not given).
     pub subject_length_b_deg: f64,
+    /// The subject's neutral angle A the controller holds, deg (NaN: not marked).
+    pub neutral_a_deg: f64,
+    /// The flexion extreme of the subject's ROM on angle A the controller holds, deg (NaN: none).
+    pub rom_flexion_a_deg: f64,
+    /// The extension extreme of that ROM, deg (NaN: none).
+    pub rom_extension_a_deg: f64,
     /// Protocol elapsed time, s.
     pub elapsed_s: f64,
     /// Protocol remaining time, s (NaN: unknown).
@@ -87,6 +93,8 @@ pub struct LiveState {
     pub phase: u8,
     /// 1 while a protocol runs.
     pub protocol_running: u8,
+    /// 1 while a ROM test runs (begun, not ended).
+    pub rom_test_running: u8,
     /// 1 while the operator has the running protocol paused.
     pub paused: u8,
     /// The primary trip cause, when tripped.
@@ -132,6 +140,9 @@ impl Default for LiveState {
             angle_min_a_deg: f64::NAN,
             angle_max_a_deg: f64::NAN,
             subject_length_b_deg: f64::NAN,
+            neutral_a_deg: f64::NAN,
+            rom_flexion_a_deg: f64::NAN,
+            rom_extension_a_deg: f64::NAN,
             elapsed_s: 0.0,
             remaining_s: f64::NAN,
             overruns: 0,
@@ -148,6 +159,7 @@ impl Default for LiveState {
             drive_status: [255; 2],
             phase: 255,
             protocol_running: 0,
+            rom_test_running: 0,
             paused: 0,
             trip_cause: Text::default(),
             start_blocked: Text::default(),

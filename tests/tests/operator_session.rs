@@ -284,8 +284,13 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let rest_deg = op.wait_for("a state in idle", |_| true).angle_a_deg;
     op.call(RequestKind::MarkNeutral, "", "")
         .expect("mark neutral");
+    // What the controller holds is published for the UI (one truth).
+    op.wait_for("the neutral published", |s| {
+        (s.neutral_a_deg - rest_deg).abs() < 0.5
+    });
     op.call(RequestKind::RomBegin, "", "")
         .expect("begin the ROM test");
+    op.wait_for("the ROM test published", |s| s.rom_test_running == 1);
     // Ended before the table moved: refused (no 0.1 deg ROM ticked done), the test goes on.
     let why = op.call(RequestKind::RomEnd, "", "").unwrap_err();
     assert!(why.contains("the table moved only"), "{why}");
@@ -310,6 +315,14 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     assert!(
         hi - lo > 33.0 && lo < rest_deg - 8.0 && hi > rest_deg + 25.0,
         "ROM {lo} .. {hi} deg by hand, resting at {rest_deg}"
+    );
+    let held = op.wait_for("the ROM published", |s| {
+        s.rom_test_running == 0 && s.rom_flexion_a_deg.is_finite()
+    });
+    let (f, e) = (held.rom_flexion_a_deg, held.rom_extension_a_deg);
+    assert!(
+        (f.min(e) - lo).abs() < 0.05 && (f.max(e) - hi).abs() < 0.05,
+        "published ROM {f} / {e}, answered {lo} .. {hi}"
     );
     // B's target for the subject's length, as the UI sends it (Setup: G): a value that is not a
     // number or lies beyond B's range is refused by name, a good one is held by the controller

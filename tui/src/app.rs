@@ -208,21 +208,40 @@ pub struct SubjectSteps {
     pub rom_running: bool,
     /// Extremes of phi_A seen during the ROM test.
     pub rom: RomCapture,
-    /// Extremes of the finished ROM test (min, max), deg.
+    /// Extremes of the finished ROM test (min, max), deg: the controller's.
     pub rom_done: Option<(f64, f64)>,
+    /// The ROM's flexion and extension extremes the controller holds, deg.
+    rom_flexion_deg: Option<f64>,
+    rom_extension_deg: Option<f64>,
     /// B's target (the subject's length), deg, as it is being typed (G); the controller holds
     /// the value in force and shows it in the live state.
     pub typing_length_b: Option<String>,
 }
 
 impl SubjectSteps {
-    /// The set-up as seen here, for a check before start (the controller holds its own).
+    /// Take the neutral, the ROM and whether a ROM test runs from the controller's live state:
+    /// what it holds is what it enforces, and what the screen shows (one truth). A ROM test the
+    /// controller began restarts the extremes seen here.
+    pub fn take_controllers(&mut self, s: &LiveState) {
+        let finite = |v: f64| Some(v).filter(|v| v.is_finite());
+        self.neutral_deg = finite(s.neutral_a_deg);
+        let running = s.rom_test_running == 1;
+        if running && !self.rom_running {
+            self.rom = RomCapture::new();
+        }
+        self.rom_running = running;
+        self.rom_flexion_deg = finite(s.rom_flexion_a_deg);
+        self.rom_extension_deg = finite(s.rom_extension_a_deg);
+        self.rom_done = match (self.rom_flexion_deg, self.rom_extension_deg) {
+            (Some(f), Some(e)) => Some((f.min(e), f.max(e))),
+            _ => None,
+        };
+    }
+
+    /// The set-up the controller holds, as last published, for a check before start.
     pub fn setup(&self, length_b_deg: f64) -> SubjectSetup {
         let (flex, ext) = match self.rom_done {
-            Some(_) => (
-                self.rom.flexion_extreme_deg(),
-                self.rom.extension_extreme_deg(),
-            ),
+            Some(_) => (self.rom_flexion_deg, self.rom_extension_deg),
             None => (None, None),
         };
         SubjectSetup {
@@ -633,6 +652,7 @@ impl App {
             );
         }
         self.paused = paused;
+        self.subject.take_controllers(s);
         if self.subject.rom_running {
             self.subject.rom.observe(&Sample {
                 cycle: s.cycle,

@@ -156,8 +156,11 @@ fn set_up(a: &mut App) {
         RequestKind::MarkNeutral,
         Reply::Accepted("neutral -50.0 deg".into()),
     );
+    // The controller holds what it accepted, and publishes it.
+    s.neutral_a_deg = -50.0;
     press(a, &[Key::Char('b')]);
     a.handle_reply(RequestKind::RomBegin, Reply::Accepted(String::new()));
+    s.rom_test_running = 1;
     for (i, angle) in [-50.0, -30.0, -10.0, -30.0, -55.0, -50.0]
         .into_iter()
         .enumerate()
@@ -172,6 +175,12 @@ fn set_up(a: &mut App) {
         RequestKind::RomEnd,
         Reply::Accepted("ROM -55.0 .. -10.0 deg".into()),
     );
+    s.cycle += 1;
+    s.t_s += 0.02;
+    s.rom_test_running = 0;
+    s.rom_flexion_a_deg = -10.0;
+    s.rom_extension_a_deg = -55.0;
+    a.handle_state(&s, 2.2);
 }
 
 // ---- snapshots ----
@@ -533,7 +542,7 @@ fn snapshot_setup() {
         "setup",
         &render(&a, 80, 24),
         r#"
- SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 107  t 2.1 s
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
@@ -707,7 +716,7 @@ fn snapshot_confirm_with_limits() {
         "confirm",
         &render(&a, 80, 24),
         r#"
- SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 107  t 2.1 s
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
@@ -1123,6 +1132,31 @@ fn refused_and_unanswered_commands_are_said_plainly() {
 }
 
 // ---- set-up steps ----
+
+/// The screen shows the neutral and the ROM the controller holds (one truth): values it was given
+/// on its command line appear though nothing was marked here, and a ROM it dropped is gone here
+/// too, whatever this UI saw.
+#[test]
+fn neutral_and_rom_are_the_controllers() {
+    let mut a = app();
+    set_up(&mut a);
+    assert_eq!(a.subject().rom_done, Some((-55.0, -10.0)));
+    let mut s = running(200);
+    s.protocol_running = 0;
+    s.neutral_a_deg = -48.0;
+    s.rom_flexion_a_deg = f64::NAN;
+    s.rom_extension_a_deg = f64::NAN;
+    a.handle_state(&s, 3.0);
+    assert_eq!(a.subject().neutral_deg, Some(-48.0));
+    assert_eq!(a.subject().rom_done, None);
+    let setup = a.subject().setup(f64::NAN);
+    assert_eq!(setup.neutral_angle_a_deg, Some(-48.0));
+    assert_eq!(setup.rom_flexion_angle_a_deg, None);
+    a.show(Screen::Setup);
+    let screen = render(&a, 80, 24);
+    assert!(screen.contains("neutral -48.0 deg"), "{screen}");
+    assert!(screen.contains("not captured"), "{screen}");
+}
 
 /// G types B's target on the Setup screen: Enter sends it as typed, Tab drops it, a letter is
 /// refused; the screen shows the controller's value (its live state), not the typed one.
@@ -1916,7 +1950,7 @@ fn snapshot_setup_in_rehearsal() {
         "setup_rehearsal",
         &render(&a, 80, 24),
         r#"
- SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 106  t 2.1 s
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 107  t 2.1 s
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 

@@ -131,7 +131,6 @@ impl Executor {
                 match cmd.text.trim().parse::<f64>() {
                     Ok(b) if b.is_finite() && (min..=max).contains(&b) => {
                         self.subject.length_b_deg = b;
-                        self.live.subject_length_b_deg = b;
                         OperatorReply::ok(&format!(
                             "B's target (the subject's length) {b:.1} deg: the length set-up moves B there"
                         ))

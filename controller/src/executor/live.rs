@@ -1,6 +1,9 @@
 //! Filling the published [`LiveState`] from a cycle.
 
-use protocols::{DriveStatus, Phase, Sample, protocol::Protocol};
+use protocols::{
+    DriveStatus, Phase, Sample,
+    protocol::{Protocol, SubjectSetup},
+};
 
 use crate::{control::Connection, rt::CycleInfo};
 use ipc::{LiveState, Text};
@@ -32,6 +35,15 @@ pub(super) fn limits_into(live: &mut LiveState, limits: &Limits) {
     live.angle_min_a_deg = limits.axis_a.angle_min_deg;
     live.angle_max_a_deg = limits.axis_a.angle_max_deg;
     live.operator_watchdog_cycles = limits.operator_watchdog_cycles;
+}
+
+/// The subject's set-up as the controller holds it, for the UI to show (one truth).
+pub(super) fn subject_into(live: &mut LiveState, subject: &SubjectSetup, rom_test_running: bool) {
+    live.neutral_a_deg = subject.neutral_angle_a_deg.unwrap_or(f64::NAN);
+    live.rom_flexion_a_deg = subject.rom_flexion_angle_a_deg.unwrap_or(f64::NAN);
+    live.rom_extension_a_deg = subject.rom_extension_angle_a_deg.unwrap_or(f64::NAN);
+    live.subject_length_b_deg = subject.length_b_deg;
+    live.rom_test_running = u8::from(rom_test_running);
 }
 
 /// One cycle into the live state (no allocation: fixed-size text).

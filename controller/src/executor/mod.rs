@@ -206,7 +206,6 @@ impl Executor {
 
     /// The subject's neutral angle and ROM, when known beforehand.
     pub fn with_subject(mut self, subject: SubjectSetup) -> Self {
-        self.live.subject_length_b_deg = subject.length_b_deg;
         self.subject = subject;
         self
     }
@@ -656,6 +655,7 @@ impl CycleHandler for Executor {
             self.protocol.as_deref(),
             self.paused,
         );
+        live::subject_into(&mut self.live, &self.subject, self.rom.is_some());
         while let Some(ended) = self.shell.poll_ended() {
             self.live.trials_ended = self.live.trials_ended.wrapping_add(1);
             self.live.last_trial = ended.folder;
