@@ -275,6 +275,8 @@ pub struct App {
     pub(super) instance: String,
     pub(super) screen: Screen,
     pub(super) help: bool,
+    /// The Live screen shows the torque-angle chart over its whole area (M toggles).
+    pub(super) chart_full: bool,
     pub(super) quit_asked: bool,
     pub(super) now_s: f64,
     pub(super) latest: Option<LiveState>,
@@ -301,6 +303,7 @@ impl App {
             instance: instance.to_string(),
             screen: Screen::Live,
             help: false,
+            chart_full: false,
             quit_asked: false,
             now_s: 0.0,
             latest: None,
@@ -767,7 +770,11 @@ impl App {
             return;
         }
         match self.screen {
-            Screen::Live => {}
+            Screen::Live => {
+                if key == Key::Char('m') {
+                    self.chart_full = !self.chart_full;
+                }
+            }
             Screen::Setup => self.key_setup(key),
             Screen::Protocol => self.key_protocol(key),
             Screen::Confirm => self.key_confirm(key),

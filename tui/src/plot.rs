@@ -32,6 +32,10 @@ pub struct Plot<'a> {
     pub y_min_span: Option<(f64, f64)>,
     /// What to say when there is nothing to draw.
     pub empty_text: &'a str,
+    /// Tick labels between the ends of both axes (a chart with room for them).
+    pub ticks: bool,
+    /// A point drawn last, on top of every series (the current sample).
+    pub marker: Option<(f64, f64, char, Style)>,
 }
 
 fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
@@ -158,6 +162,39 @@ impl Widget for Plot<'_> {
             Style::new(),
             right,
         );
+        if self.ticks {
+            // y: a label every 4 rows or so, its row marked on the axis.
+            let n_y = (plot.height / 4).max(1);
+            for k in 1..n_y {
+                let row =
+                    (f64::from(k) * f64::from(plot.height - 1) / f64::from(n_y)).round() as u16;
+                let v = y1 - (y1 - y0) * f64::from(row) / f64::from(plot.height - 1).max(1.0);
+                put(
+                    buf,
+                    inner.x,
+                    plot.y + row,
+                    &axis_label(v),
+                    Style::new(),
+                    plot.x - 1,
+                );
+                put(buf, plot.x - 1, plot.y + row, "+", Style::new(), plot.x);
+            }
+            // x: a label every 12 columns or so, clear of the end labels.
+            let n_x = (plot.width / 12).max(1);
+            let left_end = plot.x + left.chars().count() as u16 + 1;
+            let right_start = right.saturating_sub(rl + 1);
+            for k in 1..n_x {
+                let col =
+                    (f64::from(k) * f64::from(plot.width - 1) / f64::from(n_x)).round() as u16;
+                let v = x0 + (x1 - x0) * f64::from(col) / f64::from(plot.width - 1).max(1.0);
+                let label = axis_label(v);
+                let w = label.chars().count() as u16;
+                let at = (plot.x + col).saturating_sub(w / 2);
+                if at > left_end && at + w < right_start {
+                    put(buf, at, bottom, &label, Style::new(), right);
+                }
+            }
+        }
         for s in &self.series {
             for &(x, y) in s.points {
                 if let (Some(cx), Some(cy)) =
@@ -174,6 +211,20 @@ impl Widget for Plot<'_> {
                     );
                 }
             }
+        }
+        if let Some((x, y, symbol, style)) = self.marker
+            && let (Some(cx), Some(cy)) =
+                (cell(x, x0, x1, plot.width), cell(y, y0, y1, plot.height))
+        {
+            let mut b = [0u8; 4];
+            put(
+                buf,
+                plot.x + cx,
+                plot.y + plot.height - 1 - cy,
+                symbol.encode_utf8(&mut b),
+                style,
+                right,
+            );
         }
     }
 }

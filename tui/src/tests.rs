@@ -185,6 +185,35 @@ fn set_up(a: &mut App) {
 
 // ---- snapshots ----
 
+/// M on Live: the torque-angle chart over the whole area at 80x24, with axis ticks, this
+/// cycle's flexion and extension apart, the current point marked; M again goes back.
+#[test]
+fn the_full_screen_chart_at_80x24() {
+    let mut a = app_with_cycle(5000);
+    press(&mut a, &[Key::Char('m')]);
+    let screen = render(&a, 80, 24);
+    assert_screen("chart_80x24", &screen, SNAP_CHART);
+    assert!(screen.contains('@') && screen.contains('+') && screen.contains('o'));
+    press(&mut a, &[Key::Char('m')]);
+    assert!(render(&a, 80, 24).contains("Live values"));
+}
+
+/// The stop hint is on the screen at every size down to 60x20, on every screen.
+#[test]
+fn the_stop_hint_stays_down_to_60x20() {
+    let mut a = app_with_cycle(5000);
+    for screen in Screen::TABS {
+        a.show(screen);
+        for (w, h) in [(80, 24), (70, 22), (60, 20)] {
+            let text = render(&a, w, h);
+            assert!(
+                text.contains("SPACE/ESC=STOP"),
+                "{screen:?} at {w}x{h}:\n{text}"
+            );
+        }
+    }
+}
+
 #[test]
 fn snapshot_live_80x24() {
     let a = app_with_cycle(5000);
@@ -196,7 +225,7 @@ fn snapshot_live_80x24() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
 │M_A       -2.0 N m [.........|] 80.0    ││31.4 |                          *   │
 │M_B        1.5 N m [..........] 40.0    ││     |                          **  │
@@ -215,7 +244,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │                                        ││      -25.0                     -5.2│
 └────────────────────────────────────────┘└────────────────────────────────────┘
 
-P pause | R resume | Q quit
+M chart | P pause | R resume | Q quit
 "#,
     );
 }
@@ -263,7 +292,7 @@ fn snapshot_live_120x32() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help                                               SPACE/ESC=STOP
 ┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────────────────────────────────────────────┐
 │M_A       -2.0 N m [.........|] 80.0    ││31.4 |                                                              *       │
 │M_B        1.5 N m [..........] 40.0    ││     |                                                             **       │
@@ -290,7 +319,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │                                        ││      -25.0                                                             -5.2│
 └────────────────────────────────────────┘└────────────────────────────────────────────────────────────────────────────┘
 
-P pause | R resume | Q quit
+M chart | P pause | R resume | Q quit
 "#,
     );
 }
@@ -312,7 +341,7 @@ fn snapshot_trip_banner() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  [!] TRIPPED   loop: overruns 0 incomplete 1  controller: answering
 [!] TRIPPED at cycle 5001: torque A 81.3 N m over the limit 80 N m
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
 │M_A        0.4 N m [.........|] 80.0    ││31.4 |                          *   │
 │M_B        1.5 N m [..........] 40.0    ││     |                         **   │
@@ -331,7 +360,7 @@ SAFETY  [!] TRIPPED   loop: overruns 0 incomplete 1  controller: answering
 │                                        ││      -25.0                     -5.2│
 └────────────────────────────────────────┘└────────────────────────────────────┘
 STOP: accepted: stopped: tripped
-A ACKNOWLEDGE | P pause | R resume | Q quit
+M chart | A ACKNOWLEDGE | P pause | R resume | Q quit
 "#,
     );
 }
@@ -353,7 +382,7 @@ fn snapshot_warning() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  [~] WARNING   loop: overruns 0 incomplete 1  controller: answering
 [~] WARNING: torque A in the warning band (>= 72.0 N m of 80.0 N m)
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
 │M_A       74.2 N m [#########|] 80.0 [~]││74.2 |                             *│
 │M_B        1.5 N m [..........] 40.0    ││     |                              │
@@ -372,7 +401,7 @@ SAFETY  [~] WARNING   loop: overruns 0 incomplete 1  controller: answering
 │                                        ││      -20.1                    -20.1│
 └────────────────────────────────────────┘└────────────────────────────────────┘
 
-P pause | R resume | Q quit
+M chart | P pause | R resume | Q quit
 "#,
     );
 }
@@ -390,7 +419,7 @@ fn snapshot_stale_values() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 [?] NO LIVE DATA for 3.2 s: values are stale -- is tbm running?
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Live values [?] STALE───────────────────┐┌M_A [N m] over t [s]────────────────┐
 │M_A      stale N m [  stale   ] 80.0 [?]││12.3 |                             *│
 │M_B      stale N m [  stale   ] 40.0 [?]││     |                              │
@@ -409,7 +438,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │                                        ││      -20.1                    -20.1│
 └────────────────────────────────────────┘└────────────────────────────────────┘
 
-P pause | R resume | Q quit
+M chart | P pause | R resume | Q quit
 "#,
     );
 }
@@ -435,7 +464,7 @@ fn snapshot_nan_fields_shown_as_stale() {
 drive A FAULT[!] 12ms  drive B unknown 14ms  sensor PREOP 900ms[!]  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
 │M_A      stale N m [  stale   ] 80.0 [?]││                                    │
 │M_B        1.5 N m [..........] 40.0    ││                                    │
@@ -454,7 +483,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │                                        ││                                    │
 └────────────────────────────────────────┘└────────────────────────────────────┘
 
-P pause | R resume | Q quit
+M chart | P pause | R resume | Q quit
 "#,
     );
 }
@@ -474,7 +503,7 @@ fn snapshot_no_controller() {
 nodes: unknown
 SAFETY  [?] UNKNOWN   controller: [!] NOT CONNECTED
 [?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Live values [?] STALE───────────────────┐┌M_A [N m] over t [s]────────────────┐
 │M_A      stale N m [  stale   ] ? [?]   ││                                    │
 │M_B      stale N m [  stale   ] ? [?]   ││                                    │
@@ -493,7 +522,7 @@ SAFETY  [?] UNKNOWN   controller: [!] NOT CONNECTED
 │                                        ││                                    │
 └────────────────────────────────────────┘└────────────────────────────────────┘
 
-S start | Q quit
+M chart | S start | Q quit
 "#,
     );
 }
@@ -510,17 +539,17 @@ fn snapshot_help_overlay() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
-┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
-│M_A   ┌Help (keys)─────────────────────────────────────────────────────┐  *   │
-│M_B   │Space / Esc   STOP: trips at once, torque removed (always)      │  **  │
-│phi_A │A             acknowledge a trip (only while tripped)           │ * *  │
-│phi_B │S             start: shows limits, Y confirms                   │** *  │
-│phi_S │P / R         pause / resume the running protocol               │*---**│
-│lumbar│F2..F6        Live, Setup, Protocol, Trials, Log                │     *│
-│      │Tab / S-Tab   next / previous screen                            │   now│
-│protoc│Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │──────┘
-│phase │              G B's target (the subject's length)               │old───┐
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
+┌Live v┌Help (keys)─────────────────────────────────────────────────────┐──────┐
+│M_A   │Space / Esc   STOP: trips at once, torque removed (always)      │  *   │
+│M_B   │A             acknowledge a trip (only while tripped)           │  **  │
+│phi_A │S             start: shows limits, Y confirms                   │ * *  │
+│phi_B │P / R         pause / resume the running protocol               │** *  │
+│phi_S │F2..F6        Live, Setup, Protocol, Trials, Log                │*---**│
+│lumbar│Tab / S-Tab   next / previous screen                            │     *│
+│      │Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │   now│
+│protoc│              G B's target (the subject's length)               │──────┘
+│phase │Live          M the torque-angle chart full screen, and back    │old───┐
 │elapse│Lt/Rt, O, C   rehearsal: hands extend/flex, hands off; contract │   +++│
 │comman│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │++++o │
 │      │typing        Enter take, Tab drop, Backspace                   │o     │
@@ -546,7 +575,7 @@ fn snapshot_setup() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
- F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Subject set-up (idle mode)────────────────────────────────────────────────────┐
 │Subject id: S07                                                               │
 │                                                                              │
@@ -582,7 +611,7 @@ fn snapshot_protocol_form() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
- F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Protocol and parameters───────────────────────────────────────────────────────┐
 │ idle  length_setup  static_hold <cyclic_flexion> torque_ramp                 │
 │                                                                              │
@@ -682,7 +711,7 @@ fn snapshot_form_refused_value() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
- F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Protocol and parameters───────────────────────────────────────────────────────┐
 │ idle  length_setup  static_hold <cyclic_flexion> torque_ramp                 │
 │                                                                              │
@@ -720,7 +749,7 @@ fn snapshot_confirm_with_limits() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
- F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live  F3 Setup [F4 Protocol] F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Confirm start─────────────────────────────────────────────────────────────────┐
 │Start cyclic_flexion for subject S07?                                         │
 │parameters: velocity_deg_s 10.0, amplitude_pct 80.0, repetitions 20,          │
@@ -791,7 +820,7 @@ fn snapshot_trials() {
 nodes: unknown
 SAFETY  [?] UNKNOWN   controller: answering
 [?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
- F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help       SPACE/ESC=STOP
 ┌Trials in /data/trials───────────────┐┌Analysis summary───────────────────────┐
 │> 12-12 07:00:00 S07      cyclic trip││2026-12-12T07-00-00_S07                │
 │ !12-12 06:40:00 S07      cyclic died││outcome: tripped: operator stop        │
@@ -822,7 +851,7 @@ Up/Dn | L reload | S start | Q quit
 nodes: unknown
 SAFETY  [?] UNKNOWN   controller: answering
 [?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
- F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live  F3 Setup  F4 Protocol [F5 Trials] F6 Log  F1 help       SPACE/ESC=STOP
 ┌Trials in /data/trials───────────────┐┌Analysis summary───────────────────────┐
 │  12-12 07:00:00 S07      cyclic trip││2026-12-12T06-40-00_S07                │
 │>!12-12 06:40:00 S07      cyclic died││outcome: died: ended without an outcome│
@@ -864,7 +893,7 @@ fn snapshot_log() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  [!] TRIPPED   loop: overruns 0 incomplete 1  controller: answering
 [!] TRIPPED at cycle 5001: torque A 81.3 N m over the limit 80 N m
- F2 Live  F3 Setup  F4 Protocol  F5 Trials [F6 Log] F1 help SPACE/ESC=STOP
+ F2 Live  F3 Setup  F4 Protocol  F5 Trials [F6 Log] F1 help       SPACE/ESC=STOP
 ┌Event log (9 lines)───────────────────────────────────────────────────────────┐
 │      - s  controller answers                                                 │
 │  98.02 s  live data from controller at cycle 4901                            │
@@ -1712,7 +1741,7 @@ const SNAP_LIMITS: &str = r#"
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
- F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Limits (set only while no protocol runs)──────────────────────────────────────┐
 │> torque limit A 80.0       N m      axis_a.torque_limit_nm                   │
 │  torque limit B 40.0       N m      axis_b.torque_limit_nm                   │
@@ -1738,7 +1767,7 @@ const SNAP_LIMITS_REFUSED: &str = r#"
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
- F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Limits (set only while no protocol runs)──────────────────────────────────────┐
 │> torque limit A [95_] [!] refused N m      axis_a.torque_limit_nm            │
 │  torque limit B 40.0       N m      axis_b.torque_limit_nm                   │
@@ -1776,7 +1805,7 @@ const SNAP_PAUSED: &str = r#"
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 [=] PAUSED: R resumes, Space stops
-[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Live values─────────────────────────────┐┌M_A [N m] over t [s]────────────────┐
 │M_A       12.3 N m [##.......|] 80.0    ││31.4 |                          *   │
 │M_B        1.5 N m [..........] 40.0    ││     |                         **   │
@@ -1795,7 +1824,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │                                        ││      -25.0                     -5.2│
 └────────────────────────────────────────┘└────────────────────────────────────┘
 
-P pause | R resume | Q quit
+M chart | P pause | R resume | Q quit
 "#;
 
 // ---- rehearsal: the keys as the investigator's hands ----
@@ -1954,7 +1983,7 @@ fn snapshot_setup_in_rehearsal() {
 drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
 SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
- F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help SPACE/ESC=STOP
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Subject set-up (idle mode)────────────────────────────────────────────────────┐
 │Subject id: S07                                                               │
 │                                                                              │
@@ -2119,3 +2148,30 @@ fn the_live_screen_shows_only_the_target_drive_a_follows() {
     a.handle_state(&s, 0.2);
     assert!(render(&a, 80, 24).contains("command A: none (stopped or off)"));
 }
+
+const SNAP_CHART: &str = r#"
+ SIMULATED PLANT  bus shm:tbm0  tbm tbm0 ready  cycle 5000  t 100.0 s
+drive A enabled 12ms  drive B enabled 14ms  sensor op 10ms  instr none
+SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
+
+[F2 Live] F3 Setup  F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
+┌M_A [N m] over lumbar [deg]: + flexion  o extension  . earlier  @ now─────────┐
+│31.4 |                                                                      ++│
+│     |                                                                   ++   │
+│     |                                                                ++  o oo│
+│     |                                                           + ++  o o    │
+│21.1 +                                                         ++   o o       │
+│     |                                                    + ++  oo o          │
+│     |                                                ++ +  oo o              │
+│     |                                          ++ ++  o oo                   │
+│     |                                    + ++ +   oo o                       │
+│8.3  +                              + ++ +     ooo                            │
+│     |                      ++ ++ ++   o oo oo                                │
+│     |++ ++ ++ ++ +++ ++ ++     o ooo o                                       │
+│     |----------------oo-oo-oo-o----------------------------------------------│
+│-2.0 |@o oo oo oo ooo                                                         │
+│      -25.0     -21.7       -18.3       -15.0      -11.9       -8.5       -5.2│
+└──────────────────────────────────────────────────────────────────────────────┘
+
+M back | P pause | R resume | Q quit
+"#;

@@ -114,6 +114,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
     draw_status(frame, status, app);
     draw_tabs(frame, tabs, app);
     match app.screen {
+        Screen::Live if app.chart_full => draw_characteristic(frame, body, app, true),
         Screen::Live => draw_live(frame, body, app),
         Screen::Setup => draw_setup(frame, body, app),
         Screen::Protocol => draw_protocol(frame, body, app),
@@ -284,9 +285,13 @@ fn draw_tabs(frame: &mut Frame, area: Rect, app: &App) {
             spans.push(Span::raw(format!(" {label} ")));
         }
     }
-    spans.push(Span::raw(" F1 help "));
-    spans.push(Span::styled("SPACE/ESC=STOP", bold()));
-    frame.render_widget(Paragraph::new(Line::from(spans)), area);
+    // The stop hint is laid out first, at the right: a narrow terminal cuts the tabs, never it.
+    let stop = "SPACE/ESC=STOP";
+    let [tabs, hint] =
+        Layout::horizontal([Constraint::Min(0), Constraint::Length(stop.len() as u16)]).areas(area);
+    spans.push(Span::raw(" F1 help"));
+    frame.render_widget(Paragraph::new(Line::from(spans)), tabs);
+    frame.render_widget(Paragraph::new(Span::styled(stop, bold())), hint);
 }
 
 fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
@@ -299,7 +304,10 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
         "help: F1/?/Enter closes | Space/Esc STOP".to_string()
     } else if app.subject.editing_id {
         "typing subject id: Enter/Tab done | Backspace | Space/Esc STOP".to_string()
-    } else if app.form.is_editing() || app.limits.is_editing() {
+    } else if app.form.is_editing()
+        || app.limits.is_editing()
+        || app.subject.typing_length_b.is_some()
+    {
         "typing: Enter take | Tab drop | Backspace | Space/Esc STOP".to_string()
     } else {
         let mut k = match app.screen {
@@ -319,6 +327,13 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
             Screen::Trials => "Up/Dn | L reload | ".into(),
             Screen::Log => "Up/Dn/PgUp/PgDn scroll | ".into(),
         };
+        if app.screen == Screen::Live {
+            k.push_str(if app.chart_full {
+                "M back | "
+            } else {
+                "M chart | "
+            });
+        }
         if app.can_acknowledge() {
             k.push_str("A ACKNOWLEDGE | ");
         }
@@ -574,14 +589,33 @@ fn draw_live(frame: &mut Frame, area: Rect, app: &App) {
                 None
             },
             empty_text: "no torque data",
+            ticks: false,
+            marker: None,
         },
         top,
     );
+    draw_characteristic(frame, bottom, app, false);
+}
+
+/// The live torque-angle characteristic (like the paper's fig. 4): this cycle's flexion and
+/// extension in two colours and symbols, earlier cycles dim; `full`: the whole Live area (M),
+/// with axis ticks and the current point marked.
+fn draw_characteristic(frame: &mut Frame, area: Rect, app: &App, full: bool) {
     let b = app.history().branches();
     let angle = if b.lumbar { "lumbar" } else { "phi_A" };
+    let now = app
+        .history()
+        .points()
+        .last()
+        .filter(|p| p.lumbar == b.lumbar)
+        .map(|p| (p.angle_deg, p.torque_a_nm, '@', bold()));
     frame.render_widget(
         Plot {
-            title: format!("M_A/{angle} [deg] +flex o ext .old"),
+            title: if full {
+                format!("M_A [N m] over {angle} [deg]: + flexion  o extension  . earlier  @ now")
+            } else {
+                format!("M_A/{angle} [deg] +flex o ext .old")
+            },
             series: vec![
                 Series {
                     points: &b.earlier,
@@ -603,8 +637,10 @@ fn draw_live(frame: &mut Frame, area: Rect, app: &App) {
             x_labels: None,
             y_min_span: None,
             empty_text: "no torque-angle data",
+            ticks: full,
+            marker: if full { now } else { None },
         },
-        bottom,
+        area,
     );
 }
 
@@ -1105,6 +1141,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("Tab / S-Tab", "next / previous screen"),
     ("Setup", "Enter id, N neutral, B/E ROM, I idle, L limits"),
     ("", "G B's target (the subject's length)"),
+    ("Live", "M the torque-angle chart full screen, and back"),
     (
         "Lt/Rt, O, C",
         "rehearsal: hands extend/flex, hands off; contract",
