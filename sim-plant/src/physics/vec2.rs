@@ -1,112 +1,72 @@
-//! A planar vector: the table plane is all the model needs.
-
-use core::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
+//! A planar vector: the table plane is all the model needs. It is nalgebra's `Vector2<f64>`
+//! (the design card's library for geometry); [`Planar`] adds what the model uses beyond
+//! nalgebra's own operations: the unit vector at an angle, the scalar (z) cross product, a
+//! rotation by a given (sin, cos) and omega x r.
 
 /// A vector in the table plane, m (or m/s, N).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub(crate) struct V2 {
-    pub x: f64,
-    pub y: f64,
+pub(crate) type V2 = nalgebra::Vector2<f64>;
+
+/// The planar operations of [`V2`] beyond nalgebra's.
+pub(crate) trait Planar: Sized {
+    /// The zero vector.
+    const ZERO: Self;
+    /// Unit vector at angle `a` (rad) from the x axis.
+    fn unit(a: f64) -> Self;
+    /// z component of the cross product.
+    fn cross_z(self, o: Self) -> f64;
+    /// Rotate by the angle whose (sin, cos) is given.
+    fn rot(self, s: f64, c: f64) -> Self;
+    /// Rotate by -angle (into a frame) given (sin, cos).
+    fn rot_inv(self, s: f64, c: f64) -> Self;
+    /// omega x self (omega along z).
+    fn perp_scaled(self, omega: f64) -> Self;
 }
 
-impl V2 {
-    pub const ZERO: V2 = V2 { x: 0.0, y: 0.0 };
+impl Planar for V2 {
+    const ZERO: V2 = V2::new(0.0, 0.0);
 
     #[inline]
-    pub const fn new(x: f64, y: f64) -> Self {
-        Self { x, y }
-    }
-
-    /// Unit vector at angle `a` (rad) from the x axis.
-    #[inline]
-    pub fn unit(a: f64) -> Self {
+    fn unit(a: f64) -> Self {
         let (s, c) = a.sin_cos();
-        Self { x: c, y: s }
+        V2::new(c, s)
     }
 
     #[inline]
-    pub fn dot(self, o: V2) -> f64 {
-        self.x * o.x + self.y * o.y
-    }
-
-    /// z component of the cross product.
-    #[inline]
-    pub fn cross(self, o: V2) -> f64 {
+    fn cross_z(self, o: V2) -> f64 {
         self.x * o.y - self.y * o.x
     }
 
     #[inline]
-    pub fn norm(self) -> f64 {
-        self.dot(self).sqrt()
+    fn rot(self, s: f64, c: f64) -> Self {
+        V2::new(c * self.x - s * self.y, s * self.x + c * self.y)
     }
 
-    /// Rotate by the angle whose (sin, cos) is given.
     #[inline]
-    pub fn rot(self, s: f64, c: f64) -> Self {
-        Self {
-            x: c * self.x - s * self.y,
-            y: s * self.x + c * self.y,
-        }
+    fn rot_inv(self, s: f64, c: f64) -> Self {
+        V2::new(c * self.x + s * self.y, -s * self.x + c * self.y)
     }
 
-    /// Rotate by -angle (into a frame) given (sin, cos).
     #[inline]
-    pub fn rot_inv(self, s: f64, c: f64) -> Self {
-        Self {
-            x: c * self.x + s * self.y,
-            y: -s * self.x + c * self.y,
-        }
-    }
-
-    /// omega x self (omega along z).
-    #[inline]
-    pub fn perp_scaled(self, omega: f64) -> Self {
-        Self {
-            x: -omega * self.y,
-            y: omega * self.x,
-        }
+    fn perp_scaled(self, omega: f64) -> Self {
+        V2::new(-omega * self.y, omega * self.x)
     }
 }
 
-impl Add for V2 {
-    type Output = V2;
-    #[inline]
-    fn add(self, o: V2) -> V2 {
-        V2::new(self.x + o.x, self.y + o.y)
-    }
-}
-impl Sub for V2 {
-    type Output = V2;
-    #[inline]
-    fn sub(self, o: V2) -> V2 {
-        V2::new(self.x - o.x, self.y - o.y)
-    }
-}
-impl Mul<f64> for V2 {
-    type Output = V2;
-    #[inline]
-    fn mul(self, k: f64) -> V2 {
-        V2::new(self.x * k, self.y * k)
-    }
-}
-impl Neg for V2 {
-    type Output = V2;
-    #[inline]
-    fn neg(self) -> V2 {
-        V2::new(-self.x, -self.y)
-    }
-}
-impl AddAssign for V2 {
-    #[inline]
-    fn add_assign(&mut self, o: V2) {
-        self.x += o.x;
-        self.y += o.y;
-    }
-}
-impl SubAssign for V2 {
-    #[inline]
-    fn sub_assign(&mut self, o: V2) {
-        self.x -= o.x;
-        self.y -= o.y;
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn planar_operations() {
+        let a = V2::new(1.0, 2.0);
+        let b = V2::new(3.0, -1.0);
+        assert_eq!(a.cross_z(b), -7.0);
+        assert_eq!(a.dot(&b), 1.0);
+        let (s, c) = 0.3f64.sin_cos();
+        let r = a.rot(s, c).rot_inv(s, c);
+        assert!((r - a).norm() < 1e-15);
+        assert_eq!(a.perp_scaled(2.0), V2::new(-4.0, 2.0));
+        assert!((V2::unit(0.5).norm() - 1.0).abs() < 1e-15);
+        assert_eq!(<V2 as Planar>::ZERO, V2::zeros());
     }
 }

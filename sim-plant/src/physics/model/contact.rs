@@ -103,7 +103,7 @@ pub(super) fn friction_2d(
         if v.norm() < cp.v_crit_m_per_s && fs <= cp.mu_static * n {
             stick = true;
         } else if fs > cp.mu_kinetic * n {
-            s = s * (cp.mu_kinetic * n / fs);
+            s *= cp.mu_kinetic * n / fs;
         }
     }
     let f = if stick { -(s * k + v * c) } else { -s * k };

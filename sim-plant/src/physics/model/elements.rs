@@ -75,8 +75,8 @@ impl Plant {
         let u = V2::unit(bm);
         let w = V2::new(-u.y, u.x);
         let d = pu - pl;
-        let dz = d.dot(u);
-        let dx = d.dot(w);
+        let dz = d.dot(&u);
+        let dx = d.dot(&w);
         // dV/d dz and dV/d dx
         let vz = if dz < 0.0 {
             let c = -dz;
@@ -92,12 +92,12 @@ impl Plant {
         if self.damping {
             let dv = vu - vl;
             let c = pr.damping_s_per_m * vz.abs();
-            let fd = -(u * dv.dot(u) + w * dv.dot(w)) * c;
-            axial += fd.dot(u);
+            let fd = -(u * dv.dot(&u) + w * dv.dot(&w)) * c;
+            axial += fd.dot(&u);
             f_u += fd;
         }
         let g = vz * dx - vx * dz;
-        let shear = -f_u.dot(w);
+        let shear = -f_u.dot(&w);
         (f_u, -vb - 0.5 * g, vb - 0.5 * g, pu, pl, axial, shear)
     }
 
@@ -112,8 +112,8 @@ impl Plant {
         let u = V2::unit(0.5 * (bl + bu));
         let w = V2::new(-u.y, u.x);
         let d = pu - pl;
-        let dz = d.dot(u);
-        let dx = d.dot(w);
+        let dz = d.dot(&u);
+        let dx = d.dot(&w);
         let delta = bu - bl;
         let ez = if dz < 0.0 {
             let c = -dz;
@@ -141,7 +141,7 @@ impl Plant {
         let d = pu - pl;
         let l = d.norm().max(1e-12);
         let e = d * (1.0 / l);
-        (pl, pu, e, l, (vu - vl).dot(e))
+        (pl, pu, e, l, (vu - vl).dot(&e))
     }
 
     #[inline]

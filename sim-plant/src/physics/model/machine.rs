@@ -161,9 +161,9 @@ impl Plant {
             }
             for i in 0..=link {
                 for j in 0..=link {
-                    m[i][j] += mass * jv[i].dot(jv[j]) + inertia;
+                    m[i][j] += mass * jv[i].dot(&jv[j]) + inertia;
                 }
-                bias[i] += mass * jv[i].dot(h);
+                bias[i] += mass * jv[i].dot(&h);
             }
         }
         m[0][0] += mc.drive_inertia_a_kgm2;

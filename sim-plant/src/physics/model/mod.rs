@@ -9,7 +9,7 @@
 
 use super::muscle::{Mtu, powr};
 use super::params::{DriveParams, LigamentThread, MtuPath, MuscleSet, ParamsError, PlantParams};
-use super::vec2::V2;
+use super::vec2::{Planar, V2};
 
 mod anatomy;
 mod contact;
@@ -285,7 +285,7 @@ impl Plant {
             let (pl, _) = self.point(Frame::Body(j), iv.lo_p);
             let (pu, _) = self.point(Frame::Body(j + 1), iv.up_p);
             let u = V2::unit(0.5 * (self.th[j] + iv.lo_a + self.th[j + 1] + iv.up_a));
-            let c_mm = (-(pu - pl).dot(u)).max(0.0);
+            let c_mm = (-(pu - pl).dot(&u)).max(0.0);
             let force = ks * (pr.axial_k1_n_per_m * c_mm + pr.axial_k3_n_per_m3 * c_mm.powi(3));
             let k = 4.0 * ks * (pr.axial_k1_n_per_m + 3.0 * pr.axial_k3_n_per_m3 * c_mm * c_mm);
             let c = if self.damping {
@@ -317,7 +317,7 @@ impl Plant {
             } else {
                 0.0
             };
-            let r2 = f.up_p.dot(f.up_p).max(f.lo_p.dot(f.lo_p)).max(1e-6);
+            let r2 = f.up_p.dot(&f.up_p).max(f.lo_p.dot(&f.lo_p)).max(1e-6);
             let m_eff = m.min(
                 self.inertia[1..HAUT]
                     .iter()
@@ -423,13 +423,13 @@ impl Plant {
             Frame::World => {}
             Frame::Table => {
                 let k = &self.kin;
-                self.qgen[0] += (w - k.a).cross(force);
-                self.qgen[1] += (w - k.b).cross(force);
-                self.qgen[2] += (w - k.s).cross(force);
+                self.qgen[0] += (w - k.a).cross_z(force);
+                self.qgen[1] += (w - k.b).cross_z(force);
+                self.qgen[2] += (w - k.s).cross_z(force);
             }
             Frame::Body(i) => {
                 self.force[i] += force;
-                self.torque[i] += (w - self.pos[i]).cross(force);
+                self.torque[i] += (w - self.pos[i]).cross_z(force);
             }
         }
     }
@@ -455,13 +455,13 @@ impl Plant {
             let (pl, vl) = self.point(Frame::Body(t.lo_b), t.lo_p);
             let (pu, vu) = self.point(Frame::Body(t.up_b), t.up_p);
             let d = pu - pl;
-            let l2 = d.dot(d);
+            let l2 = d.dot(&d);
             if l2 <= t.rest_length_m * t.rest_length_m {
                 continue; // slack: no force
             }
             let l = l2.sqrt();
             let e = d * (1.0 / l);
-            let rate = (vu - vl).dot(e);
+            let rate = (vu - vl).dot(&e);
             let f_el = Self::ligament_elastic(t, l);
             if f_el > 0.0 {
                 let tension = self.damped(f_el, d_lig, rate);
@@ -507,18 +507,18 @@ impl Plant {
             let n = self.dir(c.pl_frame, c.pl_normal);
             let vq = self.frame_velocity_at(c.pl_frame, pw);
             let vrel = vp - vq;
-            let pen = -(pw - qw).dot(n);
+            let pen = -(pw - qw).dot(&n);
             let mut fn_ = 0.0;
             if pen > 0.0 {
                 let f_el = cp.normal_k_n_per_m * pen;
-                fn_ = self.damped(f_el, cp.damping_s_per_m, -vrel.dot(n));
+                fn_ = self.damped(f_el, cp.damping_s_per_m, -vrel.dot(&n));
             }
             let t = V2::new(-n.y, n.x);
             let mut force = n * fn_;
             if self.friction {
                 let anchor_w = self.point(c.pl_frame, c.stick.anchor).0;
-                let s = (pw - anchor_w).dot(t);
-                let vt = vrel.dot(t);
+                let s = (pw - anchor_w).dot(&t);
+                let vt = vrel.dot(&t);
                 let (ft, stick) = friction_1d(s, vt, fn_, &cp, c.stick.sticking);
                 force += t * ft;
                 if advance.is_some() {
@@ -571,7 +571,7 @@ impl Plant {
                 .torque_nm(self.q[0] * deg, self.qd[0] * deg, aim, aim_v);
             let k = &self.kin;
             let r = k.s - k.a;
-            let push = V2::new(-r.y, r.x) * (tau / r.dot(r));
+            let push = V2::new(-r.y, r.x) * (tau / r.dot(&r));
             let s_point = k.s;
             self.apply(Frame::Table, s_point, push);
         }

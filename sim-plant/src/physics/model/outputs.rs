@@ -109,7 +109,7 @@ impl Plant {
         let (f_u, _m_u, m_l, pu, pl, axial, shear) = self.ivd_force(j);
         let c = (pu + pl) * 0.5;
         let below = |b: usize| b <= j;
-        o.l45_torque_ivd_nm = (pl - c).cross(-f_u) + m_l;
+        o.l45_torque_ivd_nm = (pl - c).cross_z(-f_u) + m_l;
         o.l45_ivd_compression_n = axial;
         o.l45_ivd_shear_n = shear;
         let d_lig = self.p.ligaments.damping_s_per_m;
@@ -126,7 +126,7 @@ impl Plant {
             } else {
                 0.0
             };
-            m_lig += (pl - c).cross(e * tension);
+            m_lig += (pl - c).cross_z(e * tension);
             let g = &mut lig[t.group];
             g.force_n += tension;
             g.max_force_over_fb = g.max_force_over_fb.max(f_el / (t.force_b_n * t.scale));
@@ -146,7 +146,7 @@ impl Plant {
             } else {
                 0.0
             };
-            m_fac += (pl - c).cross(e * tension);
+            m_fac += (pl - c).cross_z(e * tension);
         }
         o.l45_torque_facet_nm = m_fac;
         let mut m_mtu = 0.0;
@@ -163,9 +163,9 @@ impl Plant {
             let tension = m.mtu.force_now(l, rate, self.damping);
             // Force on the lower part acts at its attachment, toward the other end.
             m_mtu += if lo_b {
-                (pl - c).cross(e * tension)
+                (pl - c).cross_z(e * tension)
             } else {
-                (pu - c).cross(-e * tension)
+                (pu - c).cross_z(-e * tension)
             };
         }
         o.l45_torque_mtu_nm = m_mtu;
@@ -179,7 +179,7 @@ impl Plant {
     pub fn mechanical_energy_j(&self) -> f64 {
         let mut e = 0.0;
         for i in 0..NB {
-            e += 0.5 * self.mass[i] * self.vel[i].dot(self.vel[i])
+            e += 0.5 * self.mass[i] * self.vel[i].dot(&self.vel[i])
                 + 0.5 * self.inertia[i] * self.om[i] * self.om[i];
         }
         let (m, _) = self.machine_mass_bias();
@@ -213,7 +213,7 @@ impl Plant {
             let (pw, _) = self.point(c.pt_frame, c.pt_local);
             let (qw, _) = self.point(c.pl_frame, c.pl_point);
             let n = self.dir(c.pl_frame, c.pl_normal);
-            let pen = -(pw - qw).dot(n);
+            let pen = -(pw - qw).dot(&n);
             if pen > 0.0 {
                 e += 0.5 * k * pen * pen;
             }
