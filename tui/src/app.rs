@@ -438,7 +438,11 @@ impl App {
     }
 
     /// The simulated plant's answer to a request (`Err`: refused, or the channel failed).
-    pub fn handle_plant_reply(&mut self, request: PlantRequest, answer: Result<String, String>) {
+    pub fn handle_plant_reply(
+        &mut self,
+        request: PlantRequest,
+        answer: Result<String, crate::rehearsal::PlantError>,
+    ) {
         let failed = answer.is_err();
         let text = self.rehearsal.answered(request, answer);
         self.push_log(text.clone());

@@ -126,7 +126,11 @@ impl Rehearsal {
 
     /// The plant's answer to `request` (`Err`: it refused, or the channel failed). Returns the
     /// message for the operator.
-    pub fn answered(&mut self, request: PlantRequest, answer: Result<String, String>) -> String {
+    pub fn answered(
+        &mut self,
+        request: PlantRequest,
+        answer: Result<String, PlantError>,
+    ) -> String {
         match answer {
             Ok(_) => {
                 match request {
@@ -163,16 +167,44 @@ impl Rehearsal {
     }
 }
 
+/// Why a rehearsal request was not carried out.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PlantError {
+    /// The plant refused it (its `error ...` answer).
+    #[error("{0}")]
+    Refused(String),
+    /// The plant closed the channel without answering.
+    #[error("the plant closed the channel without an answer")]
+    NoAnswer,
+    /// An answer that is neither `ok` nor `error`.
+    #[error("unexpected answer {0:?}")]
+    Unexpected(String),
+    /// The control socket could not be used.
+    #[error("control socket {path}: {reason}")]
+    Channel {
+        /// The socket.
+        path: String,
+        /// What failed.
+        reason: String,
+    },
+    /// There is no control socket to ask.
+    #[error("no control socket: the IPC root cannot be used")]
+    NoSocket,
+    /// The thread that carries the requests ended.
+    #[error("the rehearsal thread ended")]
+    WorkerGone,
+}
+
 /// The plant's answer line as a result: `ok ...` or the reason of an `error ...`.
-pub fn parse_answer(line: &str) -> Result<String, String> {
+pub fn parse_answer(line: &str) -> Result<String, PlantError> {
     let line = line.trim();
     if let Some(rest) = line.strip_prefix("ok") {
         Ok(rest.trim().to_string())
     } else if let Some(why) = line.strip_prefix("error") {
-        Err(why.trim().to_string())
+        Err(PlantError::Refused(why.trim().to_string()))
     } else if line.is_empty() {
-        Err("the plant closed the channel without an answer".into())
+        Err(PlantError::NoAnswer)
     } else {
-        Err(format!("unexpected answer {line:?}"))
+        Err(PlantError::Unexpected(line.to_string()))
     }
 }

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use super::app::{App, Command, Key, Link, Reply, UiAction};
-use super::rehearsal::{Channel, PlantRequest, parse_answer};
+use super::rehearsal::{Channel, PlantError, PlantRequest, parse_answer};
 use super::trials::{TrialEntry, load_trials};
 use super::view;
 use ipc::{CommandClient, Instance, RequestKind, SessionToken, StateSubscriber};
@@ -212,7 +212,7 @@ fn execute(
         }
         UiAction::Plant(r) => {
             if plant.send(r).is_err() {
-                app.handle_plant_reply(r, Err("the rehearsal thread ended".into()));
+                app.handle_plant_reply(r, Err(PlantError::WorkerGone));
             }
         }
         UiAction::ReloadTrials => {
@@ -266,7 +266,7 @@ enum WorkerEvent {
     /// The channel's condition changed or was checked.
     Link(Link),
     /// The simulated plant's answer to a rehearsal request.
-    Plant(PlantRequest, Result<String, String>),
+    Plant(PlantRequest, Result<String, PlantError>),
 }
 
 /// Whether the simulated plant's control socket is at `path`.
@@ -282,8 +282,11 @@ fn look_for_plant(path: Option<&Path>) -> Channel {
 }
 
 /// One request line to the plant's control socket and its answer, within `timeout`.
-pub fn ask_plant(path: &Path, line: &str, timeout: Duration) -> Result<String, String> {
-    let fail = |e: std::io::Error| format!("control socket {}: {e}", path.display());
+pub fn ask_plant(path: &Path, line: &str, timeout: Duration) -> Result<String, PlantError> {
+    let fail = |e: std::io::Error| PlantError::Channel {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
     let mut s = UnixStream::connect(path).map_err(fail)?;
     s.set_read_timeout(Some(timeout)).map_err(fail)?;
     s.set_write_timeout(Some(timeout)).map_err(fail)?;
@@ -304,7 +307,7 @@ fn plant_worker(
     for request in rx {
         let answer = match path {
             Some(p) => ask_plant(p, &request.line(), timeout),
-            None => Err("no control socket: the IPC root cannot be used".into()),
+            None => Err(PlantError::NoSocket),
         };
         if tx.send(WorkerEvent::Plant(request, answer)).is_err() {
             return;

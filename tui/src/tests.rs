@@ -1885,11 +1885,11 @@ fn the_hand_keys_guide_the_table_step_by_step_from_where_it_is() {
 fn a_refused_hand_request_changes_nothing_and_says_why() {
     let mut a = rehearsing();
     let sent = plant(&press(&mut a, &[Key::Right]));
-    a.handle_plant_reply(sent[0], Err("the plant did not answer".into()));
+    a.handle_plant_reply(sent[0], Err(crate::rehearsal::PlantError::NoAnswer));
     assert_eq!(a.rehearsal().guide_deg, None);
     let m = a.message().unwrap();
     assert!(
-        m.error && m.text.contains("the plant did not answer"),
+        m.error && m.text.contains("the plant closed the channel without an answer"),
         "{m:?}"
     );
 }
@@ -1966,7 +1966,9 @@ fn every_rehearsal_request_is_a_line_the_plant_takes() {
     }
     assert_eq!(
         crate::rehearsal::parse_answer("error hand \"x\": expected off"),
-        Err("hand \"x\": expected off".to_string())
+        Err(crate::rehearsal::PlantError::Refused(
+            "hand \"x\": expected off".to_string()
+        ))
     );
 }
 
@@ -2018,7 +2020,10 @@ fn hand_keys_faster_than_the_plant_answers_add_up() {
     // A refusal of the last one: the next key steps on from what the plant confirmed.
     a.handle_plant_reply(sent[0], Ok(String::new()));
     a.handle_plant_reply(sent[1], Ok(String::new()));
-    a.handle_plant_reply(sent[2], Err("no".into()));
+    a.handle_plant_reply(
+        sent[2],
+        Err(crate::rehearsal::PlantError::Refused("no".into())),
+    );
     assert_eq!(
         plant(&press(&mut a, &[Key::Right])),
         [PlantRequest::Guide { angle_a_deg: -44.0 }]
