@@ -41,14 +41,38 @@ pub const BOOT_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The bus map with what the machine's limits give the drives: each drive's software position
 /// limits (0x607D) are its axis's angle range (the one source of that range is `limits`).
-pub fn with_machine_limits(mut map: BusMap, limits: &safety::Limits) -> BusMap {
+/// Refused when a drive's position cannot be converted to its increments.
+pub fn with_machine_limits(
+    mut map: BusMap,
+    limits: &safety::Limits,
+) -> Result<BusMap, firmware_bridge::busmap::BusMapError> {
     for (role, axis) in [
         (NodeRole::DriveA, &limits.axis_a),
         (NodeRole::DriveB, &limits.axis_b),
     ] {
-        map.set_position_limits(role, axis.angle_min_deg, axis.angle_max_deg);
+        map.set_position_limits(role, axis.angle_min_deg, axis.angle_max_deg)?;
     }
-    map
+    Ok(map)
+}
+
+/// Where the commissioning record of a bus map lives: beside the map file, or for the built-in
+/// map `$XDG_CONFIG_HOME/tbm/builtin.commissioning.toml` (`~/.config/...`); `None` when neither
+/// can be named.
+pub fn record_path(busmap: Option<&std::path::Path>) -> Option<std::path::PathBuf> {
+    match busmap {
+        Some(map) => Some(CommissioningRecord::path_beside(map)),
+        None => {
+            let config = std::env::var_os("XDG_CONFIG_HOME")
+                .filter(|v| !v.is_empty())
+                .map(std::path::PathBuf::from)
+                .or_else(|| {
+                    std::env::var_os("HOME")
+                        .filter(|v| !v.is_empty())
+                        .map(|h| std::path::PathBuf::from(h).join(".config"))
+                })?;
+            Some(config.join("tbm").join("builtin.commissioning.toml"))
+        }
+    }
 }
 
 /// Why a commissioning stopped.

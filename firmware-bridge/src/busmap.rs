@@ -229,10 +229,10 @@ pub struct DriveSection {
     /// drive's own).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub following_error_window_deg: Option<f64>,
-    /// Software position limits, min and max, deg (0x607D). Not read from a map file: the
-    /// controller sets them from its limits (the machine's angle range of the axis), the one
-    /// source; shown where the map in use is recorded.
-    #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
+    /// Software position limits, min and max, deg (0x607D). Not in a map file: the controller
+    /// sets them from its limits (the machine's angle range of the axis, recorded in trial.json
+    /// with the limits), the one source.
+    #[serde(skip)]
     pub position_limit_deg: Option<[f64; 2]>,
 }
 
@@ -699,11 +699,13 @@ impl BusMap {
     }
 
     /// The start-up values of the drive in the role `role` (`None` if it is not a drive).
+    /// Positions in degrees become the drive's increments through its target position signal
+    /// (see [`Self::position_increments`]); where the map has none, they are left out (and
+    /// [`Self::set_position_limits`] refused them).
     pub fn startup_config(&self, role: NodeRole) -> Option<StartupConfig> {
         let n = self.node(role)?;
         let d = n.drive?;
-        let scale = self.position_scale(role);
-        let increments = |deg: f64| scale.map(|s| (deg / s).round());
+        let to_i32 = |v: f64| v.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
         Some(StartupConfig {
             master: NodeId::new(self.master.node_id).ok()?,
             consumer_time_ms: d.consumer_heartbeat_ms,
@@ -713,30 +715,64 @@ impl BusMap {
             abort_connection_option: d.abort_connection_option,
             mode: d.mode.into(),
             position_limits_inc: d.position_limit_deg.and_then(|[min, max]| {
-                let clamp = |v: f64| v.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
-                Some([clamp(increments(min)?), clamp(increments(max)?)])
+                let (a, b) = (
+                    self.position_increments(role, min)?,
+                    self.position_increments(role, max)?,
+                );
+                // A negative scale turns the range round: the drive's min is the lower count.
+                Some([to_i32(a.min(b)), to_i32(a.max(b))])
             }),
-            following_error_window_inc: d
-                .following_error_window_deg
-                .and_then(increments)
-                .map(|w| w.clamp(0.0, f64::from(u32::MAX)) as u32),
+            following_error_window_inc: d.following_error_window_deg.and_then(|w| {
+                let (scale, _) = self.position_scaling(role)?;
+                Some((w / scale).abs().round().min(f64::from(u32::MAX)) as u32)
+            }),
         })
     }
 
-    /// Degrees per increment of the drive in `role`'s position (the TPDO signal
-    /// `<name>_position_deg`).
-    pub fn position_scale(&self, role: NodeRole) -> Option<f64> {
-        let name = format!("{}_position_deg", role.name());
-        self.signals()
-            .into_iter()
-            .find(|(e, _)| e.signal == name)
-            .map(|(e, _)| e.scale)
-            .filter(|s| s.is_finite() && *s != 0.0)
+    /// The scale and offset of the drive in `role`'s target position (the RPDO signal
+    /// `<name>_target_position_deg`, the object 0x607D limits; else its actual position
+    /// `<name>_position_deg`): `deg = raw * scale + offset`.
+    pub fn position_scaling(&self, role: NodeRole) -> Option<(f64, f64)> {
+        let signals = self.signals();
+        let find = |name: String| {
+            signals
+                .iter()
+                .find(|(e, _)| e.signal == name)
+                .map(|(e, _)| (e.scale, e.offset))
+        };
+        find(format!("{}_target_position_deg", role.name()))
+            .or_else(|| find(format!("{}_position_deg", role.name())))
+            .filter(|(s, o)| s.is_finite() && *s != 0.0 && o.is_finite())
+    }
+
+    /// An angle of the drive in `role`, deg, in the drive's position increments.
+    pub fn position_increments(&self, role: NodeRole, deg: f64) -> Option<f64> {
+        let (scale, offset) = self.position_scaling(role)?;
+        Some(((deg - offset) / scale).round()).filter(|v| v.is_finite())
     }
 
     /// Set the software position limits the drive in `role` gets at start-up (0x607D), deg:
-    /// the machine's angle range of its axis.
-    pub fn set_position_limits(&mut self, role: NodeRole, min_deg: f64, max_deg: f64) {
+    /// the machine's angle range of its axis. Refused, with the reason, when the map has no
+    /// position signal of that drive to convert them with (the limits would silently be left out).
+    pub fn set_position_limits(
+        &mut self,
+        role: NodeRole,
+        min_deg: f64,
+        max_deg: f64,
+    ) -> Result<(), BusMapError> {
+        if self.node(role).and_then(|n| n.drive).is_none() {
+            return Ok(());
+        }
+        if self.position_scaling(role).is_none() {
+            return Err(invalid(
+                role.name().to_string(),
+                format!(
+                    "no {0}_target_position_deg or {0}_position_deg signal with a scale: the drive's \
+                     position limits (0x607D) cannot be converted to its increments",
+                    role.name()
+                ),
+            ));
+        }
         if let Some(d) = self
             .nodes
             .iter_mut()
@@ -745,12 +781,55 @@ impl BusMap {
         {
             d.position_limit_deg = Some([min_deg, max_deg]);
         }
+        Ok(())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Position limits and the following error window in the drive's increments, through its
+    /// target position's scale and offset; a negative scale keeps min below max; a map without
+    /// a position signal refuses the limits rather than leaving them out.
+    #[test]
+    fn position_limits_follow_the_target_positions_scaling() {
+        let mut m = BusMap::builtin();
+        m.set_position_limits(NodeRole::DriveA, -120.0, 0.0)
+            .unwrap();
+        let c = m.startup_config(NodeRole::DriveA).unwrap();
+        assert_eq!(c.position_limits_inc, Some([-136_533, 0]));
+        assert_eq!(c.following_error_window_inc, Some(5_689));
+        let toml = DEFAULT_TOML.replacen(
+            "{ signal = \"drive_a_target_position_deg\", index = 0x607A, bits = 32, signed = true, scale = 0.00087890625, unit = \"deg\" }",
+            "{ signal = \"drive_a_target_position_deg\", index = 0x607A, bits = 32, signed = true, scale = -0.00087890625, offset = 10.0, unit = \"deg\" }",
+            1,
+        );
+        assert_ne!(toml, DEFAULT_TOML);
+        let mut m = BusMap::from_toml(&toml).unwrap();
+        m.set_position_limits(NodeRole::DriveA, -120.0, 0.0)
+            .unwrap();
+        let c = m.startup_config(NodeRole::DriveA).unwrap();
+        // (deg - 10) / -scale: 0 deg is 11378, -120 deg 147911; min below max.
+        assert_eq!(c.position_limits_inc, Some([11_378, 147_911]));
+        assert_eq!(c.following_error_window_inc, Some(5_689));
+        // The limits survive a round trip of the map as TOML (they are not part of it).
+        assert!(BusMap::from_toml(&m.to_toml().unwrap()).is_ok());
+        let mut none = BusMap::builtin();
+        for n in &mut none.nodes {
+            for p in n.tpdo.iter_mut().chain(n.rpdo.iter_mut()) {
+                for e in &mut p.entry {
+                    if e.signal.starts_with("drive_b_") && e.signal.contains("position") {
+                        e.signal = e.signal.replace("position", "place");
+                    }
+                }
+            }
+        }
+        let e = none
+            .set_position_limits(NodeRole::DriveB, -1.0, 1.0)
+            .unwrap_err();
+        assert!(e.to_string().contains("cannot be converted"), "{e}");
+    }
 
     #[test]
     fn builtin_map_is_the_machine() {

@@ -5,8 +5,8 @@
 //! - the machine powered off and on (a new plant process on the same store): the start-up finds
 //!   the machine's 80 N m (800 per mille) in the drives before it writes anything, a trial runs,
 //!   and its trial.json holds the record;
-//! - drives that never stored anything (a plant without the store) are refused at start-up,
-//!   before anything is written, in words that name the object and both values;
+//! - drives that never stored anything (a plant without the store) are refused at start-up by
+//!   its read-only checks, in words that name the object and both values;
 //! - a bus map changed since the commissioning is refused before the bus is touched.
 //!
 //! Runs also over `socketcan:vcan0` in the VM suite.
@@ -98,8 +98,8 @@ fn commissioned_drives_keep_their_limits_and_others_are_refused() {
         record.commissioned_at.as_str()
     );
 
-    // Drives that kept nothing: refused by the first stored value read, nothing written; the
-    // summary line says why.
+    // Drives that kept nothing: refused by the first stored value read (the start-up's checks
+    // write nothing: firmware-bridge's unit test); the summary line says why.
     rig.restart_plant(&[]).unwrap();
     let r = idle(&rig, &map);
     assert!(r.trials.is_empty(), "{}", r.stderr);

@@ -1889,7 +1889,9 @@ fn a_refused_hand_request_changes_nothing_and_says_why() {
     assert_eq!(a.rehearsal().guide_deg, None);
     let m = a.message().unwrap();
     assert!(
-        m.error && m.text.contains("the plant closed the channel without an answer"),
+        m.error
+            && m.text
+                .contains("the plant closed the channel without an answer"),
         "{m:?}"
     );
 }

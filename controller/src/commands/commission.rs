@@ -6,11 +6,12 @@ use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use controller::commission::{BOOT_TIMEOUT, Commissioner, LISTEN, with_machine_limits};
+use controller::commission::{
+    BOOT_TIMEOUT, Commissioner, LISTEN, record_path, with_machine_limits,
+};
 use controller::recorder::timestamp::rfc3339_utc;
 use firmware_bridge::bus::{self, AttachOptions, BusErrorKind, BusEvent};
 use firmware_bridge::busmap::BusMap;
-use firmware_bridge::cia402::commissioning::CommissioningRecord;
 use safety::Limits;
 
 /// `tbm commission` arguments.
@@ -19,14 +20,16 @@ pub struct CommissionArgs {
     /// The bus of the drives (`socketcan:can0`, `virtual:NAME`). No master may run on it.
     #[arg(long)]
     pub bus: String,
-    /// The machine's bus map (default: the built-in map; then --record is needed).
+    /// The machine's bus map (default: the built-in map).
     #[arg(long, value_name = "FILE")]
     pub busmap: Option<PathBuf>,
     /// The safety limits whose angle ranges become the drives' position limits (default: the
     /// built-in bounds), as `tbm run --limits`.
     #[arg(long, value_name = "FILE")]
     pub limits: Option<PathBuf>,
-    /// Where the record goes (default: beside the bus map, `<map>.commissioning.toml`).
+    /// Where the record goes (default: beside the bus map, `<map>.commissioning.toml`; for the
+    /// built-in map `~/.config/tbm/builtin.commissioning.toml`, where `tbm run` on the machine
+    /// looks for it).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
 }
@@ -39,13 +42,20 @@ fn say(line: &str) {
 
 /// Commission every drive of the bus map and write the record.
 pub fn run(args: &CommissionArgs) -> anyhow::Result<()> {
-    let record_path = match (&args.record, &args.busmap) {
-        (Some(r), _) => r.clone(),
-        (None, Some(m)) => CommissioningRecord::path_beside(m),
-        (None, None) => bail!(
-            "the built-in bus map has no folder to keep the record in: name it with --record FILE"
-        ),
+    let record_path = match args
+        .record
+        .clone()
+        .or_else(|| record_path(args.busmap.as_deref()))
+    {
+        Some(p) => p,
+        None => {
+            bail!("no HOME or XDG_CONFIG_HOME to keep the record in: name it with --record FILE")
+        }
     };
+    if let Some(dir) = record_path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create {} for the record", dir.display()))?;
+    }
     let limits = match &args.limits {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -54,7 +64,7 @@ pub fn run(args: &CommissionArgs) -> anyhow::Result<()> {
         }
         None => Limits::default(),
     };
-    let map = with_machine_limits(BusMap::load(args.busmap.as_deref())?, &limits);
+    let map = with_machine_limits(BusMap::load(args.busmap.as_deref())?, &limits)?;
     let sdo_timeout = Duration::from_millis(u64::from(map.master.sdo_timeout_ms.max(1)));
     let mut b = bus::open(
         &args.bus,

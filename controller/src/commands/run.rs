@@ -285,26 +285,35 @@ fn progress_line(s: &LiveState) -> String {
 }
 
 /// The drives' commissioning record in force: `--commissioning FILE` (which must exist), or the
-/// record beside the bus map when there is one. A hardware bus without a record is refused.
-fn commissioning_record(args: &RunArgs, url: &str) -> anyhow::Result<Option<CommissioningRecord>> {
-    let path = match (&args.commissioning, &args.busmap) {
-        (Some(p), _) => Some(p.clone()),
-        (None, Some(map)) => Some(CommissioningRecord::path_beside(map)).filter(|p| p.exists()),
-        (None, None) => None,
+/// bus map's record (`controller::commission::record_path`) when there is one. The built-in
+/// map's record is looked for only on the machine (a simulated plant's drives never stored it).
+/// The machine (a bus that is not simulated) without a record is refused.
+fn commissioning_record(
+    args: &RunArgs,
+    url: &str,
+    simulated: bool,
+) -> anyhow::Result<Option<CommissioningRecord>> {
+    let default = if args.busmap.is_some() || !simulated {
+        controller::commission::record_path(args.busmap.as_deref())
+    } else {
+        None
+    };
+    let path = match &args.commissioning {
+        Some(p) => Some(p.clone()),
+        None => default.clone().filter(|p| p.exists()),
     };
     if let Some(p) = path {
         return Ok(Some(CommissioningRecord::load(&p)?));
     }
-    let hardware =
-        matches!(url.parse::<BusUrl>(), Ok(BusUrl::SocketCan(iface)) if !iface.starts_with("vcan"));
-    if hardware {
+    if !simulated {
         bail!(
-            "the machine's drives are not commissioned: no record {}; run `tbm commission --bus {url}` with the machine's bus map first",
+            "the machine's drives are not commissioned: no record {}; run `tbm commission --bus {url}{}` first",
+            default.map_or("(name it with --commissioning FILE)".to_string(), |p| p
+                .display()
+                .to_string()),
             args.busmap
                 .as_ref()
-                .map_or("(name it with --commissioning FILE)".to_string(), |m| {
-                    CommissioningRecord::path_beside(m).display().to_string()
-                })
+                .map_or(String::new(), |m| format!(" --busmap {}", m.display()))
         );
     }
     Ok(None)
@@ -322,7 +331,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         None => Limits::default(),
     };
-    let map = controller::commission::with_machine_limits(map, &limits);
+    let map = controller::commission::with_machine_limits(map, &limits)?;
     let spec = match &args.protocol {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -362,7 +371,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             collect: Duration::from_millis(15),
         }
     };
-    let record = commissioning_record(&args, &plant.url)?;
+    let record = commissioning_record(&args, &plant.url, plant.simulated)?;
     let settings = TrialSettings {
         out_dir: args.out.clone(),
         simulated: plant.simulated,

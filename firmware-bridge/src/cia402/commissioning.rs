@@ -133,6 +133,32 @@ pub enum RecordError {
         /// What the start-up would write.
         now: String,
     },
+    /// The record has the drive but not this value (written by an older tbm, or by hand).
+    #[error(
+        "{node}: {what} ({index:#06x}:{sub}) is not in the commissioning record: commission the drives again (tbm commission)"
+    )]
+    NotRecorded {
+        /// The drive.
+        node: String,
+        /// The object.
+        what: &'static str,
+        /// Object.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+    },
+    /// The record has the drive under another node id than the map.
+    #[error(
+        "{node} is node {map_id} in the bus map but node {recorded_id} in the commissioning record: commission the drives again (tbm commission)"
+    )]
+    OtherId {
+        /// The drive.
+        node: String,
+        /// Its id in the map.
+        map_id: u8,
+        /// Its id in the record.
+        recorded_id: u8,
+    },
     /// The record has no entry for a drive of the map.
     #[error(
         "{node} (node {id}) is not in the commissioning record: commission it (tbm commission)"
@@ -207,25 +233,40 @@ impl CommissioningRecord {
         id: u8,
         config: &StartupConfig,
     ) -> Result<&NodeRecord, RecordError> {
-        let Some(n) = self.node(name).filter(|n| n.id == id) else {
+        let Some(n) = self.node(name) else {
             return Err(RecordError::Missing {
                 node: name.to_string(),
                 id,
             });
         };
+        if n.id != id {
+            return Err(RecordError::OtherId {
+                node: name.to_string(),
+                map_id: id,
+                recorded_id: n.id,
+            });
+        }
         for step in commissioning_steps(config) {
-            let recorded = n
+            let Some(recorded) = n
                 .value
                 .iter()
-                .find(|v| (v.index, v.sub) == (step.index, step.sub));
+                .find(|v| (v.index, v.sub) == (step.index, step.sub))
+            else {
+                return Err(RecordError::NotRecorded {
+                    node: name.to_string(),
+                    what: step.what,
+                    index: step.index,
+                    sub: step.sub,
+                });
+            };
             let now = le_signed(&step.value);
-            if recorded.map(|v| v.value) != Some(now) {
+            if recorded.value != now {
                 return Err(RecordError::Differs {
                     node: name.to_string(),
                     what: step.what,
                     index: step.index,
                     sub: step.sub,
-                    recorded: recorded.map_or(0, |v| v.value),
+                    recorded: recorded.value,
                     now: now.to_string(),
                 });
             }

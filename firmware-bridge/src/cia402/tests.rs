@@ -941,5 +941,22 @@ fn a_commissioning_record_is_checked_before_anything_is_written() {
         back.check_config("drive_b", 2, &config),
         Err(RecordError::Missing { .. })
     ));
+    assert!(matches!(
+        back.check_config("drive_a", 5, &config),
+        Err(RecordError::OtherId {
+            map_id: 5,
+            recorded_id: 1,
+            ..
+        })
+    ));
+    // A value the record lacks is named as missing, not as a recorded 0.
+    let mut short = back.clone();
+    short.node[0].value.retain(|v| v.index != 0x6065);
+    config.max_torque_permille = 800;
+    let e = short.check_config("drive_a", 1, &config).unwrap_err();
+    assert!(
+        matches!(e, RecordError::NotRecorded { index: 0x6065, .. }),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

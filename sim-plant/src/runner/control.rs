@@ -162,8 +162,15 @@ fn bind_private(path: &Path) -> std::io::Result<UnixListener> {
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let staging = parent.join(format!(".tbm-sim-control.{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&staging);
+    // A name nobody can guess ahead (the pid and the clock's nanoseconds); created, never
+    // taken over if it exists.
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let staging = parent.join(format!(
+        ".tbm-sim-control.{}.{nanos:09}",
+        std::process::id()
+    ));
     std::fs::DirBuilder::new().mode(0o700).create(&staging)?;
     let inner = staging.join("socket");
     let bound = UnixListener::bind(&inner).and_then(|l| {
@@ -246,10 +253,11 @@ mod tests {
     use crate::nodes::MachineConfig;
     use crate::physics::PlantParams;
 
-    /// The socket appears at its path already 0600 (bound in a private folder and moved there),
-    /// answers there, and leaves no staging folder behind.
+    /// The socket is 0600 at its path, answers there, and leaves no staging folder behind (that
+    /// it is never seen otherwise, even for a moment, follows from the binding in a 0700 folder:
+    /// a test cannot watch that window).
     #[test]
-    fn the_socket_is_private_from_its_first_moment() {
+    fn the_socket_is_0600_answers_and_leaves_no_staging_folder() {
         use std::io::{BufRead, Write};
         use std::os::unix::fs::PermissionsExt;
         let dir = std::env::temp_dir().join(format!("tbm-sim-control-{}", std::process::id()));
