@@ -7,6 +7,7 @@
 //! `tbm run --serve` + `tbm ui` is the operator's set-up, `tbm bus ...` are bus tools,
 //! `tbm bench ...` print timing numbers.
 
+use std::io::Write as _;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
@@ -28,6 +29,10 @@ without a terminal (CI, a pipe), the default protocol, the paper's torque ramp, 
 same plant. The protocol files that ship: tbm protocol list."
 )]
 struct Cli {
+    /// The controller instance plain `tbm` runs (and its UI attaches to); a subcommand takes its
+    /// own `--instance`.
+    #[arg(long, value_parser = ipc::parse_instance, value_name = "NAME")]
+    instance: Option<ipc::Instance>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -85,9 +90,38 @@ enum Command {
     },
 }
 
+/// Where the terminal UI's own log goes: `<IPC root>/<instance>.ui.log`, private to the user
+/// like the root (a log line written to stderr would draw over the screen).
+fn ui_log_path(instance: &ipc::Instance) -> Option<std::path::PathBuf> {
+    firmware_bridge::bus::ipc_root::ensure(instance.root()).ok()?;
+    Some(instance.root().join(format!("{}.ui.log", instance.name())))
+}
+
 fn main() -> ExitCode {
-    let _log = logging::init();
     let cli = Cli::parse();
+    let ui_instance = match &cli.command {
+        Some(Command::Ui { instance, .. }) => Some(instance.clone()),
+        None if commands::operator::terminal_attached() => cli
+            .instance
+            .clone()
+            .or_else(|| ipc::Instance::in_default_root(commands::operator::INSTANCE).ok()),
+        _ => None,
+    };
+    let ui_log = ui_instance.as_ref().and_then(ui_log_path);
+    let log_len = |p: &std::path::Path| std::fs::metadata(p).map_or(0, |m| m.len());
+    let ui_log_len_before = ui_log.as_deref().map_or(0, log_len);
+    let log_guard = match ui_log.as_deref().map(logging::init_file) {
+        Some(Ok(guard)) => guard,
+        _ => logging::init(),
+    };
+    if cli.instance.is_some() && cli.command.is_some() {
+        let _ = writeln!(
+            std::io::stderr(),
+            "tbm: --instance before a subcommand is plain tbm's; give it after the subcommand \
+             (tbm run --instance NAME)"
+        );
+        return ExitCode::from(2);
+    }
     let done = |r: anyhow::Result<()>| r.map(|()| RunExit::Completed);
     let result = match cli.command {
         Some(Command::Bus { command }) => done(commands::bus::run(command)),
@@ -111,11 +145,23 @@ fn main() -> ExitCode {
             done(commands::status::run(&instance, &trials))
         }
         // With a terminal: the operator UI, the controller beside it as its own process.
-        None if commands::operator::terminal_attached() => done(commands::operator::run()),
+        None if commands::operator::terminal_attached() => {
+            done(commands::operator::run(cli.instance))
+        }
         // The main job: the default protocol (the paper's torque ramp) on the machine, or on the
         // embedded simulated plant when no machine answers.
-        None => commands::run::run(commands::run::default_args()),
+        None => commands::run::run(commands::run::default_args(cli.instance)),
     };
+    if let Some(path) = ui_log.as_deref() {
+        drop(log_guard); // what it queued is written out
+        if log_len(path) > ui_log_len_before {
+            let _ = writeln!(
+                std::io::stderr(),
+                "tbm: the UI logged to {}",
+                path.display()
+            );
+        }
+    }
     match result {
         Ok(exit) => ExitCode::from(exit.code()),
         Err(e) => {

@@ -401,10 +401,17 @@ macro_rules! cause_kinds {
             /// Every kind, in evaluation order.
             pub const ALL: &'static [CauseKind] = &[$(CauseKind::$kind,)*];
 
-            /// The name written in events.jsonl and in refusals.
+            /// The name written in events.jsonl (a stable key for tools).
             pub fn name(self) -> &'static str {
                 match self {
                     $(CauseKind::$kind => $name,)*
+                }
+            }
+
+            /// The kind in the operator's words, as a refusal lists it (its doc line).
+            pub fn words(self) -> &'static str {
+                match self {
+                    $(CauseKind::$kind => $doc,)*
                 }
             }
         }
@@ -412,18 +419,18 @@ macro_rules! cause_kinds {
 }
 
 cause_kinds! {
-    TorqueAOverLimit => "torque_a_over_limit", "|M_A| over its limit.";
-    TorqueBOverLimit => "torque_b_over_limit", "|M_B| over its limit.";
+    TorqueAOverLimit => "torque_a_over_limit", "Torque A over its limit.";
+    TorqueBOverLimit => "torque_b_over_limit", "Torque B over its limit.";
     EstopPressed => "estop_pressed", "The e-stop input is pressed.";
-    ForeignMaster => "foreign_master", "A frame on the controller's own COB-IDs it did not send.";
+    ForeignMaster => "foreign_master", "Foreign traffic: a frame on the controller's own COB-IDs it did not send.";
     BusFault => "bus_fault", "The CAN bus failed (bus-off, error-passive, a frame not sent).";
     PdoDuplicate => "pdo_duplicate", "Conflicting TPDO copies, a third copy after one SYNC, or copies in consecutive cycles.";
     OperatorStop => "operator_stop", "The operator's stop.";
     InvalidSetpointA => "invalid_setpoint_a", "A refused setpoint for axis A.";
     InvalidSetpointB => "invalid_setpoint_b", "A refused setpoint for axis B.";
-    RomExceeded => "rom_exceeded", "phi_A outside the subject's ROM plus margin.";
-    AngleAOutOfRange => "angle_a_out_of_range", "phi_A outside the machine range.";
-    AngleBOutOfRange => "angle_b_out_of_range", "phi_B outside the machine range.";
+    RomExceeded => "rom_exceeded", "Angle A outside the subject's ROM plus margin.";
+    AngleAOutOfRange => "angle_a_out_of_range", "Angle A outside the machine's range.";
+    AngleBOutOfRange => "angle_b_out_of_range", "Angle B outside the machine's range.";
     VelocityAOverLimit => "velocity_a_over_limit", "Axis A velocity over its trip bound.";
     VelocityBOverLimit => "velocity_b_over_limit", "Axis B velocity over its trip bound.";
     TorqueStepA => "torque_step_a", "Gauge A stepped more in one cycle than the machine can.";
@@ -447,11 +454,11 @@ cause_kinds! {
     DriveFaultB => "drive_fault_b", "Drive B in Fault.";
     DriveStateMismatchA => "drive_state_mismatch_a", "Drive A enabled while commanded off.";
     DriveStateMismatchB => "drive_state_mismatch_b", "Drive B enabled while commanded off.";
-    TorqueDisagreementA => "torque_disagreement_a", "Gauge A vs drive A torque.";
-    TorqueDisagreementB => "torque_disagreement_b", "Gauge B vs drive B torque.";
-    AngleDisagreementA => "angle_disagreement_a", "Angle sensor A vs drive A position.";
+    TorqueDisagreementA => "torque_disagreement_a", "Gauge A disagrees with drive A's torque.";
+    TorqueDisagreementB => "torque_disagreement_b", "Gauge B disagrees with drive B's torque.";
+    AngleDisagreementA => "angle_disagreement_a", "Angle sensor A disagrees with drive A's position.";
     LoopOverrun => "loop_overrun", "More missed cycles than tolerated.";
-    OperatorAbsent => "operator_absent", "Operator-presence watchdog expired.";
+    OperatorAbsent => "operator_absent", "The operator's UI went silent (presence watchdog).";
     RecorderFull => "recorder_full", "The recorder's queue is full.";
     RecorderFault => "recorder_fault", "The recorder cannot write (disk full, write error).";
     StartInterlock => "start_interlock", "Restart interlock after power-on.";
@@ -513,13 +520,14 @@ impl CauseSet {
     }
 }
 
+/// The kinds in the operator's words, `; ` between them (events.jsonl keeps the names).
 impl fmt::Display for CauseSet {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for (i, kind) in self.iter().enumerate() {
             if i > 0 {
-                f.write_str(", ")?;
+                f.write_str("; ")?;
             }
-            f.write_str(kind.name())?;
+            f.write_str(kind.words().trim_end_matches('.'))?;
         }
         Ok(())
     }
@@ -569,7 +577,10 @@ mod tests {
         s.insert(CauseKind::TorqueAOverLimit);
         s.insert(CauseKind::TorqueAOverLimit);
         assert_eq!(s.len(), 2);
-        assert_eq!(s.to_string(), "torque_a_over_limit, recorder_full");
+        assert_eq!(
+            s.to_string(),
+            "Torque A over its limit; The recorder's queue is full"
+        );
         assert!(s.contains(CauseKind::RecorderFull));
         assert!(!s.contains(CauseKind::EmcyA));
     }
@@ -611,7 +622,7 @@ impl fmt::Display for TripCause {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             TripCause::StartInterlock => {
-                f.write_str("start interlock: acknowledge once the machine is ready")
+                f.write_str("restart interlock after power-on: acknowledge with A")
             }
             TripCause::TorqueOverLimit {
                 axis,

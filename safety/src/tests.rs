@@ -361,7 +361,7 @@ fn acknowledge_refused_while_the_cause_remains_then_accepted() {
         panic!("{err:?}")
     };
     assert!(remaining.contains(CauseKind::TorqueAOverLimit));
-    assert!(err.to_string().contains("torque_a_over_limit"), "{err}");
+    assert!(err.to_string().contains("Torque A over its limit"), "{err}");
     assert!(rig.sup.is_tripped());
     rig.step(|_| {});
     rig.sup.acknowledge(&rig.last).unwrap();
@@ -383,7 +383,7 @@ fn acknowledge_lists_every_remaining_cause() {
     let err = rig.sup.acknowledge(&current).unwrap_err();
     let msg = err.to_string();
     assert!(
-        msg.contains("torque_a_over_limit") && msg.contains("stale_angle_s"),
+        msg.contains("Torque A over its limit") && msg.contains("Angle S missing"),
         "{msg}"
     );
     // Only the angle remains stale: refused, naming it alone.
@@ -440,7 +440,11 @@ fn event_causes_are_gone_once_no_longer_present() {
         ..Flags::default()
     });
     let err = rig.sup.acknowledge(&rig.last).unwrap_err();
-    assert!(err.to_string().contains("operator_stop") && err.to_string().contains("loop_overrun"));
+    let msg = err.to_string();
+    assert!(
+        msg.contains("The operator's stop") && msg.contains("More missed cycles than tolerated"),
+        "{msg}"
+    );
     rig.step_flags(Flags::default());
     rig.sup.acknowledge(&rig.last).unwrap();
 }

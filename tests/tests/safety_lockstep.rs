@@ -530,7 +530,9 @@ fn a_run_whose_rom_excludes_the_current_angle_ends_after_its_start_timeout() {
         .unwrap();
     assert_eq!(r.code, Some(6), "{}", r.stderr);
     assert!(
-        r.stderr.contains("the supervisor would not arm") && r.stderr.contains("rom_exceeded"),
+        r.stderr.contains("the supervisor would not arm")
+            && r.stderr
+                .contains("Angle A outside the subject's ROM plus margin"),
         "{}",
         r.stderr
     );

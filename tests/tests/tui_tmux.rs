@@ -304,8 +304,12 @@ fn tbm_alone_in_a_terminal_opens_the_ui_and_stops_its_controller_on_quit() {
     let cwd = root.path().join("cwd");
     std::fs::create_dir_all(&cwd).unwrap();
     let tbm = bin_path("tbm").unwrap();
+    // Its own instance (`tbm --instance`), and every log line asked for: none may reach the
+    // screen (they go to the UI's log file).
+    let instance = format!("alone{}", std::process::id());
     let shell = format!(
-        "cd '{}' && env TBM_IPC_ROOT='{}' '{}'; echo TBM-EXITED $?; sleep 60",
+        "cd '{}' && env TBM_IPC_ROOT='{}' RUST_LOG=debug '{}' --instance {instance}; \
+         echo TBM-EXITED $?; sleep 60",
         cwd.display(),
         root.path().display(),
         tbm.display()
@@ -320,6 +324,22 @@ fn tbm_alone_in_a_terminal_opens_the_ui_and_stops_its_controller_on_quit() {
         x.contains("SIMULATED PLANT") && x.contains("controller: answering")
     });
     assert!(screen.contains("F2 Live"), "{screen}");
+    assert!(
+        screen.contains(&format!("tbm {instance} ")),
+        "the controller runs as instance {instance}:\n{screen}"
+    );
+    for level in ["DEBUG", "INFO", "WARN", "ERROR"] {
+        assert!(
+            !screen.contains(level),
+            "a log line on the screen:\n{screen}"
+        );
+    }
+    let ui_log = root.path().join(format!("{instance}.ui.log"));
+    assert!(
+        std::fs::metadata(&ui_log).is_ok_and(|m| m.len() > 0),
+        "the UI's log lines go to {}",
+        ui_log.display()
+    );
     let logs: Vec<_> = std::fs::read_dir(&trials)
         .unwrap()
         .filter_map(Result::ok)

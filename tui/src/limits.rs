@@ -7,7 +7,7 @@
 
 use super::field_edit::{CheckedForm, FieldEditor};
 use ipc::LiveState;
-use safety::Limits;
+use safety::{Limits, LimitsError};
 
 /// Longest value the operator may type, bytes.
 const MAX_VALUE_LEN: usize = 24;
@@ -187,13 +187,13 @@ impl LimitsForm {
             let value = if f.integer {
                 raw.parse::<u32>()
                     .map(|n| n.to_string())
-                    .map_err(|_| format!("{}: {raw:?} is not a whole number", f.key))?
+                    .map_err(|_| format!("{}: {raw:?} is not a whole number", f.label))?
             } else {
                 raw.parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
                     .map(|v| format!("{v:?}"))
-                    .ok_or_else(|| format!("{}: {raw:?} is not a number", f.key))?
+                    .ok_or_else(|| format!("{}: {raw:?} is not a number", f.label))?
             };
             let t = match f.table {
                 Table::Top => 0,
@@ -221,22 +221,32 @@ impl LimitsForm {
         if let Some(f) = self.fields.iter().find(|f| f.value.trim().is_empty()) {
             return Err(format!(
                 "{} is not known: reload from the controller (D)",
-                f.key
+                f.label
             ));
         }
         let text = self.toml_with(None)?;
-        Limits::default()
-            .with_toml(&text)
-            .map(|_| ())
-            .map_err(|e| e.to_string())
+        self.judge(&text)
     }
 
     fn check(&self, at: usize, value: &str) -> Result<(), String> {
         let text = self.toml_with(Some((at, value)))?;
-        Limits::default()
-            .with_toml(&text)
-            .map(|_| ())
-            .map_err(|e| e.to_string())
+        self.judge(&text)
+    }
+
+    /// The limits' own check of `text`, a refusal naming the field as the screen shows it.
+    fn judge(&self, text: &str) -> Result<(), String> {
+        match Limits::default().with_toml(text) {
+            Ok(_) => Ok(()),
+            Err(LimitsError::Invalid { key, value, reason }) => {
+                let label = self
+                    .fields
+                    .iter()
+                    .find(|f| f.key == key)
+                    .map_or(key, |f| f.label);
+                Err(format!("{label} = {value}: {reason}"))
+            }
+            Err(e) => Err(e.to_string()),
+        }
     }
 
     /// Select the next (`delta` > 0) or previous field.
@@ -318,7 +328,7 @@ mod tests {
         f.begin_edit_with('9');
         f.type_char('0');
         let why = f.edit().unwrap().refusal.clone().unwrap();
-        assert!(why.contains("axis_a.torque_limit_nm"), "{why}");
+        assert!(why.starts_with("torque limit A = 90: "), "{why}");
         assert!(!f.commit());
         assert_eq!(f.last_refusal().unwrap().0, "axis_a.torque_limit_nm");
         f.backspace();

@@ -80,6 +80,12 @@ impl Drop for TerminalGuard {
 /// Run the operator UI with `options`. Errors are the terminal's (or a thread that cannot be
 /// started).
 pub fn run_with(options: UiOptions) -> std::io::Result<()> {
+    tracing::info!(
+        instance = options.instance.name(),
+        root = %options.instance.root().display(),
+        trials = %options.trials_dir.display(),
+        "operator UI started"
+    );
     let mut terminal = ratatui::try_init()?;
     let _guard = TerminalGuard;
     let mut app = App::new(options.instance.name(), options.trials_dir.clone());

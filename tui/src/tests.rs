@@ -1777,8 +1777,8 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │  angle A max    0.0        deg      axis_a.angle_max_deg                     │
 │  UI watchdog    50         cycles   operator_watchdog_cycles                 │
 │                                                                              │
-│[!] REFUSED: limits: `axis_a.torque_limit_nm` = 95: above the hard maximum of │
-│80 N m (paper sect. 3.1.1)                                                    │
+│[!] REFUSED: torque limit A = 95: above the hard maximum of 80 N m (paper     │
+│sect. 3.1.1)                                                                  │
 │Y = SET LIMITS    N = back                                                    │
 │                                                                              │
 │                                                                              │
@@ -2182,3 +2182,29 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
 M back | P pause | R resume | Q quit
 "#;
+
+/// A refusal with its remedy is read whole: the footer wraps it (up to three rows) instead of
+/// cutting it at the terminal's edge, and the keys line stays below it.
+#[test]
+fn a_long_refusal_wraps_in_the_footer() {
+    let why = "causes still present: Angle A outside the subject's ROM plus margin; \
+               Angle S missing; The operator's UI went silent (presence watchdog)";
+    for (w, h) in [(80, 24), (60, 20)] {
+        let mut a = idle_app();
+        a.handle_reply(RequestKind::Acknowledge, Reply::Refused(why.into()));
+        let screen = render(&a, w, h);
+        let rows: Vec<&str> = screen.lines().collect();
+        let last = rows.len() - 1;
+        assert!(rows[last].contains("Q quit"), "{screen}");
+        let footer: String = rows[last - 3..last]
+            .iter()
+            .map(|r| r.trim_end())
+            .collect::<Vec<_>>()
+            .join(" ");
+        let words = |t: &str| t.split_whitespace().collect::<Vec<_>>().join(" ");
+        assert!(
+            words(&footer).contains(&words(&format!("acknowledge: REFUSED: {why}"))),
+            "{w}x{h}: the refusal is cut:\n{screen}"
+        );
+    }
+}

@@ -104,11 +104,12 @@ pub fn safety_word(b: u8) -> &'static str {
 
 /// Paint the whole UI.
 pub fn draw(frame: &mut Frame, app: &App) {
+    let message_rows = footer_message_rows(app, frame.area().width);
     let [status, tabs, body, footer] = Layout::vertical([
         Constraint::Length(4),
         Constraint::Length(1),
         Constraint::Min(3),
-        Constraint::Length(2),
+        Constraint::Length(message_rows + 1),
     ])
     .areas(frame.area());
     draw_status(frame, status, app);
@@ -294,12 +295,40 @@ fn draw_tabs(frame: &mut Frame, area: Rect, app: &App) {
     frame.render_widget(Paragraph::new(Span::styled(stop, bold())), hint);
 }
 
-fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
-    let msg = match app.message() {
-        Some(m) if m.error => Line::styled(format!("[!] {}", m.text), bold()),
-        Some(m) => Line::raw(m.text.clone()),
-        None => Line::raw(""),
+/// Most rows the footer's message wraps to: a refusal with its remedy is read whole, never cut at
+/// the terminal's edge, and the screen above keeps its room.
+const FOOTER_MESSAGE_MAX_ROWS: u16 = 3;
+
+/// The footer's message as shown (an error marked `[!]`).
+fn footer_message(app: &App) -> Option<(String, bool)> {
+    app.message().map(|m| {
+        if m.error {
+            (format!("[!] {}", m.text), true)
+        } else {
+            (m.text.clone(), false)
+        }
+    })
+}
+
+/// Rows the message takes wrapped at `width` columns (at least one, at most
+/// [`FOOTER_MESSAGE_MAX_ROWS`]).
+fn footer_message_rows(app: &App, width: u16) -> u16 {
+    let Some((text, _)) = footer_message(app) else {
+        return 1;
     };
+    let para = Paragraph::new(text).wrap(Wrap { trim: false });
+    (para.line_count(width.max(1)) as u16).clamp(1, FOOTER_MESSAGE_MAX_ROWS)
+}
+
+fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
+    let [msg_area, keys_area] =
+        Layout::vertical([Constraint::Min(1), Constraint::Length(1)]).areas(area);
+    let msg = match footer_message(app) {
+        Some((text, true)) => Paragraph::new(Line::styled(text, bold())),
+        Some((text, false)) => Paragraph::new(Line::raw(text)),
+        None => Paragraph::new(""),
+    };
+    frame.render_widget(msg.wrap(Wrap { trim: false }), msg_area);
     let keys = if app.help {
         "help: F1/?/Enter closes | Space/Esc STOP".to_string()
     } else if app.subject.editing_id {
@@ -345,7 +374,7 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
         k.push_str("Q quit");
         k
     };
-    frame.render_widget(Paragraph::new(vec![msg, Line::styled(keys, dim())]), area);
+    frame.render_widget(Paragraph::new(Line::styled(keys, dim())), keys_area);
 }
 
 /// `[####|.....]` for |v| of `limit`, the warning level marked `|`.
@@ -1108,22 +1137,33 @@ fn trials_title(dir: &std::path::Path, width: u16) -> String {
 
 fn draw_log(frame: &mut Frame, area: Rect, app: &App) {
     let rows = area.height.saturating_sub(2) as usize;
+    let inner_width = area.width.saturating_sub(2).max(1);
     let all: Vec<_> = app.log().collect();
     let end = all.len().saturating_sub(app.log_scroll);
-    let start = end.saturating_sub(rows);
-    let lines: Vec<Line> = all[start..end]
-        .iter()
-        .map(|e| {
-            let t = e.t_s.map_or("      -".to_string(), |t| format!("{t:>7.2}"));
-            Line::raw(format!("{t} s  {}", e.text))
-        })
-        .collect();
+    // From the newest line shown upwards, as many as fit once a long line wraps.
+    let mut lines: Vec<Line> = Vec::new();
+    let mut used = 0;
+    for e in all[..end].iter().rev() {
+        let t = e.t_s.map_or("      -".to_string(), |t| format!("{t:>7.2}"));
+        let line = Line::raw(format!("{t} s  {}", e.text));
+        let n = Paragraph::new(line.clone())
+            .wrap(Wrap { trim: false })
+            .line_count(inner_width);
+        if used + n > rows && !lines.is_empty() {
+            break;
+        }
+        used += n;
+        lines.push(line);
+    }
+    lines.reverse();
     frame.render_widget(
-        Paragraph::new(lines).block(Block::bordered().title(format!(
-            "Event log ({} lines{})",
-            all.len(),
-            if app.log_scroll > 0 { ", scrolled" } else { "" }
-        ))),
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(Block::bordered().title(format!(
+                "Event log ({} lines{})",
+                all.len(),
+                if app.log_scroll > 0 { ", scrolled" } else { "" }
+            ))),
         area,
     );
 }

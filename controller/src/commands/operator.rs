@@ -18,8 +18,9 @@ use std::{
 use anyhow::Context as _;
 use tui::{self, UiOptions};
 
-/// The controller instance the pair uses (the same as `tbm run --serve` and `tbm ui`).
-const INSTANCE: &str = "machine";
+/// The controller instance the pair uses unless `tbm --instance` names another (the default of
+/// `tbm run --serve` and `tbm ui` too).
+pub const INSTANCE: &str = "machine";
 
 /// How long the controller may take to stop safely after SIGTERM before it is killed. The
 /// drives quick-stop by themselves once its heartbeat stops (their consumer time).
@@ -138,11 +139,14 @@ fn log_tail(log: &Path, n: usize) -> String {
 }
 
 /// Start the controller, run the UI until the operator quits, stop the controller safely.
-pub fn run() -> anyhow::Result<()> {
+pub fn run(instance: Option<ipc::Instance>) -> anyhow::Result<()> {
     let out = std::env::var_os("TBM_TRIALS_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(tui::shell::DEFAULT_TRIALS_DIR));
-    let instance = ipc::Instance::in_default_root(INSTANCE)?;
+    let instance = match instance {
+        Some(i) => i,
+        None => ipc::Instance::in_default_root(INSTANCE)?,
+    };
     let mut controller = Controller::spawn(&out, &instance)?;
     let watch_end = Instant::now() + EARLY_EXIT_WATCH;
     while Instant::now() < watch_end {

@@ -143,7 +143,7 @@ fn not_started_reason(s: Option<&LiveState>) -> String {
 
 /// What `tbm` alone runs: `tbm run` with every default, in lock-step when it ends up on the
 /// embedded simulated plant (deterministic and quick; real-time pacing is `tbm run`'s default).
-pub fn default_args() -> RunArgs {
+pub fn default_args(instance: Option<ipc::Instance>) -> RunArgs {
     #[derive(clap::Parser)]
     struct Defaults {
         #[command(flatten)]
@@ -151,6 +151,9 @@ pub fn default_args() -> RunArgs {
     }
     let mut args = <Defaults as clap::Parser>::parse_from(["tbm"]).args;
     args.lockstep_if_simulated = true;
+    if let Some(instance) = instance {
+        args.instance = instance;
+    }
     args
 }
 
