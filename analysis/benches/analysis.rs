@@ -42,6 +42,7 @@ fn benches(c: &mut Criterion) {
             let input = TrialInput {
                 name: "bench",
                 subject: "s01",
+                note: "",
                 samples: &s,
                 analysis: &a,
             };

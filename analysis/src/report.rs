@@ -287,6 +287,9 @@ pub struct TrialReport {
     pub trial: String,
     /// Subject id (from `trial.json`).
     pub subject: String,
+    /// The operator's note on the trial (from `trial.json`; empty: none).
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub operator_note: String,
     /// What the torque is ([`torque_label`]).
     pub torque: &'static str,
     /// What the angle is ([`angle_label`]).
@@ -453,6 +456,8 @@ pub struct TrialInput<'a> {
     pub name: &'a str,
     /// Subject id.
     pub subject: &'a str,
+    /// The operator's note on the trial (`trial.json`; empty: none).
+    pub note: &'a str,
     /// The samples read.
     pub samples: &'a Samples,
     /// Their analysis.
@@ -533,6 +538,7 @@ pub fn trial_report(input: &TrialInput<'_>) -> TrialReport {
     TrialReport {
         trial: input.name.to_string(),
         subject: input.subject.to_string(),
+        operator_note: input.note.to_string(),
         torque: torque_label(input.analysis.torque),
         angle: angle_label(input.analysis.angle),
         torque_symbol: match input.analysis.torque {
@@ -757,6 +763,9 @@ pub fn render_text(report: &Report) -> String {
             "trial {}  subject {}  {} samples",
             t.trial, t.subject, t.samples
         );
+        if !t.operator_note.is_empty() {
+            let _ = writeln!(o, "  operator's note: {}", t.operator_note);
+        }
         let _ = writeln!(o, "  torque: {}", t.torque);
         let _ = writeln!(o, "  angle:  {}", t.angle);
         let _ = writeln!(o, "  smoothing: {}", t.smoothing);

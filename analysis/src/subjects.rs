@@ -198,9 +198,51 @@ pub fn groups_by_sex(subjects: &[Subject]) -> Vec<Group> {
         .collect()
 }
 
+/// One group per distinct `group` label, in the order the labels first appear; subjects without
+/// a label belong to none.
+pub fn groups_by_label(subjects: &[Subject]) -> Vec<Group> {
+    let mut groups: Vec<Group> = Vec::new();
+    for s in subjects {
+        let Some(label) = s.group.as_deref().filter(|l| !l.is_empty()) else {
+            continue;
+        };
+        match groups.iter_mut().find(|g| g.name == label) {
+            Some(g) => g.subjects.push(s.id.clone()),
+            None => groups.push(Group {
+                name: label.to_string(),
+                subjects: vec![s.id.clone()],
+            }),
+        }
+    }
+    groups
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn groups_by_label_keep_the_files_order_and_leave_unlabelled_subjects_out() {
+        let text = "id,sex,age_years,height_m,mass_kg,group,notes\n\
+                    s01,f,,,,patients,\n\
+                    s02,m,,,,controls,\n\
+                    s03,m,,,,,\n\
+                    s04,f,,,,patients,\n";
+        let g = groups_by_label(&read_subjects(text.as_bytes()).unwrap());
+        assert_eq!(
+            g,
+            vec![
+                Group {
+                    name: "patients".into(),
+                    subjects: vec!["s01".into(), "s04".into()]
+                },
+                Group {
+                    name: "controls".into(),
+                    subjects: vec!["s02".into()]
+                },
+            ]
+        );
+    }
 
     #[test]
     fn a_subjects_file_reads_with_empty_figures_and_quoted_notes() {

@@ -77,6 +77,10 @@ pub struct QuantitySummary {
     pub flexion: Option<Quartiles>,
     /// Quartiles over accepted extension branches.
     pub extension: Option<Quartiles>,
+    /// Accepted flexion branches with a finite value: the `n` behind [`Self::flexion`].
+    pub n_flexion: usize,
+    /// Accepted extension branches with a finite value: the `n` behind [`Self::extension`].
+    pub n_extension: usize,
     /// Flexion against extension, paired by cycle.
     pub paired: Result<TestResult, StatsError>,
 }
@@ -136,10 +140,14 @@ pub fn summarize(branches: &[BranchAnalysis]) -> (BranchCounts, Vec<QuantitySumm
                     }
                 }
             }
+            let (flexion, extension) = (values(BranchKind::Flexion), values(BranchKind::Extension));
+            let finite = |v: &[f64]| v.iter().filter(|x| x.is_finite()).count();
             QuantitySummary {
                 quantity: q,
-                flexion: quartiles(&values(BranchKind::Flexion)),
-                extension: quartiles(&values(BranchKind::Extension)),
+                flexion: quartiles(&flexion),
+                extension: quartiles(&extension),
+                n_flexion: finite(&flexion),
+                n_extension: finite(&extension),
                 paired: wilcoxon_signed_rank(&x, &y),
             }
         })

@@ -142,6 +142,8 @@ pub enum TrialOutcome {
 pub struct TrialInfo {
     /// Subject id.
     pub subject: String,
+    /// The operator's note on the trial (empty: none).
+    pub note: String,
     /// Protocol name.
     pub protocol: String,
     /// Start, RFC 3339 UTC (empty when unknown).
@@ -177,6 +179,7 @@ impl TrialInfo {
         };
         Self {
             subject: field("subject").unwrap_or_default(),
+            note: field("note").unwrap_or_default(),
             protocol: field("protocol").unwrap_or_default(),
             start_time: field("start_time").unwrap_or_default(),
             outcome_words: field("outcome_words"),

@@ -396,6 +396,7 @@ fn a_trial_end_to_end_matches_octave() {
             &[TrialInput {
                 name: "bench",
                 subject: "s01",
+                note: "",
                 samples: &s,
                 analysis: &a,
             }],

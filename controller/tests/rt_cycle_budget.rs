@@ -368,6 +368,7 @@ fn watch_a_trial(name: &str, limits: Limits, outcome: impl Fn(&TrialOutcome) -> 
         .with_plan(vec![TrialPlan {
             spec,
             subject: "budget".into(),
+            note: String::new(),
         }])
         .with_subject(SubjectSetup {
             neutral_angle_a_deg: None,

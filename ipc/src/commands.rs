@@ -39,10 +39,13 @@ pub enum RequestKind {
     /// The subject's length as angle B, deg (a number in `text`): the length set-up's target.
     /// Refused while a protocol other than idle runs.
     SetLengthB = 11,
+    /// The note for the next trial (`text`, at most [`crate::Text::CAPACITY`] bytes; empty
+    /// clears it): written into its trial.json.
+    SetNote = 12,
 }
 
 impl RequestKind {
-    const ALL: [RequestKind; 12] = [
+    const ALL: [RequestKind; 13] = [
         RequestKind::Presence,
         RequestKind::Start,
         RequestKind::Pause,
@@ -55,6 +58,7 @@ impl RequestKind {
         RequestKind::RomBegin,
         RequestKind::RomEnd,
         RequestKind::SetLengthB,
+        RequestKind::SetNote,
     ];
 
     /// The kind a wire byte stands for (`None` for an unknown byte: the request is refused).
@@ -125,22 +129,31 @@ impl OperatorReply {
 /// Largest TOML body of a request, bytes.
 pub const BODY_MAX: usize = 4000;
 
-/// A request's TOML body is longer than [`BODY_MAX`].
+/// A request that does not fit its message: never cut, refused before it is sent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("{0} bytes of TOML; at most {BODY_MAX}")]
-pub struct BodyTooLong(pub usize);
+pub enum RequestTooLong {
+    /// The TOML body is longer than [`BODY_MAX`].
+    #[error("{0} bytes of TOML; at most {BODY_MAX}")]
+    Body(usize),
+    /// The text (a subject id, a value, a note) is longer than [`Text::CAPACITY`].
+    #[error("{0} bytes of text; at most {cap}", cap = Text::CAPACITY)]
+    Text(usize),
+}
 
 impl OperatorRequest {
-    /// A request; `Err` when `body` exceeds [`BODY_MAX`] bytes.
+    /// A request; `Err` when `body` exceeds [`BODY_MAX`] bytes or `text` [`Text::CAPACITY`].
     pub fn new(
         token: SessionToken,
         kind: RequestKind,
         text: &str,
         body: &str,
-    ) -> Result<Self, BodyTooLong> {
+    ) -> Result<Self, RequestTooLong> {
         if body.len() > BODY_MAX {
-            return Err(BodyTooLong(body.len()));
+            return Err(RequestTooLong::Body(body.len()));
         }
+        let Some(text) = Text::whole(text) else {
+            return Err(RequestTooLong::Text(text.len()));
+        };
         let mut b = [0u8; BODY_MAX];
         b[..body.len()].copy_from_slice(body.as_bytes());
         Ok(Self {
@@ -148,7 +161,7 @@ impl OperatorRequest {
             kind: kind as u8,
             _pad: [0],
             body_len: body.len() as u16,
-            text: Text::new(text),
+            text,
             body: b,
         })
     }

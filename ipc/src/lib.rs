@@ -22,8 +22,8 @@ mod token;
 
 pub use codes::LoopTiming;
 pub use commands::{
-    BODY_MAX, BodyTooLong, CommandClient, CommandServer, OperatorCommand, OperatorReply,
-    OperatorRequest, RequestKind,
+    BODY_MAX, CommandClient, CommandServer, OperatorCommand, OperatorReply, OperatorRequest,
+    RequestKind, RequestTooLong,
 };
 pub use lock::{InstanceLock, LockError};
 pub use state::{LiveState, NMT_UNKNOWN, StatePublisher, StateSubscriber};

@@ -103,6 +103,8 @@ pub struct LiveState {
     pub start_blocked: Text,
     /// Name of the running protocol, or the last one.
     pub protocol: Text,
+    /// The operator's note for the next trial the controller holds (empty: none).
+    pub next_note: Text,
     /// The bus URL.
     pub bus: Text,
     /// Trials ended since the controller started (a new end: the UI's end-of-trial banner).
@@ -164,6 +166,7 @@ impl Default for LiveState {
             trip_cause: Text::default(),
             start_blocked: Text::default(),
             protocol: Text::default(),
+            next_note: Text::default(),
             bus: Text::default(),
             trials_ended: 0,
             last_trial: Text::default(),

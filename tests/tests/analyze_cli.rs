@@ -406,8 +406,9 @@ fn a_cohort_is_analysed_from_a_subjects_file() {
     let trials: Vec<PathBuf> = ["s01", "s02", "s03", "s04"]
         .iter()
         .map(|s| {
+            let note = format!("--note=first trial of {s}");
             let r = rig
-                .run_tbm(&[&file, "--subject", s, "--rom-flexion-deg", "-25"])
+                .run_tbm(&[&file, "--subject", s, "--rom-flexion-deg", "-25", &note])
                 .unwrap();
             assert!(r.success, "tbm run failed:\n{}", r.stderr);
             r.trials[0].0.clone()
@@ -477,6 +478,37 @@ fn a_cohort_is_analysed_from_a_subjects_file() {
             .count()
             == 4,
         "{text}"
+    );
+
+    // The operator's note of each trial (tbm run --note) is in its report.
+    assert_eq!(
+        j["trials"][0]["operator_note"], "first trial of s01",
+        "{}",
+        j["trials"][0]
+    );
+
+    // Without --subjects, the subjects file beside the trials; grouped by its group column.
+    let beside = trials[0].parent().unwrap();
+    write_file(
+        beside,
+        "subjects.csv",
+        "id,sex,age_years,height_m,mass_kg,group,notes\n\
+         s01,f,,,,patients,\n\
+         s02,m,,,,controls,\n\
+         s03,m,,,,patients,\n\
+         s04,f,,,,controls,\n",
+    );
+    let mut args: Vec<&std::ffi::OsStr> = trials.iter().map(|t| t.as_os_str()).collect();
+    args.extend(["--group-by", "group", "--json"].map(std::ffi::OsStr::new));
+    let out = analyze(&rig.root, &args);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(err.contains("subjects from"), "{err}");
+    let j = json_of(&out);
+    let c = &j["comparisons"][0];
+    assert_eq!(
+        (c["a"].as_str(), c["b"].as_str()),
+        (Some("patients"), Some("controls")),
+        "{c}"
     );
 
     // A bad subjects file is refused with its line, and nothing is written.

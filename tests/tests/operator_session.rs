@@ -380,6 +380,17 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         "B at {} deg, its target {b_target} deg",
         set_up.angle_b_deg
     );
+    // A note for the next trial: one line, at most a Text's capacity; held and published, taken
+    // by the next trial (its trial.json), then gone.
+    let why = op.call(RequestKind::SetNote, "two\nlines", "").unwrap_err();
+    assert!(why.contains("one line of text"), "{why}");
+    // Longer than a message holds: refused by the client, never cut.
+    let long = "x".repeat(ipc::Text::CAPACITY + 1);
+    let why = op.call(RequestKind::SetNote, &long, "").unwrap_err();
+    assert!(why.contains("192 bytes of text; at most 191"), "{why}");
+    let note = "pilot run; subject reports no pain";
+    op.call(RequestKind::SetNote, note, "").expect("note");
+    op.wait_for("the note published", |s| s.next_note.as_str() == note);
     // The measuring protocol starts once the set-up's trial is closed.
     let end = Instant::now() + WAIT;
     let body = "protocol = \"cyclic_flexion\"\nrepetitions = 2\n";
@@ -394,6 +405,9 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
         std::thread::sleep(Duration::from_millis(5));
     }
 
+    op.wait_for("the note taken by the trial", |s| {
+        s.next_note.as_str().is_empty()
+    });
     // Pause a second into the first flexion.
     let flexing = op.wait_for("flexion of cycle 1, 1 s in", |s| {
         s.phase == 2 && s.repetition == 1 && s.protocol_running == 1 && s.elapsed_s > 1.0
@@ -466,6 +480,9 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     assert!(exit.success(), "controller: {exit}\n{log}");
 
     let dir = the_trial(&trials);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("trial.json")).unwrap()).unwrap();
+    assert_eq!(meta["note"], note, "{meta:#}");
     let ev = events(&dir);
     let operator = |action: &str| {
         ev.iter().any(|e| {

@@ -216,6 +216,9 @@ pub struct SubjectSteps {
     /// B's target (the subject's length), deg, as it is being typed (G); the controller holds
     /// the value in force and shows it in the live state.
     pub typing_length_b: Option<String>,
+    /// The note for the next trial as it is being typed (T); the controller holds the note in
+    /// force and shows it in the live state.
+    pub typing_note: Option<String>,
 }
 
 impl SubjectSteps {
@@ -462,6 +465,7 @@ impl App {
     pub fn typing(&self) -> bool {
         self.subject.editing_id
             || self.subject.typing_length_b.is_some()
+            || self.subject.typing_note.is_some()
             || self.form.is_editing()
             || self.limits.is_editing()
     }
@@ -713,7 +717,8 @@ impl App {
 
     /// One key.
     pub fn handle_key(&mut self, key: Key) {
-        // The stop key, before anything else: every screen, overlay, form and prompt.
+        // The stop key, before anything else: every screen, overlay, form and prompt (a note
+        // included: Tab types its spaces).
         if matches!(key, Key::Char(' ') | Key::Esc) {
             self.quit_asked = false;
             self.push_log("operator: STOP".into());
@@ -757,6 +762,10 @@ impl App {
         }
         if self.subject.typing_length_b.is_some() {
             self.key_length_b(key);
+            return;
+        }
+        if self.subject.typing_note.is_some() {
+            self.key_note(key);
             return;
         }
         if self.form.is_editing() {
@@ -949,6 +958,38 @@ impl App {
         }
     }
 
+    /// Typing the note for the next trial: one line of text. Space stays the stop, so Tab types
+    /// a space; Enter sends the note (empty clears the controller's), F2..F6 leave it unsent.
+    fn key_note(&mut self, key: Key) {
+        let Some(text) = self.subject.typing_note.as_mut() else {
+            return;
+        };
+        match key {
+            Key::Enter => {
+                let text = self.subject.typing_note.take().unwrap_or_default();
+                self.push_log(format!("operator: note {text:?}"));
+                self.send(RequestKind::SetNote, text.trim(), "");
+            }
+            Key::F(n @ 2..=6) => {
+                self.subject.typing_note = None;
+                self.note("typed note dropped");
+                self.screen = Screen::TABS[usize::from(n - 2)];
+            }
+            Key::Backspace => {
+                text.pop();
+            }
+            Key::Tab if text.len() < ipc::Text::CAPACITY => text.push(' '),
+            Key::Char(c) if !c.is_control() && text.len() + c.len_utf8() <= ipc::Text::CAPACITY => {
+                text.push(c)
+            }
+            Key::Char(c) if !c.is_control() => self.refuse(&format!(
+                "a note holds at most {} bytes",
+                ipc::Text::CAPACITY
+            )),
+            _ => {}
+        }
+    }
+
     fn key_form_edit(&mut self, key: Key) {
         let outcome = edit_key(&mut self.form, key);
         self.edit_outcome(outcome, "value taken");
@@ -988,6 +1029,11 @@ impl App {
             }
             Key::Char('l') => self.open_limits(),
             Key::Char('g') => self.subject.typing_length_b = Some(String::new()),
+            Key::Char('t') => {
+                // Start from the controller's note, to correct it rather than type it again.
+                let held = self.latest.map(|s| s.next_note.as_str().to_string());
+                self.subject.typing_note = Some(held.unwrap_or_default());
+            }
             Key::Char('e') => {
                 if self.subject.rom_running {
                     self.push_log("operator: ROM test ends".into());
@@ -1248,5 +1294,6 @@ pub fn kind_name(kind: RequestKind) -> &'static str {
         RequestKind::RomBegin => "ROM begin",
         RequestKind::RomEnd => "ROM end",
         RequestKind::SetLengthB => "B's target",
+        RequestKind::SetNote => "note",
     }
 }

@@ -548,7 +548,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │phi_S │F2..F6        Live, Setup, Protocol, Trials, Log                │*---**│
 │lumbar│Tab / S-Tab   next / previous screen                            │     *│
 │      │Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │   now│
-│protoc│              G B's target (the subject's length)               │──────┘
+│protoc│              G B's target (the subject's length), T a note     │──────┘
 │phase │Live          M the torque-angle chart full screen, and back    │old───┐
 │elapse│Lt/Rt, O, C   rehearsal: hands extend/flex, hands off; contract │   +++│
 │comman│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │++++o │
@@ -589,12 +589,12 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │       ROM -55.0 .. -10.0 deg                                                 │
 │[ ] 4. B's target (subject length, G): not set, B now 3.0 deg                 │
 │[ ] 5. Choose the protocol (F4), check limits (L) and start (S)               │
-│                                                                              │
+│       note for the next trial (T): none                                      │
 │                                                                              │
 │                                                                              │
 └──────────────────────────────────────────────────────────────────────────────┘
 ROM end: accepted: ROM -55.0 .. -10.0 deg
-Enter id | N neutral | B/E ROM | I idle | L limits | S start | Q quit
+Enter id | N neutral | B/E ROM | I idle | T note | L limits | S start | Q quit
 "#,
     );
 }
@@ -782,6 +782,7 @@ fn snapshot_trials() {
             path: PathBuf::from("/data/trials/2026-12-12T07-00-00_S07"),
             info: analysis::trial::TrialInfo {
                 subject: "S07".into(),
+                note: String::new(),
                 protocol: "cyclic_flexion".into(),
                 start_time: "2026-12-12T07:00:00Z".into(),
                 outcome: analysis::trial::TrialOutcome::Ended(
@@ -803,6 +804,7 @@ fn snapshot_trials() {
             path: PathBuf::from("/data/trials/2026-12-12T06-40-00_S07"),
             info: analysis::trial::TrialInfo {
                 subject: "S07".into(),
+                note: String::new(),
                 protocol: "cyclic_flexion".into(),
                 start_time: "2026-12-12T06:40:00Z".into(),
                 outcome: analysis::trial::TrialOutcome::NoOutcomeYet,
@@ -1187,6 +1189,50 @@ fn neutral_and_rom_are_the_controllers() {
     assert!(screen.contains("not captured"), "{screen}");
 }
 
+/// T types the note for the next trial on the Setup screen, starting from the controller's note:
+/// Enter sends it, Tab drops it; the screen shows the controller's note (its live state).
+#[test]
+fn a_note_is_typed_from_the_controllers_and_shown_as_it_holds_it() {
+    let mut a = app();
+    a.show(Screen::Setup);
+    let mut s = running(5);
+    s.next_note = Text::new("pilot");
+    a.handle_state(&s, 0.1);
+    assert!(render(&a, 80, 24).contains("note for the next trial (T): pilot"));
+    // Space stays the stop: Tab types a note's spaces.
+    let mut keys = vec![Key::Char('t')];
+    keys.extend(
+        " run, no pain"
+            .chars()
+            .map(|c| if c == ' ' { Key::Tab } else { Key::Char(c) }),
+    );
+    assert!(press(&mut a, &keys).is_empty());
+    assert!(
+        a.typing(),
+        "letters and spaces are typed, not taken as keys"
+    );
+    assert!(render(&a, 80, 24).contains("note (T): [pilot run, no pain_] Enter sends"));
+    let actions = press(&mut a, &[Key::Enter]);
+    let [UiAction::Send(c)] = &actions[..] else {
+        panic!("{actions:?}")
+    };
+    assert_eq!(
+        (c.kind, c.text.as_str()),
+        (RequestKind::SetNote, "pilot run, no pain")
+    );
+    assert!(!a.typing());
+    // F2..F6 leave it unsent; Space stops while a note is typed.
+    assert!(press(&mut a, &[Key::Char('t'), Key::Char('x'), Key::F(2)]).is_empty());
+    assert!(!a.typing());
+    press(&mut a, &[Key::F(3), Key::Char('t')]);
+    assert!(a.typing());
+    let actions = press(&mut a, &[Key::Char(' ')]);
+    assert!(
+        matches!(&actions[..], [UiAction::Send(c)] if c.kind == RequestKind::Stop),
+        "{actions:?}"
+    );
+}
+
 /// G types B's target on the Setup screen: Enter sends it as typed, Tab drops it, a letter is
 /// refused; the screen shows the controller's value (its live state), not the typed one.
 #[test]
@@ -1464,10 +1510,21 @@ fn trial_folders_are_analysed_or_say_why_not() {
     let mut a = App::new("tbm0", root.clone());
     a.reload_trials();
     assert_eq!(drain(&mut a), vec![UiAction::ReloadTrials]);
+    // A quantity that an accepted branch lacks says its own n beside the accepted count.
+    let mut entries = entries;
+    if let Ok(sum) = entries[0].summary.as_mut() {
+        let q = sum
+            .quantities
+            .iter_mut()
+            .find(|q| q.quantity == analysis::summary::Quantity::KTpPlus15)
+            .unwrap();
+        (q.n_flexion, q.n_extension) = (1, sum.counts.extension_accepted);
+    }
     a.set_trials(Ok(entries));
     press(&mut a, &[Key::F(5)]);
     let screen = render(&a, 100, 30);
     assert!(screen.contains("accepted flex 2/2, ext "), "{screen}");
+    assert!(screen.contains("n only k_TP+15 1/"), "{screen}");
     assert!(screen.contains("2026-12-12T07-00-00_S07"), "{screen}");
     press(&mut a, &[Key::Down]);
     assert!(render(&a, 100, 30).contains("cannot be analysed"));
@@ -2003,10 +2060,10 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │       ROM -55.0 .. -10.0 deg                                                 │
 │[ ] 4. B's target (subject length, G): not set, B now 3.0 deg                 │
 │[ ] 5. Choose the protocol (F4), check limits (L) and start (S)               │
-│                                                                              │
+│       note for the next trial (T): none                                      │
 └──────────────────────────────────────────────────────────────────────────────┘
 rehearsal: hands guide the table to phi_A -48.0 deg
-Enter id | N neutral | B/E ROM | I idle | L limits | S start | Q quit
+Enter id | N neutral | B/E ROM | I idle | T note | L limits | S start | Q quit
 "#,
     );
 }

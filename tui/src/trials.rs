@@ -200,6 +200,7 @@ mod tests {
             path: PathBuf::from("x"),
             info: TrialInfo {
                 subject: "s01".into(),
+                note: String::new(),
                 protocol: "static_hold".into(),
                 start_time: "2026-12-18T13:32Z".into(),
                 outcome: TrialOutcome::Unknown,

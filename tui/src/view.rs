@@ -336,8 +336,13 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
     } else if app.form.is_editing()
         || app.limits.is_editing()
         || app.subject.typing_length_b.is_some()
+        || app.subject.typing_note.is_some()
     {
-        "typing: Enter take | Tab drop | Backspace | Space/Esc STOP".to_string()
+        if app.subject.typing_note.is_some() {
+            "typing a note: Tab a space | Enter send | F2-F6 drop | Space/Esc STOP".to_string()
+        } else {
+            "typing: Enter take | Tab drop | Backspace | Space/Esc STOP".to_string()
+        }
     } else {
         let mut k = match app.screen {
             Screen::Live if app.hands_available() => format!(
@@ -349,7 +354,9 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
                 }
             ),
             Screen::Live => String::new(),
-            Screen::Setup => "Enter id | N neutral | B/E ROM | I idle | L limits | ".into(),
+            Screen::Setup => {
+                "Enter id | N neutral | B/E ROM | I idle | T note | L limits | ".into()
+            }
             Screen::Limits => "Up/Dn field | Enter edit | Y set | D reload | N back | ".into(),
             Screen::Protocol => "Up/Dn field | Lt/Rt protocol | Enter edit | D defaults | ".into(),
             Screen::Confirm => "Y start | N back | ".into(),
@@ -784,6 +791,13 @@ fn draw_setup(frame: &mut Frame, area: Rect, app: &App) {
     lines.push(Line::raw(
         "[ ] 5. Choose the protocol (F4), check limits (L) and start (S)",
     ));
+    // The note for the next trial as the controller holds it, or as it is being typed.
+    let note = s.map_or("", |s| s.next_note.as_str());
+    lines.push(Line::raw(match &sub.typing_note {
+        Some(t) => format!("       note (T): [{t}_] Enter sends"),
+        None if note.is_empty() => "       note for the next trial (T): none".to_string(),
+        None => format!("       note for the next trial (T): {note}"),
+    }));
     frame.render_widget(
         Paragraph::new(lines)
             .wrap(Wrap { trim: false })
@@ -1058,6 +1072,9 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
                 "outcome: {}",
                 e.outcome_word(running_index == Some(t.selected))
             )));
+            if !e.info.note.is_empty() {
+                lines.push(Line::raw(format!("note: {}", e.info.note)));
+            }
             match &e.summary {
                 Err(why) => {
                     lines.push(Line::styled("[!] cannot be analysed:", bold()));
@@ -1084,6 +1101,27 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
                     }
                     if !notes.is_empty() {
                         lines.push(Line::raw(notes.join("; ")));
+                    }
+                    // The n behind each median is the accepted count above; a quantity that
+                    // some accepted branches lack (a k_TP+15 beyond the data) says its own.
+                    let fewer: Vec<String> = sum
+                        .quantities
+                        .iter()
+                        .filter(|q| {
+                            q.n_flexion != c.flexion_accepted
+                                || q.n_extension != c.extension_accepted
+                        })
+                        .map(|q| {
+                            format!(
+                                "{} {}/{}",
+                                analysis::report::quantity_name(q.quantity),
+                                q.n_flexion,
+                                q.n_extension
+                            )
+                        })
+                        .collect();
+                    if !fewer.is_empty() {
+                        lines.push(Line::raw(format!("n only {}", fewer.join(", "))));
                     }
                     let angle = match sum.angle {
                         analysis::characteristic::AngleSource::Lumbar => "median, lumbar",
@@ -1180,7 +1218,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("F2..F6", "Live, Setup, Protocol, Trials, Log"),
     ("Tab / S-Tab", "next / previous screen"),
     ("Setup", "Enter id, N neutral, B/E ROM, I idle, L limits"),
-    ("", "G B's target (the subject's length)"),
+    ("", "G B's target (the subject's length), T a note"),
     ("Live", "M the torque-angle chart full screen, and back"),
     (
         "Lt/Rt, O, C",

@@ -33,6 +33,7 @@ fn every_branch_has_a_row_and_the_subject_its_medians() {
     let input = TrialInput {
         name: "t1",
         subject: "s01",
+        note: "",
         samples: &s,
         analysis: &a,
     };
@@ -89,12 +90,14 @@ fn two_subjects_are_compared_and_two_groups_by_their_medians() {
         TrialInput {
             name: "a",
             subject: "s01",
+            note: "",
             samples: &s1,
             analysis: &a1,
         },
         TrialInput {
             name: "b",
             subject: "s02",
+            note: "",
             samples: &s2,
             analysis: &a2,
         },
@@ -170,6 +173,7 @@ fn unusable_trials_say_why_and_the_csv_keeps_every_branch() {
     let input = TrialInput {
         name: "torn",
         subject: "s01",
+        note: "",
         samples: &s,
         analysis: &a,
     };
@@ -200,6 +204,7 @@ fn unusable_trials_say_why_and_the_csv_keeps_every_branch() {
         &[TrialInput {
             name: "idle",
             subject: "s01",
+            note: "",
             samples: &s,
             analysis: &a,
         }],
@@ -254,6 +259,7 @@ fn an_extrapolated_phi_m0_says_so() {
         let input = TrialInput {
             name: "t1",
             subject: "s01",
+            note: "",
             samples: &s,
             analysis: &a,
         };

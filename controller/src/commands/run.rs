@@ -81,6 +81,9 @@ pub struct RunArgs {
     /// `length_setup`; there is no default, a wrong one would drive B far).
     #[arg(long, allow_hyphen_values = true)]
     pub length_b_deg: Option<f64>,
+    /// A note on the trial, kept in its trial.json (what the subject said, a remark on the set-up).
+    #[arg(long, value_name = "TEXT")]
+    pub note: Option<String>,
     /// Virtual subject of the simulated plant (default, stiff, soft, long, ...).
     #[arg(long, default_value = "default")]
     pub plant_subject: String,
@@ -432,6 +435,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         executor = executor.with_plan(vec![TrialPlan {
             spec,
             subject: args.subject.clone(),
+            note: args.note.clone().unwrap_or_default(),
         }]);
     }
     let mut control = Control::new(&map, plant.simulated)?;

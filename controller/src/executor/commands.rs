@@ -67,7 +67,20 @@ impl Executor {
                 } else {
                     cmd.text.trim().to_string()
                 };
-                match self.start(TrialPlan { spec, subject }, sample) {
+                let note = self.next_note.as_str().to_string();
+                let started = self.start(
+                    TrialPlan {
+                        spec,
+                        subject,
+                        note,
+                    },
+                    sample,
+                );
+                if started.is_ok() {
+                    // The note went with this trial; the next one starts without it.
+                    self.next_note = ipc::Text::default();
+                }
+                match started {
                     Ok(()) if self.protocol.is_some() => OperatorReply::ok("started"),
                     Ok(()) => OperatorReply::ok("starting: the trial folder is being opened"),
                     Err(e) => OperatorReply::refused(&e.to_string()),
@@ -118,6 +131,27 @@ impl Executor {
                         OperatorReply::ok("limits set")
                     }
                     Err(e) => OperatorReply::refused(&e.to_string()),
+                }
+            }
+            RequestKind::SetNote => {
+                let note = cmd.text.trim();
+                match ipc::Text::whole(note) {
+                    Some(_) if note.chars().any(char::is_control) => OperatorReply::refused(
+                        "a note is one line of text: no line breaks or control characters",
+                    ),
+                    Some(t) => {
+                        self.next_note = t;
+                        if note.is_empty() {
+                            OperatorReply::ok("no note for the next trial")
+                        } else {
+                            OperatorReply::ok("note kept for the next trial")
+                        }
+                    }
+                    None => OperatorReply::refused(&format!(
+                        "a note holds at most {} bytes; this one has {}",
+                        ipc::Text::CAPACITY,
+                        note.len()
+                    )),
                 }
             }
             RequestKind::SetLengthB if self.protocol.is_some() && !self.hand_guided() => {

@@ -94,6 +94,8 @@ pub struct Executor {
     live: LiveState,
     /// The last refused start-up acknowledge (said once per change).
     last_refusal: Option<safety::AckRefused>,
+    /// The operator's note for the next trial started from the UI (SetNote).
+    next_note: ipc::Text,
     stop_flag: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     close_at: Option<(u64, TrialOutcome)>,
     started_any: bool,
@@ -172,6 +174,7 @@ impl Executor {
             publisher: None,
             live,
             last_refusal: None,
+            next_note: ipc::Text::default(),
             stop_flag: None,
             close_at: None,
             started_any: false,
@@ -656,6 +659,7 @@ impl CycleHandler for Executor {
             self.paused,
         );
         live::subject_into(&mut self.live, &self.subject, self.rom.is_some());
+        self.live.next_note = self.next_note;
         while let Some(ended) = self.shell.poll_ended() {
             self.live.trials_ended = self.live.trials_ended.wrapping_add(1);
             self.live.last_trial = ended.folder;

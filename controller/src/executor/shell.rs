@@ -305,6 +305,7 @@ mod tests {
             plan: TrialPlan {
                 spec: ProtocolSpec::from_toml("protocol = \"idle\"\n").unwrap(),
                 subject: format!("s{id}"),
+                note: String::new(),
             },
             limits: Limits::default(),
         }

@@ -22,6 +22,8 @@ pub struct TrialPlan {
     pub spec: ProtocolSpec,
     /// Subject id.
     pub subject: String,
+    /// The operator's note for this trial (empty: none).
+    pub note: String,
 }
 
 impl TrialPlan {
@@ -99,6 +101,7 @@ impl RunningTrial {
         }
         let meta = TrialMeta {
             subject: plan.subject.clone(),
+            note: plan.note.clone(),
             protocol: plan.spec_name().into(),
             parameters: serde_json::to_value(&plan.spec).unwrap_or_default(),
             limits: serde_json::to_value(limits).unwrap_or_default(),

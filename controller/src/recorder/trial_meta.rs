@@ -7,6 +7,9 @@ use serde::{Deserialize, Serialize};
 pub struct TrialMeta {
     /// Subject id as the operator entered it.
     pub subject: String,
+    /// The operator's note on this trial (empty: none).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub note: String,
     /// Protocol name (idle, hold, cyclic, ramp, ...).
     pub protocol: String,
     /// Protocol parameters as given (TOML table as JSON).

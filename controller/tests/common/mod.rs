@@ -39,6 +39,7 @@ pub fn static_hold_executor(
         .with_plan(vec![TrialPlan {
             spec,
             subject: subject.into(),
+            note: String::new(),
         }])
         .with_subject(SubjectSetup {
             neutral_angle_a_deg: None,

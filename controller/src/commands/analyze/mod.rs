@@ -15,7 +15,7 @@ use analysis::{
     markers::read_markers,
     report::{self, Group, TrialInput},
     statics::{MachineGeometry, joint_torque_series},
-    subjects::{groups_by_sex, read_subjects},
+    subjects::{groups_by_label, groups_by_sex, read_subjects},
     trial::{Samples, TrialInfo, TrialOutcome, read_trial_dir},
 };
 use anyhow::{Context, bail};
@@ -48,21 +48,50 @@ pub struct AnalyzeArgs {
     /// A group of subjects for the Mann-Whitney U comparison, `NAME=S1,S2,...` (give two).
     #[arg(long = "group", value_name = "NAME=S1,S2")]
     pub groups: Vec<String>,
-    /// The subjects file (CSV: id,sex,age_years,height_m,mass_kg,group,notes): without --group,
-    /// female and male subjects are compared as the paper's table 9 (Mann-Whitney U on per-subject
-    /// medians; flexion against extension within each by Wilcoxon); its columns join the --csv rows.
+    /// The subjects file (CSV: id,sex,age_years,height_m,mass_kg,group,notes; default:
+    /// `subjects.csv` beside the trials, when there is one): without --group, its subjects are
+    /// compared by --group-by (Mann-Whitney U on per-subject medians; flexion against extension
+    /// within each by Wilcoxon); its columns join the --csv rows.
     #[arg(long, value_name = "FILE")]
     pub subjects: Option<PathBuf>,
+    /// What the subjects file's subjects are grouped by: `sex`, as the paper's table 9, or the
+    /// file's `group` column.
+    #[arg(long, value_enum, default_value_t = GroupBy::Sex)]
+    pub group_by: GroupBy,
     /// Beyond the paper: also fit from a small grid of initial guesses and keep the lowest sum of
     /// squares (default: the paper's single initial guess, sect. 2.4.1).
     #[arg(long)]
     pub multi_start: bool,
 }
 
+/// What the subjects of the subjects file are compared by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GroupBy {
+    /// Female against male (the paper's table 9).
+    Sex,
+    /// The file's `group` labels.
+    Group,
+}
+
+/// The file name of the subjects file beside the trials.
+pub const SUBJECTS_FILE: &str = "subjects.csv";
+
+/// The subjects file to read: the one given, else `subjects.csv` in the folder that holds the
+/// (first) trial, when it exists.
+fn subjects_file(args: &AnalyzeArgs) -> Option<PathBuf> {
+    if let Some(p) = &args.subjects {
+        return Some(p.clone());
+    }
+    let beside = args.trials.first()?.parent()?.join(SUBJECTS_FILE);
+    beside.is_file().then_some(beside)
+}
+
 /// One trial that could be read.
 struct Loaded {
     name: String,
     subject: String,
+    /// The operator's note in `trial.json`.
+    note: String,
     samples: Samples,
     /// The torque analysed: `M_A`, or `M_L4/5` by eq. (1).
     torque_nm: Vec<f64>,
@@ -153,7 +182,8 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         .iter()
         .map(|g| parse_group(g))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let subjects = match &args.subjects {
+    let subjects_path = subjects_file(&args);
+    let subjects = match &subjects_path {
         Some(path) => {
             let file = std::fs::File::open(path)
                 .with_context(|| format!("reading the subjects file {}", path.display()))?;
@@ -162,8 +192,20 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         }
         None => Vec::new(),
     };
+    if let (None, Some(path)) = (&args.subjects, &subjects_path) {
+        eprintln!("tbm analyze: subjects from {}", path.display());
+    }
     if groups.is_empty() && !subjects.is_empty() {
-        groups = groups_by_sex(&subjects);
+        groups = match args.group_by {
+            GroupBy::Sex => groups_by_sex(&subjects),
+            GroupBy::Group => groups_by_label(&subjects),
+        };
+        if args.group_by == GroupBy::Group && groups.len() < 2 {
+            bail!(
+                "--group-by group: the subjects file names {} group(s) in its group column; a comparison needs two",
+                groups.len()
+            );
+        }
     }
     let options = AnalysisOptions {
         fit: FitOptions {
@@ -201,7 +243,8 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
             ));
             name.clone()
         });
-        if TrialInfo::read(dir).outcome == TrialOutcome::NoOutcomeYet {
+        let info = TrialInfo::read(dir);
+        if info.outcome == TrialOutcome::NoOutcomeYet {
             subject_notes.push((
                 name.clone(),
                 format!("{}: its last cycles may be missing", TrialMeta::DIED),
@@ -218,6 +261,7 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         loaded.push(Loaded {
             name,
             subject,
+            note: info.note,
             samples,
             torque_nm,
             analysis,
@@ -228,12 +272,13 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         .map(|l| TrialInput {
             name: &l.name,
             subject: &l.subject,
+            note: &l.note,
             samples: &l.samples,
             analysis: &l.analysis,
         })
         .collect();
     let mut rep = report::build(&inputs, &groups);
-    if args.subjects.is_some() {
+    if subjects_path.is_some() {
         for t in &loaded {
             if !subjects.iter().any(|s| s.id == t.subject) {
                 subject_notes.push((
