@@ -12,7 +12,7 @@
 //! with its line and what is wrong with it. The paper compares the sexes (table 9: Mann-Whitney U
 //! on per-subject medians) and flexion against extension within each (Wilcoxon signed-rank).
 
-use std::io::Read;
+use std::io::{Read, Write};
 
 use serde::{Deserialize, Serialize};
 
@@ -183,6 +183,92 @@ pub fn read_subjects<R: Read>(reader: R) -> Result<Vec<Subject>, SubjectsError> 
     Ok(out.into_iter().map(|(_, s)| s).collect())
 }
 
+/// The subjects file's name, in the folder that holds the trials.
+pub const SUBJECTS_FILE: &str = "subjects.csv";
+
+/// The columns of a subjects file, in the order they are written.
+pub const COLUMNS: [&str; 7] = [
+    "id",
+    "sex",
+    "age_years",
+    "height_m",
+    "mass_kg",
+    "group",
+    "notes",
+];
+
+impl Sex {
+    /// The letter written in the file (`f`, `m`).
+    pub fn letter(self) -> &'static str {
+        match self {
+            Sex::Female => "f",
+            Sex::Male => "m",
+        }
+    }
+}
+
+/// A figure as the file holds it: empty when not known.
+fn figure(v: Option<f64>) -> String {
+    v.map_or_else(String::new, |v| v.to_string())
+}
+
+impl Subject {
+    /// The row's fields in [`COLUMNS`] order, as written.
+    pub fn fields(&self) -> [String; 7] {
+        [
+            self.id.clone(),
+            self.sex.letter().to_string(),
+            figure(self.age_years),
+            figure(self.height_m),
+            figure(self.mass_kg),
+            self.group.clone().unwrap_or_default(),
+            self.notes.clone(),
+        ]
+    }
+
+    /// A subject from its fields in [`COLUMNS`] order, as typed: checked by the same rules and in
+    /// the same words as a file (the error names the column).
+    pub fn from_fields(fields: &[&str; 7]) -> Result<Self, SubjectsError> {
+        let mut text = Vec::new();
+        {
+            let mut w = csv::Writer::from_writer(&mut text);
+            let bad = |e: csv::Error| SubjectsError::Format {
+                line: 2,
+                message: e.to_string(),
+            };
+            w.write_record(COLUMNS).map_err(bad)?;
+            w.write_record(fields).map_err(bad)?;
+            w.flush().map_err(|e| SubjectsError::Format {
+                line: 2,
+                message: e.to_string(),
+            })?;
+        }
+        let mut read = read_subjects(text.as_slice())?;
+        read.pop().ok_or_else(|| SubjectsError::Format {
+            line: 2,
+            message: "no row".into(),
+        })
+    }
+}
+
+/// Writes a subjects file: the header and one row per subject, what [`read_subjects`] reads back.
+pub fn write_subjects<W: Write>(writer: W, subjects: &[Subject]) -> std::io::Result<()> {
+    let mut w = csv::Writer::from_writer(writer);
+    w.write_record(COLUMNS)?;
+    for s in subjects {
+        w.write_record(s.fields())?;
+    }
+    w.flush()
+}
+
+/// `subject` into `subjects`: in place of the row with its id, else at the end.
+pub fn upsert(subjects: &mut Vec<Subject>, subject: Subject) {
+    match subjects.iter_mut().find(|s| s.id == subject.id) {
+        Some(s) => *s = subject,
+        None => subjects.push(subject),
+    }
+}
+
 /// The two groups of the paper's comparison: female and male subjects.
 pub fn groups_by_sex(subjects: &[Subject]) -> Vec<Group> {
     [Sex::Female, Sex::Male]
@@ -220,6 +306,32 @@ pub fn groups_by_label(subjects: &[Subject]) -> Vec<Group> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_written_file_reads_back_and_a_row_replaces_its_id() {
+        let text = "id,sex,age_years,height_m,mass_kg,group,notes\n\
+                    s01,f,34,1.68,61.5,,\n\
+                    s02,Male,,1.82,80,pilot,\"right-handed, back pain 2019\"\n";
+        let mut s = read_subjects(text.as_bytes()).unwrap();
+        let s03 = Subject::from_fields(&["s03", "m", "41", "", "80.5", "", "new"]).unwrap();
+        upsert(&mut s, s03.clone());
+        let s01 = Subject::from_fields(&["s01", "female", "35", "1.68", "61.5", "a", ""]).unwrap();
+        upsert(&mut s, s01.clone());
+        let mut out = Vec::new();
+        write_subjects(&mut out, &s).unwrap();
+        let back = read_subjects(out.as_slice()).unwrap();
+        assert_eq!(back.len(), 3);
+        assert_eq!(back[0], s01);
+        assert_eq!(back[1], s[1]);
+        assert_eq!(back[2], s03);
+        let err = Subject::from_fields(&["s04", "x", "", "", "", "", ""]).unwrap_err();
+        assert!(
+            matches!(&err, SubjectsError::Value { column: "sex", .. }),
+            "{err}"
+        );
+        let err = Subject::from_fields(&["s04", "f", "", "3", "", "", ""]).unwrap_err();
+        assert!(err.to_string().contains("height_m: 3 is outside"), "{err}");
+    }
 
     #[test]
     fn groups_by_label_keep_the_files_order_and_leave_unlabelled_subjects_out() {

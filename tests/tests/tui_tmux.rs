@@ -415,7 +415,7 @@ fn operator_rehearses_the_papers_sequence_by_hand_at_80x24() {
     }
     let root = IpcRoot::new("rehearse");
     // The embedded plant (no --bus): its control socket is the instance's, found by the UI.
-    let (mut controller, s, _trials) = operator_set_up(&root, "rh", &[]);
+    let (mut controller, s, trials) = operator_set_up(&root, "rh", &[]);
     let shots = std::env::var_os("TBM_E2E_SCREENS").map(std::path::PathBuf::from);
     let mut step = 0;
     let mut shot = |name: &str, screen: &str| {
@@ -440,6 +440,22 @@ fn operator_rehearses_the_papers_sequence_by_hand_at_80x24() {
     s.tmux.type_text("rh01");
     s.tmux.keys(&["Enter"]);
     s.wait_text("Subject id: rh01");
+    // The subject's row of subjects.csv beside the trials: sex and age typed, saved.
+    s.tmux.keys(&["u"]);
+    s.wait_text("a new row in ");
+    s.tmux.keys(&["Enter"]);
+    s.tmux.type_text("f");
+    s.tmux.keys(&["Enter", "Down", "Enter"]);
+    s.tmux.type_text("34");
+    s.tmux.keys(&["Enter"]);
+    shot("subject-row", &s.wait_text("34  "));
+    s.tmux.keys(&["y"]);
+    s.wait_text("subject rh01 saved in ");
+    let subjects = std::fs::read_to_string(trials.join("subjects.csv")).unwrap();
+    assert_eq!(
+        subjects,
+        "id,sex,age_years,height_m,mass_kg,group,notes\nrh01,f,34,,,,\n"
+    );
     s.tmux.keys(&["i"]);
     shot("idle-confirm", &s.wait_text("Start idle for subject rh01"));
     s.tmux.keys(&["y"]);

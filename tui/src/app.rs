@@ -17,6 +17,7 @@ use super::form::ProtocolForm;
 use super::history::{History, phase};
 use super::limits::LimitsForm;
 use super::rehearsal::{Channel, PlantRequest, Rehearsal};
+use super::subject_form::{RowState, SubjectForm};
 use super::trials::TrialEntry;
 use ipc::{LiveState, RequestKind};
 use safety::DemandBounds;
@@ -76,6 +77,8 @@ pub enum Screen {
     Confirm,
     /// The controller's limits, shown and set while no protocol runs (belongs to Setup).
     Limits,
+    /// The subject's row of the subjects file beside the trials (belongs to Setup).
+    Subject,
     /// Recorded trials with their analysis summary.
     Trials,
     /// The event log.
@@ -96,7 +99,7 @@ impl Screen {
     pub fn title(self) -> &'static str {
         match self {
             Screen::Live => "Live",
-            Screen::Setup | Screen::Limits => "Setup",
+            Screen::Setup | Screen::Limits | Screen::Subject => "Setup",
             Screen::Protocol | Screen::Confirm => "Protocol",
             Screen::Trials => "Trials",
             Screen::Log => "Log",
@@ -106,7 +109,7 @@ impl Screen {
     fn tab_index(self) -> usize {
         match self {
             Screen::Live => 0,
-            Screen::Setup | Screen::Limits => 1,
+            Screen::Setup | Screen::Limits | Screen::Subject => 1,
             Screen::Protocol | Screen::Confirm => 2,
             Screen::Trials => 3,
             Screen::Log => 4,
@@ -135,6 +138,11 @@ pub enum UiAction {
     Plant(PlantRequest),
     /// Read the trial folders again; answer with [`App::set_trials`].
     ReloadTrials,
+    /// Read the subjects file beside the trials; answer with [`App::set_subjects`].
+    LoadSubjects,
+    /// Put this row into the subjects file beside the trials (in place of its id's row, else
+    /// added); answer with [`App::subject_saved`].
+    SaveSubject(analysis::subjects::Subject),
     /// Leave the UI.
     Quit,
 }
@@ -291,6 +299,8 @@ pub struct App {
     pub(super) subject: SubjectSteps,
     pub(super) form: ProtocolForm,
     pub(super) limits: LimitsForm,
+    /// The subject's row of the subjects file, while the Subject screen is open.
+    pub(super) subject_form: Option<SubjectForm>,
     pub(super) trials: TrialList,
     pub(super) link: Link,
     pub(super) message: Option<Message>,
@@ -318,6 +328,7 @@ impl App {
             subject: SubjectSteps::default(),
             form: ProtocolForm::new(),
             limits: LimitsForm::new(),
+            subject_form: None,
             trials: TrialList {
                 dir: trials_dir,
                 ..TrialList::default()
@@ -468,6 +479,7 @@ impl App {
             || self.subject.typing_note.is_some()
             || self.form.is_editing()
             || self.limits.is_editing()
+            || self.subject_form.as_ref().is_some_and(|f| f.is_editing())
     }
 
     /// The UI's clock moved on (call at every loop turn).
@@ -776,6 +788,10 @@ impl App {
             self.key_limits_edit(key);
             return;
         }
+        if self.subject_form.as_ref().is_some_and(|f| f.is_editing()) {
+            self.key_subject_form_edit(key);
+            return;
+        }
         if self.key_global(key) {
             return;
         }
@@ -792,6 +808,7 @@ impl App {
             Screen::Protocol => self.key_protocol(key),
             Screen::Confirm => self.key_confirm(key),
             Screen::Limits => self.key_limits(key),
+            Screen::Subject => self.key_subject_form(key),
             Screen::Trials => self.key_trials(key),
             Screen::Log => self.key_log(key),
         }
@@ -1028,6 +1045,14 @@ impl App {
                 self.send(RequestKind::RomBegin, "", "");
             }
             Key::Char('l') => self.open_limits(),
+            Key::Char('u') if self.subject.id.is_empty() => {
+                self.refuse("type the subject id first (Enter), then U shows the subject's row")
+            }
+            Key::Char('u') => {
+                self.subject_form = Some(SubjectForm::new(&self.subject.id));
+                self.actions.push_back(UiAction::LoadSubjects);
+                self.screen = Screen::Subject;
+            }
             Key::Char('g') => self.subject.typing_length_b = Some(String::new()),
             Key::Char('t') => {
                 // Start from the controller's note, to correct it rather than type it again.
@@ -1103,6 +1128,76 @@ impl App {
             }
             _ => {}
         }
+    }
+
+    fn key_subject_form(&mut self, key: Key) {
+        let Some(form) = self.subject_form.as_mut() else {
+            self.screen = Screen::Setup;
+            return;
+        };
+        match key {
+            Key::Up => form.move_selection(-1),
+            Key::Down => form.move_selection(1),
+            Key::Enter => form.begin_edit(),
+            Key::Char('y') | Key::Char('Y') => match (form.state(), form.subject()) {
+                (RowState::Reading, _) => self.refuse("the subjects file is still being read"),
+                (RowState::Unreadable(why), _) => {
+                    let why = why.clone();
+                    self.refuse(&format!("not saved: {why}"))
+                }
+                (_, Err(why)) => self.refuse(&format!("not saved: {why}")),
+                (_, Ok(s)) => {
+                    self.push_log(format!("operator: subject {} saved", s.id));
+                    self.actions.push_back(UiAction::SaveSubject(s));
+                }
+            },
+            Key::Char('n') | Key::Backspace => {
+                self.subject_form = None;
+                self.screen = Screen::Setup;
+                self.note("subject's row unchanged");
+            }
+            Key::Char(c) if !c.is_control() => form.begin_edit_with(c),
+            _ => {}
+        }
+    }
+
+    /// Typing into the subject's row: as every form, except that Tab types a space (Space stays
+    /// the stop; notes have words).
+    fn key_subject_form_edit(&mut self, key: Key) {
+        let Some(form) = self.subject_form.as_mut() else {
+            return;
+        };
+        if key == Key::Tab {
+            form.type_char(' ');
+            return;
+        }
+        let outcome = edit_key(form, key);
+        self.edit_outcome(outcome, "value taken: Y saves the row");
+    }
+
+    /// What reading the subjects file gave (for the Subject screen).
+    pub fn set_subjects(&mut self, read: Result<Vec<analysis::subjects::Subject>, String>) {
+        if let Some(form) = self.subject_form.as_mut() {
+            form.load(read.as_deref().map_err(Clone::clone));
+        }
+    }
+
+    /// What saving the subject's row gave: the file written, or why not.
+    pub fn subject_saved(&mut self, saved: Result<std::path::PathBuf, String>) {
+        match saved {
+            Ok(path) => {
+                if let Some(f) = self.subject_form.take() {
+                    self.note(&format!("subject {} saved in {}", f.id(), path.display()));
+                }
+                self.screen = Screen::Setup;
+            }
+            Err(why) => self.refuse(&format!("subject not saved: {why}")),
+        }
+    }
+
+    /// The subject's row being shown, if the Subject screen is open.
+    pub fn subject_form(&self) -> Option<&SubjectForm> {
+        self.subject_form.as_ref()
     }
 
     fn key_limits_edit(&mut self, key: Key) {

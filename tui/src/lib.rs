@@ -19,6 +19,7 @@ pub mod limits;
 pub mod plot;
 pub mod rehearsal;
 pub mod shell;
+pub mod subject_form;
 pub mod trials;
 pub mod view;
 

@@ -19,6 +19,7 @@ use super::app::{App, Command, Key, Link, Reply, UiAction};
 use super::rehearsal::{Channel, PlantError, PlantRequest, parse_answer};
 use super::trials::{TrialEntry, load_trials};
 use super::view;
+use analysis::subjects::{SUBJECTS_FILE, Subject, read_subjects, upsert, write_subjects};
 use ipc::{CommandClient, Instance, RequestKind, SessionToken, StateSubscriber};
 
 /// Where the trial folders are unless `TBM_TRIALS_DIR` says otherwise.
@@ -234,9 +235,55 @@ fn execute(
                 app.set_trials(Err(format!("cannot start the reader: {e}")));
             }
         }
+        UiAction::LoadSubjects => {
+            let path = app.trials_dir().join(SUBJECTS_FILE);
+            app.set_subjects(read_subjects_file(&path));
+        }
+        UiAction::SaveSubject(subject) => {
+            let path = app.trials_dir().join(SUBJECTS_FILE);
+            app.subject_saved(save_subject(&path, subject).map(|()| path));
+        }
         UiAction::Quit => return true,
     }
     false
+}
+
+/// The subjects file's rows; none when there is no file yet.
+fn read_subjects_file(path: &Path) -> Result<Vec<Subject>, String> {
+    match std::fs::File::open(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(e) => Err(format!("cannot read {}: {e}", path.display())),
+        Ok(f) => read_subjects(std::io::BufReader::new(f)).map_err(|e| {
+            format!(
+                "{}: {e}: fix it by hand; nothing is written until it reads",
+                path.display()
+            )
+        }),
+    }
+}
+
+/// `subject` into the subjects file at `path`: the file read and checked first (a file that does
+/// not read is left as it is), the row replaced or added, the whole written beside it and renamed
+/// into place (a crash leaves the old file or the new one, never half of one).
+fn save_subject(path: &Path, subject: Subject) -> Result<(), String> {
+    let mut subjects = read_subjects_file(path)?;
+    upsert(&mut subjects, subject);
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    let tmp = path.with_extension(format!("csv.tmp-{}", std::process::id()));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        write_subjects(&mut f, &subjects)?;
+        f.flush()?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    written.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("cannot write {}: {e}", path.display())
+    })
 }
 
 /// The terminal's key as the app's key (`None` for releases).
@@ -425,6 +472,33 @@ mod tests {
             text: String::new(),
             body: String::new(),
         }
+    }
+
+    /// The row goes into the file in place of its id's row (others kept as they were, a new id
+    /// appended); no temporary file is left; a file that does not read is never written over.
+    #[test]
+    fn a_saved_subject_replaces_its_row_and_an_unreadable_file_is_left_alone() {
+        let dir = std::env::temp_dir().join(format!("tbm-tui-subjects-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("trials").join(SUBJECTS_FILE);
+        let s01 = Subject::from_fields(&["s01", "f", "30", "1.7", "60", "", ""]).unwrap();
+        save_subject(&path, s01.clone()).unwrap();
+        let s02 = Subject::from_fields(&["s02", "m", "41", "", "", "pilot", "a, b"]).unwrap();
+        save_subject(&path, s02.clone()).unwrap();
+        let s01b = Subject::from_fields(&["s01", "f", "31", "1.7", "61", "", "re-run"]).unwrap();
+        save_subject(&path, s01b.clone()).unwrap();
+        assert_eq!(read_subjects_file(&path).unwrap(), vec![s01b, s02]);
+        let left: Vec<_> = std::fs::read_dir(path.parent().unwrap())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left, vec![std::ffi::OsString::from(SUBJECTS_FILE)]);
+        let broken = "id,sex\ns01,q\n";
+        std::fs::write(&path, broken).unwrap();
+        let err = save_subject(&path, s01).unwrap_err();
+        assert!(err.contains("nothing is written until it reads"), "{err}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), broken);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -548,7 +548,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 │phi_S │F2..F6        Live, Setup, Protocol, Trials, Log                │*---**│
 │lumbar│Tab / S-Tab   next / previous screen                            │     *│
 │      │Setup         Enter id, N neutral, B/E ROM, I idle, L limits    │   now│
-│protoc│              G B's target (the subject's length), T a note     │──────┘
+│protoc│              G B's target (length), T a note, U subject's row  │──────┘
 │phase │Live          M the torque-angle chart full screen, and back    │old───┐
 │elapse│Lt/Rt, O, C   rehearsal: hands extend/flex, hands off; contract │   +++│
 │comman│Protocol      Up/Dn field, Lt/Rt protocol, Enter edit           │++++o │
@@ -577,7 +577,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Subject set-up (idle mode)────────────────────────────────────────────────────┐
-│Subject id: S07                                                               │
+│Subject id: S07   (U: sex, age, height, mass, group in subjects.csv)          │
 │                                                                              │
 │Idle mode: no force on A; the investigator moves the table by hand.           │
 │machine: phase IDLE, protocol idle not running                                │
@@ -987,6 +987,21 @@ fn every_mode() -> Vec<(String, App)> {
     press(&mut a, &[Key::Enter, Key::Char('1'), Key::F(1)]);
     assert!(a.help_open() && a.typing());
     out.push(("help over a form".into(), a));
+    for typing in [false, true] {
+        let mut a = app();
+        a.show(Screen::Setup);
+        press(
+            &mut a,
+            &[Key::Enter, Key::Char('S'), Key::Enter, Key::Char('u')],
+        );
+        a.set_subjects(Ok(Vec::new()));
+        assert_eq!(a.screen(), Screen::Subject);
+        if typing {
+            press(&mut a, &[Key::Enter, Key::Char('f')]);
+            assert!(a.typing());
+        }
+        out.push((format!("the subject's row, typing {typing}"), a));
+    }
     out
 }
 
@@ -2046,7 +2061,7 @@ SAFETY  ARMED   loop: overruns 0 incomplete 1  controller: answering
 
  F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
 ┌Subject set-up (idle mode)────────────────────────────────────────────────────┐
-│Subject id: S07                                                               │
+│Subject id: S07   (U: sex, age, height, mass, group in subjects.csv)          │
 │                                                                              │
 │Idle mode: no force on A; the investigator moves the table by hand.           │
 │REHEARSAL: Lt/Rt your hands extend/flex the table 2 deg, O hands off,         │
@@ -2265,3 +2280,97 @@ fn a_long_refusal_wraps_in_the_footer() {
         );
     }
 }
+
+/// U on Setup shows the subject's row of subjects.csv: refused without an id; the file's row is
+/// loaded, a value typed in the wrong unit is refused naming the field, Tab types a note's
+/// spaces (Space still stops), Y hands the checked row to the shell, which answers.
+#[test]
+fn the_subjects_row_is_loaded_edited_checked_and_saved() {
+    use analysis::subjects::read_subjects;
+    let mut a = app();
+    a.show(Screen::Setup);
+    assert!(press(&mut a, &[Key::Char('u')]).is_empty());
+    assert_eq!(a.screen(), Screen::Setup);
+    assert!(render(&a, 80, 24).contains("type the subject id first"));
+    press(&mut a, &[Key::Enter]);
+    press(&mut a, &typed("s02"));
+    press(&mut a, &[Key::Enter]);
+    assert_eq!(
+        press(&mut a, &[Key::Char('u')]),
+        vec![UiAction::LoadSubjects]
+    );
+    assert_eq!(a.screen(), Screen::Subject);
+    assert!(render(&a, 80, 24).contains("reading /data/trials/subjects.csv"));
+    let file = read_subjects(
+        "id,sex,age_years,height_m,mass_kg,group,notes\n\
+         s01,f,30,1.70,60,,\n\
+         s02,m,41,1.82,80,pilot,\n"
+            .as_bytes(),
+    )
+    .unwrap();
+    a.set_subjects(Ok(file.clone()));
+    let screen = render(&a, 80, 24);
+    assert_screen("subject_80x24", &screen, SNAP_SUBJECT);
+    // Height in centimetres: refused as typed, by the field's name.
+    press(&mut a, &[Key::Down, Key::Down, Key::Enter]);
+    press(&mut a, &[Key::Backspace; 8]);
+    press(&mut a, &typed("182"));
+    assert!(render(&a, 80, 24).contains("height: 182 is outside 0.5 .. 2.5"));
+    press(&mut a, &[Key::Backspace; 3]);
+    press(&mut a, &typed("1.83"));
+    press(&mut a, &[Key::Enter]);
+    // A note with spaces; Space while typing is the stop.
+    press(&mut a, &[Key::Down, Key::Down, Key::Down, Key::Enter]);
+    let keys: Vec<Key> = "back pain 2019"
+        .chars()
+        .map(|c| if c == ' ' { Key::Tab } else { Key::Char(c) })
+        .collect();
+    assert!(press(&mut a, &keys).is_empty());
+    assert!(a.typing());
+    press(&mut a, &[Key::Enter]);
+    assert!(!a.typing());
+    let actions = press(&mut a, &[Key::Char('y')]);
+    let [UiAction::SaveSubject(s)] = &actions[..] else {
+        panic!("{actions:?}")
+    };
+    assert_eq!(s.id, "s02");
+    assert_eq!(s.height_m, Some(1.83));
+    assert_eq!(s.notes, "back pain 2019");
+    assert_eq!(s.group.as_deref(), Some("pilot"));
+    a.subject_saved(Ok(PathBuf::from("/data/trials/subjects.csv")));
+    assert_eq!(a.screen(), Screen::Setup);
+    assert!(render(&a, 80, 24).contains("subject s02 saved in /data/trials/subjects.csv"));
+    // An unreadable file: shown, and nothing is saved over it.
+    press(&mut a, &[Key::Char('u')]);
+    a.set_subjects(Err("subjects.csv: line 3: sex: q is not f or m".into()));
+    assert!(press(&mut a, &[Key::Char('y')]).is_empty());
+    assert!(render(&a, 80, 24).contains("not saved: subjects.csv: line 3"));
+    assert_eq!(press(&mut a, &[Key::Char(' ')]), vec![stop()]);
+}
+
+const SNAP_SUBJECT: &str = "
+ PLANT UNKNOWN  no live data from tbm tbm0
+nodes: unknown
+SAFETY  [?] UNKNOWN   controller: answering
+[?] NO CONTROLLER: no live data from tbm tbm0 yet -- is it running?
+ F2 Live [F3 Setup] F4 Protocol  F5 Trials  F6 Log  F1 help       SPACE/ESC=STOP
+┌Subject (subjects.csv beside the trials)──────────────────────────────────────┐
+│  subject id     s02                                                          │
+│> sex            m                        f or m                              │
+│  age            41                       years                               │
+│  height         1.82                     m                                   │
+│  mass           80                       kg                                  │
+│  group          pilot                    a label to compare by               │
+│  notes                                   free text                           │
+│                                                                              │
+│the row in /data/trials/subjects.csv                                          │
+│Y = SAVE ROW    N = back                                                      │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+│                                                                              │
+└──────────────────────────────────────────────────────────────────────────────┘
+[!] type the subject id first (Enter), then U shows the subject's row
+Up/Dn field | Enter edit | Y save | N back | S start | Q quit
+";

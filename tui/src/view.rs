@@ -13,6 +13,7 @@ use super::field_edit::{CheckedForm, Edit};
 use super::history::phase;
 use super::plot::{Plot, Series, axis_label};
 use super::trials::quantity_label;
+use analysis::subjects::SUBJECTS_FILE;
 use ipc::LiveState;
 use ipc::LoopTiming;
 use safety::TORQUE_A_HARD_MAX_NM;
@@ -121,6 +122,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
         Screen::Protocol => draw_protocol(frame, body, app),
         Screen::Confirm => draw_confirm(frame, body, app),
         Screen::Limits => draw_limits(frame, body, app),
+        Screen::Subject => draw_subject(frame, body, app),
         Screen::Trials => draw_trials(frame, body, app),
         Screen::Log => draw_log(frame, body, app),
     }
@@ -358,6 +360,7 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App) {
                 "Enter id | N neutral | B/E ROM | I idle | T note | L limits | ".into()
             }
             Screen::Limits => "Up/Dn field | Enter edit | Y set | D reload | N back | ".into(),
+            Screen::Subject => "Up/Dn field | Enter edit | Y save | N back | ".into(),
             Screen::Protocol => "Up/Dn field | Lt/Rt protocol | Enter edit | D defaults | ".into(),
             Screen::Confirm => "Y start | N back | ".into(),
             Screen::Trials => "Up/Dn | L reload | ".into(),
@@ -717,6 +720,14 @@ fn draw_setup(frame: &mut Frame, area: Rect, app: &App) {
         Line::from(vec![
             Span::raw("Subject id: "),
             Span::styled(id_text, bold()),
+            Span::styled(
+                if sub.id.is_empty() || sub.editing_id {
+                    ""
+                } else {
+                    "   (U: sex, age, height, mass, group in subjects.csv)"
+                },
+                dim(),
+            ),
         ]),
         Line::raw(""),
         Line::raw("Idle mode: no force on A; the investigator moves the table by hand."),
@@ -911,6 +922,46 @@ fn draw_limits(frame: &mut Frame, area: Rect, app: &App) {
         Paragraph::new(lines)
             .wrap(Wrap { trim: false })
             .block(Block::bordered().title("Limits (set only while no protocol runs)")),
+        area,
+    );
+}
+
+fn draw_subject(frame: &mut Frame, area: Rect, app: &App) {
+    use super::subject_form::RowState;
+    let Some(form) = app.subject_form() else {
+        return;
+    };
+    let mut lines = vec![Line::from(vec![
+        Span::raw("  subject id     "),
+        Span::styled(form.id().to_string(), bold()),
+    ])];
+    for (i, (f, value)) in form.fields().enumerate() {
+        let sel = i == form.selected();
+        let marker = if sel { ">" } else { " " };
+        let (text, style) = field_text(form.edit(), sel, value, "");
+        lines.push(Line::from(vec![
+            Span::raw(format!("{marker} {:<15}", f.label)),
+            Span::styled(format!("{text:<24}"), style),
+            Span::styled(format!(" {}", f.hint), dim()),
+        ]));
+    }
+    lines.push(Line::raw(""));
+    let path = app.trials_dir().join(SUBJECTS_FILE);
+    if let Some(why) = form.edit().and_then(|e| e.refusal.as_deref()) {
+        lines.push(Line::styled(format!("[!] REFUSED: {why}"), bold()));
+    } else {
+        lines.push(Line::raw(match form.state() {
+            RowState::Reading => format!("reading {}", path.display()),
+            RowState::New => format!("a new row in {}", path.display()),
+            RowState::Found => format!("the row in {}", path.display()),
+            RowState::Unreadable(why) => format!("[!] {why}"),
+        }));
+    }
+    lines.push(Line::styled("Y = SAVE ROW    N = back", bold()));
+    frame.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(Block::bordered().title("Subject (subjects.csv beside the trials)")),
         area,
     );
 }
@@ -1218,7 +1269,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("F2..F6", "Live, Setup, Protocol, Trials, Log"),
     ("Tab / S-Tab", "next / previous screen"),
     ("Setup", "Enter id, N neutral, B/E ROM, I idle, L limits"),
-    ("", "G B's target (the subject's length), T a note"),
+    ("", "G B's target (length), T a note, U subject's row"),
     ("Live", "M the torque-angle chart full screen, and back"),
     (
         "Lt/Rt, O, C",

@@ -15,7 +15,7 @@ use analysis::{
     markers::read_markers,
     report::{self, Group, TrialInput},
     statics::{MachineGeometry, joint_torque_series},
-    subjects::{groups_by_label, groups_by_sex, read_subjects},
+    subjects::{SUBJECTS_FILE, groups_by_label, groups_by_sex, read_subjects},
     trial::{Samples, TrialInfo, TrialOutcome, read_trial_dir},
 };
 use anyhow::{Context, bail};
@@ -72,9 +72,6 @@ pub enum GroupBy {
     /// The file's `group` labels.
     Group,
 }
-
-/// The file name of the subjects file beside the trials.
-pub const SUBJECTS_FILE: &str = "subjects.csv";
 
 /// The subjects file to read: the one given, else `subjects.csv` in the folder that holds the
 /// (first) trial, when it exists.
