@@ -125,14 +125,56 @@ pub const COLUMNS: [&str; 10] = [
     "safety",
 ];
 
+/// What kind of end a trial had: `outcome_kind` in `trial.json`, written by the recorder beside
+/// the outcome's text, so that readers never tell outcomes apart by their words.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutcomeKind {
+    /// The protocol ran to its end.
+    Completed,
+    /// The operator stopped it; it went to its safe end.
+    Stopped,
+    /// It did not reach its goal in time.
+    TimedOut,
+    /// The safety supervisor tripped (the operator's stop key included).
+    Tripped,
+    /// The recorder could not write the trial.
+    RecorderFault,
+    /// The controller's loop ended before the protocol did.
+    Interrupted,
+    /// The protocol could not start.
+    NotStarted,
+}
+
+impl OutcomeKind {
+    /// At most 5 characters, for a list: `done`, `stop`, `tout`, `trip`, `rec!`, `intr`, `nost`.
+    pub fn short(self) -> &'static str {
+        match self {
+            Self::Completed => "done",
+            Self::Stopped => "stop",
+            Self::TimedOut => "tout",
+            Self::Tripped => "trip",
+            Self::RecorderFault => "rec!",
+            Self::Interrupted => "intr",
+            Self::NotStarted => "nost",
+        }
+    }
+}
+
 /// How a trial ended, from its `trial.json`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum TrialOutcome {
     /// `trial.json` still says `running`: the trial runs now, or its controller died before
     /// writing an outcome (only a live controller can tell which).
     NoOutcomeYet,
-    /// The recorded outcome (completed, stopped, tripped: cause, ...).
-    Ended(String),
+    /// The recorded outcome.
+    Ended {
+        /// Its kind (`None` in folders written before `outcome_kind` was recorded, or with a
+        /// kind this version does not know).
+        kind: Option<OutcomeKind>,
+        /// Its text (completed, stopped by the operator, tripped: cause, ...).
+        text: String,
+    },
     /// No readable `trial.json`.
     Unknown,
 }
@@ -174,7 +216,12 @@ impl TrialInfo {
         let outcome = match (&json, field("outcome")) {
             (None, _) => TrialOutcome::Unknown,
             (Some(_), Some(o)) if o == RUNNING => TrialOutcome::NoOutcomeYet,
-            (Some(_), Some(o)) => TrialOutcome::Ended(o),
+            (Some(j), Some(text)) => TrialOutcome::Ended {
+                kind: j
+                    .get("outcome_kind")
+                    .and_then(|k| serde_json::from_value(k.clone()).ok()),
+                text,
+            },
             (Some(_), None) => TrialOutcome::NoOutcomeYet,
         };
         Self {

@@ -16,6 +16,7 @@ fn check_folder(dir: &Path, protocol: &str) -> analysis::trial::Samples {
     assert_eq!(meta["plant"], "simulated");
     assert_eq!(meta["protocol"], protocol);
     assert_eq!(meta["outcome"], "completed");
+    assert_eq!(meta["outcome_kind"], "completed");
     assert_eq!(meta["timing"], "lock-step", "{meta}");
     assert!(
         meta["sync_pulse_wall_s"].is_number() || ["idle", "length_setup"].contains(&protocol),

@@ -263,8 +263,8 @@ fn read_subjects_file(path: &Path) -> Result<Vec<Subject>, String> {
 }
 
 /// `subject` into the subjects file at `path`: the file read and checked first (a file that does
-/// not read is left as it is), the row replaced or added, the whole written beside it and renamed
-/// into place (a crash leaves the old file or the new one, never half of one).
+/// not read is left as it is), the row replaced or added, the whole written beside it, synced and
+/// renamed into place, the folder synced (a crash leaves the old file or the new one, never half).
 fn save_subject(path: &Path, subject: Subject) -> Result<(), String> {
     let mut subjects = read_subjects_file(path)?;
     upsert(&mut subjects, subject);
@@ -278,7 +278,12 @@ fn save_subject(path: &Path, subject: Subject) -> Result<(), String> {
         write_subjects(&mut f, &subjects)?;
         f.flush()?;
         f.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, path)?;
+        // The rename itself reaches the disk with its folder.
+        match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            Some(dir) => std::fs::File::open(dir)?.sync_all(),
+            None => Ok(()),
+        }
     })();
     written.map_err(|e| {
         let _ = std::fs::remove_file(&tmp);

@@ -785,9 +785,10 @@ fn snapshot_trials() {
                 note: String::new(),
                 protocol: "cyclic_flexion".into(),
                 start_time: "2026-12-12T07:00:00Z".into(),
-                outcome: analysis::trial::TrialOutcome::Ended(
-                    "tripped: {\"cause\":\"operator_stop\"}".into(),
-                ),
+                outcome: analysis::trial::TrialOutcome::Ended {
+                    kind: Some(analysis::trial::OutcomeKind::Tripped),
+                    text: "tripped: {\"cause\":\"operator_stop\"}".into(),
+                },
                 outcome_words: Some("tripped: operator stop".into()),
             },
             summary: Ok(super::trials::TrialSummary {

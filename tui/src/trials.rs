@@ -81,13 +81,12 @@ impl TrialEntry {
         format!("{when:<14} {:<8.8} {protocol:.6}", i.subject)
     }
 
-    /// The outcome in at most 5 characters for the list: `done`, `stop`, `trip`, `run`, `died`, `?`.
+    /// The outcome in at most 5 characters for the list: its kind's ([`OutcomeKind::short`]),
+    /// `end` (a kind not recorded), `run`, `died`, `?`.
     pub fn outcome_short(&self, running_now: bool) -> &'static str {
         match &self.info.outcome {
-            TrialOutcome::Ended(o) if o.starts_with("completed") => "done",
-            TrialOutcome::Ended(o) if o.starts_with("stopped") => "stop",
-            TrialOutcome::Ended(o) if o.starts_with("tripped") => "trip",
-            TrialOutcome::Ended(_) => "end",
+            TrialOutcome::Ended { kind: Some(k), .. } => k.short(),
+            TrialOutcome::Ended { kind: None, .. } => "end",
             TrialOutcome::NoOutcomeYet if running_now => "run",
             TrialOutcome::NoOutcomeYet => "died",
             TrialOutcome::Unknown => "?",
@@ -98,7 +97,11 @@ impl TrialEntry {
     /// is running a protocol now) and it is the newest such trial, else its controller died.
     pub fn outcome_word(&self, running_now: bool) -> String {
         match &self.info.outcome {
-            TrialOutcome::Ended(o) => self.info.outcome_words.clone().unwrap_or_else(|| o.clone()),
+            TrialOutcome::Ended { text, .. } => self
+                .info
+                .outcome_words
+                .clone()
+                .unwrap_or_else(|| text.clone()),
             TrialOutcome::NoOutcomeYet if running_now => "running".into(),
             TrialOutcome::NoOutcomeYet => "died: ended without an outcome".into(),
             TrialOutcome::Unknown => "no trial.json".into(),
@@ -215,26 +218,64 @@ mod tests {
     fn trials_are_listed_newest_start_first_with_their_outcome() {
         let root = std::env::temp_dir().join(format!("tbm-trial-list-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
-        let meta = |start: &str, outcome: &str| {
+        let meta = |start: &str, outcome: &str, kind: &str| {
             format!(
-                r#"{{"subject":"s01","protocol":"cyclic_flexion","start_time":"{start}","outcome":"{outcome}"}}"#
+                r#"{{"subject":"s01","protocol":"cyclic_flexion","start_time":"{start}","outcome":"{outcome}"{kind}}}"#
             )
         };
+        let kind = |k: &str| format!(r#","outcome_kind":"{k}""#);
         // Folder names in the opposite order to the start times.
-        folder(&root, "a", Some(&meta("2026-12-18T13:40:00Z", "running")));
+        folder(
+            &root,
+            "a",
+            Some(&meta("2026-12-18T13:40:00Z", "running", "")),
+        );
         folder(
             &root,
             "b",
-            Some(&meta("2026-12-18T13:30:00Z", "tripped: torque_limit")),
+            Some(&meta(
+                "2026-12-18T13:30:00Z",
+                "tripped: torque_limit",
+                &kind("tripped"),
+            )),
         );
-        folder(&root, "c", Some(&meta("2026-12-18T13:20:00Z", "completed")));
+        folder(
+            &root,
+            "c",
+            Some(&meta(
+                "2026-12-18T13:20:00Z",
+                "completed",
+                &kind("completed"),
+            )),
+        );
         folder(&root, "d", None);
+        // The kind, not the words: a text that reads like another kind does not fool the list;
+        // a folder from before the kind was recorded, or with a kind unknown here, is `end`.
+        folder(
+            &root,
+            "e",
+            Some(&meta(
+                "2026-12-18T13:10:00Z",
+                "completed?",
+                &kind("timed_out"),
+            )),
+        );
+        folder(
+            &root,
+            "f",
+            Some(&meta("2026-12-18T13:05:00Z", "completed", "")),
+        );
+        folder(
+            &root,
+            "g",
+            Some(&meta("2026-12-18T13:00:00Z", "x", &kind("exploded"))),
+        );
         let entries = load_trials(&root).unwrap();
         let names: Vec<&str> = entries
             .iter()
             .map(|e| e.path.file_name().unwrap().to_str().unwrap())
             .collect();
-        assert_eq!(names, ["a", "b", "c", "d"]);
+        assert_eq!(names, ["a", "b", "c", "e", "f", "g", "d"]);
         assert_eq!(entries[0].label(), "12-18 13:40:00 s01      cyclic");
         assert_eq!(entries[0].outcome_short(false), "died");
         assert_eq!(
@@ -245,8 +286,11 @@ mod tests {
         assert_eq!(entries[1].outcome_short(false), "trip");
         assert_eq!(entries[1].outcome_word(false), "tripped: torque_limit");
         assert_eq!(entries[2].outcome_short(false), "done");
-        assert_eq!(entries[3].outcome_short(false), "?");
-        assert_eq!(entries[3].label(), "d");
+        assert_eq!(entries[3].outcome_short(false), "tout");
+        assert_eq!(entries[4].outcome_short(false), "end");
+        assert_eq!(entries[5].outcome_short(false), "end");
+        assert_eq!(entries[6].outcome_short(false), "?");
+        assert_eq!(entries[6].label(), "d");
         let _ = std::fs::remove_dir_all(&root);
     }
 }

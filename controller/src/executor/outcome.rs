@@ -2,6 +2,7 @@
 
 use std::fmt;
 
+use analysis::trial::OutcomeKind;
 use protocols::protocol::Outcome;
 use safety::{RecorderFault, TripCause};
 
@@ -63,6 +64,19 @@ impl TrialOutcome {
         match self {
             Self::Tripped { cause } => format!("tripped: {cause}"),
             other => other.to_string(),
+        }
+    }
+
+    /// Its kind, as `trial.json` records it for readers.
+    pub fn kind(&self) -> OutcomeKind {
+        match self {
+            Self::Completed => OutcomeKind::Completed,
+            Self::StoppedByOperator => OutcomeKind::Stopped,
+            Self::TimedOut => OutcomeKind::TimedOut,
+            Self::Tripped { .. } => OutcomeKind::Tripped,
+            Self::RecorderFault(_) => OutcomeKind::RecorderFault,
+            Self::Interrupted => OutcomeKind::Interrupted,
+            Self::NotStarted(_) => OutcomeKind::NotStarted,
         }
     }
 

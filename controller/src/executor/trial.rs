@@ -148,6 +148,7 @@ impl RunningTrial {
         self.meta.end_time = Some(timestamp::rfc3339_utc(SystemTime::now()));
         self.meta.outcome = Some(outcome.to_string());
         self.meta.outcome_words = Some(outcome.words());
+        self.meta.outcome_kind = Some(outcome.kind());
         // Waits behind a full queue (a trip): the final meta must not be lost.
         if self
             .recorder

@@ -47,6 +47,9 @@ pub struct TrialMeta {
     /// the trial list; written with the outcome at the end.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub outcome_words: Option<String>,
+    /// The outcome's kind, for readers (never the words): written with the outcome at the end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcome_kind: Option<analysis::trial::OutcomeKind>,
 }
 
 impl TrialMeta {
