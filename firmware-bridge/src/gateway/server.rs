@@ -5,8 +5,7 @@
 //! unless asked again: a frame injected onto the machine's bus would bypass every safety layer.
 
 use std::{
-    io::{ErrorKind, Read, Write},
-    net::{SocketAddr, TcpListener, TcpStream},
+    net::SocketAddr,
     sync::{
         Arc,
         atomic::{AtomicBool, AtomicUsize, Ordering},
@@ -15,9 +14,17 @@ use std::{
     time::{Duration, SystemTime, UNIX_EPOCH},
 };
 
+use tokio::{
+    io::{AsyncReadExt, AsyncWriteExt},
+    net::{TcpListener, TcpStream},
+    sync::{broadcast, mpsc, watch},
+    task::JoinSet,
+};
+
 use super::peer;
 use super::protocol::{ClientMsg, MessageSplitter, format_frame, parse_client};
 use crate::bus::{self, AttachOptions, BusEvent, BusUrl};
+use crate::frame::CanFrame;
 
 /// How the gateway is set up.
 #[derive(Debug, Clone)]
@@ -51,6 +58,9 @@ pub enum GatewayError {
     /// The bus URL is malformed.
     #[error("bad bus URL: {0}")]
     BadUrl(String),
+    /// The bus could not be joined.
+    #[error("cannot join the bus: {0}")]
+    Bus(#[from] bus::BusError),
     /// Binding failed.
     #[error("cannot listen on {addr}: {source}")]
     Bind {
@@ -59,6 +69,17 @@ pub enum GatewayError {
         /// The cause.
         source: std::io::Error,
     },
+}
+
+/// Why a client was not served.
+#[derive(Debug, thiserror::Error)]
+enum Refusal {
+    #[error("uid {uid} may not use this gateway (it serves uid {own}; see --allow-uid)")]
+    OtherUser { uid: u32, own: u32 },
+    #[error("the connecting socket is not listed by the kernel")]
+    Unlisted,
+    #[error("cannot tell who connected: {0}")]
+    Unknown(std::io::Error),
 }
 
 /// What the gateway decided about sending, from the config.
@@ -79,24 +100,78 @@ fn listen_only(cfg: &GatewayConfig) -> Result<bool, GatewayError> {
     }
 }
 
-/// A bound gateway, ready to serve.
+/// Frames a client may fall behind the bus before it is told so and disconnected (at the bus's
+/// ~350 frames/s, about 10 s); the others never wait for it.
+const CLIENT_BACKLOG_FRAMES: usize = 4096;
+/// Frames from all clients waiting to go onto the bus; a client sending faster waits (alone).
+const TO_BUS_QUEUE_FRAMES: usize = 1024;
+/// How long the bus pump waits for a frame before it looks at the clients' frames again.
+const PUMP_WAIT: Duration = Duration::from_millis(1);
+/// A client that has not entered raw mode within this is disconnected (never waits forever).
+const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
+/// A write to a client that takes longer than this (it reads nothing and its socket is full)
+/// ends that client.
+const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
+/// How often `serve` looks at its stop flag.
+const STOP_POLL: Duration = Duration::from_millis(20);
+
+/// A bound gateway, ready to serve: its listening socket and its one endpoint on the bus.
 pub struct Gateway {
     cfg: GatewayConfig,
-    listener: TcpListener,
+    listener: std::net::TcpListener,
+    bus: Box<dyn bus::Bus>,
+    bus_name: String,
     listen_only: bool,
 }
 
+/// One client's number, to tell its own frames apart.
+type ClientId = u64;
+
+/// What the bus pump hands every client.
+#[derive(Debug, Clone)]
+enum Heard {
+    /// A frame on the bus (`from`: the client that sent it through the gateway, if one did).
+    Frame {
+        from: Option<ClientId>,
+        frame: CanFrame,
+        at: Duration,
+    },
+    /// A client's frame the bus refused, with why.
+    SendFailed { client: ClientId, why: String },
+}
+
+/// A client's frame for the bus.
+struct ToBus {
+    from: ClientId,
+    frame: CanFrame,
+}
+
 impl Gateway {
-    /// Check the config and bind the listening socket.
+    /// Check the config, join the bus and bind the listening socket.
     pub fn bind(cfg: GatewayConfig) -> Result<Self, GatewayError> {
         let listen_only = listen_only(&cfg)?;
-        let listener = TcpListener::bind(cfg.listen).map_err(|source| GatewayError::Bind {
-            addr: cfg.listen,
-            source,
-        })?;
+        let bus_name = cfg
+            .bus_url
+            .parse::<BusUrl>()
+            .map(|u| u.name().to_string())
+            .unwrap_or_default();
+        let bus = bus::open(
+            &cfg.bus_url,
+            &AttachOptions {
+                node_name: "gateway".into(),
+                ..Default::default()
+            },
+        )?;
+        let listener =
+            std::net::TcpListener::bind(cfg.listen).map_err(|source| GatewayError::Bind {
+                addr: cfg.listen,
+                source,
+            })?;
         Ok(Self {
             cfg,
             listener,
+            bus,
+            bus_name,
             listen_only,
         })
     }
@@ -111,82 +186,172 @@ impl Gateway {
         self.listen_only
     }
 
-    /// Whether the client at `peer` may be served: its socket must belong to this gateway's
-    /// user or to one of [`GatewayConfig::allowed_uids`]. The reason in words when not.
-    fn admit(&self, peer: SocketAddr) -> Result<(), String> {
-        let own = peer::own_uid();
-        let server = self
-            .listener
-            .local_addr()
-            .map_err(|e| format!("cannot tell who connected: {e}"))?;
-        match peer::peer_uid(peer, server) {
-            Ok(Some(uid)) if uid == own || self.cfg.allowed_uids.contains(&uid) => Ok(()),
-            Ok(Some(uid)) => Err(format!(
-                "connection refused: uid {uid} may not use this gateway (it serves uid {own}; see --allow-uid)"
-            )),
-            Ok(None) => {
-                Err("connection refused: the connecting socket is not listed by the kernel".into())
-            }
-            Err(e) => Err(format!("cannot tell who connected: {e}")),
-        }
-    }
-
-    /// Serve clients until `stop` is set.
+    /// Serve clients until `stop` is set: the clients on a tokio runtime of their own, one task
+    /// each (a slow client falls behind alone, and is told so), the bus on one thread that pumps
+    /// frames between the bus and the tasks. Returns once every client has ended.
     pub fn serve(self, stop: Arc<AtomicBool>) -> std::io::Result<()> {
-        self.listener.set_nonblocking(true)?;
-        let clients = Arc::new(AtomicUsize::new(0));
-        let bus_name = self
-            .cfg
-            .bus_url
-            .parse::<BusUrl>()
-            .map(|u| u.name().to_string())
-            .unwrap_or_default();
-        while !stop.load(Ordering::Relaxed) {
-            match self.listener.accept() {
-                Ok((stream, peer)) => {
-                    if let Err(why) = self.admit(peer) {
-                        tracing::warn!(%peer, "gateway client refused: {why}");
-                        let mut s = stream;
-                        let _ = s.write_all(format!("< error {why} >").as_bytes());
-                        continue;
-                    }
-                    if clients.load(Ordering::Relaxed) >= self.cfg.max_clients {
-                        tracing::warn!(%peer, "gateway full, client refused");
-                        let mut s = stream;
-                        let _ = s.write_all(b"< error too many clients >");
-                        continue;
-                    }
-                    clients.fetch_add(1, Ordering::Relaxed);
-                    let session = Session {
-                        url: self.cfg.bus_url.clone(),
-                        bus_name: bus_name.clone(),
-                        listen_only: self.listen_only,
-                        stop: stop.clone(),
-                    };
-                    let clients = clients.clone();
-                    thread::spawn(move || {
-                        tracing::info!(%peer, "gateway client connected");
-                        if let Err(e) = session.run(stream) {
-                            tracing::info!(%peer, error = %e, "gateway client ended");
-                        }
-                        clients.fetch_sub(1, Ordering::Relaxed);
-                    });
-                }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                    thread::sleep(Duration::from_millis(20));
-                }
-                Err(e) => return Err(e),
-            }
-        }
-        Ok(())
+        let Self {
+            cfg,
+            listener,
+            bus,
+            bus_name,
+            listen_only,
+        } = self;
+        let (heard, _) = broadcast::channel(CLIENT_BACKLOG_FRAMES);
+        let (to_bus, from_clients) = mpsc::channel(TO_BUS_QUEUE_FRAMES);
+        let pump = {
+            let heard = heard.clone();
+            let stop = stop.clone();
+            thread::Builder::new()
+                .name("gateway-bus".into())
+                .spawn(move || pump_bus(bus, &heard, from_clients, &stop))?
+        };
+        let hub = Arc::new(Hub {
+            heard,
+            to_bus,
+            bus_name,
+            listen_only,
+        });
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        let served = runtime.block_on(accept_clients(&cfg, listener, hub, &stop));
+        // The pump ends with the stop flag, or when it is the accept loop that failed.
+        stop.store(true, Ordering::Relaxed);
+        let _ = pump.join();
+        served
     }
 }
 
-struct Session {
-    url: String,
+/// What every client task shares.
+struct Hub {
+    heard: broadcast::Sender<Heard>,
+    to_bus: mpsc::Sender<ToBus>,
     bus_name: String,
     listen_only: bool,
-    stop: Arc<AtomicBool>,
+}
+
+/// The bus thread: every frame heard goes to every client; every client's frame goes onto the
+/// bus and, since a bus never hands an endpoint its own frames, to the other clients too.
+fn pump_bus(
+    mut bus: Box<dyn bus::Bus>,
+    heard: &broadcast::Sender<Heard>,
+    mut from_clients: mpsc::Receiver<ToBus>,
+    stop: &AtomicBool,
+) {
+    let mut failing = false;
+    while !stop.load(Ordering::Relaxed) {
+        while let Ok(ToBus { from, frame }) = from_clients.try_recv() {
+            // No receivers is not an error: a send to nobody is dropped.
+            let _ = match bus.send(&frame) {
+                Ok(()) => heard.send(Heard::Frame {
+                    from: Some(from),
+                    frame,
+                    at: now_epoch(),
+                }),
+                Err(e) => heard.send(Heard::SendFailed {
+                    client: from,
+                    why: e.to_string(),
+                }),
+            };
+        }
+        match bus.recv(PUMP_WAIT) {
+            Ok(Some(BusEvent::Frame(frame))) => {
+                failing = false;
+                let _ = heard.send(Heard::Frame {
+                    from: None,
+                    frame,
+                    at: now_epoch(),
+                });
+            }
+            Ok(_) => failing = false,
+            Err(e) => {
+                if !failing {
+                    tracing::warn!(error = %e, "gateway: the bus failed; clients hear nothing meanwhile");
+                }
+                failing = true;
+                thread::sleep(STOP_POLL);
+            }
+        }
+    }
+}
+
+/// Accept clients until `stop`; then tell every client task to end and wait for them.
+async fn accept_clients(
+    cfg: &GatewayConfig,
+    listener: std::net::TcpListener,
+    hub: Arc<Hub>,
+    stop: &AtomicBool,
+) -> std::io::Result<()> {
+    listener.set_nonblocking(true)?;
+    let server = listener.local_addr()?;
+    let listener = TcpListener::from_std(listener)?;
+    let (ending_tx, ending) = watch::channel(false);
+    let active = Arc::new(AtomicUsize::new(0));
+    let mut tasks = JoinSet::new();
+    let mut poll = tokio::time::interval(STOP_POLL);
+    let mut next_id: ClientId = 0;
+    let result = loop {
+        tokio::select! {
+            _ = poll.tick() => {
+                if stop.load(Ordering::Relaxed) {
+                    break Ok(());
+                }
+                while tasks.try_join_next().is_some() {}
+            }
+            accepted = listener.accept() => {
+                let (mut stream, peer) = match accepted {
+                    Ok(a) => a,
+                    Err(e) => break Err(e),
+                };
+                if let Err(why) = admit(cfg, peer, server) {
+                    tracing::warn!(%peer, "gateway client refused: {why}");
+                    let _ = stream.write_all(format!("< error connection refused: {why} >").as_bytes()).await;
+                    continue;
+                }
+                if active.load(Ordering::Relaxed) >= cfg.max_clients {
+                    tracing::warn!(%peer, "gateway full, client refused");
+                    let _ = stream.write_all(b"< error too many clients >").await;
+                    continue;
+                }
+                next_id += 1;
+                let (hub, ending, active) = (hub.clone(), ending.clone(), active.clone());
+                active.fetch_add(1, Ordering::Relaxed);
+                let id = next_id;
+                tasks.spawn(async move {
+                    tracing::info!(%peer, "gateway client connected");
+                    if let Err(e) = serve_client(stream, id, &hub, ending).await {
+                        tracing::info!(%peer, error = %e, "gateway client ended");
+                    }
+                    active.fetch_sub(1, Ordering::Relaxed);
+                });
+            }
+        }
+    };
+    let _ = ending_tx.send(true);
+    // Each task ends at its next step; one stuck in a write to a client that reads nothing is
+    // cut off.
+    if tokio::time::timeout(Duration::from_secs(1), async {
+        while tasks.join_next().await.is_some() {}
+    })
+    .await
+    .is_err()
+    {
+        tasks.abort_all();
+    }
+    result
+}
+
+/// Whether the client at `peer` may be served: its socket must belong to this gateway's user or
+/// to one of [`GatewayConfig::allowed_uids`].
+fn admit(cfg: &GatewayConfig, peer: SocketAddr, server: SocketAddr) -> Result<(), Refusal> {
+    let own = peer::own_uid();
+    match peer::peer_uid(peer, server) {
+        Ok(Some(uid)) if uid == own || cfg.allowed_uids.contains(&uid) => Ok(()),
+        Ok(Some(uid)) => Err(Refusal::OtherUser { uid, own }),
+        Ok(None) => Err(Refusal::Unlisted),
+        Err(e) => Err(Refusal::Unknown(e)),
+    }
 }
 
 fn now_epoch() -> Duration {
@@ -195,148 +360,173 @@ fn now_epoch() -> Duration {
         .unwrap_or_default()
 }
 
-impl Session {
-    fn run(self, mut stream: TcpStream) -> std::io::Result<()> {
-        stream.set_nodelay(true)?;
-        // python-can compares the first read with "< hi >" exactly: send it alone.
-        stream.write_all(b"< hi >")?;
-        stream.set_read_timeout(Some(Duration::from_millis(50)))?;
-        let mut splitter = MessageSplitter::default();
-        let mut buf = [0u8; 1024];
-        let mut opened = false;
-        // Handshake: open, then rawmode.
-        loop {
-            if self.stop.load(Ordering::Relaxed) {
+/// `bytes` to a client, or an error when it takes longer than [`WRITE_TIMEOUT`].
+async fn send_to<W: AsyncWriteExt + Unpin>(wr: &mut W, bytes: &[u8]) -> std::io::Result<()> {
+    match tokio::time::timeout(WRITE_TIMEOUT, wr.write_all(bytes)).await {
+        Ok(written) => written,
+        Err(_) => Err(std::io::Error::new(
+            std::io::ErrorKind::TimedOut,
+            "the client reads nothing: disconnected",
+        )),
+    }
+}
+
+/// socketcand's error reply; `<` and `>` would end it early.
+fn error_reply(why: &str) -> String {
+    format!("< error {} >", why.replace(['<', '>'], ""))
+}
+
+/// One client: the handshake (open the bus's channel, rawmode), then frames both ways.
+async fn serve_client(
+    mut stream: TcpStream,
+    id: ClientId,
+    hub: &Hub,
+    mut ending: watch::Receiver<bool>,
+) -> std::io::Result<()> {
+    stream.set_nodelay(true)?;
+    // python-can compares the first read with "< hi >" exactly: send it alone.
+    send_to(&mut stream, b"< hi >").await?;
+    let mut splitter = MessageSplitter::default();
+    let mut buf = [0u8; 1024];
+    let mut opened = false;
+    let deadline = tokio::time::Instant::now() + HANDSHAKE_TIMEOUT;
+    loop {
+        let n = tokio::select! {
+            _ = ending.changed() => return Ok(()),
+            _ = tokio::time::sleep_until(deadline) => {
+                send_to(&mut stream, error_reply("no rawmode within 10 s: disconnected").as_bytes()).await?;
                 return Ok(());
             }
-            match stream.read(&mut buf) {
-                Ok(0) => return Ok(()),
-                Ok(n) => splitter.push(&buf[..n]),
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
-                    continue;
+            n = stream.read(&mut buf) => n?,
+        };
+        if n == 0 {
+            return Ok(());
+        }
+        splitter.push(&buf[..n]);
+        while let Some(msg) = splitter.next_message() {
+            match msg.map(|m| parse_client(&m)) {
+                Ok(Ok(ClientMsg::Open(ch))) if ch == hub.bus_name => {
+                    opened = true;
+                    send_to(&mut stream, b"< ok >").await?;
                 }
-                Err(e) => return Err(e),
+                Ok(Ok(ClientMsg::Open(ch))) => {
+                    let reply =
+                        format!("unknown channel {ch}; this gateway serves {}", hub.bus_name);
+                    send_to(&mut stream, error_reply(&reply).as_bytes()).await?;
+                }
+                Ok(Ok(ClientMsg::RawMode)) if opened => {
+                    // The client hears the bus from before it is told "< ok >": every frame
+                    // sent after its "< ok >" reaches it; what came before is not the client's.
+                    let heard = hub.heard.subscribe();
+                    send_to(&mut stream, b"< ok >").await?;
+                    // Let the client read "< ok >" on its own before frames follow.
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                    return raw_mode(stream, id, splitter, hub, heard, ending).await;
+                }
+                Ok(Ok(ClientMsg::Echo)) => send_to(&mut stream, b"< echo >").await?,
+                Ok(Ok(_)) => {
+                    send_to(
+                        &mut stream,
+                        b"< error open a channel and enter rawmode first >",
+                    )
+                    .await?
+                }
+                Ok(Err(e)) | Err(e) => {
+                    send_to(&mut stream, error_reply(&e.to_string()).as_bytes()).await?
+                }
             }
-            while let Some(msg) = splitter.next_message() {
-                match msg.map(|m| parse_client(&m)) {
-                    Ok(Ok(ClientMsg::Open(ch))) if ch == self.bus_name => {
-                        opened = true;
-                        stream.write_all(b"< ok >")?;
-                    }
-                    Ok(Ok(ClientMsg::Open(ch))) => {
-                        let reply = format!(
-                            "< error unknown channel {ch}; this gateway serves {} >",
-                            self.bus_name
-                        );
-                        stream.write_all(reply.as_bytes())?;
-                    }
-                    Ok(Ok(ClientMsg::RawMode)) if opened => {
-                        // The client's endpoint is on the bus before it is told so: every frame
-                        // sent after its "< ok >" reaches it (attaching takes milliseconds on the
-                        // shared-memory bus; frames sent meanwhile were lost before). What came
-                        // before the "< ok >" is not the client's.
-                        let mut bus = match self.attach() {
-                            Ok(bus) => bus,
-                            Err(e) => {
-                                let reply =
-                                    format!("< error {} >", e.to_string().replace(['<', '>'], ""));
-                                stream.write_all(reply.as_bytes())?;
-                                return Ok(());
+        }
+    }
+}
+
+/// Raw mode: the bus's frames (but the client's own) to the client, the client's frames to the
+/// bus; a client too slow to keep up is told how many frames it lost and disconnected.
+async fn raw_mode(
+    stream: TcpStream,
+    id: ClientId,
+    mut splitter: MessageSplitter,
+    hub: &Hub,
+    mut heard: broadcast::Receiver<Heard>,
+    mut ending: watch::Receiver<bool>,
+) -> std::io::Result<()> {
+    let (mut rd, mut wr) = stream.into_split();
+    let mut buf = [0u8; 1024];
+    let mut out = String::with_capacity(4096);
+    loop {
+        out.clear();
+        tokio::select! {
+            _ = ending.changed() => return Ok(()),
+            got = heard.recv() => {
+                let mut next = got;
+                // Everything waiting, in one write.
+                loop {
+                    match next {
+                        Ok(Heard::Frame { from, frame, at }) => {
+                            if from != Some(id) {
+                                out.push_str(&format_frame(&frame, at));
                             }
-                        };
-                        while let Ok(Some(_)) = bus.recv(Duration::ZERO) {}
-                        stream.write_all(b"< ok >")?;
-                        // Let the client read "< ok >" on its own before frames follow.
-                        thread::sleep(Duration::from_millis(20));
-                        return self.raw_mode(stream, splitter, bus);
+                        }
+                        Ok(Heard::SendFailed { client, why }) => {
+                            if client == id {
+                                out.push_str(&error_reply(&why));
+                            }
+                        }
+                        Err(broadcast::error::RecvError::Lagged(lost)) => {
+                            out.push_str(&error_reply(&format!(
+                                "this client fell {lost} frames behind the bus: disconnected"
+                            )));
+                            send_to(&mut wr, out.as_bytes()).await?;
+                            return Ok(());
+                        }
+                        Err(broadcast::error::RecvError::Closed) => {
+                            send_to(&mut wr, out.as_bytes()).await?;
+                            return Ok(());
+                        }
                     }
-                    Ok(Ok(ClientMsg::Echo)) => stream.write_all(b"< echo >")?,
-                    Ok(Ok(_)) => {
-                        stream.write_all(b"< error open a channel and enter rawmode first >")?
+                    if out.len() > 3500 {
+                        break;
                     }
-                    Ok(Err(e)) | Err(e) => {
-                        stream.write_all(
-                            format!("< error {e} >").replace(['<', '>'], "").as_bytes(),
-                        )?;
+                    next = match heard.try_recv() {
+                        Ok(h) => Ok(h),
+                        Err(broadcast::error::TryRecvError::Lagged(n)) => {
+                            Err(broadcast::error::RecvError::Lagged(n))
+                        }
+                        Err(_) => break,
+                    };
+                }
+                if !out.is_empty() {
+                    send_to(&mut wr, out.as_bytes()).await?;
+                }
+            }
+            n = rd.read(&mut buf) => {
+                let n = n?;
+                if n == 0 {
+                    return Ok(());
+                }
+                splitter.push(&buf[..n]);
+                while let Some(msg) = splitter.next_message() {
+                    let reply = match msg.map(|m| parse_client(&m)) {
+                        Ok(Ok(ClientMsg::Send(frame))) if hub.listen_only => {
+                            tracing::warn!(%frame, "listen-only gateway: client frame not sent");
+                            Some("< error listen-only gateway: frame not sent >".to_string())
+                        }
+                        Ok(Ok(ClientMsg::Send(frame))) => {
+                            if hub.to_bus.send(ToBus { from: id, frame }).await.is_err() {
+                                Some(error_reply("the gateway's bus has stopped"))
+                            } else {
+                                None
+                            }
+                        }
+                        Ok(Ok(ClientMsg::Echo)) => Some("< echo >".into()),
+                        Ok(Ok(_)) => Some("< error already in rawmode >".into()),
+                        Ok(Err(e)) | Err(e) => Some(error_reply(&e.to_string())),
+                    };
+                    if let Some(r) = reply {
+                        send_to(&mut wr, r.as_bytes()).await?;
                     }
                 }
             }
         }
-    }
-
-    /// This client's endpoint on the bus.
-    fn attach(&self) -> Result<Box<dyn bus::Bus>, bus::BusError> {
-        bus::open(
-            &self.url,
-            &AttachOptions {
-                node_name: "gateway".into(),
-                ..Default::default()
-            },
-        )
-    }
-
-    fn raw_mode(
-        self,
-        mut stream: TcpStream,
-        mut splitter: MessageSplitter,
-        mut bus: Box<dyn bus::Bus>,
-    ) -> std::io::Result<()> {
-        stream.set_nonblocking(true)?;
-        let mut buf = [0u8; 1024];
-        let mut out = String::with_capacity(4096);
-        while !self.stop.load(Ordering::Relaxed) {
-            // Bus → client: everything waiting, then a short wait for more.
-            out.clear();
-            let mut wait = Duration::from_millis(1);
-            while let Ok(Some(ev)) = bus.recv(wait) {
-                wait = Duration::ZERO;
-                if let BusEvent::Frame(f) = ev {
-                    out.push_str(&format_frame(&f, now_epoch()));
-                }
-                if out.len() > 3500 {
-                    break;
-                }
-            }
-            if !out.is_empty() {
-                stream.set_nonblocking(false)?;
-                stream.write_all(out.as_bytes())?;
-                stream.set_nonblocking(true)?;
-            }
-            // Client → bus.
-            match stream.read(&mut buf) {
-                Ok(0) => return Ok(()),
-                Ok(n) => splitter.push(&buf[..n]),
-                Err(e) if e.kind() == ErrorKind::WouldBlock => {}
-                Err(e) => return Err(e),
-            }
-            while let Some(msg) = splitter.next_message() {
-                let reply = match msg.map(|m| parse_client(&m)) {
-                    Ok(Ok(ClientMsg::Send(frame))) if self.listen_only => {
-                        tracing::warn!(%frame, "listen-only gateway: client frame not sent");
-                        Some("< error listen-only gateway: frame not sent >".to_string())
-                    }
-                    Ok(Ok(ClientMsg::Send(frame))) => match bus.send(&frame) {
-                        Ok(()) => None,
-                        Err(e) => Some(format!(
-                            "< error {} >",
-                            e.to_string().replace(['<', '>'], "")
-                        )),
-                    },
-                    Ok(Ok(ClientMsg::Echo)) => Some("< echo >".into()),
-                    Ok(Ok(_)) => Some("< error already in rawmode >".into()),
-                    Ok(Err(e)) | Err(e) => Some(format!(
-                        "< error {} >",
-                        e.to_string().replace(['<', '>'], "")
-                    )),
-                };
-                if let Some(r) = reply {
-                    stream.set_nonblocking(false)?;
-                    stream.write_all(r.as_bytes())?;
-                    stream.set_nonblocking(true)?;
-                }
-            }
-        }
-        Ok(())
     }
 }
 
@@ -347,7 +537,8 @@ mod tests {
         bus::{Bus, inproc::InProcHub},
         frame::CanFrame,
     };
-    use std::io::BufRead;
+    use std::io::{BufRead, Read, Write};
+    use std::net::TcpStream;
 
     fn cfg(url: &str, listen: &str) -> GatewayConfig {
         GatewayConfig {
@@ -420,6 +611,116 @@ mod tests {
         let msg = String::from_utf8(msg).unwrap();
         assert!(msg.starts_with("< frame 581 "), "{msg}");
         assert!(msg.ends_with(" 4300100092010200 >"), "{msg}");
+        stop.store(true, Ordering::Relaxed);
+        server.join().unwrap().unwrap();
+    }
+
+    /// A raw-mode client of the gateway at `addr` (bus channel `ch`).
+    fn raw_client(addr: SocketAddr, ch: &str) -> TcpStream {
+        let mut c = TcpStream::connect(addr).unwrap();
+        c.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let mut buf = [0u8; 64];
+        let n = c.read(&mut buf).unwrap();
+        assert_eq!(&buf[..n], b"< hi >");
+        c.write_all(format!("< open {ch} >").as_bytes()).unwrap();
+        let n = c.read(&mut buf).unwrap();
+        assert_eq!(&buf[..n], b"< ok >");
+        c.write_all(b"< rawmode >").unwrap();
+        let n = c.read(&mut buf).unwrap();
+        assert_eq!(&buf[..n], b"< ok >");
+        c
+    }
+
+    /// The next `< ... >` message the client is sent.
+    fn next_msg(r: &mut std::io::BufReader<TcpStream>) -> String {
+        let mut msg = Vec::new();
+        r.read_until(b'>', &mut msg).unwrap();
+        String::from_utf8(msg).unwrap().trim().to_string()
+    }
+
+    /// One client's frame reaches the bus and the other client, never its sender; a client that
+    /// reads nothing stalls nobody: the others hear every frame, it is told how far it fell
+    /// behind and disconnected; the stop ends the gateway with clients still connected.
+    #[test]
+    fn clients_hear_each_other_and_a_slow_one_stalls_nobody() {
+        let gw = Gateway::bind(cfg("inproc:gwmany", "127.0.0.1:0")).unwrap();
+        let addr = gw.local_addr().unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let s2 = stop.clone();
+        let server = thread::spawn(move || gw.serve(s2));
+        let mut peer = InProcHub::named("gwmany").attach(&AttachOptions::default());
+        let mut a = raw_client(addr, "gwmany");
+        let b = raw_client(addr, "gwmany");
+        // The slow client: in raw mode, reads nothing from here on.
+        let slow = raw_client(addr, "gwmany");
+        a.write_all(b"< send 123 2 aa bb >").unwrap();
+        let got = peer.recv(Duration::from_secs(5)).unwrap();
+        assert_eq!(
+            got,
+            Some(BusEvent::Frame(
+                CanFrame::std(0x123, &[0xaa, 0xbb]).unwrap()
+            ))
+        );
+        let mut rb = std::io::BufReader::new(b.try_clone().unwrap());
+        let m = next_msg(&mut rb);
+        assert!(
+            m.starts_with("< frame 123 ") && m.ends_with(" AABB >"),
+            "{m}"
+        );
+        // Far more frames than a client may fall behind, and than the sockets' buffers hold
+        // (about 8 MB): b hears each.
+        let total = 200_000_u32;
+        let reader = thread::spawn(move || {
+            (0..total)
+                .map(|_| next_msg(&mut rb))
+                .filter(|m| m.starts_with("< frame 181 "))
+                .count()
+        });
+        for i in 0..total {
+            peer.send(&CanFrame::std(0x181, &i.to_le_bytes()).unwrap())
+                .unwrap();
+            if i % 256 == 0 {
+                thread::sleep(Duration::from_millis(2));
+            }
+        }
+        assert_eq!(reader.join().unwrap(), total as usize);
+        // The slow client was let go: its connection ends (EOF, not the read timeout), short
+        // of the frames, with the reason when it could still be written.
+        let mut rs = std::io::BufReader::new(slow);
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut rs, &mut text).unwrap();
+        assert!(text.matches("< frame 181 ").count() < total as usize);
+        if text.contains("< error ") {
+            assert!(
+                text.ends_with("frames behind the bus: disconnected >"),
+                "{}",
+                &text[text.len().saturating_sub(200)..]
+            );
+        }
+        // a never heard its own frame back (its first message is the flood's); the stop ends the
+        // gateway with b still connected.
+        a.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let mut ra = std::io::BufReader::new(a.try_clone().unwrap());
+        let first = next_msg(&mut ra);
+        assert!(first.starts_with("< frame 181 "), "{first}");
+        stop.store(true, Ordering::Relaxed);
+        server.join().unwrap().unwrap();
+    }
+
+    /// A client that never enters raw mode does not hold its place forever.
+    #[test]
+    fn a_silent_client_is_told_and_let_go() {
+        let gw = Gateway::bind(cfg("inproc:gwsilent", "127.0.0.1:0")).unwrap();
+        let addr = gw.local_addr().unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let s2 = stop.clone();
+        let server = thread::spawn(move || gw.serve(s2));
+        let mut c = TcpStream::connect(addr).unwrap();
+        c.set_read_timeout(Some(HANDSHAKE_TIMEOUT * 2)).unwrap();
+        let mut text = String::new();
+        c.read_to_string(&mut text).unwrap();
+        assert_eq!(text, "< hi >< error no rawmode within 10 s: disconnected >");
         stop.store(true, Ordering::Relaxed);
         server.join().unwrap().unwrap();
     }
