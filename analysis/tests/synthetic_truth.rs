@@ -5,17 +5,17 @@
 //!
 //! The reference is the fit of the **raw** samples by GNU Octave's `lsqcurvefit` with the
 //! paper's procedure (when Octave is installed; required with `TBM_REQUIRE_OCTAVE`), and our own
-//! fit of the raw samples with the same starts. Claims (issue 15, point 1), with the multi-start
-//! option:
+//! fit of the raw samples with the same starts. Claims (issue 15, point 1), for the default (the
+//! paper's single start) and for the multi-start option alike:
 //! - at every noise level and for each branch kind, the RMS curve error against the truth is at
-//!   most [`CURVE_RATIO`] × the references' + [`CURVE_FLOOR_NM`];
+//!   most [`CURVE_RATIO`] × the references' + [`CURVE_FLOOR_NM`] (the default against Octave's
+//!   fit of the raw samples by the same procedure, the multi-start against both references);
 //! - on every branch, `k_TP+15` lies within [`K15_REL`] of the truth, or no further from it than
-//!   [`CURVE_RATIO`] × a reference's own miss of the same raw samples.
+//!   [`CURVE_RATIO`] × a reference's own miss of the same raw samples by the same procedure.
 //!
-//! With the default (the paper's single start) the curve claim holds against Octave's fit of the
-//! raw samples by the same procedure, and the smoothed fits miss `k_TP+15` by more than
-//! [`K15_REL`] on no more branches than Octave's raw-sample fits do: the paper's start ends in a
-//! concave local minimum on some extension branches, in Octave as here.
+//! With the default, the smoothed fits also miss `k_TP+15` by more than [`K15_REL`] on no more
+//! branches than Octave's raw-sample fits do: the paper's start ends in a concave local minimum on
+//! some extension branches, in Octave as here (and the branches where it does are the same).
 //!
 //! The table it prints is the one in the closing note of issue 15.
 
@@ -246,27 +246,31 @@ fn smoothed_fits_are_as_close_to_the_truth_as_fits_of_the_raw_samples() {
                     }
                 }
             }
-            // k_TP+15 on every branch, for the multi-start.
+            // k_TP+15 on every branch, for both procedures: within K15_REL of the truth, or no
+            // further from it than CURVE_RATIO x a reference's miss with the same procedure on
+            // the same raw samples.
             let truth_k15 = k15_truth(kind);
-            for (i, b) in sel.iter().enumerate() {
-                let Some(ours) = b.smoothed[1] else {
-                    failures.push(format!("multi-start: sigma {sigma} {kind:?} #{i}: no fit"));
-                    continue;
-                };
-                let miss = ours.k15_miss(kind);
-                if miss <= K15_REL * truth_k15 {
-                    continue;
-                }
-                let reference_misses: Vec<f64> = [b.raw[1], b.octave]
-                    .into_iter()
-                    .flatten()
-                    .map(|j| j.k15_miss(kind))
-                    .collect();
-                if !reference_misses.iter().any(|m| miss <= CURVE_RATIO * m) {
-                    failures.push(format!(
-                        "multi-start: sigma {sigma} {kind:?} #{i}: k_TP+15 {:.4} vs truth {truth_k15:.4} (references miss by {reference_misses:?})",
-                        ours.k15
-                    ));
+            for (k, (name, _)) in PROCEDURES.iter().enumerate() {
+                for (i, b) in sel.iter().enumerate() {
+                    let Some(ours) = b.smoothed[k] else {
+                        failures.push(format!("{name}: sigma {sigma} {kind:?} #{i}: no fit"));
+                        continue;
+                    };
+                    let miss = ours.k15_miss(kind);
+                    if miss <= K15_REL * truth_k15 {
+                        continue;
+                    }
+                    let reference_misses: Vec<f64> = [b.raw[k], b.octave]
+                        .into_iter()
+                        .flatten()
+                        .map(|j| j.k15_miss(kind))
+                        .collect();
+                    if !reference_misses.iter().any(|m| miss <= CURVE_RATIO * m) {
+                        failures.push(format!(
+                            "{name}: sigma {sigma} {kind:?} #{i}: k_TP+15 {:.4} vs truth {truth_k15:.4} (references miss by {reference_misses:?})",
+                            ours.k15
+                        ));
+                    }
                 }
             }
         }
