@@ -335,20 +335,23 @@ pub struct Test {
 }
 
 fn test_or_reason<S: serde::Serializer>(
-    value: &Result<Test, String>,
+    value: &Result<Test, StatsError>,
     serializer: S,
 ) -> Result<S::Ok, S::Error> {
     #[derive(Serialize)]
-    struct Reason<'a> {
-        reason: &'a str,
+    struct Reason {
+        reason: String,
     }
     match value {
         Ok(t) => t.serialize(serializer),
-        Err(reason) => Reason { reason }.serialize(serializer),
+        Err(e) => Reason {
+            reason: e.to_string(),
+        }
+        .serialize(serializer),
     }
 }
 
-fn test_of(r: Result<TestResult, StatsError>) -> Result<Test, String> {
+fn test_of(r: Result<TestResult, StatsError>) -> Result<Test, StatsError> {
     r.map(|t| Test {
         statistic: t.statistic,
         p: t.p_two_sided,
@@ -358,7 +361,6 @@ fn test_of(r: Result<TestResult, StatsError>) -> Result<Test, String> {
         },
         n: t.n_used,
     })
-    .map_err(|e| e.to_string())
 }
 
 /// One quantity of a subject: flexion, extension and their paired comparison.
@@ -375,7 +377,7 @@ pub struct QuantityRow {
     /// Wilcoxon signed-rank, flexion against extension of the same cycle; or why not (JSON: the
     /// test's fields, or `{"reason": ...}`).
     #[serde(serialize_with = "test_or_reason")]
-    pub paired: Result<Test, String>,
+    pub paired: Result<Test, StatsError>,
 }
 
 /// The summary of one subject over all its trials.
@@ -406,7 +408,7 @@ pub struct ComparisonRow {
     pub branch: &'static str,
     /// The test, or why there is none (JSON as [`QuantityRow::paired`]).
     #[serde(serialize_with = "test_or_reason")]
-    pub test: Result<Test, String>,
+    pub test: Result<Test, StatsError>,
 }
 
 /// A comparison between two subjects (their branches) or two groups (their subjects' medians).

@@ -54,17 +54,24 @@ impl NodeRole {
     }
 
     /// The command line's parser: a role by its section name, or the names there are.
-    pub fn parse(name: &str) -> Result<Self, String> {
-        Self::from_name(name).ok_or_else(|| {
-            let names: Vec<&str> = Self::ALL.iter().map(|r| r.name()).collect();
-            format!("no node {name:?}: one of {}", names.join(", "))
-        })
+    pub fn parse(name: &str) -> Result<Self, UnknownRole> {
+        Self::from_name(name).ok_or_else(|| UnknownRole(name.to_string()))
     }
 
     /// Its place in [`NodeRole::ALL`] (and in every per-node array).
     pub const fn index(self) -> usize {
         self as usize
     }
+}
+
+/// A node name that is no role of the machine's bus (its message lists the names there are).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("no node {0:?}: one of {names}", names = role_names())]
+pub struct UnknownRole(pub String);
+
+fn role_names() -> String {
+    let names: Vec<&str> = NodeRole::ALL.iter().map(|r| r.name()).collect();
+    names.join(", ")
 }
 
 impl std::fmt::Display for NodeRole {

@@ -17,7 +17,7 @@ use super::form::ProtocolForm;
 use super::history::{History, phase};
 use super::limits::LimitsForm;
 use super::rehearsal::{Channel, PlantRequest, Rehearsal};
-use super::subject_form::{RowState, SubjectForm};
+use super::subject_form::{RowState, SubjectForm, SubjectsFileError};
 use super::trials::TrialEntry;
 use ipc::{LiveState, RequestKind};
 use safety::DemandBounds;
@@ -1176,14 +1176,17 @@ impl App {
     }
 
     /// What reading the subjects file gave (for the Subject screen).
-    pub fn set_subjects(&mut self, read: Result<Vec<analysis::subjects::Subject>, String>) {
+    pub fn set_subjects(
+        &mut self,
+        read: Result<Vec<analysis::subjects::Subject>, SubjectsFileError>,
+    ) {
         if let Some(form) = self.subject_form.as_mut() {
-            form.load(read.as_deref().map_err(Clone::clone));
+            form.load(read.as_deref());
         }
     }
 
     /// What saving the subject's row gave: the file written, or why not.
-    pub fn subject_saved(&mut self, saved: Result<std::path::PathBuf, String>) {
+    pub fn subject_saved(&mut self, saved: Result<std::path::PathBuf, SubjectsFileError>) {
         match saved {
             Ok(path) => {
                 if let Some(f) = self.subject_form.take() {

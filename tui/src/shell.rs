@@ -17,6 +17,7 @@ use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, Ke
 
 use super::app::{App, Command, Key, Link, Reply, UiAction};
 use super::rehearsal::{Channel, PlantError, PlantRequest, parse_answer};
+use super::subject_form::SubjectsFileError;
 use super::trials::{TrialEntry, load_trials};
 use super::view;
 use analysis::subjects::{SUBJECTS_FILE, Subject, read_subjects, upsert, write_subjects};
@@ -249,28 +250,34 @@ fn execute(
 }
 
 /// The subjects file's rows; none when there is no file yet.
-fn read_subjects_file(path: &Path) -> Result<Vec<Subject>, String> {
+fn read_subjects_file(path: &Path) -> Result<Vec<Subject>, SubjectsFileError> {
     match std::fs::File::open(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
-        Err(e) => Err(format!("cannot read {}: {e}", path.display())),
-        Ok(f) => read_subjects(std::io::BufReader::new(f)).map_err(|e| {
-            format!(
-                "{}: {e}: fix it by hand; nothing is written until it reads",
-                path.display()
-            )
+        Err(source) => Err(SubjectsFileError::Read {
+            path: path.to_path_buf(),
+            source,
         }),
+        Ok(f) => {
+            read_subjects(std::io::BufReader::new(f)).map_err(|source| SubjectsFileError::Invalid {
+                path: path.to_path_buf(),
+                source,
+            })
+        }
     }
 }
 
 /// `subject` into the subjects file at `path`: the file read and checked first (a file that does
 /// not read is left as it is), the row replaced or added, the whole written beside it, synced and
 /// renamed into place, the folder synced (a crash leaves the old file or the new one, never half).
-fn save_subject(path: &Path, subject: Subject) -> Result<(), String> {
+fn save_subject(path: &Path, subject: Subject) -> Result<(), SubjectsFileError> {
     let mut subjects = read_subjects_file(path)?;
     upsert(&mut subjects, subject);
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+    if let Some(dir) = dir {
+        std::fs::create_dir_all(dir).map_err(|source| SubjectsFileError::CreateDir {
+            dir: dir.to_path_buf(),
+            source,
+        })?;
     }
     let tmp = path.with_extension(format!("csv.tmp-{}", std::process::id()));
     let written = (|| {
@@ -280,14 +287,17 @@ fn save_subject(path: &Path, subject: Subject) -> Result<(), String> {
         f.sync_all()?;
         std::fs::rename(&tmp, path)?;
         // The rename itself reaches the disk with its folder.
-        match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        match dir {
             Some(dir) => std::fs::File::open(dir)?.sync_all(),
             None => Ok(()),
         }
     })();
-    written.map_err(|e| {
+    written.map_err(|source| {
         let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {e}", path.display())
+        SubjectsFileError::Write {
+            path: path.to_path_buf(),
+            source,
+        }
     })
 }
 
@@ -500,7 +510,7 @@ mod tests {
         assert_eq!(left, vec![std::ffi::OsString::from(SUBJECTS_FILE)]);
         let broken = "id,sex\ns01,q\n";
         std::fs::write(&path, broken).unwrap();
-        let err = save_subject(&path, s01).unwrap_err();
+        let err = save_subject(&path, s01).unwrap_err().to_string();
         assert!(err.contains("nothing is written until it reads"), "{err}");
         assert_eq!(std::fs::read_to_string(&path).unwrap(), broken);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -3,6 +3,8 @@
 //! file is read with ([`analysis::subjects::Subject::from_fields`]). The form is pure; the shell
 //! reads and writes the file.
 
+use std::path::PathBuf;
+
 use analysis::subjects::{Subject, SubjectsError};
 
 use super::field_edit::{CheckedForm, FieldEditor};
@@ -52,6 +54,43 @@ pub const FIELDS: [SubjectField; 6] = [
     },
 ];
 
+/// Why the subjects file could not be read or written (the shell's, shown by the form).
+#[derive(Debug, thiserror::Error)]
+pub enum SubjectsFileError {
+    /// The file is there but cannot be opened or read.
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file does not read as a subjects file: it is left as it is.
+    #[error("{}: {source}: fix it by hand; nothing is written until it reads", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with its line.
+        source: SubjectsError,
+    },
+    /// The folder of the file cannot be made.
+    #[error("cannot create {}: {source}", dir.display())]
+    CreateDir {
+        /// The folder.
+        dir: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Writing, syncing or renaming the new file failed (the old one is left).
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+}
+
 /// What is known of the file's row for this subject.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum RowState {
@@ -61,7 +100,7 @@ pub enum RowState {
     New,
     /// The file's row, shown as it is.
     Found,
-    /// The file could not be read: nothing can be saved until it is fixed by hand.
+    /// The file could not be read (why, in words): nothing can be saved until it is fixed.
     Unreadable(String),
 }
 
@@ -120,10 +159,10 @@ impl SubjectForm {
     }
 
     /// What reading the file gave: its subjects (the row of this id is shown), or why not.
-    pub fn load(&mut self, read: Result<&[Subject], String>) {
+    pub fn load(&mut self, read: Result<&[Subject], &SubjectsFileError>) {
         self.editor.reset();
         match read {
-            Err(why) => self.state = RowState::Unreadable(why),
+            Err(why) => self.state = RowState::Unreadable(why.to_string()),
             Ok(subjects) => match subjects.iter().find(|s| s.id == self.id) {
                 Some(s) => {
                     let f = s.fields();

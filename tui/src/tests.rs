@@ -2343,9 +2343,16 @@ fn the_subjects_row_is_loaded_edited_checked_and_saved() {
     assert!(render(&a, 80, 24).contains("subject s02 saved in /data/trials/subjects.csv"));
     // An unreadable file: shown, and nothing is saved over it.
     press(&mut a, &[Key::Char('u')]);
-    a.set_subjects(Err("subjects.csv: line 3: sex: q is not f or m".into()));
+    a.set_subjects(Err(super::subject_form::SubjectsFileError::Invalid {
+        path: PathBuf::from("subjects.csv"),
+        source: analysis::subjects::SubjectsError::Value {
+            line: 3,
+            column: "sex",
+            message: "q is not f or m".into(),
+        },
+    }));
     assert!(press(&mut a, &[Key::Char('y')]).is_empty());
-    assert!(render(&a, 80, 24).contains("not saved: subjects.csv: line 3"));
+    assert!(render(&a, 80, 24).contains("not saved: subjects.csv: line 3, sex"));
     assert_eq!(press(&mut a, &[Key::Char(' ')]), vec![stop()]);
 }
 

@@ -87,9 +87,12 @@ pub fn answer(machine: &mut SimMachine, line: &str, now: Duration) -> String {
             } else {
                 value_of(arg, "u")
             };
-            match u.map(|u| machine.set_effort(u).map_err(|e| e.to_string())) {
-                Ok(Ok(())) => format!("ok effort u={}", machine.effort()),
-                Ok(Err(why)) | Err(why) => format!("error {why}"),
+            match u {
+                Err(why) => format!("error {why}"),
+                Ok(u) => match machine.set_effort(u) {
+                    Ok(()) => format!("ok effort u={}", machine.effort()),
+                    Err(why) => format!("error {why}"),
+                },
             }
         }
         spec => match parse_spec(spec).and_then(|f| {
@@ -110,23 +113,62 @@ fn describe_hand(hand: Hand) -> String {
     }
 }
 
+/// Why a request's argument was refused (the answer is `error <this>`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum ArgumentError {
+    /// Not `key=value` with the expected key.
+    #[error("{text:?}: expected {key}=<number>")]
+    NotKeyValue {
+        /// What came.
+        text: String,
+        /// The key expected.
+        key: &'static str,
+    },
+    /// The value is not a finite number.
+    #[error("{key}={text}: not a number")]
+    NotANumber {
+        /// The key.
+        key: &'static str,
+        /// Its value as sent.
+        text: String,
+    },
+    /// A push beyond the hands' strength.
+    #[error("torque_nm={0}: the hands push at most {max} N m", max = HAND_MAX_TORQUE_NM)]
+    HandTooStrong(f64),
+    /// An angle axis A cannot have.
+    #[error("angle_a_deg={0}: not an angle of axis A")]
+    NotAnAngle(f64),
+    /// None of the hand's forms.
+    #[error("hand {0:?}: expected off, torque_nm=<N m> or angle_a_deg=<deg>")]
+    UnknownHand(String),
+}
+
 /// `key=value` with a finite number, or why not.
-fn value_of(arg: &str, key: &str) -> Result<f64, String> {
+fn value_of(arg: &str, key: &'static str) -> Result<f64, ArgumentError> {
     let Some((k, v)) = arg.split_once('=') else {
-        return Err(format!("{arg:?}: expected {key}=<number>"));
+        return Err(ArgumentError::NotKeyValue {
+            text: arg.to_string(),
+            key,
+        });
     };
     if k.trim() != key {
-        return Err(format!("{:?}: expected {key}=<number>", k.trim()));
+        return Err(ArgumentError::NotKeyValue {
+            text: k.trim().to_string(),
+            key,
+        });
     }
     match v.trim().parse::<f64>() {
         Ok(x) if x.is_finite() => Ok(x),
-        _ => Err(format!("{key}={}: not a number", v.trim())),
+        _ => Err(ArgumentError::NotANumber {
+            key,
+            text: v.trim().to_string(),
+        }),
     }
 }
 
 /// The argument of `hand`: `off`, `torque_nm=T` (|T| up to the hands' strength) or
 /// `angle_a_deg=A`.
-fn parse_hand(arg: &str) -> Result<Hand, String> {
+fn parse_hand(arg: &str) -> Result<Hand, ArgumentError> {
     let arg = arg.trim();
     if arg == "off" {
         return Ok(Hand::Off);
@@ -134,22 +176,18 @@ fn parse_hand(arg: &str) -> Result<Hand, String> {
     if arg.starts_with("torque_nm") {
         let torque_nm = value_of(arg, "torque_nm")?;
         if torque_nm.abs() > HAND_MAX_TORQUE_NM {
-            return Err(format!(
-                "torque_nm={torque_nm}: the hands push at most {HAND_MAX_TORQUE_NM} N m"
-            ));
+            return Err(ArgumentError::HandTooStrong(torque_nm));
         }
         return Ok(Hand::Torque { torque_nm });
     }
     if arg.starts_with("angle_a_deg") {
         let angle_a_deg = value_of(arg, "angle_a_deg")?;
         if angle_a_deg.abs() > 180.0 {
-            return Err(format!("angle_a_deg={angle_a_deg}: not an angle of axis A"));
+            return Err(ArgumentError::NotAnAngle(angle_a_deg));
         }
         return Ok(Hand::Guide { angle_a_deg });
     }
-    Err(format!(
-        "hand {arg:?}: expected off, torque_nm=<N m> or angle_a_deg=<deg>"
-    ))
+    Err(ArgumentError::UnknownHand(arg.to_string()))
 }
 
 /// Bind a Unix socket at `path` that only this user can ever connect to: it is bound inside a

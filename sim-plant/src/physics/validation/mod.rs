@@ -226,11 +226,11 @@ fn interp_at_phi(
 pub fn ramp_fit_of(
     trial: &RampTrial,
     share: impl Fn(&PlantOutputs) -> f64,
-) -> Result<analysis::Eq2Fit, String> {
+) -> Result<analysis::Eq2Fit, analysis::FitError> {
     let ramp = &trial.samples[trial.ramp_start..];
     let phi: Vec<f64> = ramp.iter().map(|o| o.lumbar_angle_deg).collect();
     let m: Vec<f64> = ramp.iter().map(share).collect();
-    analysis::fit_branch(&phi, &m).map_err(|e| e.to_string())
+    analysis::fit_branch(&phi, &m)
 }
 
 /// `value` ± `share` of it (the band of a stiffness, velocity or force figure).
@@ -324,7 +324,7 @@ fn fit_rows(
     ids: &[&'static str; 10],
     what: &'static str,
     paper: &paper::Eq2Figures,
-    fit: &Result<analysis::Eq2Fit, String>,
+    fit: &Result<analysis::Eq2Fit, analysis::FitError>,
 ) {
     let (fig, params) = match fit {
         Ok(f) => (Some(f.figures()), Some(f.params())),
