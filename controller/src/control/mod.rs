@@ -92,6 +92,12 @@ pub enum ControlEvent {
         /// The COB-ID.
         cob_id: u16,
     },
+    /// The SYNC producer was called late and skipped this many periods: the drives saw a gap
+    /// in the SYNCs.
+    SyncSkipped {
+        /// Periods skipped before the SYNC just sent.
+        missed: u64,
+    },
     /// The stop ladder sent an NMT reset node to this drive.
     ResetNodeSent(NodeRole),
     /// The stop ladder silenced (`true`) or resumed (`false`) the master's heartbeat.
@@ -488,6 +494,10 @@ impl Control {
             }
             match &ev {
                 MasterEvent::Pdo { cob_id, values, .. } => self.assembler.on_pdo(*cob_id, values),
+                // The bus's side of a loop overrun (the supervisor trips on the pacer's count).
+                MasterEvent::SyncOverrun { missed } => self
+                    .events
+                    .push_back(ControlEvent::SyncSkipped { missed: *missed }),
                 MasterEvent::ForeignFrame { cob_id } => {
                     self.assembler.on_foreign(*cob_id);
                     self.events
@@ -610,5 +620,32 @@ impl Control {
                 self.restarting.retain(|n| *n != node);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cycle begun late skips SYNC periods, and the bus's side of that is an event, not
+    /// dropped (the supervisor trips on the pacer's own count of missed cycles).
+    #[test]
+    fn a_late_cycle_says_how_many_sync_periods_it_skipped() {
+        let mut c = Control::new(&BusMap::builtin(), true).unwrap();
+        let period = Duration::from_millis(20);
+        c.start(Duration::ZERO);
+        c.begin_cycle(0, Duration::ZERO);
+        c.begin_cycle(1, period);
+        let skipped = |c: &mut Control| {
+            std::iter::from_fn(|| c.poll_event())
+                .filter_map(|e| match e {
+                    ControlEvent::SyncSkipped { missed } => Some(missed),
+                    _ => None,
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(skipped(&mut c), Vec::<u64>::new());
+        c.begin_cycle(2, period * 5);
+        assert_eq!(skipped(&mut c), vec![3]);
     }
 }

@@ -699,6 +699,10 @@ impl CycleHandler for Executor {
                     "{since_last} more frames not understood ({total} in all; bus.log has them)"
                 );
             }
+            ControlEvent::SyncSkipped { missed } => tracing::warn!(
+                missed,
+                "SYNC periods skipped: the loop fell behind and the drives saw a gap in the SYNCs"
+            ),
             ControlEvent::RestartFailed { node, reason } => {
                 tracing::warn!("node {node} rebooted and could not be started again: {reason}");
             }
