@@ -571,27 +571,25 @@ mod tests {
         assert!(!listen_only(&c).unwrap());
     }
 
-    /// A client speaking exactly as python-can's socketcand interface does.
-    #[test]
-    fn python_can_style_client_exchanges_frames() {
-        let gw = Gateway::bind(cfg("inproc:gwtest", "127.0.0.1:0")).unwrap();
+    /// The thread of a gateway's `serve`.
+    type Served = std::thread::JoinHandle<std::io::Result<()>>;
+
+    /// A gateway serving the in-process bus `name` on a free port: its address, its stop flag
+    /// and its thread.
+    fn serving(name: &str) -> (SocketAddr, Arc<AtomicBool>, Served) {
+        let gw = Gateway::bind(cfg(&format!("inproc:{name}"), "127.0.0.1:0")).unwrap();
         let addr = gw.local_addr().unwrap();
         let stop = Arc::new(AtomicBool::new(false));
         let s2 = stop.clone();
-        let server = thread::spawn(move || gw.serve(s2));
-        let mut peer = InProcHub::named("gwtest").attach(&AttachOptions::default());
+        (addr, stop, thread::spawn(move || gw.serve(s2)))
+    }
 
-        let mut c = TcpStream::connect(addr).unwrap();
-        c.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-        let mut buf = [0u8; 256];
-        let n = c.read(&mut buf).unwrap();
-        assert_eq!(&buf[..n], b"< hi >");
-        c.write_all(b"< open gwtest >").unwrap();
-        let n = c.read(&mut buf).unwrap();
-        assert_eq!(&buf[..n], b"< ok >");
-        c.write_all(b"< rawmode >").unwrap();
-        let n = c.read(&mut buf).unwrap();
-        assert_eq!(&buf[..n], b"< ok >");
+    /// A client speaking exactly as python-can's socketcand interface does.
+    #[test]
+    fn python_can_style_client_exchanges_frames() {
+        let (addr, stop, server) = serving("gwtest");
+        let mut peer = InProcHub::named("gwtest").attach(&AttachOptions::default());
+        let mut c = raw_client(addr, "gwtest");
 
         // client -> bus
         c.write_all(b"< send 601 8 40 0 10 0 0 0 0 0 >").unwrap();
@@ -639,15 +637,12 @@ mod tests {
     }
 
     /// One client's frame reaches the bus and the other client, never its sender; a client that
-    /// reads nothing stalls nobody: the others hear every frame, it is told how far it fell
-    /// behind and disconnected; the stop ends the gateway with clients still connected.
+    /// reads nothing stalls nobody: the others hear every frame, it is let go (told how far it
+    /// fell behind when that can still be written); the stop ends the gateway with a client
+    /// still connected.
     #[test]
     fn clients_hear_each_other_and_a_slow_one_stalls_nobody() {
-        let gw = Gateway::bind(cfg("inproc:gwmany", "127.0.0.1:0")).unwrap();
-        let addr = gw.local_addr().unwrap();
-        let stop = Arc::new(AtomicBool::new(false));
-        let s2 = stop.clone();
-        let server = thread::spawn(move || gw.serve(s2));
+        let (addr, stop, server) = serving("gwmany");
         let mut peer = InProcHub::named("gwmany").attach(&AttachOptions::default());
         let mut a = raw_client(addr, "gwmany");
         let b = raw_client(addr, "gwmany");
@@ -711,11 +706,7 @@ mod tests {
     /// A client that never enters raw mode does not hold its place forever.
     #[test]
     fn a_silent_client_is_told_and_let_go() {
-        let gw = Gateway::bind(cfg("inproc:gwsilent", "127.0.0.1:0")).unwrap();
-        let addr = gw.local_addr().unwrap();
-        let stop = Arc::new(AtomicBool::new(false));
-        let s2 = stop.clone();
-        let server = thread::spawn(move || gw.serve(s2));
+        let (addr, stop, server) = serving("gwsilent");
         let mut c = TcpStream::connect(addr).unwrap();
         c.set_read_timeout(Some(HANDSHAKE_TIMEOUT * 2)).unwrap();
         let mut text = String::new();
