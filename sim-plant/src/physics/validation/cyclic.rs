@@ -12,7 +12,7 @@ use protocols::protocol::scurve::{MotionLimits, Move};
 
 use super::super::model::{DriveCommand, DriveCommands, DriveMode, Plant, PlantOutputs};
 use super::super::params::{ParamsError, PlantParams};
-use super::{SAMPLE_PERIOD_S, SETTLE_S};
+use super::{DRIVE_MAX_TORQUE_NM, SAMPLE_PERIOD_S, SETTLE_S};
 
 /// Drive A's control cycle, s (`nodes::drive`: 1 ms).
 const DRIVE_CYCLE_S: f64 = 0.001;
@@ -97,7 +97,7 @@ pub fn cyclic_trial(
         mode: DriveMode::Position {
             angle_deg: plant.outputs().angle_b_deg,
         },
-        max_torque_nm: 80.0,
+        max_torque_nm: DRIVE_MAX_TORQUE_NM,
     };
     let lim = MotionLimits {
         velocity_deg_s,
@@ -127,7 +127,7 @@ pub fn cyclic_trial(
                     let cmd = DriveCommands {
                         a: DriveCommand {
                             mode: DriveMode::Position { angle_deg: a },
-                            max_torque_nm: 80.0,
+                            max_torque_nm: DRIVE_MAX_TORQUE_NM,
                         },
                         b: hold_b,
                     };

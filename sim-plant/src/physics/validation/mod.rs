@@ -11,6 +11,9 @@ pub mod paper;
 pub use protocols::sample::SAMPLE_PERIOD_S;
 /// Settling time with M_A = 0, s (sect. 2.5.12).
 pub const SETTLE_S: f64 = 2.0;
+/// The drives' torque saturation in the validation trials: the machine's limit (paper sect.
+/// 3.1.1), for B's hold as for A.
+pub const DRIVE_MAX_TORQUE_NM: f64 = protocols::protocol::limits::TORQUE_LIMIT_A_NM;
 /// Duration of the torque ramp, s (sect. 2.5.12).
 pub const RAMP_S: f64 = 5.0;
 /// Ramp rate of M_A, N m/s (sect. 2.5.12).
@@ -125,7 +128,7 @@ pub fn ramp_trial(params: &PlantParams) -> Result<RampTrial, super::ParamsError>
     let phi_b = plant.outputs().angle_b_deg;
     let hold_b = DriveCommand {
         mode: DriveMode::Position { angle_deg: phi_b },
-        max_torque_nm: 80.0,
+        max_torque_nm: DRIVE_MAX_TORQUE_NM,
     };
     let n_settle = (SETTLE_S / SAMPLE_PERIOD_S).round() as usize;
     let n_ramp = (RAMP_S / SAMPLE_PERIOD_S).round() as usize;
@@ -146,7 +149,7 @@ pub fn ramp_trial(params: &PlantParams) -> Result<RampTrial, super::ParamsError>
         let cmd = DriveCommands {
             a: DriveCommand {
                 mode: DriveMode::Torque { torque_nm },
-                max_torque_nm: 80.0,
+                max_torque_nm: DRIVE_MAX_TORQUE_NM,
             },
             b: hold_b,
         };
@@ -172,7 +175,7 @@ pub fn ramp_trial(params: &PlantParams) -> Result<RampTrial, super::ParamsError>
         let cmd = DriveCommands {
             a: DriveCommand {
                 mode: DriveMode::Torque { torque_nm },
-                max_torque_nm: 80.0,
+                max_torque_nm: DRIVE_MAX_TORQUE_NM,
             },
             b: hold_b,
         };
