@@ -20,7 +20,9 @@ mod state;
 mod text;
 mod token;
 
-pub use codes::LoopTiming;
+pub use codes::{
+    ConnectionState, DRIVE_UNKNOWN, DrivePower, LivePhase, LoopTiming, PHASE_NONE, SafetyLevel,
+};
 pub use commands::{
     BODY_MAX, CommandClient, CommandServer, OperatorCommand, OperatorReply, OperatorRequest,
     RequestKind, RequestTooLong,

@@ -6,6 +6,7 @@ use iceoryx2::{
 };
 
 use super::{Instance, IpcError, Text, ipc_err, node, service_name};
+use crate::codes::{ConnectionState, DrivePower, LivePhase, SafetyLevel};
 
 /// [`LiveState::nmt_state`] of a node whose state is not known.
 pub const NMT_UNKNOWN: u8 = 0xFF;
@@ -83,13 +84,15 @@ pub struct LiveState {
     pub simulated: u8,
     /// How the loop keeps time ([`LoopTiming`](crate::LoopTiming)'s code).
     pub timing: u8,
-    /// 0 armed, 1 warning, 2 tripped.
+    /// The supervisor's state ([`SafetyLevel`]'s code; read it with [`Self::safety_level`]).
     pub safety: u8,
-    /// 0 booting, 1 configuring, 2 ready, 3 failed.
+    /// The nodes' bring-up ([`ConnectionState`]'s code; [`Self::connection_state`]).
     pub connection: u8,
-    /// Drive A and B status: 0 disabled, 1 enabled, 2 quick stop, 3 fault, 255 unknown.
+    /// Drive A and B ([`DrivePower`]'s code, [`DRIVE_UNKNOWN`](crate::DRIVE_UNKNOWN) when not
+    /// known; [`Self::drive_power`]).
     pub drive_status: [u8; 2],
-    /// Phase: 0 idle, 1 hold, 2 flexion, 3 extension, 4 ramp, 5 stop; 255 none.
+    /// The protocol's phase ([`LivePhase`]'s code, [`PHASE_NONE`](crate::PHASE_NONE) when none
+    /// runs; [`Self::live_phase`]).
     pub phase: u8,
     /// 1 while a protocol runs.
     pub protocol_running: u8,
@@ -118,6 +121,33 @@ pub struct LiveState {
     pub last_outcome: Text,
     /// 1 when the last trial completed.
     pub last_completed: u8,
+}
+
+impl LiveState {
+    /// The supervisor's state (`None`: a byte no controller sends).
+    pub fn safety_level(&self) -> Option<SafetyLevel> {
+        SafetyLevel::from_code(self.safety)
+    }
+
+    /// Whether the controller is tripped.
+    pub fn is_tripped(&self) -> bool {
+        self.safety_level() == Some(SafetyLevel::Tripped)
+    }
+
+    /// The nodes' bring-up.
+    pub fn connection_state(&self) -> Option<ConnectionState> {
+        ConnectionState::from_code(self.connection)
+    }
+
+    /// Drive A's and B's power state (`None`: not known).
+    pub fn drive_power(&self) -> [Option<DrivePower>; 2] {
+        self.drive_status.map(DrivePower::from_code)
+    }
+
+    /// The running protocol's phase (`None`: none runs).
+    pub fn live_phase(&self) -> Option<LivePhase> {
+        LivePhase::from_code(self.phase)
+    }
 }
 
 impl Default for LiveState {
@@ -158,8 +188,8 @@ impl Default for LiveState {
             timing: 0,
             safety: 0,
             connection: 0,
-            drive_status: [255; 2],
-            phase: 255,
+            drive_status: [crate::DRIVE_UNKNOWN; 2],
+            phase: crate::PHASE_NONE,
             protocol_running: 0,
             rom_test_running: 0,
             paused: 0,

@@ -20,7 +20,10 @@ use std::{
     time::{Duration, Instant},
 };
 
-use ipc::{CommandClient, Instance, LiveState, RequestKind, SessionToken, StateSubscriber};
+use ipc::{
+    CommandClient, ConnectionState, Instance, LivePhase, LiveState, RequestKind, SessionToken,
+    StateSubscriber,
+};
 use system_tests::{IpcRoot, KillOnDrop, start_plant, write_file};
 
 /// Set for the presence process: the controller instance it keeps present.
@@ -219,7 +222,9 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let mut presence = KillOnDrop(presence);
 
     // Bring-up, then the start interlock is acknowledged (as an operator would).
-    op.wait_for("the nodes ready", |s| s.connection == 2);
+    op.wait_for("the nodes ready", |s| {
+        s.connection_state() == Some(ConnectionState::Ready)
+    });
     let end = Instant::now() + WAIT;
     while let Err(why) = op.call(RequestKind::Acknowledge, "", "") {
         assert!(Instant::now() < end, "acknowledge refused: {why}");
@@ -410,7 +415,10 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     });
     // Pause a second into the first flexion.
     let flexing = op.wait_for("flexion of cycle 1, 1 s in", |s| {
-        s.phase == 2 && s.repetition == 1 && s.protocol_running == 1 && s.elapsed_s > 1.0
+        s.live_phase() == Some(LivePhase::Flexion)
+            && s.repetition == 1
+            && s.protocol_running == 1
+            && s.elapsed_s > 1.0
     });
     let why = op
         .call(RequestKind::SetLimits, "", "warning_fraction = 0.8\n")
@@ -432,7 +440,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     let mut not_hold = None;
     op.wait_for("150 cycles into the pause", |s| {
         moved = moved.max((s.angle_a_deg - held_from.angle_a_deg).abs());
-        if s.phase != 1 || s.repetition != 1 || s.paused != 1 {
+        if s.live_phase() != Some(LivePhase::Hold) || s.repetition != 1 || s.paused != 1 {
             not_hold.get_or_insert(*s);
         }
         s.cycle >= paused.cycle + 150
@@ -448,7 +456,9 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
 
     // Resume: the same cycle's flexion goes on.
     op.call(RequestKind::Resume, "", "").expect("resume");
-    let resumed = op.wait_for("flexion again", |s| s.phase == 2 && s.paused == 0);
+    let resumed = op.wait_for("flexion again", |s| {
+        s.live_phase() == Some(LivePhase::Flexion) && s.paused == 0
+    });
     assert_eq!(resumed.repetition, 1, "resumed where it stopped");
     op.wait_for("well into the flexion", |s| s.cycle >= resumed.cycle + 25);
 
@@ -456,7 +466,7 @@ fn operator_session_pause_resume_and_the_presence_watchdog() {
     presence.0.kill().unwrap();
     let _ = presence.0.wait();
     let killed_at = op.latest.cycle;
-    let tripped = op.wait_for("the watchdog's trip", |s| s.safety == 2);
+    let tripped = op.wait_for("the watchdog's trip", |s| s.is_tripped());
     assert!(
         tripped
             .trip_cause

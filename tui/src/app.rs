@@ -19,7 +19,7 @@ use super::limits::LimitsForm;
 use super::rehearsal::{Channel, PlantRequest, Rehearsal};
 use super::subject_form::{RowState, SubjectForm, SubjectsFileError};
 use super::trials::TrialEntry;
-use ipc::{LiveState, RequestKind};
+use ipc::{LiveState, RequestKind, SafetyLevel};
 use safety::DemandBounds;
 
 /// Without a live state for this long the values are shown as stale and a banner says so, s
@@ -379,7 +379,7 @@ impl App {
 
     /// The controller is tripped (per the latest live state).
     pub fn tripped(&self) -> bool {
-        self.latest.is_some_and(|s| s.safety == 2)
+        self.latest.is_some_and(|s| s.is_tripped())
     }
 
     /// A protocol runs (per the latest live state).
@@ -624,10 +624,11 @@ impl App {
             );
             self.push_log_at(s.t_s, text);
         }
-        let prev_safety = prev.map(|p| p.safety);
-        if s.safety != prev_safety.unwrap_or(0) || prev.is_none() {
-            match s.safety {
-                2 => {
+        let prev_safety = prev.map(|p| p.safety_level());
+        let safety = s.safety_level();
+        if safety != prev_safety.unwrap_or(Some(SafetyLevel::Armed)) || prev.is_none() {
+            match safety {
+                Some(SafetyLevel::Tripped) => {
                     let cause = s.trip_cause.as_str().to_string();
                     self.trip = Some(TripSeen {
                         cause: cause.clone(),
@@ -640,16 +641,20 @@ impl App {
                         format!("TRIPPED at cycle {}: {}", s.cycle, or_unknown(&cause)),
                     );
                 }
-                1 => self.push_log_at(s.t_s, "WARNING band reached".into()),
-                0 if prev_safety == Some(2) => {
+                Some(SafetyLevel::Warning) => {
+                    self.push_log_at(s.t_s, "WARNING band reached".into())
+                }
+                Some(SafetyLevel::Armed) if prev_safety == Some(Some(SafetyLevel::Tripped)) => {
                     self.push_log_at(s.t_s, "trip cleared: ARMED".into())
                 }
-                0 if prev_safety.is_some() => self.push_log_at(s.t_s, "warning cleared".into()),
-                0 => {}
-                other => self.push_log_at(s.t_s, format!("safety state unknown ({other})")),
+                Some(SafetyLevel::Armed) if prev_safety.is_some() => {
+                    self.push_log_at(s.t_s, "warning cleared".into())
+                }
+                Some(SafetyLevel::Armed) => {}
+                None => self.push_log_at(s.t_s, format!("safety state unknown ({})", s.safety)),
             }
         }
-        if s.safety != 2 {
+        if !s.is_tripped() {
             self.trip = None;
         } else if let Some(t) = &mut self.trip
             && t.cause.is_empty()

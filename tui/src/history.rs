@@ -7,32 +7,34 @@ use ipc::LiveState;
 
 /// Phase bytes of [`LiveState::phase`].
 pub mod phase {
+    use ipc::LivePhase;
+
     /// No force: the investigator moves the table.
-    pub const IDLE: u8 = 0;
+    pub const IDLE: u8 = LivePhase::Idle.code();
     /// Static hold.
-    pub const HOLD: u8 = 1;
+    pub const HOLD: u8 = LivePhase::Hold.code();
     /// Cyclic flexion, towards the amplitude.
-    pub const FLEXION: u8 = 2;
+    pub const FLEXION: u8 = LivePhase::Flexion.code();
     /// Cyclic flexion, back towards neutral.
-    pub const EXTENSION: u8 = 3;
+    pub const EXTENSION: u8 = LivePhase::Extension.code();
     /// Torque ramp.
-    pub const RAMP: u8 = 4;
+    pub const RAMP: u8 = LivePhase::Ramp.code();
     /// Stopping.
-    pub const STOP: u8 = 5;
+    pub const STOP: u8 = LivePhase::Stop.code();
     /// No phase (no protocol).
-    pub const NONE: u8 = 255;
+    pub const NONE: u8 = ipc::PHASE_NONE;
 
     /// The phase byte as the operator reads it.
     pub fn name(phase: u8) -> &'static str {
-        match phase {
-            IDLE => "IDLE",
-            HOLD => "HOLD",
-            FLEXION => "FLEXION",
-            EXTENSION => "EXTENSION",
-            RAMP => "RAMP",
-            STOP => "STOP",
-            NONE => "none",
-            _ => "unknown",
+        match LivePhase::from_code(phase) {
+            Some(LivePhase::Idle) => "IDLE",
+            Some(LivePhase::Hold) => "HOLD",
+            Some(LivePhase::Flexion) => "FLEXION",
+            Some(LivePhase::Extension) => "EXTENSION",
+            Some(LivePhase::Ramp) => "RAMP",
+            Some(LivePhase::Stop) => "STOP",
+            None if phase == NONE => "none",
+            None => "unknown",
         }
     }
 }

@@ -662,13 +662,13 @@ mod tests {
                     s.torque_a_nm = 0.0;
                     OperatorReply::ok("stop: torque removed")
                 }
-                RequestKind::Acknowledge if s.safety == 2 => {
+                RequestKind::Acknowledge if s.is_tripped() => {
                     s.safety = 0;
                     s.trip_cause = Text::default();
                     OperatorReply::ok("acknowledged: armed")
                 }
                 RequestKind::Acknowledge => OperatorReply::refused("not tripped"),
-                RequestKind::Start if s.safety == 2 => {
+                RequestKind::Start if s.is_tripped() => {
                     OperatorReply::refused("tripped: acknowledge first")
                 }
                 RequestKind::Start => match ProtocolSpec::from_toml(c.body) {

@@ -14,8 +14,8 @@ use super::history::phase;
 use super::plot::{Plot, Series, axis_label};
 use super::trials::quantity_label;
 use analysis::subjects::SUBJECTS_FILE;
-use ipc::LiveState;
 use ipc::LoopTiming;
+use ipc::{ConnectionState, DrivePower, LiveState, SafetyLevel};
 use safety::TORQUE_A_HARD_MAX_NM;
 
 /// The window of the torque-over-time chart, s.
@@ -62,13 +62,13 @@ fn heartbeat(ms: u32) -> String {
     }
 }
 
-fn drive_status(b: u8) -> &'static str {
-    match b {
-        0 => "disabled",
-        1 => "enabled",
-        2 => "QUICKSTOP",
-        3 => "FAULT[!]",
-        _ => "unknown",
+fn drive_status(power: Option<DrivePower>) -> &'static str {
+    match power {
+        Some(DrivePower::Disabled) => "disabled",
+        Some(DrivePower::Enabled) => "enabled",
+        Some(DrivePower::QuickStop) => "QUICKSTOP",
+        Some(DrivePower::Fault) => "FAULT[!]",
+        None => "unknown",
     }
 }
 
@@ -83,23 +83,23 @@ fn nmt(b: u8) -> &'static str {
     }
 }
 
-fn connection(b: u8) -> &'static str {
-    match b {
-        0 => "booting",
-        1 => "configuring",
-        2 => "ready",
-        3 => "FAILED[!]",
-        _ => "unknown",
+fn connection(state: Option<ConnectionState>) -> &'static str {
+    match state {
+        Some(ConnectionState::Booting) => "booting",
+        Some(ConnectionState::Configuring) => "configuring",
+        Some(ConnectionState::Ready) => "ready",
+        Some(ConnectionState::Failed) => "FAILED[!]",
+        None => "unknown",
     }
 }
 
 /// The safety state in words.
-pub fn safety_word(b: u8) -> &'static str {
-    match b {
-        0 => "ARMED",
-        1 => "[~] WARNING",
-        2 => "[!] TRIPPED",
-        _ => "[?] UNKNOWN",
+pub fn safety_word(level: Option<SafetyLevel>) -> &'static str {
+    match level {
+        Some(SafetyLevel::Armed) => "ARMED",
+        Some(SafetyLevel::Warning) => "[~] WARNING",
+        Some(SafetyLevel::Tripped) => "[!] TRIPPED",
+        None => "[?] UNKNOWN",
     }
 }
 
@@ -148,7 +148,7 @@ fn draw_status(frame: &mut Frame, area: Rect, app: &App) {
                     " bus {}  tbm {} {}  cycle {}  t {:.1} s",
                     or_dash(s.bus.as_str()),
                     app.instance,
-                    connection(s.connection),
+                    connection(s.connection_state()),
                     s.cycle,
                     s.t_s
                 )),
@@ -156,9 +156,9 @@ fn draw_status(frame: &mut Frame, area: Rect, app: &App) {
             let hb = s.heartbeat_age_ms;
             lines.push(Line::raw(format!(
                 "drive A {} {}  drive B {} {}  sensor {} {}  instr {}",
-                drive_status(s.drive_status[0]),
+                drive_status(s.drive_power()[0]),
                 heartbeat(hb[0]),
-                drive_status(s.drive_status[1]),
+                drive_status(s.drive_power()[1]),
                 heartbeat(hb[1]),
                 nmt(s.nmt_state[2]),
                 heartbeat(hb[2]),
@@ -169,14 +169,14 @@ fn draw_status(frame: &mut Frame, area: Rect, app: &App) {
                     format!("{} {}", nmt(s.nmt_state[3]), heartbeat(hb[3]))
                 },
             )));
-            let safety_style = match s.safety {
-                0 => bold(),
-                1 => caution(),
+            let safety_style = match s.safety_level() {
+                Some(SafetyLevel::Armed) => bold(),
+                Some(SafetyLevel::Warning) => caution(),
                 _ => alarm(),
             };
             lines.push(Line::from(vec![
                 Span::raw("SAFETY "),
-                Span::styled(format!(" {} ", safety_word(s.safety)), safety_style),
+                Span::styled(format!(" {} ", safety_word(s.safety_level())), safety_style),
                 Span::raw(format!(
                     "  loop: {} incomplete {}  {}",
                     loop_timing(s),
@@ -222,7 +222,7 @@ fn link_text(link: &Link) -> String {
 
 fn banner(app: &App, stale: bool, width: usize) -> Line<'static> {
     if let Some(s) = app.latest()
-        && s.safety == 2
+        && s.is_tripped()
     {
         let (cause, at) = match app.trip() {
             Some(t) if t.before_attach => (t.cause.clone(), format!("seen at cycle {}", t.cycle)),
@@ -258,7 +258,7 @@ fn banner(app: &App, stale: bool, width: usize) -> Line<'static> {
         return Line::styled(text, caution());
     }
     if let Some(s) = app.latest()
-        && s.safety == 1
+        && s.safety_level() == Some(SafetyLevel::Warning)
     {
         return Line::styled(
             format!(

@@ -6,7 +6,7 @@ use protocols::{
 };
 
 use crate::{control::Connection, rt::CycleInfo};
-use ipc::{LiveState, Text};
+use ipc::{ConnectionState, DrivePower, LivePhase, LiveState, SafetyLevel, Text};
 use protocols::AxisSetpoint;
 use safety::{CycleOutput, DriveCommand, Limits, SafetyState};
 
@@ -16,11 +16,11 @@ fn nan(v: Option<f64>) -> f64 {
 
 fn status(s: Option<DriveStatus>) -> u8 {
     match s {
-        Some(DriveStatus::Disabled) => 0,
-        Some(DriveStatus::Enabled) => 1,
-        Some(DriveStatus::QuickStop) => 2,
-        Some(DriveStatus::Fault) => 3,
-        None => 255,
+        Some(DriveStatus::Disabled) => DrivePower::Disabled.code(),
+        Some(DriveStatus::Enabled) => DrivePower::Enabled.code(),
+        Some(DriveStatus::QuickStop) => DrivePower::QuickStop.code(),
+        Some(DriveStatus::Fault) => DrivePower::Fault.code(),
+        None => ipc::DRIVE_UNKNOWN,
     }
 }
 
@@ -84,11 +84,12 @@ pub(super) fn update(
         .nmt_state
         .map(|n| n.map_or(ipc::NMT_UNKNOWN, |n| n.to_byte()));
     live.connection = match info.connection {
-        Connection::Booting => 0,
-        Connection::Configuring => 1,
-        Connection::Ready => 2,
-        Connection::Failed => 3,
-    };
+        Connection::Booting => ConnectionState::Booting,
+        Connection::Configuring => ConnectionState::Configuring,
+        Connection::Ready => ConnectionState::Ready,
+        Connection::Failed => ConnectionState::Failed,
+    }
+    .code();
     if !info.complete && info.connection == Connection::Ready {
         live.incomplete_cycles += 1;
     }
@@ -96,15 +97,16 @@ pub(super) fn update(
         live.overruns += 1;
     }
     live.safety = match out.state {
-        SafetyState::Armed => 0,
-        SafetyState::Warning => 1,
-        SafetyState::Tripped { .. } => 2,
-    };
+        SafetyState::Armed => SafetyLevel::Armed,
+        SafetyState::Warning => SafetyLevel::Warning,
+        SafetyState::Tripped { .. } => SafetyLevel::Tripped,
+    }
+    .code();
     // In the operator's words (events.jsonl keeps the JSON form); the UI shows the cycle.
     if let Some(t) = out.new_trip {
         live.trip_cause = Text::display(&t.cause);
     }
-    if live.safety != 2 {
+    if !live.is_tripped() {
         live.trip_cause = Text::default();
     } else if live.trip_cause.as_str().is_empty()
         && let SafetyState::Tripped { primary, .. } = out.state
@@ -117,13 +119,14 @@ pub(super) fn update(
             let g = p.progress();
             live.protocol_running = 1;
             live.phase = match g.phase {
-                Phase::Idle => 0,
-                Phase::Hold => 1,
-                Phase::Flexion => 2,
-                Phase::Extension => 3,
-                Phase::Ramp => 4,
-                Phase::Stop => 5,
-            };
+                Phase::Idle => LivePhase::Idle,
+                Phase::Hold => LivePhase::Hold,
+                Phase::Flexion => LivePhase::Flexion,
+                Phase::Extension => LivePhase::Extension,
+                Phase::Ramp => LivePhase::Ramp,
+                Phase::Stop => LivePhase::Stop,
+            }
+            .code();
             live.repetition = g.cycle;
             live.repetitions_total = g.cycles_total;
             live.elapsed_s = g.elapsed_s;
@@ -131,7 +134,7 @@ pub(super) fn update(
         }
         None => {
             live.protocol_running = 0;
-            live.phase = 255;
+            live.phase = ipc::PHASE_NONE;
         }
     }
 }
