@@ -31,6 +31,31 @@ impl Axis {
     }
 }
 
+/// One value per axis, indexed by [`Axis`] (never by a bare number).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PerAxis<T>([T; 2]);
+
+impl<T: Copy> PerAxis<T> {
+    /// `value` for both axes.
+    pub const fn both(value: T) -> Self {
+        Self([value; 2])
+    }
+}
+
+impl<T> std::ops::Index<Axis> for PerAxis<T> {
+    type Output = T;
+
+    fn index(&self, axis: Axis) -> &T {
+        &self.0[axis.index()]
+    }
+}
+
+impl<T> std::ops::IndexMut<Axis> for PerAxis<T> {
+    fn index_mut(&mut self, axis: Axis) -> &mut T {
+        &mut self.0[axis.index()]
+    }
+}
+
 /// A sample field whose absence (stale, or a non-finite value) trips.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]

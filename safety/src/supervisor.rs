@@ -15,6 +15,8 @@ use protocols::sample::SAMPLE_PERIOD_S;
 use protocols::{AxisSetpoint, DriveFeedback, DriveStatus, NodeState, Sample, Setpoint};
 use thiserror::Error;
 
+use crate::cause::PerAxis;
+
 use super::cause::{
     Axis, BusFault, CAUSE_KINDS, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip,
     TripCause, VelocitySource,
@@ -146,7 +148,7 @@ struct Flags {
     /// [`CycleInput::protocol_running`].
     protocol_running: bool,
     /// The last cycle's command of each drive was not to follow (quick stop or disable).
-    commanded_off: [bool; 2],
+    commanded_off: PerAxis<bool>,
 }
 
 /// Where a drive is in the quick-stop-then-disable sequence.
@@ -303,7 +305,7 @@ fn instantaneous(l: &Limits, s: &Sample, prev: Option<&Sample>, flags: &Flags) -
         {
             f.put(TripCause::DriveNotOperational { axis, state });
         }
-        if flags.commanded_off[axis.index()] && d.status == Some(DriveStatus::Enabled) {
+        if flags.commanded_off[axis] && d.status == Some(DriveStatus::Enabled) {
             f.put(TripCause::DriveStateMismatch {
                 axis,
                 status: DriveStatus::Enabled,
@@ -437,23 +439,23 @@ pub struct Supervisor {
     /// Consecutive cycles each field has been missing.
     stale_cycles: [u32; FIELDS],
     /// Consecutive cycles each drive's heartbeat has been lost, per axis.
-    heartbeat_lost_cycles: [u32; 2],
+    heartbeat_lost_cycles: PerAxis<u32>,
     /// Consecutive cycles the sensor node's heartbeat has been lost.
     sensor_heartbeat_lost_cycles: u32,
     /// Consecutive cycles gauge and drive torque have disagreed, per axis.
-    torque_disagreement_cycles: [u32; 2],
+    torque_disagreement_cycles: PerAxis<u32>,
     /// Consecutive cycles angle sensor A and drive A position have disagreed.
     angle_disagreement_cycles: u32,
     /// Consecutive cycles each drive has been enabled while commanded off.
-    mismatch_cycles: [u32; 2],
+    mismatch_cycles: PerAxis<u32>,
     /// Consecutive cycles with duplicated TPDOs.
     pdo_duplicate_cycles: u32,
     /// The stop ladder of both drives.
     ladder: StopLadder,
     /// Where each drive is in the quick-stop-then-disable sequence.
-    stop: [StopStage; 2],
+    stop: PerAxis<StopStage>,
     /// The position target sent last cycle, per axis (the reference of the step limit).
-    last_position_deg: [Option<f64>; 2],
+    last_position_deg: PerAxis<Option<f64>>,
     /// The last cycle's sample (for the angle-sensor velocity).
     previous: Option<Sample>,
     /// The last cycle's flags.
@@ -481,15 +483,15 @@ impl Supervisor {
             causes,
             latched,
             stale_cycles: [0; FIELDS],
-            heartbeat_lost_cycles: [0; 2],
+            heartbeat_lost_cycles: PerAxis::both(0),
             sensor_heartbeat_lost_cycles: 0,
-            torque_disagreement_cycles: [0; 2],
+            torque_disagreement_cycles: PerAxis::both(0),
             angle_disagreement_cycles: 0,
-            mismatch_cycles: [0; 2],
+            mismatch_cycles: PerAxis::both(0),
             pdo_duplicate_cycles: 0,
             ladder: StopLadder::default(),
-            stop: [StopStage::Disable; 2],
-            last_position_deg: [None; 2],
+            stop: PerAxis::both(StopStage::Disable),
+            last_position_deg: PerAxis::both(None),
             previous: None,
             flags: Flags::default(),
         })
@@ -575,11 +577,11 @@ impl Supervisor {
             }
         };
         for (axis, cmd) in Axis::BOTH.into_iter().zip(commands.iter()) {
-            self.last_position_deg[axis.index()] = match cmd {
+            self.last_position_deg[axis] = match cmd {
                 DriveCommand::Follow(AxisSetpoint::Position { angle_deg, .. }) => Some(*angle_deg),
                 _ => None,
             };
-            self.flags.commanded_off[axis.index()] = !cmd.is_follow();
+            self.flags.commanded_off[axis] = !cmd.is_follow();
         }
         let ladder = self
             .ladder
@@ -616,13 +618,13 @@ impl Supervisor {
         self.causes = CauseSet::EMPTY;
         self.latched = [None; CAUSE_KINDS];
         self.stale_cycles = [0; FIELDS];
-        self.heartbeat_lost_cycles = [0; 2];
+        self.heartbeat_lost_cycles = PerAxis::both(0);
         self.sensor_heartbeat_lost_cycles = 0;
-        self.torque_disagreement_cycles = [0; 2];
+        self.torque_disagreement_cycles = PerAxis::both(0);
         self.angle_disagreement_cycles = 0;
-        self.mismatch_cycles = [0; 2];
+        self.mismatch_cycles = PerAxis::both(0);
         self.pdo_duplicate_cycles = 0;
-        self.last_position_deg = [None; 2];
+        self.last_position_deg = PerAxis::both(None);
         Ok(())
     }
 
@@ -693,13 +695,12 @@ impl Supervisor {
             true,
         );
         for axis in Axis::BOTH {
-            let i = axis.index();
             let kind = TripCause::HeartbeatLost { axis, cycles: 0 }.kind();
             let tolerance = self.limits.heartbeat_loss_cycles;
             count(
                 found,
                 kind,
-                &mut self.heartbeat_lost_cycles[i],
+                &mut self.heartbeat_lost_cycles[axis],
                 tolerance,
                 true,
             );
@@ -716,7 +717,7 @@ impl Supervisor {
             count(
                 found,
                 kind,
-                &mut self.torque_disagreement_cycles[i],
+                &mut self.torque_disagreement_cycles[axis],
                 duration,
                 evaluable,
             );
@@ -731,7 +732,7 @@ impl Supervisor {
             count(
                 found,
                 kind,
-                &mut self.mismatch_cycles[axis.index()],
+                &mut self.mismatch_cycles[axis],
                 DRIVE_MISMATCH_TOLERANCE_CYCLES,
                 drive(s, axis).status.is_some(),
             );
@@ -788,7 +789,7 @@ impl Supervisor {
             if self.primary.is_none() {
                 self.primary = Some(trip);
                 *new_trip = Some(trip);
-                self.stop = [StopStage::QuickStop { sent: 0 }; 2];
+                self.stop = PerAxis::both(StopStage::QuickStop { sent: 0 });
             }
         }
     }
@@ -817,7 +818,7 @@ impl Supervisor {
                 Axis::A => self.limits.rom.as_ref(),
                 Axis::B => None,
             };
-            let reference_deg = self.last_position_deg[i]
+            let reference_deg = self.last_position_deg[axis]
                 .or(usable(drive(s, axis).position_deg))
                 .or(sensor_angle_deg(s, axis));
             let ctx = AxisContext {
@@ -849,7 +850,7 @@ impl Supervisor {
     fn stop_commands(&mut self, s: &Sample) -> [DriveCommand; 2] {
         let max = self.limits.quick_stop_max_cycles;
         Axis::BOTH.map(|axis| {
-            let stage = &mut self.stop[axis.index()];
+            let stage = &mut self.stop[axis];
             if let StopStage::QuickStop { sent } = *stage {
                 let stopped = matches!(
                     drive(s, axis).status,
