@@ -81,7 +81,7 @@ impl TrialEntry {
         format!("{when:<14} {:<8.8} {protocol:.6}", i.subject)
     }
 
-    /// The outcome in at most 5 characters for the list: its kind's ([`OutcomeKind::short`]),
+    /// The outcome in at most 5 characters for the list: its kind's ([`OutcomeKind::short`](analysis::trial::OutcomeKind::short)),
     /// `end` (a kind not recorded), `run`, `died`, `?`.
     pub fn outcome_short(&self, running_now: bool) -> &'static str {
         match &self.info.outcome {
