@@ -20,13 +20,13 @@
 use serde::{Deserialize, Serialize};
 
 use super::axis_b::AxisB;
-use super::clock::StepClock;
 use super::curve::{LengthCurve, MotorBMode};
 use super::error::{ProtocolError, count, positive_at_most, within};
 use super::limits::{
     FLEXION_SIGN, MAX_ACCEL_A_DEG_S2, MAX_ANGLE_SPAN_DEG, MAX_JERK_A_DEG_S3, MAX_REPETITIONS,
     MAX_VELOCITY_A_DEG_S,
 };
+use super::run::Run;
 use super::scurve::{MotionLimits, MotionState, Move};
 use super::subject::SubjectSetup;
 use super::{Outcome, Progress, Protocol, StepInput};
@@ -137,13 +137,14 @@ enum Stage {
 /// The running cyclic flexion.
 #[derive(Debug, Clone)]
 pub struct CyclicFlexion {
+    /// Its clock, phase, outcome and warnings.
+    run: Run,
     lim: MotionLimits,
     neutral_deg: f64,
     flexion_deg: f64,
     repetitions: u32,
     /// Duration of one neutral -> amplitude move, s.
     branch_s: f64,
-    clock: StepClock,
     b: AxisB,
     stage: Stage,
     /// The stage an operator pause interrupted (while [`Stage::Held`]).
@@ -153,9 +154,6 @@ pub struct CyclicFlexion {
     last: Option<MotionState>,
     cycle: u32,
     sync_sent: bool,
-    warning_events: u32,
-    outcome: Option<Outcome>,
-    phase: Phase,
 }
 
 impl CyclicFlexion {
@@ -174,7 +172,7 @@ impl CyclicFlexion {
             flexion_deg,
             repetitions: params.repetitions,
             branch_s: Move::rest_to_rest(neutral_deg, flexion_deg, &lim).duration_s(),
-            clock: StepClock::default(),
+            run: Run::new(Phase::Idle),
             b: {
                 let length_b_deg = subject.length_b_deg_if_given(curve.is_some())?;
                 AxisB::new(curve, length_b_deg, neutral_deg)
@@ -186,9 +184,6 @@ impl CyclicFlexion {
             last: None,
             cycle: 0,
             sync_sent: false,
-            warning_events: 0,
-            outcome: None,
-            phase: Phase::Idle,
         })
     }
 
@@ -205,7 +200,7 @@ impl CyclicFlexion {
 
     fn finish(&mut self, outcome: Outcome) {
         self.stage = Stage::Done;
-        self.outcome = Some(outcome);
+        self.run.outcome = Some(outcome);
     }
 
     /// Move on past every move that has ended by `t_s`.
@@ -307,7 +302,7 @@ impl CyclicFlexion {
     }
 
     fn remaining_s(&self) -> f64 {
-        let left = (self.mv_t0_s + self.mv.duration_s() - self.clock.target_s()).max(0.0);
+        let left = (self.mv_t0_s + self.mv.duration_s() - self.run.clock.target_s()).max(0.0);
         let cycle_s = 2.0 * self.branch_s;
         let after = |c: u32| f64::from(self.repetitions.saturating_sub(c)) * cycle_s;
         match self.stage {
@@ -329,8 +324,8 @@ impl CyclicFlexion {
 
 impl Protocol for CyclicFlexion {
     fn step(&mut self, input: &StepInput<'_>) -> Setpoint {
-        let dt = self.clock.tick(input.sample);
-        let t = self.clock.target_s();
+        let dt = self.run.clock.tick(input.sample);
+        let t = self.run.clock.target_s();
         if self.stage == Stage::Waiting {
             if input.stop_requested {
                 self.finish(Outcome::Stopped);
@@ -356,10 +351,10 @@ impl Protocol for CyclicFlexion {
                 if gained_deg < PAUSE_WITHIN_DEG {
                     // Hardly started: no cycle to reverse; stop and wait for the warning to clear.
                     self.start_move(Stage::Paused(c), brake, t);
-                    self.warning_events += 1;
+                    self.run.warning_events += 1;
                 } else if short_deg > 1e-6 {
                     self.start_move(Stage::Braking(c), brake, t);
-                    self.warning_events += 1;
+                    self.run.warning_events += 1;
                 }
             }
         }
@@ -378,7 +373,7 @@ impl Protocol for CyclicFlexion {
             Stage::Extension(c) => (Phase::Extension, c),
             Stage::Stopping | Stage::Done => (Phase::Stop, self.cycle),
         };
-        self.phase = phase;
+        self.run.phase = phase;
         self.cycle = cycle;
         let sync_pulse = !self.sync_sent && self.stage == Stage::Flexion(1);
         self.sync_sent |= sync_pulse;
@@ -415,18 +410,12 @@ impl Protocol for CyclicFlexion {
     }
 
     fn progress(&self) -> Progress {
-        Progress {
-            phase: self.phase,
-            cycle: self.cycle,
-            cycles_total: self.repetitions,
-            elapsed_s: self.clock.elapsed_s(),
-            remaining_s: Some(self.remaining_s()),
-            warning_events: self.warning_events,
-        }
+        self.run
+            .progress(self.cycle, self.repetitions, Some(self.remaining_s()))
     }
 
     fn outcome(&self) -> Option<Outcome> {
-        self.outcome
+        self.run.outcome
     }
 
     fn pausable(&self) -> bool {

@@ -18,7 +18,6 @@
 use serde::{Deserialize, Serialize};
 
 use super::axis_b::AxisB;
-use super::clock::StepClock;
 use super::curve::MotorBMode;
 use super::cyclic::{DEFAULT_ACCEL_DEG_S2, DEFAULT_JERK_DEG_S3};
 use super::error::{ProtocolError, count, non_negative_at_most, positive_at_most, within};
@@ -26,6 +25,7 @@ use super::limits::{
     MAX_ACCEL_A_DEG_S2, MAX_ANGLE_SPAN_DEG, MAX_DURATION_S, MAX_JERK_A_DEG_S3, MAX_REPETITIONS,
     MAX_VELOCITY_A_DEG_S,
 };
+use super::run::Run;
 use super::scurve::{MotionLimits, MotionState, Move};
 use super::subject::SubjectSetup;
 use super::{Outcome, Progress, Protocol, StepInput};
@@ -113,12 +113,13 @@ enum Stage {
 /// The running static hold.
 #[derive(Debug, Clone)]
 pub struct StaticHold {
+    /// Its clock, phase, outcome and warnings.
+    run: Run,
     lim: MotionLimits,
     target_deg: Option<f64>,
     hold_s: f64,
     rest_s: f64,
     repetitions: u32,
-    clock: StepClock,
     b: AxisB,
     stage: Stage,
     /// The stage an operator pause of a move interrupted, and that move's goal, deg.
@@ -129,11 +130,8 @@ pub struct StaticHold {
     t0_s: f64,
     last: Option<MotionState>,
     was_warning: bool,
-    warning_events: u32,
     sync_sent: bool,
     cycle: u32,
-    outcome: Option<Outcome>,
-    phase: Phase,
 }
 
 impl StaticHold {
@@ -157,7 +155,7 @@ impl StaticHold {
             hold_s: params.hold_s,
             rest_s: params.rest_s,
             repetitions: params.repetitions,
-            clock: StepClock::default(),
+            run: Run::new(Phase::Idle),
             b: {
                 let length_b_deg = subject.length_b_deg_if_given(curve.is_some())?;
                 AxisB::new(curve, length_b_deg, neutral)
@@ -168,11 +166,8 @@ impl StaticHold {
             t0_s: 0.0,
             last: None,
             was_warning: false,
-            warning_events: 0,
             sync_sent: false,
             cycle: 0,
-            outcome: None,
-            phase: Phase::Idle,
         })
     }
 
@@ -264,7 +259,7 @@ impl StaticHold {
     fn finish(&mut self, outcome: Outcome) {
         self.mv = Move::rest(self.held_deg());
         self.stage = Stage::Done;
-        self.outcome = Some(outcome);
+        self.run.outcome = Some(outcome);
     }
 
     fn try_start(&mut self, angle_a_deg: Option<f64>, t_s: f64) {
@@ -283,7 +278,7 @@ impl StaticHold {
     }
 
     fn remaining_s(&self) -> f64 {
-        let t = self.clock.target_s();
+        let t = self.run.clock.target_s();
         let left = (self.stage_end_s() - t).max(0.0);
         let (hold, rest, n) = (self.hold_s, self.rest_s, f64::from(self.repetitions));
         let after = |k: u32| f64::from(self.repetitions.saturating_sub(k)) * (hold + rest);
@@ -300,12 +295,12 @@ impl StaticHold {
 
 impl Protocol for StaticHold {
     fn step(&mut self, input: &StepInput<'_>) -> Setpoint {
-        let dt = self.clock.tick(input.sample);
-        let t = self.clock.target_s();
+        let dt = self.run.clock.tick(input.sample);
+        let t = self.run.clock.target_s();
         if self.stage == Stage::Waiting {
             if input.stop_requested {
                 self.stage = Stage::Done;
-                self.outcome = Some(Outcome::Stopped);
+                self.run.outcome = Some(Outcome::Stopped);
             } else {
                 self.try_start(input.sample.angle_a_deg, t);
             }
@@ -329,9 +324,9 @@ impl Protocol for StaticHold {
                 }
             } else if input.warning && self.stage == Stage::Approach {
                 self.enter(Stage::Braking, Move::stop(now, &self.lim), t);
-                self.warning_events += 1;
+                self.run.warning_events += 1;
             } else if rising && matches!(self.stage, Stage::Holding(_) | Stage::Rest(_)) {
-                self.warning_events += 1;
+                self.run.warning_events += 1;
             }
         }
         let (phase, cycle) = match self.stage {
@@ -340,7 +335,7 @@ impl Protocol for StaticHold {
             Stage::Holding(n) => (Phase::Hold, n),
             Stage::Stopping | Stage::Done => (Phase::Stop, 0),
         };
-        self.phase = phase;
+        self.run.phase = phase;
         if let Stage::Holding(n) = self.stage {
             self.cycle = n;
         }
@@ -382,18 +377,12 @@ impl Protocol for StaticHold {
     }
 
     fn progress(&self) -> Progress {
-        Progress {
-            phase: self.phase,
-            cycle: self.cycle,
-            cycles_total: self.repetitions,
-            elapsed_s: self.clock.elapsed_s(),
-            remaining_s: Some(self.remaining_s()),
-            warning_events: self.warning_events,
-        }
+        self.run
+            .progress(self.cycle, self.repetitions, Some(self.remaining_s()))
     }
 
     fn outcome(&self) -> Option<Outcome> {
-        self.outcome
+        self.run.outcome
     }
 
     fn pausable(&self) -> bool {

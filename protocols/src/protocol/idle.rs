@@ -5,9 +5,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::axis_b::AxisB;
-use super::clock::StepClock;
 use super::error::{ProtocolError, positive_at_most};
 use super::limits::MAX_DURATION_S;
+use super::run::Run;
 use super::subject::SubjectSetup;
 use super::{Outcome, Progress, Protocol, StepInput};
 use crate::setpoint::{AxisSetpoint, Phase, Setpoint};
@@ -34,11 +34,10 @@ impl IdleParams {
 /// The running idle mode.
 #[derive(Debug, Clone)]
 pub struct Idle {
+    /// Its clock, phase, outcome and warnings.
+    run: Run,
     duration_s: Option<f64>,
-    clock: StepClock,
     b: AxisB,
-    outcome: Option<Outcome>,
-    phase: Phase,
 }
 
 impl Idle {
@@ -48,30 +47,31 @@ impl Idle {
         let length_b_deg = subject.length_b_deg_if_given(false)?;
         Ok(Idle {
             duration_s: params.duration_s,
-            clock: StepClock::default(),
+            run: Run::new(Phase::Idle),
             b: AxisB::new(None, length_b_deg, 0.0),
-            outcome: None,
-            phase: Phase::Idle,
         })
     }
 }
 
 impl Protocol for Idle {
     fn step(&mut self, input: &StepInput<'_>) -> Setpoint {
-        let dt = self.clock.tick(input.sample);
-        if self.outcome.is_none() {
+        let dt = self.run.clock.tick(input.sample);
+        if self.run.outcome.is_none() {
             if input.stop_requested {
-                self.outcome = Some(Outcome::Stopped);
-            } else if self.duration_s.is_some_and(|d| self.clock.target_s() > d) {
-                self.outcome = Some(Outcome::Completed);
+                self.run.outcome = Some(Outcome::Stopped);
+            } else if self
+                .duration_s
+                .is_some_and(|d| self.run.clock.target_s() > d)
+            {
+                self.run.outcome = Some(Outcome::Completed);
             }
         }
-        let (phase, b) = if self.outcome.is_some() {
+        let (phase, b) = if self.run.outcome.is_some() {
             (Phase::Stop, self.b.hold(input.sample))
         } else {
             (Phase::Idle, self.b.step(input.sample, dt, None))
         };
-        self.phase = phase;
+        self.run.phase = phase;
         Setpoint {
             a: AxisSetpoint::Torque { torque_nm: 0.0 },
             b,
@@ -82,19 +82,13 @@ impl Protocol for Idle {
     }
 
     fn progress(&self) -> Progress {
-        let elapsed_s = self.clock.elapsed_s();
-        Progress {
-            phase: self.phase,
-            cycle: 0,
-            cycles_total: 0,
-            elapsed_s,
-            remaining_s: self.duration_s.map(|d| (d - elapsed_s).max(0.0)),
-            warning_events: 0,
-        }
+        let elapsed_s = self.run.clock.elapsed_s();
+        self.run
+            .progress(0, 0, self.duration_s.map(|d| (d - elapsed_s).max(0.0)))
     }
 
     fn outcome(&self) -> Option<Outcome> {
-        self.outcome
+        self.run.outcome
     }
 
     fn hand_guided(&self) -> bool {

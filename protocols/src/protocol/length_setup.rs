@@ -8,9 +8,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::clock::StepClock;
 use super::error::{ProtocolError, positive_at_most};
 use super::limits::{MAX_DURATION_S, MAX_VELOCITY_B_DEG_S};
+use super::run::Run;
 use super::subject::SubjectSetup;
 use super::{Outcome, Progress, Protocol, StepInput};
 use crate::sample::Sample;
@@ -65,14 +65,13 @@ impl LengthSetupParams {
 /// The running set-up move of B.
 #[derive(Debug, Clone)]
 pub struct LengthSetup {
+    /// Its clock, phase, outcome and warnings.
+    run: Run,
     params: LengthSetupParams,
     target_deg: f64,
-    clock: StepClock,
     settled: u32,
     /// Latest fresh angle of B, deg.
     seen_deg: Option<f64>,
-    outcome: Option<Outcome>,
-    phase: Phase,
 }
 
 impl LengthSetup {
@@ -82,11 +81,9 @@ impl LengthSetup {
         Ok(LengthSetup {
             params: params.clone(),
             target_deg: subject.length_b_deg()?,
-            clock: StepClock::default(),
+            run: Run::new(Phase::Idle),
             settled: 0,
             seen_deg: None,
-            outcome: None,
-            phase: Phase::Idle,
         })
     }
 
@@ -100,25 +97,25 @@ impl LengthSetup {
 
 impl Protocol for LengthSetup {
     fn step(&mut self, input: &StepInput<'_>) -> Setpoint {
-        self.clock.tick(input.sample);
+        self.run.clock.tick(input.sample);
         let angle = Self::angle_b(input.sample);
         if angle.is_some() {
             self.seen_deg = angle;
         }
-        if self.outcome.is_none() {
+        if self.run.outcome.is_none() {
             let within =
                 angle.is_some_and(|b| (b - self.target_deg).abs() <= self.params.tolerance_deg);
             self.settled = if within { self.settled + 1 } else { 0 };
             if input.stop_requested {
-                self.outcome = Some(Outcome::Stopped);
+                self.run.outcome = Some(Outcome::Stopped);
             } else if self.settled >= SETTLED_SAMPLES {
-                self.outcome = Some(Outcome::Completed);
-            } else if self.clock.elapsed_s() > self.params.timeout_s {
-                self.outcome = Some(Outcome::TimedOut);
+                self.run.outcome = Some(Outcome::Completed);
+            } else if self.run.clock.elapsed_s() > self.params.timeout_s {
+                self.run.outcome = Some(Outcome::TimedOut);
             }
         }
         let v = self.params.velocity_deg_s;
-        let (phase, b) = match self.outcome {
+        let (phase, b) = match self.run.outcome {
             None => (
                 Phase::Idle,
                 AxisSetpoint::Profile {
@@ -144,7 +141,7 @@ impl Protocol for LengthSetup {
                 },
             ),
         };
-        self.phase = phase;
+        self.run.phase = phase;
         Setpoint {
             a: AxisSetpoint::Torque { torque_nm: 0.0 },
             b,
@@ -155,23 +152,16 @@ impl Protocol for LengthSetup {
     }
 
     fn progress(&self) -> Progress {
-        let remaining_s = match (self.outcome, self.seen_deg) {
+        let remaining_s = match (self.run.outcome, self.seen_deg) {
             (Some(_), _) => 0.0,
             (None, Some(b)) => (b - self.target_deg).abs() / self.params.velocity_deg_s,
-            (None, None) => self.params.timeout_s - self.clock.elapsed_s(),
+            (None, None) => self.params.timeout_s - self.run.clock.elapsed_s(),
         };
-        Progress {
-            phase: self.phase,
-            cycle: 0,
-            cycles_total: 0,
-            elapsed_s: self.clock.elapsed_s(),
-            remaining_s: Some(remaining_s.max(0.0)),
-            warning_events: 0,
-        }
+        self.run.progress(0, 0, Some(remaining_s.max(0.0)))
     }
 
     fn outcome(&self) -> Option<Outcome> {
-        self.outcome
+        self.run.outcome
     }
 }
 

@@ -46,6 +46,7 @@ pub mod idle;
 pub mod length_setup;
 pub mod limits;
 pub mod ramp;
+mod run;
 pub mod scurve;
 pub mod spec;
 pub mod subject;

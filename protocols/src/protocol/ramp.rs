@@ -14,10 +14,10 @@
 use serde::{Deserialize, Serialize};
 
 use super::axis_b::AxisB;
-use super::clock::StepClock;
 use super::curve::MotorBMode;
 use super::error::{ProtocolError, non_negative_at_most, positive_at_most};
 use super::limits::{FLEXION_SIGN, MAX_DURATION_S, TORQUE_LIMIT_A_NM};
+use super::run::Run;
 use super::subject::SubjectSetup;
 use super::{Outcome, Progress, Protocol, StepInput};
 use crate::setpoint::{AxisSetpoint, Phase, Setpoint};
@@ -90,20 +90,18 @@ enum Stage {
 /// The running torque ramp.
 #[derive(Debug, Clone)]
 pub struct TorqueRamp {
+    /// Its clock, phase, outcome and warnings.
+    run: Run,
     settle_s: f64,
     rate_nm_s: f64,
     peak_nm: f64,
     release_rate_nm_s: f64,
-    clock: StepClock,
     b: AxisB,
     stage: Stage,
     /// Time spent paused, s: the ramp's own time is the protocol's time less this.
     paused_s: f64,
     last_nm: f64,
     sync_sent: bool,
-    warning_events: u32,
-    outcome: Option<Outcome>,
-    phase: Phase,
 }
 
 impl TorqueRamp {
@@ -121,7 +119,7 @@ impl TorqueRamp {
             rate_nm_s: params.rate_nm_s,
             peak_nm: params.peak_nm,
             release_rate_nm_s: params.release_rate_nm_s,
-            clock: StepClock::default(),
+            run: Run::new(Phase::Ramp),
             b: {
                 let length_b_deg = subject.length_b_deg_if_given(curve.is_some())?;
                 AxisB::new(curve, length_b_deg, neutral)
@@ -130,15 +128,12 @@ impl TorqueRamp {
             paused_s: 0.0,
             last_nm: 0.0,
             sync_sent: false,
-            warning_events: 0,
-            outcome: None,
-            phase: Phase::Ramp,
         })
     }
 
     /// The ramp's own time at the current step's target, s (paused time left out).
     fn ramp_s(&self) -> f64 {
-        self.clock.target_s() - self.paused_s
+        self.run.clock.target_s() - self.paused_s
     }
 
     fn peak_s(&self) -> f64 {
@@ -163,7 +158,7 @@ impl TorqueRamp {
                 let level = from_nm - self.release_rate_nm_s * (t_s - t0_s).max(0.0);
                 if level <= 0.0 {
                     self.stage = Stage::Done;
-                    self.outcome = Some(Outcome::Completed);
+                    self.run.outcome = Some(Outcome::Completed);
                 }
                 level.clamp(0.0, self.peak_nm)
             }
@@ -173,14 +168,14 @@ impl TorqueRamp {
 
 impl Protocol for TorqueRamp {
     fn step(&mut self, input: &StepInput<'_>) -> Setpoint {
-        let dt = self.clock.tick(input.sample);
-        if input.paused && self.outcome.is_none() {
+        let dt = self.run.clock.tick(input.sample);
+        if input.paused && self.run.outcome.is_none() {
             self.paused_s += dt;
         }
         let t = self.ramp_s();
-        if input.stop_requested && self.outcome.is_none() {
+        if input.stop_requested && self.run.outcome.is_none() {
             self.stage = Stage::Done;
-            self.outcome = Some(Outcome::Stopped);
+            self.run.outcome = Some(Outcome::Stopped);
         }
         if input.warning && self.stage == Stage::Rise {
             // Stop increasing: hold this step's torque, then release from it.
@@ -188,21 +183,21 @@ impl Protocol for TorqueRamp {
                 from_nm: self.last_nm,
                 t0_s: t,
             };
-            self.warning_events += 1;
+            self.run.warning_events += 1;
         }
         let level = self.level_nm(t);
         let level = if level.is_finite() { level } else { 0.0 };
         self.last_nm = level;
         let rising = matches!(self.stage, Stage::Rise | Stage::Release { .. });
-        let phase = if self.outcome.is_some() {
+        let phase = if self.run.outcome.is_some() {
             Phase::Stop
         } else {
             Phase::Ramp
         };
-        self.phase = phase;
+        self.run.phase = phase;
         let sync_pulse = !self.sync_sent;
         self.sync_sent = true;
-        let b = if self.outcome.is_some() {
+        let b = if self.run.outcome.is_some() {
             self.b.hold(input.sample)
         } else {
             self.b.step(input.sample, dt, input.sample.angle_a_deg)
@@ -213,7 +208,7 @@ impl Protocol for TorqueRamp {
             },
             b,
             phase,
-            cycle_index: u32::from(rising || self.outcome == Some(Outcome::Completed)),
+            cycle_index: u32::from(rising || self.run.outcome == Some(Outcome::Completed)),
             sync_pulse,
         }
     }
@@ -226,18 +221,12 @@ impl Protocol for TorqueRamp {
             Stage::Release { from_nm, t0_s } => (t0_s + release_s(from_nm) - t).max(0.0),
             Stage::Done => 0.0,
         };
-        Progress {
-            phase: self.phase,
-            cycle: u32::from(self.stage != Stage::Settle),
-            cycles_total: 1,
-            elapsed_s: self.clock.elapsed_s(),
-            remaining_s: Some(remaining_s),
-            warning_events: self.warning_events,
-        }
+        self.run
+            .progress(u32::from(self.stage != Stage::Settle), 1, Some(remaining_s))
     }
 
     fn outcome(&self) -> Option<Outcome> {
-        self.outcome
+        self.run.outcome
     }
 
     fn pausable(&self) -> bool {
