@@ -17,6 +17,7 @@ mod outcome;
 mod shell;
 mod trial;
 
+use firmware_bridge::busmap::NodeRole;
 use firmware_bridge::frame::CanFrame;
 use protocols::{
     Phase, Sample, Setpoint,
@@ -706,11 +707,18 @@ impl CycleHandler for Executor {
             ControlEvent::RestartFailed { node, reason } => {
                 tracing::warn!("node {node} rebooted and could not be started again: {reason}");
             }
-            ControlEvent::ResetNodeSent(drive) => {
-                self.note(format!(
-                    "stop ladder: NMT reset node sent to {drive} (it did not confirm the stop)"
-                ));
-            }
+            // Static words: the ladder's cycle allocates nothing.
+            ControlEvent::ResetNodeSent(drive) => self.note(match drive {
+                NodeRole::DriveA => {
+                    "stop ladder: NMT reset node sent to drive_a (it did not confirm the stop)"
+                }
+                NodeRole::DriveB => {
+                    "stop ladder: NMT reset node sent to drive_b (it did not confirm the stop)"
+                }
+                NodeRole::Sensor | NodeRole::Instrument => {
+                    "stop ladder: NMT reset node sent to a node that is no drive"
+                }
+            }),
             ControlEvent::HeartbeatSilenced(silenced) => self.note(if *silenced {
                 "stop ladder: master heartbeat silenced (the drives' 0x1016 reaction fires)"
             } else {
