@@ -38,6 +38,8 @@ macro_rules! byte_code {
     };
 }
 
+pub(crate) use byte_code;
+
 byte_code! {
     /// How the controller's loop keeps time ([`LiveState::timing`](crate::LiveState::timing)).
     pub enum LoopTiming {
@@ -153,6 +155,11 @@ mod tests {
         );
         check(DrivePower::ALL, DrivePower::code, DrivePower::from_code);
         check(LivePhase::ALL, LivePhase::code, LivePhase::from_code);
+        check(
+            crate::RequestKind::ALL,
+            crate::RequestKind::code,
+            crate::RequestKind::from_code,
+        );
         assert_eq!(LivePhase::from_code(PHASE_NONE), None);
         assert_eq!(DrivePower::from_code(DRIVE_UNKNOWN), None);
     }

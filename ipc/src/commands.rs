@@ -9,61 +9,39 @@ use iceoryx2::{
 };
 
 use super::{Instance, IpcError, SessionToken, Text, ipc_err, node, service_name};
+use crate::codes::byte_code;
 
-/// What the operator asks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum RequestKind {
-    /// Operator presence (the UI sends it every cycle it is alive).
-    Presence = 0,
-    /// Start the protocol in `body` (TOML) for the subject in `text`.
-    Start = 1,
-    /// Pause the running protocol (hold where it is).
-    Pause = 2,
-    /// Resume a paused protocol.
-    Resume = 3,
-    /// Stop: trips at once (torque removed), protocol ends.
-    Stop = 4,
-    /// Software e-stop: trips at once.
-    EStop = 5,
-    /// Acknowledge a trip once every cause has cleared.
-    Acknowledge = 6,
-    /// Replace the limits with the TOML in `body` (refused while a protocol runs).
-    SetLimits = 7,
-    /// Mark the current angle A as the subject's neutral (idle only).
-    MarkNeutral = 8,
-    /// Begin recording the ROM extremes (idle only).
-    RomBegin = 9,
-    /// End the ROM test and keep its extremes.
-    RomEnd = 10,
-    /// The subject's length as angle B, deg (a number in `text`): the length set-up's target.
-    /// Refused while a protocol other than idle runs.
-    SetLengthB = 11,
-    /// The note for the next trial (`text`, at most [`crate::Text::CAPACITY`] bytes; empty
-    /// clears it): written into its trial.json.
-    SetNote = 12,
-}
-
-impl RequestKind {
-    const ALL: [RequestKind; 13] = [
-        RequestKind::Presence,
-        RequestKind::Start,
-        RequestKind::Pause,
-        RequestKind::Resume,
-        RequestKind::Stop,
-        RequestKind::EStop,
-        RequestKind::Acknowledge,
-        RequestKind::SetLimits,
-        RequestKind::MarkNeutral,
-        RequestKind::RomBegin,
-        RequestKind::RomEnd,
-        RequestKind::SetLengthB,
-        RequestKind::SetNote,
-    ];
-
-    /// The kind a wire byte stands for (`None` for an unknown byte: the request is refused).
-    pub fn from_u8(b: u8) -> Option<Self> {
-        Self::ALL.iter().copied().find(|k| *k as u8 == b)
+byte_code! {
+    /// What the operator asks.
+    pub enum RequestKind {
+        /// Operator presence (the UI sends it every cycle it is alive).
+        Presence = 0,
+        /// Start the protocol in `body` (TOML) for the subject in `text`.
+        Start = 1,
+        /// Pause the running protocol (hold where it is).
+        Pause = 2,
+        /// Resume a paused protocol.
+        Resume = 3,
+        /// Stop: trips at once (torque removed), protocol ends.
+        Stop = 4,
+        /// Software e-stop: trips at once.
+        EStop = 5,
+        /// Acknowledge a trip once every cause has cleared.
+        Acknowledge = 6,
+        /// Replace the limits with the TOML in `body` (refused while a protocol runs).
+        SetLimits = 7,
+        /// Mark the current angle A as the subject's neutral (idle only).
+        MarkNeutral = 8,
+        /// Begin recording the ROM extremes (idle only).
+        RomBegin = 9,
+        /// End the ROM test and keep its extremes.
+        RomEnd = 10,
+        /// The subject's length as angle B, deg (a number in `text`): the length set-up's target.
+        /// Refused while a protocol other than idle runs.
+        SetLengthB = 11,
+        /// The note for the next trial (`text`, at most [`crate::Text::CAPACITY`] bytes; empty
+        /// clears it): written into its trial.json.
+        SetNote = 12,
     }
 }
 
@@ -158,7 +136,7 @@ impl OperatorRequest {
         b[..body.len()].copy_from_slice(body.as_bytes());
         Ok(Self {
             token: token.0,
-            kind: kind as u8,
+            kind: kind.code(),
             _pad: [0],
             body_len: body.len() as u16,
             text,
@@ -219,7 +197,7 @@ impl CommandServer {
         while let Ok(Some(active)) = self.server.receive() {
             n += 1;
             let req = active.payload();
-            let kind = RequestKind::from_u8(req.kind);
+            let kind = RequestKind::from_code(req.kind);
             let reply = if req.token != self.token.0 {
                 OperatorReply::refused("not the operator's session: wrong or missing session token")
             } else if let Some(kind) = kind {

@@ -1673,7 +1673,7 @@ mod no_panic {
                     Input::Key(k) => a.handle_key(k),
                     Input::State(s, t) => a.handle_state(&s, t),
                     Input::Reply(k, r, text) => {
-                        let kind = RequestKind::from_u8(k).unwrap_or(RequestKind::Stop);
+                        let kind = RequestKind::from_code(k).unwrap_or(RequestKind::Stop);
                         let reply = match r {
                             0 => Reply::Accepted(text),
                             1 => Reply::Refused(text),
