@@ -1,6 +1,7 @@
 //! Speed of the analysis: one eq. (2) branch fit of 200 samples (the paper's single start, the
 //! default, and the multi-start option), and a 20-cycle trial analysed end to end (parse `samples.csv` text,
-//! smooth, split, fit 40 branches, figures, report).
+//! smooth, split, fit 40 branches, figures, report), on one core and, as `tbm analyze` runs it,
+//! with the branches fitted on every core.
 //!
 //! `cargo bench -p analysis --bench analysis`
 
@@ -35,20 +36,30 @@ fn benches(c: &mut Criterion) {
     let text = bench_trial_csv();
     let mut g = c.benchmark_group("trial_20_cycles");
     g.sample_size(10);
-    g.bench_function("end_to_end", |b| {
-        b.iter(|| {
-            let s = read_samples(black_box(text.as_bytes())).unwrap();
-            let a = analyze(&s, &AnalysisOptions::default());
-            let input = TrialInput {
-                name: "bench",
-                subject: "s01",
-                note: "",
-                samples: &s,
-                analysis: &a,
-            };
-            build(&[input], &[])
-        })
-    });
+    let cores = std::thread::available_parallelism().unwrap_or(std::num::NonZeroUsize::MIN);
+    for (name, threads) in [
+        ("end_to_end", std::num::NonZeroUsize::MIN),
+        ("end_to_end_all_cores", cores),
+    ] {
+        let options = AnalysisOptions {
+            threads,
+            ..AnalysisOptions::default()
+        };
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let s = read_samples(black_box(text.as_bytes())).unwrap();
+                let a = analyze(&s, &options);
+                let input = TrialInput {
+                    name: "bench",
+                    subject: "s01",
+                    note: "",
+                    samples: &s,
+                    analysis: &a,
+                };
+                build(&[input], &[])
+            })
+        });
+    }
     g.finish();
 }
 

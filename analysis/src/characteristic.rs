@@ -24,6 +24,9 @@ use super::savgol::{self, ANGLE_WINDOW, TORQUE_WINDOW};
 use super::stats::quantiles::median;
 use super::trial::Phase;
 use super::trial::Samples;
+use safety::SafetyLevel;
+use std::num::NonZeroUsize;
+use std::ops::Range;
 
 /// Which angle the characteristic is plotted against.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,6 +58,9 @@ pub struct AnalysisOptions {
     pub torque_window: usize,
     /// Fit settings.
     pub fit: FitOptions,
+    /// Threads that fit the branches (1: all on the caller's). The branches are independent, so
+    /// the result does not depend on it; `tbm analyze` uses every core.
+    pub threads: NonZeroUsize,
 }
 
 impl Default for AnalysisOptions {
@@ -64,6 +70,7 @@ impl Default for AnalysisOptions {
             angle_window: ANGLE_WINDOW,
             torque_window: TORQUE_WINDOW,
             fit: FitOptions::default(),
+            threads: NonZeroUsize::MIN,
         }
     }
 }
@@ -310,8 +317,9 @@ pub fn analyze_torque(
         reference_deg(BranchKind::Flexion),
         reference_deg(BranchKind::Extension),
     ];
-    let branches = branches
-        .into_iter()
+    // What stops a branch short of its fit; the rows to fit otherwise.
+    let candidates: Vec<Result<Range<usize>, BranchFailure>> = branches
+        .iter()
         .zip(cuts)
         .zip(&fitted)
         .map(|((branch, cut), core)| {
@@ -320,9 +328,9 @@ pub fn analyze_torque(
                 .clone()
                 .filter(|&i| !phi[i].is_finite() || !torque[i].is_finite())
                 .collect();
-            let span_deg = span_a(&branch);
+            let span_deg = span_a(branch);
             let reference_deg = reference[(branch.kind == BranchKind::Extension) as usize];
-            let outcome = if let Some(cut) = cut {
+            if let Some(cut) = cut {
                 Err(BranchFailure::CutShort(cut))
             } else if let Some(reference_deg) =
                 reference_deg.filter(|r| span_deg < MIN_SPAN_SHARE * r)
@@ -345,23 +353,33 @@ pub fn analyze_torque(
                     first_row,
                 })
             } else {
-                fit_branch_with(&phi[rows.clone()], &torque[rows.clone()], &options.fit)
-                    .map(|fit| {
-                        let abs_raw: Vec<f64> = rows
-                            .clone()
-                            .filter(|&i| raw_angle[i].is_finite() && torque_nm[i].is_finite())
-                            .map(|i| (fit.eval(raw_angle[i]) - torque_nm[i]).abs())
-                            .collect();
-                        BranchFit {
-                            figures: fit.figures(),
-                            residual_median_raw_nm: median(&abs_raw).unwrap_or(f64::NAN),
-                            fit,
-                        }
-                    })
-                    .map_err(BranchFailure::Fit)
-            };
-            BranchAnalysis { branch, outcome }
+                Ok(rows)
+            }
         })
+        .collect();
+    let fit = |rows: &Range<usize>| {
+        fit_branch_with(&phi[rows.clone()], &torque[rows.clone()], &options.fit)
+            .map(|fit| {
+                let abs_raw: Vec<f64> = rows
+                    .clone()
+                    .filter(|&i| raw_angle[i].is_finite() && torque_nm[i].is_finite())
+                    .map(|i| (fit.eval(raw_angle[i]) - torque_nm[i]).abs())
+                    .collect();
+                BranchFit {
+                    figures: fit.figures(),
+                    residual_median_raw_nm: median(&abs_raw).unwrap_or(f64::NAN),
+                    fit,
+                }
+            })
+            .map_err(BranchFailure::Fit)
+    };
+    let outcomes = map_on_threads(candidates, options.threads, |candidate| {
+        candidate.and_then(|rows| fit(&rows))
+    });
+    let branches = branches
+        .into_iter()
+        .zip(outcomes)
+        .map(|(branch, outcome)| BranchAnalysis { branch, outcome })
         .collect();
     TrialAnalysis {
         angle,
@@ -374,6 +392,44 @@ pub fn analyze_torque(
     }
 }
 
+/// `f` over `items` in order, spread over up to `threads` scoped threads in interleaved shares
+/// (neighbouring branches are of a size, so the shares are even); on the caller's thread for one.
+fn map_on_threads<T: Send, U: Send>(
+    items: Vec<T>,
+    threads: NonZeroUsize,
+    f: impl Fn(T) -> U + Sync,
+) -> Vec<U> {
+    let threads = threads.get().min(items.len());
+    if threads <= 1 {
+        return items.into_iter().map(f).collect();
+    }
+    let mut shares: Vec<Vec<(usize, T)>> = (0..threads).map(|_| Vec::new()).collect();
+    for (i, item) in items.into_iter().enumerate() {
+        shares[i % threads].push((i, item));
+    }
+    let f = &f;
+    let mut done: Vec<(usize, U)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = shares
+            .into_iter()
+            .map(|share| {
+                scope.spawn(move || {
+                    share
+                        .into_iter()
+                        .map(|(i, item)| (i, f(item)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            // A worker panics only if `f` does; pass the panic on as the serial map would.
+            .flat_map(|w| w.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, u)| u).collect()
+}
+
 /// What ended `branch` early, if anything: a trip in it or on the sample after it, a record that
 /// ends inside it, and for the half-cycles of a cyclic protocol the phase that follows (a flexion
 /// must reverse into the extension of its cycle; a hold is a pause; a flexion followed by a stop
@@ -382,7 +438,7 @@ pub fn analyze_torque(
 fn cut_short(samples: &Samples, branch: &Branch, n: usize) -> Option<CutShort> {
     let end = branch.rows.end.min(n);
     let tripped = (branch.rows.start..(end + 1).min(n))
-        .find(|&i| samples.safety.get(i).map(String::as_str) == Some(TRIPPED));
+        .find(|&i| samples.safety.get(i) == Some(&SafetyLevel::Tripped));
     if let Some(row) = tripped {
         return Some(CutShort::Trip { row });
     }
@@ -402,9 +458,6 @@ fn cut_short(samples: &Samples, branch: &Branch, n: usize) -> Option<CutShort> {
         _ => None,
     }
 }
-
-/// The `safety` word of a tripped sample (`samples.csv`).
-const TRIPPED: &str = "tripped";
 
 /// The branches of the torque ramps of a trial (phase `ramp`, sect. 2.5.12): in each maximal run
 /// of ramp samples, the rise from the first loaded sample (|M| at least [`RAMP_LOADED_SHARE`] of

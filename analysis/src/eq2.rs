@@ -96,15 +96,103 @@ impl Eq2Params {
     pub fn eval_with_gradient(&self, phi_deg: f64) -> (f64, [f64; N_PARAMS]) {
         let x = phi_deg - self.phi_tp_deg;
         let ax = x.abs();
+        if ax == 0.0 {
+            return self.value_and_gradient(x, 0.0, 0.0);
+        }
+        // One logarithm serves the power and its derivative by nu.
+        let ln_ax = ax.ln();
+        self.value_and_gradient(x, ln_ax, (self.nu * ln_ax).exp())
+    }
+
+    /// [`Self::eval_with_gradient`] at every angle of `phi_deg`: the torques into `values`, the
+    /// gradients into `columns` column by column (`columns[k * n + i]` is the derivative of
+    /// sample `i` by parameter `k`, `n = phi_deg.len()`; column-major, as nalgebra stores a
+    /// Jacobian).
+    ///
+    /// Eight samples at a time in SIMD lanes (`wide`'s `f64x8`: Cephes' logarithm and a degree-13
+    /// exponential, within a few ulp of libm's, whose calls were 39 % of a fit's time); a
+    /// sample within [`JACOBIAN_X_FLOOR_DEG`] of the turning point takes the scalar path.
+    pub fn eval_with_gradient_columns(
+        &self,
+        phi_deg: &[f64],
+        values: &mut [f64],
+        columns: &mut [f64],
+    ) {
+        use wide::f64x8;
+        const LANES: usize = 8;
+        let n_samples = phi_deg.len();
+        assert!(values.len() == n_samples && columns.len() == N_PARAMS * n_samples);
+        let (c, nu, k_tp) = (
+            f64x8::splat(self.c),
+            f64x8::splat(self.nu),
+            f64x8::splat(self.k_tp),
+        );
+        let (m_tp, c_nu) = (f64x8::splat(self.m_tp_nm), f64x8::splat(self.c * self.nu));
+        let floor = f64x8::splat(JACOBIAN_X_FLOOR_DEG);
+        let mut start = 0;
+        while start < n_samples {
+            let n = LANES.min(n_samples - start);
+            // Padding lanes sit 1 deg from the turning point; they are not written.
+            let mut lane_phi = [self.phi_tp_deg + 1.0; LANES];
+            if n == LANES {
+                lane_phi.copy_from_slice(&phi_deg[start..start + LANES]);
+            } else {
+                for (lane, phi) in lane_phi.iter_mut().zip(&phi_deg[start..start + n]) {
+                    *lane = *phi;
+                }
+            }
+            let x = f64x8::from(lane_phi) - f64x8::splat(self.phi_tp_deg);
+            let ax = x.abs();
+            // Lanes near the turning point compute with a harmless |x| here and are redone below.
+            let ax_safe = ax.max(floor);
+            let ln_ax = ax_safe.ln();
+            let abs_power = (nu * ln_ax).exp();
+            let power = x.is_sign_negative().select(-abs_power, abs_power);
+            let lanes = [
+                c * power + k_tp * x + m_tp,
+                power,
+                -(c_nu * abs_power / ax_safe + k_tp),
+                c * power * ln_ax,
+                x,
+            ];
+            // A copy of a run-time length would call memmove for 8 values.
+            let store = |offset: usize, lane: f64x8, out: &mut [f64]| {
+                let at = offset + start;
+                if n == LANES {
+                    out[at..at + LANES].copy_from_slice(&lane.to_array());
+                } else {
+                    for (o, v) in out[at..at + n].iter_mut().zip(lane.to_array()) {
+                        *o = v;
+                    }
+                }
+            };
+            store(0, lanes[0], values);
+            for (k, lane) in lanes[1..].iter().enumerate() {
+                store(k * n_samples, *lane, columns);
+            }
+            store((N_PARAMS - 1) * n_samples, f64x8::splat(1.0), columns);
+            let near = ax.simd_lt(floor).to_bitmask();
+            if near != 0 {
+                for k in (0..n).filter(|k| near & (1 << k) != 0) {
+                    let i = start + k;
+                    let (value, gradient) = self.eval_with_gradient(phi_deg[i]);
+                    values[i] = value;
+                    for (p, d) in gradient.into_iter().enumerate() {
+                        columns[p * n_samples + i] = d;
+                    }
+                }
+            }
+            start += n;
+        }
+    }
+
+    /// Value and gradient at `x = phi - phi_TP` from `ln |x|` and `|x|^nu` (both 0 when `x = 0`).
+    #[inline]
+    fn value_and_gradient(&self, x: f64, ln_ax: f64, abs_power: f64) -> (f64, [f64; N_PARAMS]) {
+        let ax = x.abs();
         let s = sign0(x);
-        let (abs_power, power, d_nu) = if ax == 0.0 {
-            (0.0, 0.0, 0.0)
-        } else {
-            // One logarithm serves the power and its derivative by nu.
-            let ln_ax = ax.ln();
-            let p = (self.nu * ln_ax).exp();
-            (p, s * p, self.c * s * p * ln_ax)
-        };
+        let power = s * abs_power;
+        let d_nu = self.c * power * ln_ax;
         let floored = self.nu < 1.0 && ax < JACOBIAN_X_FLOOR_DEG;
         let power_slope = if self.nu == 0.0 || (ax == 0.0 && !floored) {
             0.0
@@ -174,6 +262,45 @@ mod tests {
                 assert!((fd - q.slope(phi)).abs() < 1e-5 * (1.0 + fd.abs()));
                 // d/dphi_TP = -dM/dphi away from the turning point
                 assert!((g[1] + q.slope(phi)).abs() < 1e-9 * (1.0 + fd.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn columns_agree_with_one_at_a_time() {
+        // 11 samples: a full lane group and a partial one, two on the turning point (-12), one
+        // within the Jacobian floor of it.
+        let phi = [
+            -30.0,
+            -12.0,
+            -11.999_999_999_9,
+            -12.5,
+            4.0,
+            -12.0,
+            0.25,
+            -40.0,
+            -13.0,
+            -11.0,
+            2.0,
+        ];
+        let n = phi.len();
+        for nu in [0.0, 0.3, 1.0, 1.7, 3.2] {
+            let q = p(nu);
+            let mut values = vec![0.0; n];
+            let mut columns = vec![0.0; N_PARAMS * n];
+            q.eval_with_gradient_columns(&phi, &mut values, &mut columns);
+            for (i, phi) in phi.iter().enumerate() {
+                let (m, g) = q.eval_with_gradient(*phi);
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-14 * (1.0 + b.abs());
+                assert!(
+                    close(values[i], m),
+                    "nu {nu} phi {phi}: {} vs {m}",
+                    values[i]
+                );
+                for k in 0..N_PARAMS {
+                    let d = columns[k * n + i];
+                    assert!(close(d, g[k]), "nu {nu} phi {phi} d{k}: {d} vs {}", g[k]);
+                }
             }
         }
     }

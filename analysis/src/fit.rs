@@ -18,7 +18,7 @@
 
 use super::eq2::{Eq2Params, N_PARAMS};
 use super::figures::Figures;
-use super::lm::{self, Bounds, LeastSquares, LmOptions, LmStop};
+use super::lm::{self, Bounds, Jacobian, LeastSquares, LmOptions, LmStop};
 use super::regression::{Line, RegressionError};
 use super::stats::quantiles::median;
 
@@ -314,18 +314,11 @@ impl LeastSquares<N_PARAMS> for Eq2Problem<'_> {
         &self,
         p: &[f64; N_PARAMS],
         r: &mut [f64],
-        jac: &mut [[f64; N_PARAMS]],
+        jac: &mut Jacobian<N_PARAMS>,
     ) {
-        let q = Eq2Params::from_array(*p);
-        for (((ri, row), phi), m) in r
-            .iter_mut()
-            .zip(jac.iter_mut())
-            .zip(self.phi_deg)
-            .zip(self.torque_nm)
-        {
-            let (value, grad) = q.eval_with_gradient(*phi);
-            *ri = value - m;
-            *row = grad;
+        Eq2Params::from_array(*p).eval_with_gradient_columns(self.phi_deg, r, jac.as_mut_slice());
+        for (ri, m) in r.iter_mut().zip(self.torque_nm) {
+            *ri -= m;
         }
     }
 }

@@ -23,14 +23,18 @@
 // Index loops read like the linear algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
+/// The Jacobian `d r_i / d p_k` of `m` residuals by `N` parameters: `m` rows, stored column by
+/// column.
+pub type Jacobian<const N: usize> = nalgebra::OMatrix<f64, nalgebra::Dyn, nalgebra::Const<N>>;
+
 /// A least-squares problem with `N` parameters: residuals and their Jacobian.
 pub trait LeastSquares<const N: usize> {
     /// Number of residuals.
     fn residual_count(&self) -> usize;
     /// Residuals at `p` written into `r` (`r.len() == self.len()`).
     fn residuals(&self, p: &[f64; N], r: &mut [f64]);
-    /// Residuals and Jacobian rows `d r_i / d p` at `p`.
-    fn residuals_and_jacobian(&self, p: &[f64; N], r: &mut [f64], jac: &mut [[f64; N]]);
+    /// Residuals and their Jacobian at `p` (`jac` has one row per residual).
+    fn residuals_and_jacobian(&self, p: &[f64; N], r: &mut [f64], jac: &mut Jacobian<N>);
 }
 
 /// Box constraints `lower <= p <= upper`, element-wise.
@@ -174,11 +178,12 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
     let mut p = bounds.project(p0);
     let mut r = vec![0.0; m];
     let mut r_trial = vec![0.0; m];
-    let mut jac = vec![[0.0; N]; m];
-    let mut jac_trial = vec![[0.0; N]; m];
+    let mut jac = Jacobian::<N>::zeros(m);
+    let mut jac_trial = Jacobian::<N>::zeros(m);
     problem.residuals_and_jacobian(&p, &mut r, &mut jac);
     let mut s = sum_sq(&r);
-    if !s.is_finite() || jac.iter().flatten().any(|v| !v.is_finite()) {
+    let (mut a, mut g) = normal_equations(&jac, &r);
+    if !s.is_finite() || !finite_jacobian(&a) {
         return LmReport {
             params: p,
             sum_sq: s,
@@ -186,7 +191,6 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
             stop: LmStop::NonFiniteStart,
         };
     }
-    let (mut a, mut g) = normal_equations(&jac, &r);
     let mut scale = [0.0; N];
     update_scale(&mut scale, &a);
     // λ is relative to the scaling D (Marquardt), so it starts dimensionless.
@@ -278,7 +282,8 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
         std::mem::swap(&mut r, &mut r_trial);
         std::mem::swap(&mut jac, &mut jac_trial);
         iterations += 1;
-        if jac.iter().flatten().any(|v| !v.is_finite()) {
+        (a, g) = normal_equations(&jac, &r);
+        if !finite_jacobian(&a) {
             return LmReport {
                 params: p,
                 sum_sq: s,
@@ -286,7 +291,6 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
                 stop: LmStop::NoDecrease,
             };
         }
-        (a, g) = normal_equations(&jac, &r);
         update_scale(&mut scale, &a);
         let stop = if small_reduction {
             Some(LmStop::SmallReduction)
@@ -309,27 +313,50 @@ pub fn minimize<const N: usize, P: LeastSquares<N>>(
 }
 
 fn sum_sq(r: &[f64]) -> f64 {
-    r.iter().map(|v| v * v).sum()
+    dot(r, r)
 }
 
-/// `JᵀJ` and `Jᵀr`.
-fn normal_equations<const N: usize>(jac: &[[f64; N]], r: &[f64]) -> ([[f64; N]; N], [f64; N]) {
+/// `JᵀJ` and `Jᵀr` from dot products of the Jacobian's columns.
+///
+/// Hand-written rather than nalgebra's `tr_mul`: with it the benchmark branch's whole fit took
+/// 254 instead of 237 us (a 200 x 5 Jacobian, 37 products per fit).
+fn normal_equations<const N: usize>(jac: &Jacobian<N>, r: &[f64]) -> ([[f64; N]; N], [f64; N]) {
+    let m = jac.nrows();
+    let column = |i: usize| &jac.as_slice()[i * m..(i + 1) * m];
     let mut a = [[0.0; N]; N];
     let mut g = [0.0; N];
-    for (row, ri) in jac.iter().zip(r) {
-        for i in 0..N {
-            g[i] += row[i] * ri;
-            for k in i..N {
-                a[i][k] += row[i] * row[k];
-            }
-        }
-    }
     for i in 0..N {
-        for k in 0..i {
-            a[i][k] = a[k][i];
+        g[i] = dot(column(i), r);
+        for k in i..N {
+            a[i][k] = dot(column(i), column(k));
+            a[k][i] = a[i][k];
         }
     }
     (a, g)
+}
+
+/// `Σ a_i b_i` with eight partial sums (independent lanes, so the compiler vectorises it).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut lanes = [0.0; 8];
+    let (a8, b8) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = a8
+        .remainder()
+        .iter()
+        .zip(b8.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in a8.zip(b8) {
+        for l in 0..8 {
+            lanes[l] += x[l] * y[l];
+        }
+    }
+    lanes.iter().sum::<f64>() + tail
+}
+
+/// Whether every Jacobian entry is finite, read from `JᵀJ`: a NaN or infinite entry makes its
+/// column's squared norm NaN or infinite (and so does one too large to square).
+fn finite_jacobian<const N: usize>(a: &[[f64; N]; N]) -> bool {
+    (0..N).all(|i| a[i][i].is_finite())
 }
 
 /// Marquardt's scaling: the current diagonal of `JᵀJ`. (Moré's running maximum was tried and
@@ -459,10 +486,9 @@ mod tests {
             r[0] = 10.0 * (p[1] - p[0] * p[0]);
             r[1] = 1.0 - p[0];
         }
-        fn residuals_and_jacobian(&self, p: &[f64; 2], r: &mut [f64], j: &mut [[f64; 2]]) {
+        fn residuals_and_jacobian(&self, p: &[f64; 2], r: &mut [f64], j: &mut Jacobian<2>) {
             self.residuals(p, r);
-            j[0] = [-20.0 * p[0], 10.0];
-            j[1] = [-1.0, 0.0];
+            *j = Jacobian::<2>::from_row_slice(&[-20.0 * p[0], 10.0, -1.0, 0.0]);
         }
     }
 

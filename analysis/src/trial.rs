@@ -9,6 +9,7 @@
 //! fields before the last line is an error with its line number. Parsing is pure
 //! ([`read_samples`] takes any reader); [`read_trial_dir`] is the thin file edge.
 
+use safety::SafetyLevel;
 use std::io::Read;
 use std::path::Path;
 
@@ -86,7 +87,7 @@ pub struct Samples {
     /// Lumbar angle, deg (NaN where no instrument gave it).
     pub lumbar_deg: Vec<f64>,
     /// Safety state as recorded.
-    pub safety: Vec<String>,
+    pub safety: Vec<SafetyLevel>,
     /// Missing and non-finite values (stored as NaN).
     pub issues: Vec<SampleIssue>,
     /// 1-based line number of a torn (dropped) last line.
@@ -293,12 +294,16 @@ pub fn read_samples<R: Read>(mut reader: R) -> Result<Samples, TrialError> {
             .ok_or(TrialError::MissingColumn(name))?;
     }
     let width = idx.iter().copied().max().unwrap_or(0) + 1;
-    for (row_no, rec) in rdr.records().enumerate() {
-        let line = row_no + 2;
-        let rec = rec.map_err(|e| TrialError::BadRow {
+    // One record, refilled row by row: a trial has tens of thousands of rows.
+    let mut rec = csv::StringRecord::new();
+    for line in 2.. {
+        let more = rdr.read_record(&mut rec).map_err(|e| TrialError::BadRow {
             line,
             reason: e.to_string(),
         })?;
+        if !more {
+            break;
+        }
         if rec.len() < width {
             return Err(TrialError::BadRow {
                 line,
@@ -356,7 +361,11 @@ pub fn read_samples<R: Read>(mut reader: R) -> Result<Samples, TrialError> {
         out.angle_b_deg.push(ab);
         out.angle_s_deg.push(as_);
         out.lumbar_deg.push(lumbar);
-        out.safety.push(field(9).to_string());
+        let safety = SafetyLevel::parse(field(9)).ok_or_else(|| TrialError::BadRow {
+            line,
+            reason: format!("safety: {:?} is not a safety state", field(9)),
+        })?;
+        out.safety.push(safety);
     }
     Ok(out)
 }
@@ -370,7 +379,7 @@ mod tests {
     #[test]
     fn reads_rows_and_drops_a_torn_last_line() {
         let text = format!(
-            "{HEADER}0.00,1,flexion,1.5,0.1,-60,10,5,-25.6,ok,3\n0.02,1,flexion,1.6,0.1,-59.8,10,5,,ok,3\n0.04,1,flex"
+            "{HEADER}0.00,1,flexion,1.5,0.1,-60,10,5,-25.6,armed,3\n0.02,1,flexion,1.6,0.1,-59.8,10,5,,armed,3\n0.04,1,flex"
         );
         let s = read_samples(text.as_bytes()).unwrap();
         assert_eq!(s.len(), 2);
@@ -383,7 +392,7 @@ mod tests {
 
     #[test]
     fn missing_and_nan_values_are_issues() {
-        let text = format!("{HEADER}0.00,1,extension,,0.1,NaN,10,5,,trip,\n");
+        let text = format!("{HEADER}0.00,1,extension,,0.1,NaN,10,5,,tripped,\n");
         let s = read_samples(text.as_bytes()).unwrap();
         assert_eq!(s.len(), 1);
         assert_eq!(
@@ -411,17 +420,22 @@ mod tests {
             read_samples(&b"t_s,cycle\n"[..]),
             Err(TrialError::MissingColumn("phase"))
         ));
-        let text = format!("{HEADER}0.00,1,wobble,1,1,1,1,1,,ok\n");
+        let text = format!("{HEADER}0.00,1,wobble,1,1,1,1,1,,armed\n");
         assert!(matches!(
             read_samples(text.as_bytes()),
             Err(TrialError::BadRow { line: 2, .. })
         ));
-        let text = format!("{HEADER}0.00,1,idle,abc,1,1,1,1,,ok\n");
+        let text = format!("{HEADER}0.00,1,idle,abc,1,1,1,1,,armed\n");
         assert!(matches!(
             read_samples(text.as_bytes()),
             Err(TrialError::BadRow { line: 2, .. })
         ));
-        let text = format!("{HEADER}0.00,1,idle\n0.02,1,idle,1,1,1,1,1,,ok\n");
+        let text = format!("{HEADER}0.00,1,idle,1,1,1,1,1,,ok\n");
+        assert!(matches!(
+            read_samples(text.as_bytes()),
+            Err(TrialError::BadRow { line: 2, reason }) if reason == "safety: \"ok\" is not a safety state"
+        ));
+        let text = format!("{HEADER}0.00,1,idle\n0.02,1,idle,1,1,1,1,1,,armed\n");
         assert!(matches!(
             read_samples(text.as_bytes()),
             Err(TrialError::BadRow { line: 2, .. })

@@ -180,8 +180,13 @@ fn close(a: f64, b: f64, abs_floor: f64) -> bool {
     (a - b).abs() <= PARAM_REL * a.abs().max(b.abs()) + abs_floor
 }
 
+/// Held by each test for its whole run: the two time Octave and us, and a test running beside
+/// the other would take a core from what it times.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn our_fit_matches_octave_lsqcurvefit() {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !octave_ready() {
         eprintln!("SKIPPED octave cross-check: octave-cli with the optim package is not installed");
         return;
@@ -361,6 +366,7 @@ const TRIAL_REPS: usize = 10;
 /// reading and start-up).
 #[test]
 fn a_trial_end_to_end_matches_octave() {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !octave_ready() || !signal_ready() {
         eprintln!(
             "SKIPPED trial cross-check: octave-cli with the optim and signal packages is not installed"
@@ -386,27 +392,41 @@ fn a_trial_end_to_end_matches_octave() {
         .collect();
     let octave = trial_with_octave(&rows);
 
-    let mut ours_s = f64::INFINITY;
-    let mut analysis = None;
-    for _ in 0..TRIAL_REPS {
-        let t = Instant::now();
-        let s = read_samples(std::hint::black_box(text.as_bytes())).unwrap();
-        let a = analyze(&s, &AnalysisOptions::default());
-        let report = build(
-            &[TrialInput {
-                name: "bench",
-                subject: "s01",
-                note: "",
-                samples: &s,
-                analysis: &a,
-            }],
-            &[],
-        );
-        std::hint::black_box(report);
-        ours_s = ours_s.min(t.elapsed().as_secs_f64());
-        analysis = Some(a);
-    }
-    let analysis = analysis.unwrap();
+    // As `tbm analyze` runs it (the branches fitted on every core), and on one core.
+    let cores = std::thread::available_parallelism().unwrap_or(std::num::NonZeroUsize::MIN);
+    let time_ours = |threads| {
+        let options = AnalysisOptions {
+            threads,
+            ..AnalysisOptions::default()
+        };
+        let mut best_s = f64::INFINITY;
+        let mut analysis = None;
+        for _ in 0..TRIAL_REPS {
+            let t = Instant::now();
+            let s = read_samples(std::hint::black_box(text.as_bytes())).unwrap();
+            let a = analyze(&s, &options);
+            let report = build(
+                &[TrialInput {
+                    name: "bench",
+                    subject: "s01",
+                    note: "",
+                    samples: &s,
+                    analysis: &a,
+                }],
+                &[],
+            );
+            std::hint::black_box(report);
+            best_s = best_s.min(t.elapsed().as_secs_f64());
+            analysis = Some(a);
+        }
+        (best_s, analysis.unwrap())
+    };
+    let (one_core_s, one_core) = time_ours(std::num::NonZeroUsize::MIN);
+    let (ours_s, analysis) = time_ours(cores);
+    assert_eq!(
+        one_core, analysis,
+        "the analysis depends on the number of threads"
+    );
 
     let mut failures = Vec::new();
     // The smoothing, row by row.
@@ -454,11 +474,13 @@ fn a_trial_end_to_end_matches_octave() {
         }
     }
     eprintln!(
-        "a 20-cycle trial end to end ({} branches, {same} in Octave's minimum; smoothing within {worst:.1e} of sgolayfilt): octave {:.3} s, ours {:.2} ms: {:.0}x faster",
+        "a 20-cycle trial end to end ({} branches, {same} in Octave's minimum; smoothing within {worst:.1e} of sgolayfilt): octave {:.3} s, ours {:.2} ms on {cores} cores as tbm analyze runs it: {:.0}x faster ({:.2} ms on one core: {:.0}x)",
         octave.branches.len(),
         octave.seconds,
         ours_s * 1e3,
-        octave.seconds / ours_s
+        octave.seconds / ours_s,
+        one_core_s * 1e3,
+        octave.seconds / one_core_s
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -63,17 +63,9 @@ impl LoopTiming {
     }
 }
 
-byte_code! {
-    /// The supervisor's state ([`LiveState::safety`](crate::LiveState::safety)).
-    pub enum SafetyLevel {
-        /// Every bound holds; the machine may move.
-        Armed = 0,
-        /// A bound is near: the protocol eases off.
-        Warning = 1,
-        /// Tripped: torque removed, acknowledge once every cause has cleared.
-        Tripped = 2,
-    }
-}
+/// The supervisor's state ([`LiveState::safety`](crate::LiveState::safety)): the safety crate's
+/// type, which owns its byte and its word.
+pub use safety::SafetyLevel;
 
 byte_code! {
     /// How far the controller has brought the nodes up

@@ -53,6 +53,6 @@ pub use filter::DriveCommand;
 pub use ladder::{CONFIRM_CYCLES, LadderActions, RESET_REPEAT_CYCLES, Rung, StopLadder};
 pub use limits::{Limits, LimitsError, ROM_MARGIN_DEG_DEFAULT, RomBounds, TORQUE_A_HARD_MAX_NM};
 pub use supervisor::{
-    AckRefused, CycleInput, CycleOutput, DRIVE_MISMATCH_TOLERANCE_CYCLES, SafetyState,
+    AckRefused, CycleInput, CycleOutput, DRIVE_MISMATCH_TOLERANCE_CYCLES, SafetyLevel, SafetyState,
     SetLimitsRefused, Supervisor,
 };

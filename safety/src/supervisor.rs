@@ -77,12 +77,67 @@ pub enum SafetyState {
 }
 
 impl SafetyState {
-    /// The word written in `samples.csv`'s `safety` column.
-    pub fn as_str(&self) -> &'static str {
+    /// The state without its causes.
+    pub fn level(&self) -> SafetyLevel {
         match self {
-            SafetyState::Armed => "armed",
-            SafetyState::Warning => "warning",
-            SafetyState::Tripped { .. } => "tripped",
+            SafetyState::Armed => SafetyLevel::Armed,
+            SafetyState::Warning => SafetyLevel::Warning,
+            SafetyState::Tripped { .. } => SafetyLevel::Tripped,
+        }
+    }
+
+    /// The word written in `samples.csv`'s `safety` column ([`SafetyLevel::as_str`]).
+    pub fn as_str(&self) -> &'static str {
+        self.level().as_str()
+    }
+}
+
+/// The supervisor's state without its causes: the word in `samples.csv`'s `safety` column and
+/// the byte a `LiveState` carries, each with its one decoder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SafetyLevel {
+    /// Every bound holds; the machine may move.
+    Armed,
+    /// A bound is near: the protocol eases off.
+    Warning,
+    /// Tripped: torque removed, acknowledge once every cause has cleared.
+    Tripped,
+}
+
+impl SafetyLevel {
+    /// Every level, in code order.
+    pub const ALL: &'static [Self] = &[Self::Armed, Self::Warning, Self::Tripped];
+
+    /// The word in `samples.csv`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::Armed => "armed",
+            Self::Warning => "warning",
+            Self::Tripped => "tripped",
+        }
+    }
+
+    /// The level a `samples.csv` word names; `None` for a word no controller writes.
+    pub fn parse(word: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|l| l.as_str() == word)
+    }
+
+    /// The byte in a `LiveState`.
+    pub const fn code(self) -> u8 {
+        match self {
+            Self::Armed => 0,
+            Self::Warning => 1,
+            Self::Tripped => 2,
+        }
+    }
+
+    /// The level a `LiveState` byte names; `None` for a byte no controller sends.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(Self::Armed),
+            1 => Some(Self::Warning),
+            2 => Some(Self::Tripped),
+            _ => None,
         }
     }
 }

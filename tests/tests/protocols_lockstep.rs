@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use analysis::trial::read_trial_dir;
+use ipc::SafetyLevel;
 use protocols::Phase;
 use system_tests::{Rig, write_file};
 
@@ -233,7 +234,11 @@ fn bus_noise_and_a_silent_instrument_do_not_stop_a_run() {
     assert!(r.success, "tbm run failed:\n{}", r.stderr);
     let dir = r.trials[0].0.clone();
     let s = check_folder(&dir, "idle");
-    assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    assert!(
+        s.safety.iter().all(|x| *x != SafetyLevel::Tripped),
+        "{:?}",
+        s.safety
+    );
     // 2,500 babbled frames and 50 unknown ones: the first 10 are named in the log, the rest
     // counted once a second (a babbling node cannot flood the log or slow the loop with it).
     let named = r.stderr.matches("unknown COB-ID").count();
@@ -282,7 +287,11 @@ fn a_slow_plant_after_a_silent_instrument_is_waited_for() {
     assert!(r.success, "tbm run failed:\n{}", r.stderr);
     assert_eq!(r.trials[0].1, "completed", "{}", r.stderr);
     let s = check_folder(&r.trials[0].0, "idle");
-    assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    assert!(
+        s.safety.iter().all(|x| *x != SafetyLevel::Tripped),
+        "{:?}",
+        s.safety
+    );
     let empty = s.lumbar_deg.iter().filter(|v| v.is_nan()).count();
     assert_eq!(empty, 1, "one cycle without the instrument");
 }
@@ -404,7 +413,11 @@ fn a_rebooted_instrument_is_started_again_and_the_run_goes_on() {
     let rig = Rig::start("reboot", &["--fault", "reboot:node=instrument,at=80"]).unwrap();
     let dir = run(&rig, "protocol = \"idle\"\nduration_s = 3.0\n", &[]);
     let s = check_folder(&dir, "idle");
-    assert!(s.safety.iter().all(|x| x != "tripped"), "{:?}", s.safety);
+    assert!(
+        s.safety.iter().all(|x| *x != SafetyLevel::Tripped),
+        "{:?}",
+        s.safety
+    );
     let empty: Vec<usize> = (0..s.t_s.len())
         .filter(|&k| s.lumbar_deg[k].is_nan())
         .collect();

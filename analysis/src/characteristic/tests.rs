@@ -32,7 +32,7 @@ fn trial_csv(cycles: u32, nan_at: Option<usize>) -> String {
             format!("{m:.4}")
         };
         out.push_str(&format!(
-            "{:.2},{cycle},{phase},{torque},0.0,{:.3},0,0,{phi:.4},ok\n",
+            "{:.2},{cycle},{phase},{torque},0.0,{:.3},0,0,{phi:.4},armed\n",
             row as f64 * 0.02,
             phi - 40.0
         ));

@@ -6,7 +6,7 @@ use protocols::{
 };
 
 use crate::{control::Connection, rt::CycleInfo};
-use ipc::{ConnectionState, DrivePower, LivePhase, LiveState, SafetyLevel, Text};
+use ipc::{ConnectionState, DrivePower, LivePhase, LiveState, Text};
 use protocols::AxisSetpoint;
 use safety::{CycleOutput, DriveCommand, Limits, SafetyState};
 
@@ -96,12 +96,7 @@ pub(super) fn update(
     if info.missed_cycles > 0 {
         live.overruns += 1;
     }
-    live.safety = match out.state {
-        SafetyState::Armed => SafetyLevel::Armed,
-        SafetyState::Warning => SafetyLevel::Warning,
-        SafetyState::Tripped { .. } => SafetyLevel::Tripped,
-    }
-    .code();
+    live.safety = out.state.level().code();
     // In the operator's words (events.jsonl keeps the JSON form); the UI shows the cycle.
     if let Some(t) = out.new_trip {
         live.trip_cause = Text::display(&t.cause);

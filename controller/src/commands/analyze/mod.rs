@@ -212,6 +212,7 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
                 Starts::Paper
             },
         },
+        threads: std::thread::available_parallelism().unwrap_or(std::num::NonZeroUsize::MIN),
         ..AnalysisOptions::default()
     };
     if args.markers.is_some() && args.trials.len() != 1 {
