@@ -18,12 +18,12 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use firmware_bridge::busmap::{BusMap, NodeRole};
-use firmware_bridge::canopen::NodeId;
 use firmware_bridge::canopen::nmt::{
     NmtCommand, NmtState, NmtTarget, decode_heartbeat, encode_nmt,
 };
 use firmware_bridge::canopen::node_id::{CobFunction, classify};
 use firmware_bridge::canopen::sdo::client::{SdoClient, SdoDone, SdoOp, TransferId};
+use firmware_bridge::canopen::{NodeId, ObjectAddress};
 use firmware_bridge::cia402::commissioning::{
     CommissioningRecord, IDENTITY_FIELDS, Identity, NodeRecord, StoredValue, commissioned,
     commissioning_steps,
@@ -337,8 +337,7 @@ impl Commissioner {
                 let sub = IDENTITY_FIELDS[i].0;
                 self.submit(
                     SdoOp::Read {
-                        index: IDENTITY,
-                        sub,
+                        object: ObjectAddress::new(IDENTITY, sub),
                     },
                     now,
                 );
@@ -355,8 +354,7 @@ impl Commissioner {
             }
             Phase::Save => self.submit(
                 SdoOp::Write {
-                    index: STORE_PARAMETERS,
-                    sub: 1,
+                    object: ObjectAddress::new(STORE_PARAMETERS, 1),
                     data: SAVE_SIGNATURE.to_le_bytes().to_vec(),
                 },
                 now,
@@ -429,11 +427,11 @@ impl Commissioner {
                 .steps
                 .iter()
                 .filter_map(|s| {
-                    let (what, _) = commissioned(s.index, s.sub)?;
+                    let (what, _) = commissioned(s.object)?;
                     Some(StoredValue {
                         what: what.to_string(),
-                        index: s.index,
-                        sub: s.sub,
+                        index: s.object.index,
+                        sub: s.object.sub,
                         value: le_signed(&s.value),
                     })
                 })

@@ -16,10 +16,10 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use firmware_bridge::busmap::{BusMap, NodeKind, NodeRole};
-use firmware_bridge::canopen::NodeId;
 use firmware_bridge::canopen::nmt::{NmtState, decode_heartbeat};
 use firmware_bridge::canopen::node_id::{CobFunction, classify};
 use firmware_bridge::canopen::sdo::client::{SdoClient, SdoDone, SdoError, SdoOp, TransferId};
+use firmware_bridge::canopen::{NodeId, ObjectAddress};
 use firmware_bridge::frame::CanFrame;
 use serde::Serialize;
 
@@ -32,16 +32,16 @@ pub const DEFAULT_LISTEN: Duration = Duration::from_millis(350);
 pub const MIN_LISTEN: Duration = Duration::from_millis(40);
 
 /// The objects read of every node, in this order.
-pub const OBJECTS: [(Field, u16, u8); 9] = [
-    (Field::DeviceType, 0x1000, 0),
-    (Field::ErrorRegister, 0x1001, 0),
-    (Field::HeartbeatMs, 0x1017, 0),
-    (Field::DeviceName, 0x1008, 0),
-    (Field::SoftwareVersion, 0x100A, 0),
-    (Field::VendorId, 0x1018, 1),
-    (Field::ProductCode, 0x1018, 2),
-    (Field::Revision, 0x1018, 3),
-    (Field::Serial, 0x1018, 4),
+pub const OBJECTS: [(Field, ObjectAddress); 9] = [
+    (Field::DeviceType, ObjectAddress::new(0x1000, 0)),
+    (Field::ErrorRegister, ObjectAddress::new(0x1001, 0)),
+    (Field::HeartbeatMs, ObjectAddress::new(0x1017, 0)),
+    (Field::DeviceName, ObjectAddress::new(0x1008, 0)),
+    (Field::SoftwareVersion, ObjectAddress::new(0x100A, 0)),
+    (Field::VendorId, ObjectAddress::new(0x1018, 1)),
+    (Field::ProductCode, ObjectAddress::new(0x1018, 2)),
+    (Field::Revision, ObjectAddress::new(0x1018, 3)),
+    (Field::Serial, ObjectAddress::new(0x1018, 4)),
 ];
 
 /// One read object.
@@ -313,11 +313,11 @@ impl Scanner {
                 .all(|c| !c.is_busy() && c.queued() == 0)
     }
 
-    fn ask(&mut self, id: u8, (field, index, sub): (Field, u16, u8), now: Duration) {
+    fn ask(&mut self, id: u8, (field, object): (Field, ObjectAddress), now: Duration) {
         if let Some(c) = self.clients.get_mut(&id) {
             self.next += 1;
             self.fields.insert((id, self.next), field);
-            c.submit(TransferId(self.next), SdoOp::Read { index, sub }, now);
+            c.submit(TransferId(self.next), SdoOp::Read { object }, now);
         }
     }
 
@@ -531,10 +531,8 @@ mod tests {
     /// An expedited upload answer of `node` for the request in `req`.
     fn answer(node: u8, req: &CanFrame, value: &[u8]) -> CanFrame {
         let d = req.payload();
-        let index = u16::from_le_bytes([d[1], d[2]]);
         let resp = SdoResponse::InitiateUpload {
-            index,
-            sub: d[3],
+            object: ObjectAddress::from_mux([d[1], d[2], d[3]]),
             data: InitData::expedited(value).unwrap(),
         };
         resp.to_frame(NodeId::new(node).unwrap())

@@ -6,6 +6,7 @@
 //! A *signal* is one mapped object under its name (e.g. `torque_a_nm`), the unit the
 //! controller reads and writes.
 
+use crate::canopen::ObjectAddress;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -368,8 +369,7 @@ impl PdoSection {
             self.entry
                 .iter()
                 .map(|e| PdoEntry {
-                    index: e.index,
-                    sub: e.sub,
+                    object: ObjectAddress::new(e.index, e.sub),
                     bits: e.bits,
                     signed: e.signed,
                     scale: e.scale,

@@ -484,6 +484,7 @@ impl Master {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::canopen::ObjectAddress;
     use crate::canopen::nmt::encode_heartbeat;
     use crate::canopen::pdo::PdoEntry;
     use crate::canopen::sdo::{InitData, SdoDone, SdoRequest, SdoResponse};
@@ -502,8 +503,8 @@ mod tests {
             cob_id: 0x181,
             node: n(1),
             mapping: PdoMapping::new(vec![
-                PdoEntry::raw(0x6041, 0, 16, false),
-                PdoEntry::raw(0x6077, 0, 16, true).scaled(0.1, 0.0),
+                PdoEntry::raw(ObjectAddress::new(0x6041, 0), 16, false),
+                PdoEntry::raw(ObjectAddress::new(0x6077, 0), 16, true).scaled(0.1, 0.0),
             ])
             .unwrap(),
         });
@@ -511,8 +512,8 @@ mod tests {
             cob_id: 0x201,
             node: n(1),
             mapping: PdoMapping::new(vec![
-                PdoEntry::raw(0x6040, 0, 16, false),
-                PdoEntry::raw(0x6071, 0, 16, true).scaled(0.1, 0.0),
+                PdoEntry::raw(ObjectAddress::new(0x6040, 0), 16, false),
+                PdoEntry::raw(ObjectAddress::new(0x6071, 0), 16, true).scaled(0.1, 0.0),
             ])
             .unwrap(),
         });
@@ -637,23 +638,20 @@ mod tests {
         let a = m.sdo(
             n(1),
             SdoOp::Read {
-                index: 0x6041,
-                sub: 0,
+                object: ObjectAddress::new(0x6041, 0),
             },
             now,
         );
         let b = m.sdo(
             n(1),
             SdoOp::Read {
-                index: 0x6061,
-                sub: 0,
+                object: ObjectAddress::new(0x6061, 0),
             },
             now,
         );
         assert_eq!(frames(&mut m), ["601#4041600000000000"]);
         let r = SdoResponse::InitiateUpload {
-            index: 0x6041,
-            sub: 0,
+            object: ObjectAddress::new(0x6041, 0),
             data: InitData::expedited(&[0x40, 0x02]).unwrap(),
         };
         m.handle_frame(&r.to_frame(n(1)), 5 * MS).unwrap();
@@ -663,16 +661,14 @@ mod tests {
             [MasterEvent::Sdo(SdoEvent {
                 id: a,
                 node: n(1),
-                index: 0x6041,
-                sub: 0,
+                object: ObjectAddress::new(0x6041, 0),
                 result: Ok(SdoDone::Read(vec![0x40, 0x02]))
             })]
         );
         assert_eq!(m.poll_timeout(), Some(505 * MS));
         m.handle_timeout(505 * MS);
         let abort = SdoRequest::Abort {
-            index: 0x6061,
-            sub: 0,
+            object: ObjectAddress::new(0x6061, 0),
             code: crate::canopen::sdo::AbortCode::Timeout,
         };
         assert_eq!(frames(&mut m), [abort.to_frame(n(1)).to_string()]);
@@ -693,8 +689,7 @@ mod tests {
         let _ = m.sdo(
             n(1),
             SdoOp::Read {
-                index: 0x1000,
-                sub: 0,
+                object: ObjectAddress::new(0x1000, 0),
             },
             now,
         );
@@ -728,7 +723,7 @@ mod tests {
         #[test]
         fn any_frame_is_handled_without_panic(id in 0u16..=0x7FF, data in proptest::collection::vec(any::<u8>(), 0..=8)) {
             let mut m = master();
-            let _ = m.sdo(n(1), SdoOp::Write { index: 0x2000, sub: 0, data: vec![1; 9] }, Duration::ZERO);
+            let _ = m.sdo(n(1), SdoOp::Write { object: ObjectAddress::new(0x2000, 0), data: vec![1; 9] }, Duration::ZERO);
             let f = CanFrame::std(id, &data).unwrap();
             let _ = m.handle_frame(&f, Duration::ZERO);
             m.handle_timeout(Duration::from_secs(1));

@@ -3,6 +3,7 @@
 //! Nothing here reads a clock or touches a bus.
 //!
 //! - [`node_id`]: [`NodeId`] (1..=127) and the COB-IDs of the predefined connection set.
+//! - [`object`]: [`ObjectAddress`], an object dictionary entry's index and sub-index.
 //! - [`nmt`]: NMT commands and the NMT states of heartbeats.
 //! - [`sync`]: the SYNC producer. [`heartbeat`]: heartbeat producer and per-node consumers.
 //! - [`sdo`]: SDO frame codec (both ways), abort codes, the queued SDO client.
@@ -15,6 +16,7 @@ pub mod interval;
 pub mod master;
 pub mod nmt;
 pub mod node_id;
+pub mod object;
 pub mod pdo;
 pub mod sdo;
 pub mod sync;
@@ -26,3 +28,4 @@ pub const QUEUE_CAPACITY: usize = 32;
 
 pub use master::{Master, MasterConfig, MasterEvent, NodeConfig, PdoConfig, RxError, TxError};
 pub use node_id::{NodeId, NodeIdError};
+pub use object::ObjectAddress;

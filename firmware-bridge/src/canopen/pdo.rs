@@ -2,15 +2,14 @@
 //! little-endian, least significant bit first, in mapping order, at most 64 bits; each scaled
 //! linearly to engineering units (`value = raw * scale + offset`).
 
+use crate::canopen::object::ObjectAddress;
 use crate::frame::MAX_DLC;
 
 /// One mapped object.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PdoEntry {
-    /// Object index.
-    pub index: u16,
-    /// Sub-index.
-    pub sub: u8,
+    /// The mapped object.
+    pub object: ObjectAddress,
     /// Length in bits, 1..=64.
     pub bits: u8,
     /// Two's complement signed (INTEGERn) rather than unsigned.
@@ -23,10 +22,9 @@ pub struct PdoEntry {
 
 impl PdoEntry {
     /// An unscaled entry (scale 1, offset 0).
-    pub fn raw(index: u16, sub: u8, bits: u8, signed: bool) -> Self {
+    pub fn raw(object: ObjectAddress, bits: u8, signed: bool) -> Self {
         Self {
-            index,
-            sub,
+            object,
             bits,
             signed,
             scale: 1.0,
@@ -45,7 +43,7 @@ impl PdoEntry {
 
     /// The mapping parameter word `0xIIIISSLL` (objects 0x1600.. / 0x1A00.. sub 1..).
     pub fn mapping_word(&self) -> u32 {
-        u32::from(self.index) << 16 | u32::from(self.sub) << 8 | u32::from(self.bits)
+        u32::from(self.object.index) << 16 | u32::from(self.object.sub) << 8 | u32::from(self.bits)
     }
 
     fn mask(&self) -> u64 {
@@ -355,9 +353,9 @@ mod tests {
     /// of a 100 N m rated torque -> N m).
     fn drive_tpdo() -> PdoMapping {
         PdoMapping::new(vec![
-            PdoEntry::raw(0x6041, 0, 16, false),
-            PdoEntry::raw(0x6064, 0, 32, true).scaled(360.0 / 409_600.0, 0.0),
-            PdoEntry::raw(0x6077, 0, 16, true).scaled(0.1, 0.0),
+            PdoEntry::raw(ObjectAddress::new(0x6041, 0), 16, false),
+            PdoEntry::raw(ObjectAddress::new(0x6064, 0), 32, true).scaled(360.0 / 409_600.0, 0.0),
+            PdoEntry::raw(ObjectAddress::new(0x6077, 0), 16, true).scaled(0.1, 0.0),
         ])
         .unwrap()
     }
@@ -382,9 +380,9 @@ mod tests {
     fn bit_fields() {
         // 1-bit e-stop, 7-bit status, 16-bit signed angle.
         let m = PdoMapping::new(vec![
-            PdoEntry::raw(0x6020, 1, 1, false),
-            PdoEntry::raw(0x2100, 0, 7, false),
-            PdoEntry::raw(0x7130, 5, 16, true).scaled(0.01, 0.0),
+            PdoEntry::raw(ObjectAddress::new(0x6020, 1), 1, false),
+            PdoEntry::raw(ObjectAddress::new(0x2100, 0), 7, false),
+            PdoEntry::raw(ObjectAddress::new(0x7130, 5), 16, true).scaled(0.01, 0.0),
         ])
         .unwrap();
         assert_eq!(m.dlc(), 3);
@@ -405,7 +403,12 @@ mod tests {
                 got: 7
             })
         );
-        let small = PdoMapping::new(vec![PdoEntry::raw(0x6040, 0, 16, false)]).unwrap();
+        let small = PdoMapping::new(vec![PdoEntry::raw(
+            ObjectAddress::new(0x6040, 0),
+            16,
+            false,
+        )])
+        .unwrap();
         assert_eq!(
             small.unpack(&[0; 3]),
             Err(PdoError::WrongLength {
@@ -434,15 +437,20 @@ mod tests {
             })
         );
         assert_eq!(
-            PdoMapping::new(vec![PdoEntry::raw(0x6064, 0, 32, true); 3]),
+            PdoMapping::new(vec![
+                PdoEntry::raw(ObjectAddress::new(0x6064, 0), 32, true);
+                3
+            ]),
             Err(PdoError::TooManyBits(96))
         );
         assert_eq!(
-            PdoMapping::new(vec![PdoEntry::raw(0x6064, 0, 0, true)]),
+            PdoMapping::new(vec![PdoEntry::raw(ObjectAddress::new(0x6064, 0), 0, true)]),
             Err(PdoError::BadBitLength { entry: 0, bits: 0 })
         );
         assert_eq!(
-            PdoMapping::new(vec![PdoEntry::raw(0x6064, 0, 8, true).scaled(0.0, 0.0)]),
+            PdoMapping::new(vec![
+                PdoEntry::raw(ObjectAddress::new(0x6064, 0), 8, true).scaled(0.0, 0.0)
+            ]),
             Err(PdoError::BadScale { entry: 0 })
         );
     }
@@ -458,7 +466,9 @@ mod tests {
                     total <= 64
                 })
                 .enumerate()
-                .map(|(i, (bits, signed))| PdoEntry::raw(0x2000 + i as u16, 0, bits, signed))
+                .map(|(i, (bits, signed))| {
+                    PdoEntry::raw(ObjectAddress::new(0x2000 + i as u16, 0), bits, signed)
+                })
                 .collect();
             PdoMapping::new(entries).unwrap()
         })
@@ -476,7 +486,7 @@ mod tests {
 
         #[test]
         fn scaled_round_trip(raw in any::<i16>(), scale in 0.001f64..10.0, offset in -100f64..100.0) {
-            let m = PdoMapping::new(vec![PdoEntry::raw(0x6077, 0, 16, true).scaled(scale, offset)]).unwrap();
+            let m = PdoMapping::new(vec![PdoEntry::raw(ObjectAddress::new(0x6077, 0), 16, true).scaled(scale, offset)]).unwrap();
             let bytes = raw.to_le_bytes();
             let v = m.unpack(&bytes).unwrap();
             let packed = m.pack(&v).unwrap();

@@ -4,6 +4,7 @@
 //! ([`StepKind::Stored`]): a drive that holds something else (another drive, one restored to
 //! its defaults, a map changed since) is refused.
 
+use crate::canopen::ObjectAddress;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -17,15 +18,43 @@ use super::startup::{
 
 /// The objects a commissioning stores and a start-up checks: index, sub-index, name, size in
 /// bytes. A record naming anything else is refused.
-pub const COMMISSIONED: [(u16, u8, &str, usize); 8] = [
-    (MAX_TORQUE, 0, "max torque", 2),
-    (QUICK_STOP_OPTION, 0, "quick stop option", 2),
-    (ABORT_CONNECTION_OPTION, 0, "abort connection option", 2),
-    (SOFTWARE_POSITION_LIMIT, 1, "software position limit min", 4),
-    (SOFTWARE_POSITION_LIMIT, 2, "software position limit max", 4),
-    (FOLLOWING_ERROR_WINDOW, 0, "following error window", 4),
-    (CONSUMER_HEARTBEAT_TIME, 1, "heartbeat consumer", 4),
-    (PRODUCER_HEARTBEAT_TIME, 0, "heartbeat producer", 2),
+pub const COMMISSIONED: [(ObjectAddress, &str, usize); 8] = [
+    (ObjectAddress::new(MAX_TORQUE, 0), "max torque", 2),
+    (
+        ObjectAddress::new(QUICK_STOP_OPTION, 0),
+        "quick stop option",
+        2,
+    ),
+    (
+        ObjectAddress::new(ABORT_CONNECTION_OPTION, 0),
+        "abort connection option",
+        2,
+    ),
+    (
+        ObjectAddress::new(SOFTWARE_POSITION_LIMIT, 1),
+        "software position limit min",
+        4,
+    ),
+    (
+        ObjectAddress::new(SOFTWARE_POSITION_LIMIT, 2),
+        "software position limit max",
+        4,
+    ),
+    (
+        ObjectAddress::new(FOLLOWING_ERROR_WINDOW, 0),
+        "following error window",
+        4,
+    ),
+    (
+        ObjectAddress::new(CONSUMER_HEARTBEAT_TIME, 1),
+        "heartbeat consumer",
+        4,
+    ),
+    (
+        ObjectAddress::new(PRODUCER_HEARTBEAT_TIME, 0),
+        "heartbeat producer",
+        2,
+    ),
 ];
 
 /// The identity sub-indices of 0x1018 a record keeps, with their names.
@@ -48,6 +77,13 @@ pub struct StoredValue {
     pub sub: u8,
     /// The value, as a signed integer of the object's size.
     pub value: i64,
+}
+
+impl StoredValue {
+    /// Its object (the file keeps `index` and `sub` as two keys).
+    pub fn object(&self) -> ObjectAddress {
+        ObjectAddress::new(self.index, self.sub)
+    }
 }
 
 /// A drive's identity, 0x1018:1..4.
@@ -116,7 +152,7 @@ pub enum RecordError {
     /// The record and the bus map (with the limits in force) disagree: the drives were
     /// commissioned for other values.
     #[error(
-        "{node}: {what} ({index:#06x}:{sub}): the commissioning record says {recorded}, the bus map and limits now give {now}: \
+        "{node}: {what} ({object}): the commissioning record says {recorded}, the bus map and limits now give {now}: \
          commission the drives again (tbm commission)"
     )]
     Differs {
@@ -124,10 +160,8 @@ pub enum RecordError {
         node: String,
         /// The object.
         what: &'static str,
-        /// Object.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// Its address.
+        object: ObjectAddress,
         /// The record's value.
         recorded: i64,
         /// What the start-up would write.
@@ -135,17 +169,15 @@ pub enum RecordError {
     },
     /// The record has the drive but not this value (written by an older tbm, or by hand).
     #[error(
-        "{node}: {what} ({index:#06x}:{sub}) is not in the commissioning record: commission the drives again (tbm commission)"
+        "{node}: {what} ({object}) is not in the commissioning record: commission the drives again (tbm commission)"
     )]
     NotRecorded {
         /// The drive.
         node: String,
         /// The object.
         what: &'static str,
-        /// Object.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// Its address.
+        object: ObjectAddress,
     },
     /// The record has the drive under another node id than the map.
     #[error(
@@ -172,11 +204,11 @@ pub enum RecordError {
 }
 
 /// The name and size of a commissioned object.
-pub fn commissioned(index: u16, sub: u8) -> Option<(&'static str, usize)> {
+pub fn commissioned(object: ObjectAddress) -> Option<(&'static str, usize)> {
     COMMISSIONED
         .iter()
-        .find(|(i, s, _, _)| *i == index && *s == sub)
-        .map(|(_, _, what, len)| (*what, *len))
+        .find(|(o, _, _)| *o == object)
+        .map(|(_, what, len)| (*what, *len))
 }
 
 /// The writes of a commissioning: the start-up's, without the mode of operation (a setting of
@@ -184,7 +216,7 @@ pub fn commissioned(index: u16, sub: u8) -> Option<(&'static str, usize)> {
 pub fn commissioning_steps(c: &StartupConfig) -> Vec<StartupStep> {
     startup_steps(c)
         .into_iter()
-        .filter(|s| s.index != MODES_OF_OPERATION)
+        .filter(|s| s.object.index != MODES_OF_OPERATION)
         .collect()
 }
 
@@ -204,10 +236,11 @@ impl CommissioningRecord {
         let r: Self = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
         for n in &r.node {
             for v in &n.value {
-                if commissioned(v.index, v.sub).is_none() {
+                if commissioned(v.object()).is_none() {
                     return Err(err(format!(
-                        "{}: {:#06x}:{} is not an object tbm commissions",
-                        n.name, v.index, v.sub
+                        "{}: {} is not an object tbm commissions",
+                        n.name,
+                        v.object()
                     )));
                 }
             }
@@ -247,16 +280,11 @@ impl CommissioningRecord {
             });
         }
         for step in commissioning_steps(config) {
-            let Some(recorded) = n
-                .value
-                .iter()
-                .find(|v| (v.index, v.sub) == (step.index, step.sub))
-            else {
+            let Some(recorded) = n.value.iter().find(|v| v.object() == step.object) else {
                 return Err(RecordError::NotRecorded {
                     node: name.to_string(),
                     what: step.what,
-                    index: step.index,
-                    sub: step.sub,
+                    object: step.object,
                 });
             };
             let now = le_signed(&step.value);
@@ -264,8 +292,7 @@ impl CommissioningRecord {
                 return Err(RecordError::Differs {
                     node: name.to_string(),
                     what: step.what,
-                    index: step.index,
-                    sub: step.sub,
+                    object: step.object,
                     recorded: recorded.value,
                     now: now.to_string(),
                 });
@@ -284,23 +311,21 @@ impl NodeRecord {
             .zip(self.identity.fields())
             .map(|((sub, what), value)| StartupStep {
                 what,
-                index: IDENTITY,
-                sub: *sub,
+                object: ObjectAddress::new(IDENTITY, *sub),
                 value: value.to_le_bytes().to_vec(),
-                read_back: (IDENTITY, *sub),
+                read_back: ObjectAddress::new(IDENTITY, *sub),
                 kind: StepKind::Stored,
             })
             .collect();
         for v in &self.value {
-            let Some((what, len)) = commissioned(v.index, v.sub) else {
+            let Some((what, len)) = commissioned(v.object()) else {
                 continue; // refused at load
             };
             steps.push(StartupStep {
                 what,
-                index: v.index,
-                sub: v.sub,
+                object: v.object(),
                 value: v.value.to_le_bytes()[..len].to_vec(),
-                read_back: (v.index, v.sub),
+                read_back: v.object(),
                 kind: StepKind::Stored,
             });
         }

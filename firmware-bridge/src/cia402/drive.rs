@@ -7,6 +7,7 @@
 //! own), the client does not chase it again: it commands disable voltage until the next
 //! [`DriveClient::set_goal`], so no fault is reset and no drive re-enabled without a caller.
 
+use crate::canopen::ObjectAddress;
 use crate::canopen::QUEUE_CAPACITY;
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -66,7 +67,7 @@ pub enum DriveEvent {
     /// Writing 0x6060 or reading 0x6061 failed.
     ModeSdoFailed {
         /// The object.
-        index: u16,
+        object: ObjectAddress,
         /// Why.
         error: SdoError,
     },
@@ -302,15 +303,27 @@ impl DriveClient {
     /// Feed a finished SDO transfer of this drive; returns whether it was one of the client's
     /// (0x6060 / 0x6061 while it waits for one).
     pub fn handle_sdo(&mut self, event: &SdoEvent, now: Duration) -> bool {
-        let mine = match (self.mode_state, event.index) {
-            (ModeState::Writing, MODES_OF_OPERATION) => {
+        let mine = match (self.mode_state, event.object) {
+            (
+                ModeState::Writing,
+                ObjectAddress {
+                    index: MODES_OF_OPERATION,
+                    sub: 0,
+                },
+            ) => {
                 match &event.result {
                     Ok(_) => self.read_mode(0),
-                    Err(e) => self.mode_failed(MODES_OF_OPERATION, *e),
+                    Err(e) => self.mode_failed(event.object, *e),
                 }
                 true
             }
-            (ModeState::Reading { attempt }, MODES_OF_OPERATION_DISPLAY) => {
+            (
+                ModeState::Reading { attempt },
+                ObjectAddress {
+                    index: MODES_OF_OPERATION_DISPLAY,
+                    sub: 0,
+                },
+            ) => {
                 match &event.result {
                     Ok(SdoDone::Read(data)) => {
                         let displayed = data.first().map_or(0, |b| *b as i8);
@@ -329,7 +342,7 @@ impl DriveClient {
                         }
                     }
                     Ok(SdoDone::Written) => self.read_mode(attempt),
-                    Err(e) => self.mode_failed(MODES_OF_OPERATION_DISPLAY, *e),
+                    Err(e) => self.mode_failed(event.object, *e),
                 }
                 true
             }
@@ -342,15 +355,14 @@ impl DriveClient {
     fn read_mode(&mut self, attempt: u8) {
         self.mode_state = ModeState::Reading { attempt };
         self.sdo_out.push_back(SdoOp::Read {
-            index: MODES_OF_OPERATION_DISPLAY,
-            sub: 0,
+            object: ObjectAddress::new(MODES_OF_OPERATION_DISPLAY, 0),
         });
     }
 
-    fn mode_failed(&mut self, index: u16, error: SdoError) {
+    fn mode_failed(&mut self, object: ObjectAddress, error: SdoError) {
         self.mode_state = ModeState::Failed;
         self.events
-            .push_back(DriveEvent::ModeSdoFailed { index, error });
+            .push_back(DriveEvent::ModeSdoFailed { object, error });
     }
 
     /// Start the mode write when the goal needs it; follow reaching and losing the goal.
@@ -361,8 +373,7 @@ impl DriveClient {
         {
             self.mode_state = ModeState::Writing;
             self.sdo_out.push_back(SdoOp::Write {
-                index: MODES_OF_OPERATION,
-                sub: 0,
+                object: ObjectAddress::new(MODES_OF_OPERATION, 0),
                 data: vec![self.mode.to_i8() as u8],
             });
         }

@@ -2,6 +2,7 @@
 //! layer 1), each read back and compared, after the node's identity is checked against the bus
 //! map's (when it names one). A differing read-back or identity is a typed error.
 
+use crate::canopen::ObjectAddress;
 use std::time::Duration;
 
 use super::mode::{MODES_OF_OPERATION, MODES_OF_OPERATION_DISPLAY, Mode};
@@ -63,13 +64,11 @@ pub struct StartupStep {
     /// What it is, for messages.
     pub what: &'static str,
     /// Object written.
-    pub index: u16,
-    /// Sub-index written.
-    pub sub: u8,
+    pub object: ObjectAddress,
     /// Bytes written (little-endian).
     pub value: Vec<u8>,
     /// Object read back (0x6061 for 0x6060, otherwise the one written).
-    pub read_back: (u16, u8),
+    pub read_back: ObjectAddress,
     /// Written and read back, or only read and compared.
     pub kind: StepKind,
 }
@@ -97,10 +96,9 @@ impl StepKind {
 pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
     let step = |what, index, sub, value: Vec<u8>| StartupStep {
         what,
-        index,
-        sub,
+        object: ObjectAddress::new(index, sub),
         value,
-        read_back: (index, sub),
+        read_back: ObjectAddress::new(index, sub),
         kind: StepKind::Write,
     };
     let consumer = u32::from(c.master.get()) << 16 | u32::from(c.consumer_time_ms);
@@ -132,10 +130,9 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
         producer_heartbeat_step(c.producer_time_ms),
         StartupStep {
             what: "mode of operation",
-            index: MODES_OF_OPERATION,
-            sub: 0,
+            object: ObjectAddress::new(MODES_OF_OPERATION, 0),
             value: vec![c.mode.to_i8() as u8],
-            read_back: (MODES_OF_OPERATION_DISPLAY, 0),
+            read_back: ObjectAddress::new(MODES_OF_OPERATION_DISPLAY, 0),
             kind: StepKind::Write,
         },
     ];
@@ -173,10 +170,9 @@ pub fn startup_steps(c: &StartupConfig) -> Vec<StartupStep> {
 pub fn producer_heartbeat_step(producer_time_ms: u16) -> StartupStep {
     StartupStep {
         what: "heartbeat producer",
-        index: PRODUCER_HEARTBEAT_TIME,
-        sub: 0,
+        object: ObjectAddress::new(PRODUCER_HEARTBEAT_TIME, 0),
         value: producer_time_ms.to_le_bytes().to_vec(),
-        read_back: (PRODUCER_HEARTBEAT_TIME, 0),
+        read_back: ObjectAddress::new(PRODUCER_HEARTBEAT_TIME, 0),
         kind: StepKind::Write,
     }
 }
@@ -189,10 +185,9 @@ pub const IDENTITY: u16 = 0x1018;
 pub fn identity_steps(expected: &IdentitySection) -> Vec<StartupStep> {
     let check = |what, sub, value: u32| StartupStep {
         what,
-        index: IDENTITY,
-        sub,
+        object: ObjectAddress::new(IDENTITY, sub),
         value: value.to_le_bytes().to_vec(),
-        read_back: (IDENTITY, sub),
+        read_back: ObjectAddress::new(IDENTITY, sub),
         kind: StepKind::Identity,
     };
     let mut steps = vec![
@@ -209,26 +204,22 @@ pub fn identity_steps(expected: &IdentitySection) -> Vec<StartupStep> {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum StartupError {
     /// A write or read-back failed.
-    #[error("{what} ({index:#06x}:{sub}): {error}")]
+    #[error("{what} ({object}): {error}")]
     Sdo {
         /// The step.
         what: &'static str,
         /// Object.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        object: ObjectAddress,
         /// Why.
         error: SdoError,
     },
     /// The read-back differs from what was written.
-    #[error("{what} ({index:#06x}:{sub}): wrote {wrote:02x?}, read back {read:02x?}")]
+    #[error("{what} ({object}): wrote {wrote:02x?}, read back {read:02x?}")]
     Mismatch {
         /// The step.
         what: &'static str,
         /// Object read back.
-        index: u16,
-        /// Sub-index read back.
-        sub: u8,
+        object: ObjectAddress,
         /// Bytes written.
         wrote: Vec<u8>,
         /// Bytes read.
@@ -236,16 +227,14 @@ pub enum StartupError {
     },
     /// The node does not hold what its commissioning record says it stored.
     #[error(
-        "{what} ({index:#06x}:{sub}): the commissioning record says {recorded}, the drive holds {read}: \
+        "{what} ({object}): the commissioning record says {recorded}, the drive holds {read}: \
          commission it again (tbm commission) or bring back the drive that was commissioned"
     )]
     NotAsCommissioned {
         /// The step.
         what: &'static str,
         /// Object read.
-        index: u16,
-        /// Sub-index read.
-        sub: u8,
+        object: ObjectAddress,
         /// The record's value, as written for people.
         recorded: String,
         /// The node's.
@@ -253,15 +242,13 @@ pub enum StartupError {
     },
     /// The node is not the one the bus map names.
     #[error(
-        "{what} ({index:#06x}:{sub}): the bus map expects {expected:#010x}, the node reports {read:#010x}"
+        "{what} ({object}): the bus map expects {expected:#010x}, the node reports {read:#010x}"
     )]
     Identity {
         /// The step.
         what: &'static str,
         /// Object read.
-        index: u16,
-        /// Sub-index read.
-        sub: u8,
+        object: ObjectAddress,
         /// The map's value.
         expected: u32,
         /// The node's.
@@ -280,8 +267,7 @@ impl StartupError {
         };
         StartupError::Identity {
             what: step.what,
-            index: step.read_back.0,
-            sub: step.read_back.1,
+            object: step.read_back,
             expected: word(&step.value),
             read: word(&read),
         }
@@ -291,17 +277,16 @@ impl StartupError {
     fn not_as_commissioned(step: &StartupStep, read: &[u8]) -> Self {
         StartupError::NotAsCommissioned {
             what: step.what,
-            index: step.read_back.0,
-            sub: step.read_back.1,
-            recorded: shown(step.read_back.0, &step.value),
-            read: shown(step.read_back.0, read),
+            object: step.read_back,
+            recorded: shown(step.read_back, &step.value),
+            read: shown(step.read_back, read),
         }
     }
 }
 
-/// A value read from `index` for people: the identity in hex, anything else as a signed number.
-fn shown(index: u16, b: &[u8]) -> String {
-    if index == IDENTITY {
+/// A value read from `object` for people: the identity in hex, anything else as a signed number.
+fn shown(object: ObjectAddress, b: &[u8]) -> String {
+    if object.index == IDENTITY {
         let mut w = [0u8; 4];
         let n = b.len().min(4);
         w[..n].copy_from_slice(&b[..n]);
@@ -422,23 +407,20 @@ impl Startup {
             Phase::Write if step.kind.check_only() => {
                 self.phase = Phase::AwaitRead;
                 Some(SdoOp::Read {
-                    index: step.read_back.0,
-                    sub: step.read_back.1,
+                    object: step.read_back,
                 })
             }
             Phase::Write => {
                 self.phase = Phase::AwaitWrite;
                 Some(SdoOp::Write {
-                    index: step.index,
-                    sub: step.sub,
+                    object: step.object,
                     data: step.value.clone(),
                 })
             }
             Phase::Read => {
                 self.phase = Phase::AwaitRead;
                 Some(SdoOp::Read {
-                    index: step.read_back.0,
-                    sub: step.read_back.1,
+                    object: step.read_back,
                 })
             }
             Phase::AwaitWrite | Phase::AwaitRead => None,
@@ -451,17 +433,16 @@ impl Startup {
             return false;
         };
         let awaited = match self.phase {
-            Phase::AwaitWrite => (step.index, step.sub),
+            Phase::AwaitWrite => step.object,
             Phase::AwaitRead => step.read_back,
             Phase::Write | Phase::Read => return false,
         };
-        if (event.index, event.sub) != awaited {
+        if event.object != awaited {
             return false;
         }
         let fail = |error| StartupError::Sdo {
             what: step.what,
-            index: awaited.0,
-            sub: awaited.1,
+            object: awaited,
             error,
         };
         match (&event.result, self.phase) {
@@ -498,8 +479,7 @@ impl Startup {
                 }
                 self.status = StartupStatus::Failed(StartupError::Mismatch {
                     what: step.what,
-                    index: awaited.0,
-                    sub: awaited.1,
+                    object: awaited,
                     wrote: step.value.clone(),
                     read,
                 });

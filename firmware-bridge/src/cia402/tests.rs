@@ -8,8 +8,8 @@ use super::drive::{DEFAULT_TRANSITION_TIMEOUT, MODE_READ_ATTEMPTS, next_command}
 use super::startup::same_value;
 use super::*;
 use crate::busmap::NodeRole;
-use crate::canopen::NodeId;
 use crate::canopen::sdo::{SdoDone, SdoError, SdoEvent, SdoOp, TransferId};
+use crate::canopen::{NodeId, ObjectAddress};
 
 const CYCLE: Duration = Duration::from_millis(20);
 
@@ -23,7 +23,7 @@ struct TestDrive {
     mode_lag: usize,
     /// The display never follows (a drive that refuses the mode).
     stubborn: bool,
-    od: HashMap<(u16, u8), Vec<u8>>,
+    od: HashMap<ObjectAddress, Vec<u8>>,
     controlwords: Vec<u16>,
 }
 
@@ -71,17 +71,18 @@ impl TestDrive {
     }
 
     fn sdo(&mut self, op: SdoOp) -> SdoEvent {
-        let (index, sub) = (op.index(), op.sub());
+        let object = op.object();
         let result = match op {
             SdoOp::Write {
-                index: 0x6060,
+                object: ObjectAddress { index: 0x6060, .. },
                 data,
-                ..
             } => {
                 self.mode = data[0] as i8;
                 Ok(SdoDone::Written)
             }
-            SdoOp::Read { index: 0x6061, .. } => {
+            SdoOp::Read {
+                object: ObjectAddress { index: 0x6061, .. },
+            } => {
                 if self.mode_lag > 0 {
                     self.mode_lag -= 1;
                 } else if !self.stubborn {
@@ -90,12 +91,12 @@ impl TestDrive {
                 Ok(SdoDone::Read(vec![self.display as u8]))
             }
             SdoOp::Write { data, .. } => {
-                self.od.insert((index, sub), data);
+                self.od.insert(object, data);
                 Ok(SdoDone::Written)
             }
             SdoOp::Read { .. } => self
                 .od
-                .get(&(index, sub))
+                .get(&object)
                 .cloned()
                 .map(SdoDone::Read)
                 .ok_or(SdoError::Aborted(crate::canopen::sdo::AbortCode::NoObject)),
@@ -103,8 +104,7 @@ impl TestDrive {
         SdoEvent {
             id: TransferId(0),
             node: NodeId::new(1).unwrap(),
-            index,
-            sub,
+            object,
             result,
         }
     }
@@ -339,7 +339,7 @@ fn run_startup(s: &mut Startup, d: &mut TestDrive) {
 #[test]
 fn startup_writes_and_reads_back() {
     let steps = startup_steps(&startup_config());
-    let objects: Vec<_> = steps.iter().map(|s| (s.index, s.sub)).collect();
+    let objects: Vec<_> = steps.iter().map(|s| s.object).collect();
     assert_eq!(
         objects,
         [
@@ -350,13 +350,14 @@ fn startup_writes_and_reads_back() {
             (0x1017, 0),
             (0x6060, 0)
         ]
+        .map(|(index, sub)| ObjectAddress::new(index, sub))
     );
     assert_eq!(steps[3].value, 0x007F_012Cu32.to_le_bytes());
     let mut s = Startup::new(steps);
     let mut d = TestDrive::new(PowerState::SwitchOnDisabled);
     run_startup(&mut s, &mut d);
     assert_eq!(s.status(), &StartupStatus::Done);
-    assert_eq!(d.od[&(0x6072, 0)], 800u16.to_le_bytes());
+    assert_eq!(d.od[&ObjectAddress::new(0x6072, 0)], 800u16.to_le_bytes());
     assert_eq!(d.display, 10);
 }
 
@@ -367,13 +368,12 @@ fn startup_mismatch_is_a_typed_error() {
     // The drive clamps max torque to 500 per mille.
     let op = s.poll_sdo().unwrap();
     let _ = d.sdo(op.clone());
-    d.od.insert((0x6072, 0), 500u16.to_le_bytes().to_vec());
+    d.od.insert(ObjectAddress::new(0x6072, 0), 500u16.to_le_bytes().to_vec());
     assert!(s.handle_sdo(
         &SdoEvent {
             id: TransferId(0),
             node: NodeId::new(1).unwrap(),
-            index: 0x6072,
-            sub: 0,
+            object: ObjectAddress::new(0x6072, 0),
             result: Ok(SdoDone::Written)
         },
         Duration::ZERO
@@ -383,8 +383,7 @@ fn startup_mismatch_is_a_typed_error() {
         s.status(),
         &StartupStatus::Failed(StartupError::Mismatch {
             what: "max torque",
-            index: 0x6072,
-            sub: 0,
+            object: ObjectAddress::new(0x6072, 0),
             wrote: vec![0x20, 0x03],
             read: vec![0xF4, 0x01],
         })
@@ -399,13 +398,12 @@ fn startup_sdo_failure_names_the_step() {
     let ev = SdoEvent {
         id: TransferId(0),
         node: NodeId::new(1).unwrap(),
-        index: 0x6072,
-        sub: 0,
+        object: ObjectAddress::new(0x6072, 0),
         result: Err(SdoError::Aborted(abort)),
     };
     // An event for another object is not the start-up's.
     let other = SdoEvent {
-        index: 0x2000,
+        object: ObjectAddress::new(0x2000, 0),
         ..ev.clone()
     };
     assert!(!s.handle_sdo(&other, Duration::ZERO));
@@ -476,30 +474,26 @@ mod over_the_bus {
                 }
                 Some(0x601) => {
                     let op = match SdoRequest::decode(payload).unwrap() {
-                        SdoRequest::InitiateUpload { index, sub } => SdoOp::Read { index, sub },
+                        SdoRequest::InitiateUpload { object } => SdoOp::Read { object },
                         SdoRequest::InitiateDownload {
-                            index,
-                            sub,
+                            object,
                             data: InitData::Expedited { data, len },
                         } => SdoOp::Write {
-                            index,
-                            sub,
+                            object,
                             data: data[..usize::from(len.unwrap_or(4))].to_vec(),
                         },
                         other => panic!("{other:?}"),
                     };
                     let ev = self.inner.sdo(op);
-                    let (index, sub) = (ev.index, ev.sub);
+                    let object = ev.object;
                     let r = match ev.result {
-                        Ok(SdoDone::Written) => SdoResponse::InitiateDownload { index, sub },
+                        Ok(SdoDone::Written) => SdoResponse::InitiateDownload { object },
                         Ok(SdoDone::Read(d)) => SdoResponse::InitiateUpload {
-                            index,
-                            sub,
+                            object,
                             data: InitData::expedited(&d).unwrap(),
                         },
                         Err(_) => SdoResponse::Abort {
-                            index,
-                            sub,
+                            object,
                             code: crate::canopen::sdo::AbortCode::NoObject,
                         },
                     };
@@ -585,8 +579,14 @@ mod over_the_bus {
             now += CYCLE;
         }
         assert_eq!(link.startup_status(), &StartupStatus::Done);
-        assert_eq!(drive.inner.od[&(0x6072, 0)], 800u16.to_le_bytes());
-        assert_eq!(drive.inner.od[&(0x1016, 1)], 0x007F_012Cu32.to_le_bytes());
+        assert_eq!(
+            drive.inner.od[&ObjectAddress::new(0x6072, 0)],
+            800u16.to_le_bytes()
+        );
+        assert_eq!(
+            drive.inner.od[&ObjectAddress::new(0x1016, 1)],
+            0x007F_012Cu32.to_le_bytes()
+        );
         assert_eq!(drive.inner.state, PowerState::SwitchOnDisabled);
         let drive_events: Vec<_> = std::iter::from_fn(|| link.client_mut().poll_event()).collect();
         for e in [
@@ -654,7 +654,7 @@ mod prop {
                         (true, SdoOp::Read { .. }) => Ok(SdoDone::Read(vec![10])),
                         (true, SdoOp::Write { .. }) => Ok(SdoDone::Written),
                     };
-                    let ev = SdoEvent { id: TransferId(0), node: NodeId::new(1).unwrap(), index: op.index(), sub: op.sub(), result };
+                    let ev = SdoEvent { id: TransferId(0), node: NodeId::new(1).unwrap(), object: op.object(), result };
                     let _ = c.handle_sdo(&ev, now);
                 }
                 c.handle_timeout(now);
@@ -692,8 +692,7 @@ fn drive_link_routes_by_transfer_and_restarts_after_reboot() {
     let foreign = MasterEvent::Sdo(SdoEvent {
         id: TransferId(999),
         node: link.node(),
-        index: 0x6072,
-        sub: 0,
+        object: ObjectAddress::new(0x6072, 0),
         result: Ok(SdoDone::Written),
     });
     assert!(!link.handle_event(&foreign, now));
@@ -739,8 +738,7 @@ fn node_startup_link_writes_and_reads_back_the_producer_heartbeat() {
         MasterEvent::Sdo(SdoEvent {
             id,
             node,
-            index: 0x1017,
-            sub: 0,
+            object: ObjectAddress::new(0x1017, 0),
             result,
         })
     };
@@ -793,29 +791,40 @@ fn startup_checks_the_identity_first() {
         v
     };
     let mut d = TestDrive::new(PowerState::SwitchOnDisabled);
-    d.od.insert((0x1018, 1), 0x195u32.to_le_bytes().to_vec());
-    d.od.insert((0x1018, 2), 0x402u32.to_le_bytes().to_vec());
+    d.od.insert(
+        ObjectAddress::new(0x1018, 1),
+        0x195u32.to_le_bytes().to_vec(),
+    );
+    d.od.insert(
+        ObjectAddress::new(0x1018, 2),
+        0x402u32.to_le_bytes().to_vec(),
+    );
     let mut s = Startup::new(steps());
     assert!(matches!(
         s.poll_sdo(),
         Some(SdoOp::Read {
-            index: 0x1018,
-            sub: 1
+            object: ObjectAddress {
+                index: 0x1018,
+                sub: 1
+            }
         })
     ));
     // The identity is only read: a start-up whose every write is seen never writes 0x1018.
     let mut s2 = Startup::new(steps());
     let mut written = Vec::new();
     while let Some(op) = s2.poll_sdo() {
-        if let SdoOp::Write { index, sub, .. } = &op {
-            written.push((*index, *sub));
+        if let SdoOp::Write { object, .. } = &op {
+            written.push(*object);
         }
         let ev = d.sdo(op);
         assert!(s2.handle_sdo(&ev, Duration::ZERO));
     }
     assert_eq!(s2.status(), &StartupStatus::Done);
-    assert!(!written.iter().any(|w| w.0 == 0x1018), "{written:x?}");
-    assert!(written.contains(&(0x6072, 0)), "{written:x?}");
+    assert!(!written.iter().any(|w| w.index == 0x1018), "{written:x?}");
+    assert!(
+        written.contains(&ObjectAddress::new(0x6072, 0)),
+        "{written:x?}"
+    );
     // Exactly the u32: two bytes 95 81 are 0x8195, not a sign-extended 0xFFFF8195.
     let odd = IdentitySection {
         vendor_id: 0xFFFF_8195,
@@ -823,7 +832,9 @@ fn startup_checks_the_identity_first() {
     };
     let mut s3 = Startup::new(identity_steps(&odd));
     let mut short = TestDrive::new(PowerState::SwitchOnDisabled);
-    short.od.insert((0x1018, 1), vec![0x95, 0x81]);
+    short
+        .od
+        .insert(ObjectAddress::new(0x1018, 1), vec![0x95, 0x81]);
     run_startup(&mut s3, &mut short);
     assert!(
         matches!(
@@ -835,12 +846,14 @@ fn startup_checks_the_identity_first() {
     );
 
     let mut other = TestDrive::new(PowerState::SwitchOnDisabled);
-    other
-        .od
-        .insert((0x1018, 1), 0x195u32.to_le_bytes().to_vec());
-    other
-        .od
-        .insert((0x1018, 2), 0x999u32.to_le_bytes().to_vec());
+    other.od.insert(
+        ObjectAddress::new(0x1018, 1),
+        0x195u32.to_le_bytes().to_vec(),
+    );
+    other.od.insert(
+        ObjectAddress::new(0x1018, 2),
+        0x999u32.to_le_bytes().to_vec(),
+    );
     let mut s = Startup::new(steps());
     run_startup(&mut s, &mut other);
     match s.status() {
@@ -851,7 +864,7 @@ fn startup_checks_the_identity_first() {
         st => panic!("{st:?}"),
     }
     assert!(
-        !other.od.contains_key(&(0x6072, 0)),
+        !other.od.contains_key(&ObjectAddress::new(0x6072, 0)),
         "nothing written to another node"
     );
 }
@@ -867,7 +880,7 @@ fn a_commissioning_record_is_checked_before_anything_is_written() {
     config.following_error_window_inc = Some(5_689);
     let steps = commissioning_steps(&config);
     assert!(
-        steps.iter().all(|s| s.index != 0x6060),
+        steps.iter().all(|s| s.object.index != 0x6060),
         "the mode is not commissioned"
     );
     assert_eq!(steps.len(), 8, "{steps:?}");
@@ -884,8 +897,8 @@ fn a_commissioning_record_is_checked_before_anything_is_written() {
             .iter()
             .map(|s| StoredValue {
                 what: s.what.into(),
-                index: s.index,
-                sub: s.sub,
+                index: s.object.index,
+                sub: s.object.sub,
                 value: le_signed(&s.value),
             })
             .collect(),
@@ -910,12 +923,15 @@ fn a_commissioning_record_is_checked_before_anything_is_written() {
     // A drive that holds the record's values passes; one restored to 1000 per mille does not.
     let mut d = TestDrive::new(PowerState::SwitchOnDisabled);
     for c in &checks {
-        d.od.insert((c.index, c.sub), c.value.clone());
+        d.od.insert(c.object, c.value.clone());
     }
     let mut s = Startup::new(checks.clone());
     run_startup(&mut s, &mut d);
     assert_eq!(s.status(), &StartupStatus::Done);
-    d.od.insert((0x6072, 0), 1000u16.to_le_bytes().to_vec());
+    d.od.insert(
+        ObjectAddress::new(0x6072, 0),
+        1000u16.to_le_bytes().to_vec(),
+    );
     let before = d.od.clone();
     let mut s = Startup::new(checks);
     run_startup(&mut s, &mut d);
@@ -955,7 +971,13 @@ fn a_commissioning_record_is_checked_before_anything_is_written() {
     config.max_torque_permille = 800;
     let e = short.check_config("drive_a", 1, &config).unwrap_err();
     assert!(
-        matches!(e, RecordError::NotRecorded { index: 0x6065, .. }),
+        matches!(
+            e,
+            RecordError::NotRecorded {
+                object: ObjectAddress { index: 0x6065, .. },
+                ..
+            }
+        ),
         "{e}"
     );
     let _ = std::fs::remove_dir_all(&dir);

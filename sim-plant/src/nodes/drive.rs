@@ -15,6 +15,7 @@
 //! targets over the interpolation time period 0x60C2 (default 0: none); every fault sends an EMCY, a fault reset (rising edge of
 //! controlword bit 7) sends EMCY 0x0000.
 
+use firmware_bridge::canopen::ObjectAddress;
 use firmware_bridge::canopen::emcy::ErrorRegister;
 use firmware_bridge::canopen::sdo::AbortCode;
 use firmware_bridge::cia402::{Command, Controlword, PowerState, Statusword, Trigger, transition};
@@ -613,7 +614,8 @@ impl Application for DriveApp {
         drive_entries()
     }
 
-    fn read(&self, index: u16, sub: u8) -> Option<Value> {
+    fn read(&self, object: ObjectAddress) -> Option<Value> {
+        let ObjectAddress { index, sub } = object;
         let v: i64 = match (index, sub) {
             (0x603F, 0) => self.error_code.into(),
             (0x6007, 0) => self.abort_connection_option.into(),
@@ -649,7 +651,8 @@ impl Application for DriveApp {
         Some(Value::Int(v))
     }
 
-    fn write(&mut self, index: u16, sub: u8, v: i64, ctx: &mut Ctx) -> Result<(), AbortCode> {
+    fn write(&mut self, object: ObjectAddress, v: i64, ctx: &mut Ctx) -> Result<(), AbortCode> {
+        let ObjectAddress { index, sub } = object;
         use PowerState as S;
         match (index, sub) {
             (0x2100, 0) => {
@@ -746,7 +749,8 @@ mod tests {
     }
 
     fn cw(d: &mut DriveApp, ctx: &mut Ctx, bits: u16) -> PowerState {
-        d.write(0x6040, 0, i64::from(bits), ctx).unwrap();
+        d.write(ObjectAddress::new(0x6040, 0), i64::from(bits), ctx)
+            .unwrap();
         d.state()
     }
 
@@ -807,7 +811,7 @@ mod tests {
     #[test]
     fn fault_reaction_brakes_then_faults() {
         let (mut d, mut c) = drive();
-        d.write(0x6060, 0, 9, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6060, 0), 9, &mut c).unwrap();
         for bits in [0x06, 0x07, 0x0F] {
             cw(&mut d, &mut c, bits);
         }
@@ -836,31 +840,37 @@ mod tests {
     fn modes_map_to_the_physics() {
         let (mut d, mut c) = drive();
         assert_eq!(d.command(0.02, &mut c).mode, DriveMode::Free);
-        d.write(0x6072, 0, 500, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6072, 0), 500, &mut c).unwrap();
         for bits in [0x06, 0x07, 0x0F] {
             cw(&mut d, &mut c, bits);
         }
-        d.write(0x6060, 0, 10, &mut c).unwrap();
-        d.write(0x6071, 0, -900, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6060, 0), 10, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6071, 0), -900, &mut c)
+            .unwrap();
         let cmd = d.command(0.02, &mut c);
         assert_eq!(cmd.mode, DriveMode::Torque { torque_nm: -50.0 });
         assert_eq!(cmd.max_torque_nm, 50.0);
-        d.write(0x6060, 0, 9, &mut c).unwrap();
-        d.write(0x60FF, 0, 4096, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6060, 0), 9, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x60FF, 0), 4096, &mut c)
+            .unwrap();
         assert_eq!(
             d.command(0.02, &mut c).mode,
             DriveMode::Velocity {
                 velocity_deg_s: 3.6
             }
         );
-        d.write(0x6060, 0, 8, &mut c).unwrap();
-        d.write(0x607A, 0, -40_960, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6060, 0), 8, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x607A, 0), -40_960, &mut c)
+            .unwrap();
         assert_eq!(
             d.command(0.02, &mut c).mode,
             DriveMode::Position { angle_deg: -36.0 }
         );
-        assert_eq!(d.read(0x6061, 0), Some(Value::Int(8)));
-        assert_eq!(d.write(0x6060, 0, 3, &mut c), Err(AbortCode::ValueRange));
+        assert_eq!(d.read(ObjectAddress::new(0x6061, 0)), Some(Value::Int(8)));
+        assert_eq!(
+            d.write(ObjectAddress::new(0x6060, 0), 3, &mut c),
+            Err(AbortCode::ValueRange)
+        );
     }
 
     #[test]
@@ -869,44 +879,48 @@ mod tests {
         for bits in [0x06, 0x07, 0x0F] {
             cw(&mut d, &mut c, bits);
         }
-        d.write(0x6060, 0, 8, &mut c).unwrap();
-        d.write(0x60C2, 1, 20, &mut c).unwrap();
-        d.write(0x607A, 0, 0, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6060, 0), 8, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x60C2, 1), 20, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x607A, 0), 0, &mut c).unwrap();
         let angle = |d: &mut DriveApp, c: &mut Ctx| match d.command(0.001, c).mode {
             DriveMode::Position { angle_deg } => angle_deg,
             other => panic!("not CSP: {other:?}"),
         };
         assert_eq!(angle(&mut d, &mut c), 0.0);
         // A new target (3.6 deg) at a SYNC: reached linearly over 20 ms of 1 ms cycles.
-        d.write(0x607A, 0, 4096, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x607A, 0), 4096, &mut c)
+            .unwrap();
         let path: Vec<f64> = (0..25).map(|_| angle(&mut d, &mut c)).collect();
         for (k, a) in path.iter().enumerate() {
             let want = 3.6 * ((k + 1) as f64 / 20.0).min(1.0);
             assert!((a - want).abs() < 1e-9, "cycle {k}: {a} vs {want}");
         }
         // A target that comes before the last is reached starts from where the demand stands.
-        d.write(0x607A, 0, 0, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x607A, 0), 0, &mut c).unwrap();
         for _ in 0..10 {
             angle(&mut d, &mut c);
         }
-        d.write(0x607A, 0, 4096, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x607A, 0), 4096, &mut c)
+            .unwrap();
         let a = angle(&mut d, &mut c);
         assert!((a - (1.8 + 1.8 / 20.0)).abs() < 1e-9, "{a}");
         // 0x60C2 = 0: every target at once.
-        d.write(0x60C2, 1, 0, &mut c).unwrap();
-        d.write(0x607A, 0, -4096, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x60C2, 1), 0, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x607A, 0), -4096, &mut c)
+            .unwrap();
         assert!((angle(&mut d, &mut c) + 3.6).abs() < 1e-9);
-        assert_eq!(d.read(0x60C2, 2), Some(Value::Int(-3)));
+        assert_eq!(d.read(ObjectAddress::new(0x60C2, 2)), Some(Value::Int(-3)));
     }
 
     #[test]
     fn profile_position_moves_at_the_profile_velocity_and_reports_target_reached() {
         let (mut d, mut c) = drive();
-        d.write(0x6060, 0, 1, &mut c).unwrap();
+        d.write(ObjectAddress::new(0x6060, 0), 1, &mut c).unwrap();
         for bits in [0x06, 0x07, 0x0F] {
             cw(&mut d, &mut c, bits);
         }
-        d.write(0x607A, 0, 11_378, &mut c).unwrap(); // 10 deg
+        d.write(ObjectAddress::new(0x607A, 0), 11_378, &mut c)
+            .unwrap(); // 10 deg
         cw(&mut d, &mut c, 0x1F); // new set-point
         assert!(
             d.statusword().contains(Statusword::MODE_12),

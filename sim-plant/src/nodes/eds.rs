@@ -3,6 +3,7 @@
 //! `sim-plant/eds/` are these renderings (a test keeps them equal; `tbm-sim eds NODE` rewrites).
 
 use firmware_bridge::busmap::NodeRole;
+use firmware_bridge::canopen::ObjectAddress;
 use std::fmt::Write as _;
 
 use super::node::{Application, CanopenNode};
@@ -40,8 +41,8 @@ pub fn render<A: Application>(node: &CanopenNode<A>, file_name: &str, descriptio
             .filter(|i| (dir..dir + 4).contains(*i))
             .count()
     };
-    let product = node.value(0x1018, 2).int();
-    let name = match node.value(0x1008, 0) {
+    let product = node.value(ObjectAddress::new(0x1018, 2)).int();
+    let name = match node.value(ObjectAddress::new(0x1008, 0)) {
         Value::Str(s) => s,
         Value::Int(_) => String::new(),
     };
@@ -77,7 +78,7 @@ pub fn render<A: Application>(node: &CanopenNode<A>, file_name: &str, descriptio
         s.push_str("\r\n");
     }
     let var = |s: &mut String, head: &str, name: &str, e: &super::od::Entry| {
-        let dv = default_value(&node.value(e.index, e.sub), e.dtype);
+        let dv = default_value(&node.value(e.object()), e.dtype);
         let _ = write!(
             s,
             "[{head}]\r\nParameterName={name}\r\nObjectType=0x7\r\nDataType=0x{:04X}\r\n\

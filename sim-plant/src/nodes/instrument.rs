@@ -1,6 +1,7 @@
 //! The simulation-only instrument node (node 10 in the bus map): the model's lumbar angle and
 //! L4/5 loads (DESIGN.md, "Virtual plant"), sampled on SYNC into 0x2000:1..4.
 
+use firmware_bridge::canopen::ObjectAddress;
 use firmware_bridge::canopen::emcy::ErrorRegister;
 use firmware_bridge::canopen::sdo::AbortCode;
 
@@ -66,7 +67,8 @@ impl Application for InstrumentApp {
         ]
     }
 
-    fn read(&self, index: u16, sub: u8) -> Option<Value> {
+    fn read(&self, object: ObjectAddress) -> Option<Value> {
+        let ObjectAddress { index, sub } = object;
         match (index, sub) {
             (0x2000, 0) => Some(Value::Int(4)),
             (0x2000, s @ 1..=4) => Some(Value::Int(self.raw[usize::from(s) - 1].into())),
@@ -74,7 +76,7 @@ impl Application for InstrumentApp {
         }
     }
 
-    fn write(&mut self, _: u16, _: u8, _: i64, _: &mut Ctx) -> Result<(), AbortCode> {
+    fn write(&mut self, _: ObjectAddress, _: i64, _: &mut Ctx) -> Result<(), AbortCode> {
         Err(AbortCode::ReadOnly)
     }
 

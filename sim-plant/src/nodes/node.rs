@@ -18,6 +18,7 @@ use std::time::Duration;
 
 use firmware_bridge::busmap::{Direction, NodeSection};
 use firmware_bridge::canopen::NodeId;
+use firmware_bridge::canopen::ObjectAddress;
 use firmware_bridge::canopen::emcy::{Emergency, ErrorRegister};
 use firmware_bridge::canopen::heartbeat::{HeartbeatConsumer, HeartbeatEvent, HeartbeatProducer};
 use firmware_bridge::canopen::nmt::{
@@ -92,9 +93,9 @@ pub trait Application {
     /// The application's entries (outside 0x1000..=0x1FFF).
     fn entries(&self) -> Vec<Entry>;
     /// The value of one of its entries (`None`: not one of them).
-    fn read(&self, index: u16, sub: u8) -> Option<Value>;
+    fn read(&self, object: ObjectAddress) -> Option<Value>;
     /// Write a value already checked against its entry's type, access and range.
-    fn write(&mut self, index: u16, sub: u8, value: i64, ctx: &mut Ctx) -> Result<(), AbortCode>;
+    fn write(&mut self, object: ObjectAddress, value: i64, ctx: &mut Ctx) -> Result<(), AbortCode>;
     /// The error register, object 0x1001.
     fn error_register(&self) -> ErrorRegister;
     /// Called on each SYNC in Operational, after the RPDOs are applied, before TPDOs are sampled.
@@ -185,6 +186,13 @@ pub struct StoredParameter {
     pub bytes: Vec<u8>,
 }
 
+impl StoredParameter {
+    /// Its object (the file keeps `index` and `sub` as two keys).
+    pub fn object(&self) -> ObjectAddress {
+        ObjectAddress::new(self.index, self.sub)
+    }
+}
+
 impl<A: Application> CanopenNode<A> {
     /// The node of a bus map section around `app`; powered off until [`boot`](Self::boot).
     pub fn new(section: &NodeSection, app: A) -> Result<Self, NodeError> {
@@ -234,12 +242,12 @@ impl<A: Application> CanopenNode<A> {
         let entries = finish_table(entries);
         for p in tpdos.iter().chain(&rpdos) {
             for m in p.mapping.entries() {
-                match lookup(&entries, m.index, m.sub) {
+                match lookup(&entries, m.object) {
                     Ok(e) if e.pdo => {}
                     _ => {
                         return Err(err(format!(
-                            "PDO {} maps {:#06x}:{} which is not a mappable object",
-                            p.number, m.index, m.sub
+                            "PDO {} maps {} which is not a mappable object",
+                            p.number, m.object
                         )));
                     }
                 }
@@ -345,25 +353,29 @@ impl<A: Application> CanopenNode<A> {
     /// 0x1010:1 "save": every parameter the master may set (readable and writable, and not
     /// process data: nothing mapped into one of the node's PDOs), as it is now.
     fn save_parameters(&mut self) {
-        let mapped: Vec<(u16, u8)> = self
+        let mapped: Vec<ObjectAddress> = self
             .tpdos
             .iter()
             .chain(&self.rpdos)
-            .flat_map(|p| p.mapping.entries().iter().map(|m| (m.index, m.sub)))
+            .flat_map(|p| p.mapping.entries().iter().map(|m| m.object))
             .collect();
-        let keys: Vec<(u16, u8)> = self
+        let keys: Vec<ObjectAddress> = self
             .entries
             .iter()
             .filter(|e| e.access.readable() && e.access.writable())
-            .filter(|e| !mapped.contains(&(e.index, e.sub)))
+            .filter(|e| !mapped.contains(&e.object()))
             .filter(|e| ![STORE_PARAMETERS, RESTORE_DEFAULT_PARAMETERS].contains(&e.index))
-            .map(|e| (e.index, e.sub))
+            .map(Entry::object)
             .collect();
         self.stored = keys
             .into_iter()
-            .filter_map(|(index, sub)| {
-                let bytes = self.read_bytes(index, sub).ok()?;
-                Some(StoredParameter { index, sub, bytes })
+            .filter_map(|object| {
+                let bytes = self.read_bytes(object).ok()?;
+                Some(StoredParameter {
+                    index: object.index,
+                    sub: object.sub,
+                    bytes,
+                })
             })
             .collect();
         self.store_changed = true;
@@ -374,7 +386,7 @@ impl<A: Application> CanopenNode<A> {
     fn restore_stored(&mut self, now: Duration, which: impl Fn(u16) -> bool) {
         let stored = std::mem::take(&mut self.stored);
         for p in stored.iter().filter(|p| which(p.index)) {
-            let _ = self.write_bytes(p.index, p.sub, &p.bytes, now);
+            let _ = self.write_bytes(p.object(), &p.bytes, now);
         }
         self.stored = stored;
     }
@@ -500,7 +512,7 @@ impl<A: Application> CanopenNode<A> {
 
     /// Apply the latched RPDOs: every field but the controlword first, then the controlwords.
     fn apply_rpdos(&mut self, ctx: &mut Ctx) {
-        let mut writes: Vec<(u16, u8, i64)> = Vec::new();
+        let mut writes: Vec<(ObjectAddress, i64)> = Vec::new();
         for p in &mut self.rpdos {
             let Some(bytes) = p.latched.take() else {
                 continue;
@@ -509,17 +521,17 @@ impl<A: Application> CanopenNode<A> {
                 continue;
             };
             for (e, r) in p.mapping.entries().iter().zip(raw.iter().copied()) {
-                writes.push((e.index, e.sub, e.raw_to_int(r) as i64));
+                writes.push((e.object, e.raw_to_int(r) as i64));
             }
         }
-        writes.sort_by_key(|(index, _, _)| *index == CONTROLWORD);
-        for (index, sub, v) in writes {
+        writes.sort_by_key(|(object, _)| object.index == CONTROLWORD);
+        for (object, v) in writes {
             // A PDO write of a bad value is dropped, as a drive drops it (no SDO to abort).
-            if let Ok(e) = lookup(&self.entries, index, sub)
+            if let Ok(e) = lookup(&self.entries, object)
                 && v >= e.min
                 && v <= e.max
             {
-                let _ = self.app.write(index, sub, v, ctx);
+                let _ = self.app.write(object, v, ctx);
             }
         }
     }
@@ -552,7 +564,7 @@ impl<A: Application> CanopenNode<A> {
                 .entries()
                 .iter()
                 .map(|e| {
-                    let v = self.app.read(e.index, e.sub).map_or(0, |v| v.int());
+                    let v = self.app.read(e.object).map_or(0, |v| v.int());
                     v as u64
                 })
                 .collect();
@@ -578,38 +590,37 @@ impl<A: Application> CanopenNode<A> {
         let response = match self.sdo.handle_request(payload) {
             SdoStep::Nothing => return,
             SdoStep::Respond(r) => r,
-            SdoStep::Read { index, sub } => {
-                let r = self.read_bytes(index, sub);
-                self.sdo.complete_read(index, sub, r)
+            SdoStep::Read { object } => {
+                let r = self.read_bytes(object);
+                self.sdo.complete_read(object, r)
             }
-            SdoStep::Write { index, sub, data } => {
-                let r = self.write_bytes(index, sub, &data, now);
-                self.sdo.complete_write(index, sub, r)
+            SdoStep::Write { object, data } => {
+                let r = self.write_bytes(object, &data, now);
+                self.sdo.complete_write(object, r)
             }
         };
         self.tx.push_back(response.to_frame(self.id));
     }
 
     /// Read an object as the SDO server does (existence, access, bytes).
-    pub fn read_bytes(&self, index: u16, sub: u8) -> Result<Vec<u8>, AbortCode> {
-        let e = lookup(&self.entries, index, sub)?;
+    pub fn read_bytes(&self, object: ObjectAddress) -> Result<Vec<u8>, AbortCode> {
+        let e = lookup(&self.entries, object)?;
         if !e.access.readable() {
             return Err(AbortCode::WriteOnly);
         }
-        Ok(self.value(index, sub).to_bytes(e.dtype))
+        Ok(self.value(object).to_bytes(e.dtype))
     }
 
     /// Write an object as the SDO server does (existence, access, length, range, device state).
     pub fn write_bytes(
         &mut self,
-        index: u16,
-        sub: u8,
+        object: ObjectAddress,
         data: &[u8],
         now: Duration,
     ) -> Result<(), AbortCode> {
-        let e = lookup(&self.entries, index, sub)?;
+        let e = lookup(&self.entries, object)?;
         let v = check_write(e, data)?;
-        match (index, sub) {
+        match (object.index, object.sub) {
             (0x1016, 1) => {
                 self.consumer_word = v as u32;
                 let node = ((v >> 16) & 0xFF) as u8;
@@ -642,7 +653,7 @@ impl<A: Application> CanopenNode<A> {
             (STORE_PARAMETERS | RESTORE_DEFAULT_PARAMETERS, 1) => Err(AbortCode::CannotStore),
             _ => {
                 let mut ctx = Ctx::at(now);
-                let r = self.app.write(index, sub, v, &mut ctx);
+                let r = self.app.write(object, v, &mut ctx);
                 self.flush(ctx);
                 r
             }
@@ -650,7 +661,8 @@ impl<A: Application> CanopenNode<A> {
     }
 
     /// The value of any entry of the table.
-    pub fn value(&self, index: u16, sub: u8) -> Value {
+    pub fn value(&self, object: ObjectAddress) -> Value {
+        let ObjectAddress { index, sub } = object;
         let pdo = |list: &[Pdo], base: u16| {
             list.iter()
                 .find(|p| base + u16::from(p.number) - 1 == index)
@@ -714,7 +726,7 @@ impl<A: Application> CanopenNode<A> {
                         .map_or(0, |e| i64::from(e.mapping_word())),
                 })
             }
-            _ => self.app.read(index, sub).unwrap_or(Value::Int(0)),
+            _ => self.app.read(object).unwrap_or(Value::Int(0)),
         }
     }
 
@@ -929,8 +941,7 @@ mod tests {
         assert_eq!(f.len(), 2, "{f:?}");
         assert!(f[0].starts_with("181#") && f[1].starts_with("281#"));
         let read = SdoRequest::InitiateUpload {
-            index: 0x6041,
-            sub: 0,
+            object: ObjectAddress::new(0x6041, 0),
         }
         .to_frame(n.id());
         n.handle_frame(&read, t);
@@ -944,12 +955,14 @@ mod tests {
         n.handle_frame(&read, t);
         assert!(frames(&mut n).is_empty(), "stopped: no PDO, no SDO");
         // Heartbeats go on in Stopped, with its state.
-        n.write_bytes(0x1017, 0, &[0, 0], t).unwrap_or(());
+        n.write_bytes(ObjectAddress::new(0x1017, 0), &[0, 0], t)
+            .unwrap_or(());
         n.handle_frame(
             &encode_nmt(NmtCommand::EnterPreOperational, NmtTarget::All),
             t,
         );
-        n.write_bytes(0x1017, 0, &100u16.to_le_bytes(), t).unwrap();
+        n.write_bytes(ObjectAddress::new(0x1017, 0), &100u16.to_le_bytes(), t)
+            .unwrap();
         n.handle_frame(&encode_nmt(NmtCommand::Stop, NmtTarget::All), t);
         n.handle_timeout(Duration::from_millis(100));
         assert_eq!(frames(&mut n), ["701#04"]);
@@ -959,10 +972,18 @@ mod tests {
     fn consuming_drive(abort_connection_option: i16) -> CanopenNode<super::super::drive::DriveApp> {
         let mut n = builtin_drive_a().unwrap();
         let t = Duration::ZERO;
-        n.write_bytes(0x6007, 0, &abort_connection_option.to_le_bytes(), t)
-            .unwrap();
-        n.write_bytes(0x1016, 1, &((0x7Fu32 << 16) | 100).to_le_bytes(), t)
-            .unwrap();
+        n.write_bytes(
+            ObjectAddress::new(0x6007, 0),
+            &abort_connection_option.to_le_bytes(),
+            t,
+        )
+        .unwrap();
+        n.write_bytes(
+            ObjectAddress::new(0x1016, 1),
+            &((0x7Fu32 << 16) | 100).to_le_bytes(),
+            t,
+        )
+        .unwrap();
         n.handle_frame(&encode_nmt(NmtCommand::Start, NmtTarget::All), t);
         n.handle_frame(&CanFrame::std(0x77F, &[0x05]).unwrap(), t);
         let _ = frames(&mut n);
@@ -976,16 +997,19 @@ mod tests {
     fn stored_parameters_survive_resets_until_the_defaults_are_restored() {
         let mut n = builtin_drive_a().unwrap();
         let t = Duration::ZERO;
-        let read = |n: &CanopenNode<_>, i, s| n.read_bytes(i, s).unwrap();
-        n.write_bytes(0x6072, 0, &800u16.to_le_bytes(), t).unwrap();
-        n.write_bytes(0x1017, 0, &100u16.to_le_bytes(), t).unwrap();
-        n.write_bytes(0x607D, 1, &(-5000i32).to_le_bytes(), t)
+        let read = |n: &CanopenNode<_>, i, s| n.read_bytes(ObjectAddress::new(i, s)).unwrap();
+        n.write_bytes(ObjectAddress::new(0x6072, 0), &800u16.to_le_bytes(), t)
+            .unwrap();
+        n.write_bytes(ObjectAddress::new(0x1017, 0), &100u16.to_le_bytes(), t)
+            .unwrap();
+        n.write_bytes(ObjectAddress::new(0x607D, 1), &(-5000i32).to_le_bytes(), t)
             .unwrap();
         assert_eq!(
-            n.write_bytes(STORE_PARAMETERS, 1, b"nope", t),
+            n.write_bytes(ObjectAddress::new(STORE_PARAMETERS, 1), b"nope", t),
             Err(AbortCode::CannotStore)
         );
-        n.write_bytes(STORE_PARAMETERS, 1, b"save", t).unwrap();
+        n.write_bytes(ObjectAddress::new(STORE_PARAMETERS, 1), b"save", t)
+            .unwrap();
         assert!(n.take_store_change());
         assert!(
             n.stored()
@@ -993,7 +1017,8 @@ mod tests {
                 .all(|p| p.index != 0x6040 && p.index != 0x607A),
             "no process data"
         );
-        n.write_bytes(0x6072, 0, &600u16.to_le_bytes(), t).unwrap();
+        n.write_bytes(ObjectAddress::new(0x6072, 0), &600u16.to_le_bytes(), t)
+            .unwrap();
         n.handle_frame(&encode_nmt(NmtCommand::ResetNode, NmtTarget::All), t);
         assert_eq!(read(&n, 0x6072, 0), 800u16.to_le_bytes());
         assert_eq!(read(&n, 0x1017, 0), 100u16.to_le_bytes());
@@ -1001,8 +1026,12 @@ mod tests {
         n.power_cycle(t);
         assert_eq!(read(&n, 0x6072, 0), 800u16.to_le_bytes());
         // Restore: still in force until the next reset, the defaults after it.
-        n.write_bytes(RESTORE_DEFAULT_PARAMETERS, 1, b"load", t)
-            .unwrap();
+        n.write_bytes(
+            ObjectAddress::new(RESTORE_DEFAULT_PARAMETERS, 1),
+            b"load",
+            t,
+        )
+        .unwrap();
         assert!(n.take_store_change());
         assert_eq!(read(&n, 0x6072, 0), 800u16.to_le_bytes());
         n.handle_frame(&encode_nmt(NmtCommand::ResetNode, NmtTarget::All), t);
@@ -1018,7 +1047,7 @@ mod tests {
     }
 
     fn error_register(n: &CanopenNode<super::super::drive::DriveApp>) -> i64 {
-        match n.value(0x1001, 0) {
+        match n.value(ObjectAddress::new(0x1001, 0)) {
             Value::Int(v) => v,
             other => panic!("0x1001 reads {other:?}"),
         }
@@ -1060,8 +1089,7 @@ mod tests {
         assert_eq!(error_register(&n), 0x11);
         // Fault reset (controlword bit 7): nothing left.
         n.write_bytes(
-            0x6040,
-            0,
+            ObjectAddress::new(0x6040, 0),
             &0x0080u16.to_le_bytes(),
             Duration::from_millis(220),
         )
@@ -1081,10 +1109,10 @@ mod tests {
         let _ = frames(&mut n);
         n.handle_frame(&CanFrame::std(0x201, &[1, 2, 3]).unwrap(), t);
         assert_eq!(frames(&mut n), ["081#1082110000000000"]);
-        assert_eq!(n.value(0x1001, 0), Value::Int(0x11));
+        assert_eq!(n.value(ObjectAddress::new(0x1001, 0)), Value::Int(0x11));
         n.handle_frame(&CanFrame::std(0x201, &[0; 8]).unwrap(), t);
         assert_eq!(frames(&mut n), ["081#0000000000000000"]);
-        assert_eq!(n.value(0x1001, 0), Value::Int(0));
+        assert_eq!(n.value(ObjectAddress::new(0x1001, 0)), Value::Int(0));
     }
 
     #[test]
@@ -1111,9 +1139,13 @@ mod tests {
         p.extend(0i16.to_le_bytes());
         p.extend(0x06u16.to_le_bytes());
         n.handle_frame(&CanFrame::std(0x201, &p).unwrap(), t);
-        assert_eq!(n.value(0x607A, 0), Value::Int(0), "latched, not applied");
+        assert_eq!(
+            n.value(ObjectAddress::new(0x607A, 0)),
+            Value::Int(0),
+            "latched, not applied"
+        );
         n.handle_frame(&sync(), t);
-        assert_eq!(n.value(0x607A, 0), Value::Int(1000));
+        assert_eq!(n.value(ObjectAddress::new(0x607A, 0)), Value::Int(1000));
         assert_eq!(
             n.app().state(),
             firmware_bridge::cia402::PowerState::ReadyToSwitchOn

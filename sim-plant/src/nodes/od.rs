@@ -2,6 +2,7 @@
 //! type, access and value range, so that the SDO server checks existence, access, length and
 //! range in one place and the EDS file (CiA 306) is rendered from the same table.
 
+use firmware_bridge::canopen::ObjectAddress;
 use firmware_bridge::canopen::sdo::AbortCode;
 
 /// A CiA 301 basic data type (§7.1.6) as the emulated nodes use them.
@@ -150,6 +151,11 @@ pub struct Entry {
 }
 
 impl Entry {
+    /// Its address.
+    pub fn object(&self) -> ObjectAddress {
+        ObjectAddress::new(self.index, self.sub)
+    }
+
     /// An entry over the full range of its type.
     pub const fn new(
         index: u16,
@@ -214,10 +220,10 @@ impl Value {
 
 /// Find the entry of `(index, sub)` in a table sorted by index and sub-index; the abort code
 /// CiA 301 names when it is missing (no object, or the object without that sub-index).
-pub fn lookup(entries: &[Entry], index: u16, sub: u8) -> Result<&Entry, AbortCode> {
-    match entries.binary_search_by_key(&(index, sub), |e| (e.index, e.sub)) {
+pub fn lookup(entries: &[Entry], object: ObjectAddress) -> Result<&Entry, AbortCode> {
+    match entries.binary_search_by_key(&object, |e| e.object()) {
         Ok(i) => Ok(&entries[i]),
-        Err(_) if entries.iter().any(|e| e.index == index) => Err(AbortCode::NoSubIndex),
+        Err(_) if entries.iter().any(|e| e.index == object.index) => Err(AbortCode::NoSubIndex),
         Err(_) => Err(AbortCode::NoObject),
     }
 }
@@ -259,8 +265,17 @@ mod tests {
         let ro = Entry::new(0x6041, 0, "Statusword", DataType::U16, Access::Ro);
         assert_eq!(check_write(&ro, &[0, 0]), Err(AbortCode::ReadOnly));
         let t = finish_table(vec![ro, e]);
-        assert_eq!(lookup(&t, 0x6041, 0).map(|e| e.name), Ok("Statusword"));
-        assert_eq!(lookup(&t, 0x6041, 1), Err(AbortCode::NoSubIndex));
-        assert_eq!(lookup(&t, 0x6042, 0), Err(AbortCode::NoObject));
+        assert_eq!(
+            lookup(&t, ObjectAddress::new(0x6041, 0)).map(|e| e.name),
+            Ok("Statusword")
+        );
+        assert_eq!(
+            lookup(&t, ObjectAddress::new(0x6041, 1)),
+            Err(AbortCode::NoSubIndex)
+        );
+        assert_eq!(
+            lookup(&t, ObjectAddress::new(0x6042, 0)),
+            Err(AbortCode::NoObject)
+        );
     }
 }

@@ -6,6 +6,7 @@
 //! to do ([`SdoStep`]); the node reads or writes the object and hands the result back with
 //! [`SdoServer::complete_read`] / [`SdoServer::complete_write`], which give the response.
 
+use firmware_bridge::canopen::ObjectAddress;
 use firmware_bridge::canopen::sdo::{
     AbortCode, InitData, SdoFrameError, SdoRequest, SdoResponse, Segment,
 };
@@ -22,17 +23,13 @@ pub enum SdoStep {
     Respond(SdoResponse),
     /// Read the object and pass the bytes (or the abort code) to [`SdoServer::complete_read`].
     Read {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
     },
     /// Write the bytes and pass the outcome to [`SdoServer::complete_write`].
     Write {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
         /// The bytes received.
         data: Vec<u8>,
     },
@@ -45,15 +42,13 @@ enum Transfer {
     #[default]
     Idle,
     Upload {
-        index: u16,
-        sub: u8,
+        object: ObjectAddress,
         data: Vec<u8>,
         pos: usize,
         toggle: bool,
     },
     Download {
-        index: u16,
-        sub: u8,
+        object: ObjectAddress,
         size: Option<u32>,
         data: Vec<u8>,
         toggle: bool,
@@ -66,8 +61,8 @@ pub struct SdoServer {
     transfer: Transfer,
 }
 
-fn abort(index: u16, sub: u8, code: AbortCode) -> SdoStep {
-    SdoStep::Respond(SdoResponse::Abort { index, sub, code })
+fn abort(object: ObjectAddress, code: AbortCode) -> SdoStep {
+    SdoStep::Respond(SdoResponse::Abort { object, code })
 }
 
 impl SdoServer {
@@ -86,12 +81,11 @@ impl SdoServer {
         self.transfer = Transfer::Idle;
     }
 
-    fn mux(&self) -> (u16, u8) {
+    /// The object of the running transfer (0x0000:0 when idle, as an abort outside one names).
+    fn mux(&self) -> ObjectAddress {
         match self.transfer {
-            Transfer::Idle => (0, 0),
-            Transfer::Upload { index, sub, .. } | Transfer::Download { index, sub, .. } => {
-                (index, sub)
-            }
+            Transfer::Idle => ObjectAddress::new(0, 0),
+            Transfer::Upload { object, .. } | Transfer::Download { object, .. } => object,
         }
     }
 
@@ -102,9 +96,9 @@ impl SdoServer {
             Ok(r) => r,
             Err(SdoFrameError::WrongLength(_)) => return SdoStep::Nothing,
             Err(SdoFrameError::UnknownCommand(_)) => {
-                let (index, sub) = self.mux();
+                let object = self.mux();
                 self.transfer = Transfer::Idle;
-                return abort(index, sub, AbortCode::CommandSpecifier);
+                return abort(object, AbortCode::CommandSpecifier);
             }
         };
         match request {
@@ -112,33 +106,31 @@ impl SdoServer {
                 self.transfer = Transfer::Idle;
                 SdoStep::Nothing
             }
-            SdoRequest::InitiateUpload { index, sub } => {
+            SdoRequest::InitiateUpload { object } => {
                 self.transfer = Transfer::Idle;
-                SdoStep::Read { index, sub }
+                SdoStep::Read { object }
             }
-            SdoRequest::InitiateDownload { index, sub, data } => {
+            SdoRequest::InitiateDownload { object, data } => {
                 self.transfer = Transfer::Idle;
                 match data {
                     InitData::Expedited { data, len } => {
                         let n = usize::from(len.unwrap_or(4).clamp(1, 4));
                         SdoStep::Write {
-                            index,
-                            sub,
+                            object,
                             data: data[..n].to_vec(),
                         }
                     }
                     InitData::Segmented { size } => {
                         if size.is_some_and(|s| s as usize > MAX_DOWNLOAD) {
-                            return abort(index, sub, AbortCode::OutOfMemory);
+                            return abort(object, AbortCode::OutOfMemory);
                         }
                         self.transfer = Transfer::Download {
-                            index,
-                            sub,
+                            object,
                             size,
                             data: Vec::new(),
                             toggle: false,
                         };
-                        SdoStep::Respond(SdoResponse::InitiateDownload { index, sub })
+                        SdoStep::Respond(SdoResponse::InitiateDownload { object })
                     }
                 }
             }
@@ -149,23 +141,22 @@ impl SdoServer {
 
     fn download_segment(&mut self, seg: Segment) -> SdoStep {
         let Transfer::Download {
-            index,
-            sub,
+            object,
             size,
             ref mut data,
             ref mut toggle,
         } = self.transfer
         else {
-            return abort(0, 0, AbortCode::CommandSpecifier);
+            return abort(ObjectAddress::new(0, 0), AbortCode::CommandSpecifier);
         };
         if seg.toggle != *toggle {
             self.transfer = Transfer::Idle;
-            return abort(index, sub, AbortCode::ToggleBit);
+            return abort(object, AbortCode::ToggleBit);
         }
         data.extend_from_slice(seg.bytes());
         if data.len() > MAX_DOWNLOAD {
             self.transfer = Transfer::Idle;
-            return abort(index, sub, AbortCode::OutOfMemory);
+            return abort(object, AbortCode::OutOfMemory);
         }
         *toggle = !*toggle;
         if !seg.last {
@@ -174,33 +165,31 @@ impl SdoServer {
         let data = std::mem::take(data);
         self.transfer = Transfer::Idle;
         if size.is_some_and(|s| s as usize != data.len()) {
-            return abort(index, sub, AbortCode::LengthMismatch);
+            return abort(object, AbortCode::LengthMismatch);
         }
         // The final confirmation carries the last toggle; complete_write sends it.
         self.transfer = Transfer::Download {
-            index,
-            sub,
+            object,
             size,
             data: Vec::new(),
             toggle: seg.toggle,
         };
-        SdoStep::Write { index, sub, data }
+        SdoStep::Write { object, data }
     }
 
     fn upload_segment(&mut self, toggle_in: bool) -> SdoStep {
         let Transfer::Upload {
-            index,
-            sub,
+            object,
             ref data,
             ref mut pos,
             ref mut toggle,
         } = self.transfer
         else {
-            return abort(0, 0, AbortCode::CommandSpecifier);
+            return abort(ObjectAddress::new(0, 0), AbortCode::CommandSpecifier);
         };
         if toggle_in != *toggle {
             self.transfer = Transfer::Idle;
-            return abort(index, sub, AbortCode::ToggleBit);
+            return abort(object, AbortCode::ToggleBit);
         }
         let end = (*pos + SEGMENT_LEN).min(data.len());
         let last = end == data.len();
@@ -216,32 +205,25 @@ impl SdoServer {
     /// The response to a [`SdoStep::Read`]: expedited up to 4 bytes, segmented beyond.
     pub fn complete_read(
         &mut self,
-        index: u16,
-        sub: u8,
+        object: ObjectAddress,
         result: Result<Vec<u8>, AbortCode>,
     ) -> SdoResponse {
         let data = match result {
             Ok(d) => d,
-            Err(code) => return SdoResponse::Abort { index, sub, code },
+            Err(code) => return SdoResponse::Abort { object, code },
         };
         if let Some(init) = InitData::expedited(&data) {
-            return SdoResponse::InitiateUpload {
-                index,
-                sub,
-                data: init,
-            };
+            return SdoResponse::InitiateUpload { object, data: init };
         }
         let size = u32::try_from(data.len()).unwrap_or(u32::MAX);
         self.transfer = Transfer::Upload {
-            index,
-            sub,
+            object,
             data,
             pos: 0,
             toggle: false,
         };
         SdoResponse::InitiateUpload {
-            index,
-            sub,
+            object,
             data: InitData::Segmented { size: Some(size) },
         }
     }
@@ -250,15 +232,14 @@ impl SdoServer {
     /// or the abort.
     pub fn complete_write(
         &mut self,
-        index: u16,
-        sub: u8,
+        object: ObjectAddress,
         result: Result<(), AbortCode>,
     ) -> SdoResponse {
         let segmented = std::mem::take(&mut self.transfer);
         match (result, segmented) {
-            (Err(code), _) => SdoResponse::Abort { index, sub, code },
+            (Err(code), _) => SdoResponse::Abort { object, code },
             (Ok(()), Transfer::Download { toggle, .. }) => SdoResponse::DownloadSegment { toggle },
-            (Ok(()), _) => SdoResponse::InitiateDownload { index, sub },
+            (Ok(()), _) => SdoResponse::InitiateDownload { object },
         }
     }
 }
@@ -276,15 +257,13 @@ mod tests {
         let mut s = SdoServer::new();
         assert_eq!(
             s.handle_request(&req(SdoRequest::InitiateUpload {
-                index: 0x1008,
-                sub: 0
+                object: ObjectAddress::new(0x1008, 0)
             })),
             SdoStep::Read {
-                index: 0x1008,
-                sub: 0
+                object: ObjectAddress::new(0x1008, 0)
             }
         );
-        let r = s.complete_read(0x1008, 0, Ok(b"tbm-sim drive".to_vec()));
+        let r = s.complete_read(ObjectAddress::new(0x1008, 0), Ok(b"tbm-sim drive".to_vec()));
         assert!(matches!(
             r,
             SdoResponse::InitiateUpload {
@@ -310,8 +289,7 @@ mod tests {
         assert!(!s.is_busy());
         // Wrong toggle on a download segment: abort 0x0503_0000.
         let _ = s.handle_request(&req(SdoRequest::InitiateDownload {
-            index: 0x2000,
-            sub: 0,
+            object: ObjectAddress::new(0x2000, 0),
             data: InitData::Segmented { size: Some(9) },
         }));
         let step = s.handle_request(&req(SdoRequest::DownloadSegment(Segment::new(
@@ -320,15 +298,13 @@ mod tests {
         assert_eq!(
             step,
             SdoStep::Respond(SdoResponse::Abort {
-                index: 0x2000,
-                sub: 0,
+                object: ObjectAddress::new(0x2000, 0),
                 code: AbortCode::ToggleBit
             })
         );
         // A proper segmented download ends in a write and the last toggle's confirmation.
         let _ = s.handle_request(&req(SdoRequest::InitiateDownload {
-            index: 0x2000,
-            sub: 0,
+            object: ObjectAddress::new(0x2000, 0),
             data: InitData::Segmented { size: Some(9) },
         }));
         let _ = s.handle_request(&req(SdoRequest::DownloadSegment(Segment::new(
@@ -340,13 +316,12 @@ mod tests {
         assert_eq!(
             step,
             SdoStep::Write {
-                index: 0x2000,
-                sub: 0,
+                object: ObjectAddress::new(0x2000, 0),
                 data: b"abcdefghi".to_vec()
             }
         );
         assert_eq!(
-            s.complete_write(0x2000, 0, Ok(())),
+            s.complete_write(ObjectAddress::new(0x2000, 0), Ok(())),
             SdoResponse::DownloadSegment { toggle: true }
         );
         assert_eq!(s.handle_request(&[0; 3]), SdoStep::Nothing);

@@ -7,6 +7,7 @@
 //! the last SYNC (an integrating converter: [`SensorApp::integrate`]): offset, drift and Gaussian
 //! noise from a seeded PRNG, the ADC's resolution and saturation, then the bus resolution.
 
+use firmware_bridge::canopen::ObjectAddress;
 use firmware_bridge::canopen::emcy::ErrorRegister;
 use firmware_bridge::canopen::sdo::AbortCode;
 
@@ -254,7 +255,8 @@ impl Application for SensorApp {
         e
     }
 
-    fn read(&self, index: u16, sub: u8) -> Option<Value> {
+    fn read(&self, object: ObjectAddress) -> Option<Value> {
+        let ObjectAddress { index, sub } = object;
         let v: i64 = match (index, sub) {
             (0x2100, 0) => {
                 (self.saturated | if self.sync_out { STATUS_SYNC_OUT } else { 0 }).into()
@@ -269,7 +271,8 @@ impl Application for SensorApp {
         Some(Value::Int(v))
     }
 
-    fn write(&mut self, index: u16, sub: u8, v: i64, _ctx: &mut Ctx) -> Result<(), AbortCode> {
+    fn write(&mut self, object: ObjectAddress, v: i64, _ctx: &mut Ctx) -> Result<(), AbortCode> {
+        let ObjectAddress { index, sub } = object;
         match (index, sub) {
             (0x6220, 1) => {
                 let high = v != 0;
@@ -350,7 +353,7 @@ mod tests {
         s.set_truth([250.0, 0.0, 0.0, 0.0, 0.0]);
         s.sample(0.0);
         assert!(f64::from(s.raw()[0]) * BUS_LSB < 200.0);
-        assert_eq!(s.read(0x2100, 0), Some(Value::Int(1)));
+        assert_eq!(s.read(ObjectAddress::new(0x2100, 0)), Some(Value::Int(1)));
     }
 
     /// A sample is the time mean of the period since the last one, whatever the pieces: a

@@ -10,7 +10,7 @@ use firmware_bridge::busmap::{BusMap, NodeRole};
 use firmware_bridge::canopen::emcy::Emergency;
 use firmware_bridge::canopen::nmt::{NmtCommand, NmtTarget};
 use firmware_bridge::canopen::sdo::{SdoDone, SdoError, SdoOp};
-use firmware_bridge::canopen::{Master, MasterEvent, NodeId};
+use firmware_bridge::canopen::{Master, MasterEvent, NodeId, ObjectAddress};
 use firmware_bridge::cia402::{DriveLink, Goal, PowerState, StartupStatus};
 use firmware_bridge::frame::CanFrame;
 use sim_plant::faults::parse_spec;
@@ -236,7 +236,8 @@ impl Bench {
 
     /// Read an object as little-endian bytes.
     pub fn read(&mut self, node: u8, index: u16, sub: u8) -> Result<Vec<u8>, SdoError> {
-        match self.sdo(node, SdoOp::Read { index, sub })? {
+        let object = ObjectAddress::new(index, sub);
+        match self.sdo(node, SdoOp::Read { object })? {
             SdoDone::Read(d) => Ok(d),
             SdoDone::Written => Ok(vec![]),
         }
@@ -247,8 +248,7 @@ impl Bench {
         self.sdo(
             node,
             SdoOp::Write {
-                index,
-                sub,
+                object: ObjectAddress::new(index, sub),
                 data: data.to_vec(),
             },
         )

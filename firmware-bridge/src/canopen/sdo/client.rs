@@ -8,6 +8,7 @@ use std::time::Duration;
 use super::abort::AbortCode;
 use super::codec::{InitData, SEGMENT_LEN, SdoFrameError, SdoRequest, SdoResponse, Segment};
 use crate::canopen::node_id::NodeId;
+use crate::canopen::object::ObjectAddress;
 use crate::frame::CanFrame;
 
 /// Default time to wait for each server response.
@@ -20,34 +21,23 @@ pub const DEFAULT_MAX_UPLOAD: usize = 64 * 1024;
 pub enum SdoOp {
     /// Upload (read) an object.
     Read {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
     },
     /// Download (write) bytes, little-endian, to an object.
     Write {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
         /// The value's bytes.
         data: Vec<u8>,
     },
 }
 
 impl SdoOp {
-    /// The object index.
-    pub fn index(&self) -> u16 {
+    /// The object it reads or writes.
+    pub fn object(&self) -> ObjectAddress {
         match self {
-            Self::Read { index, .. } | Self::Write { index, .. } => *index,
-        }
-    }
-
-    /// The sub-index.
-    pub fn sub(&self) -> u8 {
-        match self {
-            Self::Read { sub, .. } | Self::Write { sub, .. } => *sub,
+            Self::Read { object } | Self::Write { object, .. } => *object,
         }
     }
 }
@@ -74,12 +64,10 @@ pub enum ProtocolError {
     #[error("unexpected SDO response (command byte {0:#04x})")]
     Unexpected(u8),
     /// The initiate response names another object.
-    #[error("response for {index:#06x}:{sub} does not match the request")]
+    #[error("response for {object} does not match the request")]
     WrongObject {
-        /// Index in the response.
-        index: u16,
-        /// Sub-index in the response.
-        sub: u8,
+        /// The object the response names.
+        object: ObjectAddress,
     },
     /// The uploaded bytes differ from the size the server indicated.
     #[error("server indicated {indicated} bytes but sent {received}")]
@@ -147,10 +135,8 @@ pub struct SdoEvent {
     pub id: TransferId,
     /// The server's node.
     pub node: NodeId,
-    /// The object index.
-    pub index: u16,
-    /// The sub-index.
-    pub sub: u8,
+    /// The object.
+    pub object: ObjectAddress,
     /// What came of it.
     pub result: Result<SdoDone, SdoError>,
 }
@@ -179,8 +165,7 @@ enum Stage {
 #[derive(Debug)]
 struct Active {
     id: TransferId,
-    index: u16,
-    sub: u8,
+    object: ObjectAddress,
     stage: Stage,
     deadline: Duration,
 }
@@ -241,10 +226,10 @@ impl SdoClient {
     /// Fail the running and every queued transfer with [`SdoError::Cancelled`]; nothing is sent.
     pub fn cancel_all(&mut self) {
         if let Some(a) = self.active.take() {
-            self.finish(a.id, a.index, a.sub, Err(SdoError::Cancelled));
+            self.finish(a.id, a.object, Err(SdoError::Cancelled));
         }
         while let Some((id, op)) = self.queue.pop_front() {
-            self.finish(id, op.index(), op.sub(), Err(SdoError::Cancelled));
+            self.finish(id, op.object(), Err(SdoError::Cancelled));
         }
     }
 
@@ -261,12 +246,7 @@ impl SdoClient {
             Err(e) => return Err(self.protocol_error(active, e.into(), now)),
         };
         if let SdoResponse::Abort { code, .. } = response {
-            self.finish(
-                active.id,
-                active.index,
-                active.sub,
-                Err(SdoError::Aborted(code)),
-            );
+            self.finish(active.id, active.object, Err(SdoError::Aborted(code)));
             self.start_next(now);
             return Ok(());
         }
@@ -285,11 +265,10 @@ impl SdoClient {
     pub fn handle_timeout(&mut self, now: Duration) {
         if let Some(a) = self.active.take_if(|a| now >= a.deadline) {
             self.send(SdoRequest::Abort {
-                index: a.index,
-                sub: a.sub,
+                object: a.object,
                 code: AbortCode::Timeout,
             });
-            self.finish(a.id, a.index, a.sub, Err(SdoError::Timeout(self.timeout)));
+            self.finish(a.id, a.object, Err(SdoError::Timeout(self.timeout)));
             self.start_next(now);
         }
     }
@@ -310,23 +289,21 @@ impl SdoClient {
         self.transmit.push_back(request.to_frame(self.node));
     }
 
-    fn finish(&mut self, id: TransferId, index: u16, sub: u8, result: Result<SdoDone, SdoError>) {
+    fn finish(&mut self, id: TransferId, object: ObjectAddress, result: Result<SdoDone, SdoError>) {
         self.events.push_back(SdoEvent {
             id,
             node: self.node,
-            index,
-            sub,
+            object,
             result,
         });
     }
 
     fn protocol_error(&mut self, a: Active, e: ProtocolError, now: Duration) -> ProtocolError {
         self.send(SdoRequest::Abort {
-            index: a.index,
-            sub: a.sub,
+            object: a.object,
             code: e.abort_code(),
         });
-        self.finish(a.id, a.index, a.sub, Err(SdoError::Protocol(e)));
+        self.finish(a.id, a.object, Err(SdoError::Protocol(e)));
         self.start_next(now);
         e
     }
@@ -338,10 +315,10 @@ impl SdoClient {
         let Some((id, op)) = self.queue.pop_front() else {
             return;
         };
-        let (index, sub) = (op.index(), op.sub());
+        let object = op.object();
         let stage = match op {
             SdoOp::Read { .. } => {
-                self.send(SdoRequest::InitiateUpload { index, sub });
+                self.send(SdoRequest::InitiateUpload { object });
                 Stage::UploadInit
             }
             SdoOp::Write { data, .. } => {
@@ -354,18 +331,13 @@ impl SdoClient {
                         true,
                     ),
                 };
-                self.send(SdoRequest::InitiateDownload {
-                    index,
-                    sub,
-                    data: init,
-                });
+                self.send(SdoRequest::InitiateDownload { object, data: init });
                 Stage::DownloadInit { data, segmented }
             }
         };
         self.active = Some(Active {
             id,
-            index,
-            sub,
+            object,
             stage,
             deadline: now + self.timeout,
         });
@@ -398,12 +370,9 @@ impl SdoClient {
         let command = response.encode()[0];
         let stage = std::mem::replace(&mut a.stage, Stage::UploadInit);
         let done = match (stage, response) {
-            (
-                Stage::DownloadInit { data, segmented },
-                SdoResponse::InitiateDownload { index, sub },
-            ) => {
-                if (index, sub) != (a.index, a.sub) {
-                    return Err((a, ProtocolError::WrongObject { index, sub }));
+            (Stage::DownloadInit { data, segmented }, SdoResponse::InitiateDownload { object }) => {
+                if object != a.object {
+                    return Err((a, ProtocolError::WrongObject { object }));
                 }
                 if segmented {
                     self.send_download_segment(&mut a, data, 0, false);
@@ -437,9 +406,9 @@ impl SdoClient {
                     None
                 }
             }
-            (Stage::UploadInit, SdoResponse::InitiateUpload { index, sub, data }) => {
-                if (index, sub) != (a.index, a.sub) {
-                    return Err((a, ProtocolError::WrongObject { index, sub }));
+            (Stage::UploadInit, SdoResponse::InitiateUpload { object, data }) => {
+                if object != a.object {
+                    return Err((a, ProtocolError::WrongObject { object }));
                 }
                 match data {
                     InitData::Expedited { data, len } => {
@@ -509,7 +478,7 @@ impl SdoClient {
         };
         match done {
             Some(result) => {
-                self.finish(a.id, a.index, a.sub, Ok(result));
+                self.finish(a.id, a.object, Ok(result));
                 self.start_next(now);
             }
             None => {

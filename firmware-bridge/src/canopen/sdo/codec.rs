@@ -4,6 +4,7 @@
 
 use super::abort::AbortCode;
 use crate::canopen::node_id::{NodeId, sdo_request_cob_id, sdo_response_cob_id, std_frame};
+use crate::canopen::object::ObjectAddress;
 use crate::frame::CanFrame;
 
 /// SDO frames are always 8 bytes (CiA 301 §7.2.4.3.1).
@@ -134,23 +135,19 @@ impl Segment {
 /// A frame from the SDO client to a server (client command specifier, CiA 301 §7.2.4.3.3-16).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SdoRequest {
-    /// Initiate download (ccs 1): write `index:sub`.
+    /// Initiate download (ccs 1): write `object`.
     InitiateDownload {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
         /// Expedited data or the size of a segmented one.
         data: InitData,
     },
     /// Download segment (ccs 0).
     DownloadSegment(Segment),
-    /// Initiate upload (ccs 2): read `index:sub`.
+    /// Initiate upload (ccs 2): read `object`.
     InitiateUpload {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
     },
     /// Upload segment request (ccs 3).
     UploadSegment {
@@ -159,10 +156,8 @@ pub enum SdoRequest {
     },
     /// Abort transfer (cs 4).
     Abort {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
         /// Why.
         code: AbortCode,
     },
@@ -173,10 +168,8 @@ pub enum SdoRequest {
 pub enum SdoResponse {
     /// Initiate download response (scs 3).
     InitiateDownload {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
     },
     /// Download segment response (scs 1).
     DownloadSegment {
@@ -185,10 +178,8 @@ pub enum SdoResponse {
     },
     /// Initiate upload response (scs 2).
     InitiateUpload {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
         /// Expedited data or the size of the segmented data.
         data: InitData,
     },
@@ -196,10 +187,8 @@ pub enum SdoResponse {
     UploadSegment(Segment),
     /// Abort transfer (cs 4).
     Abort {
-        /// Object index.
-        index: u16,
-        /// Sub-index.
-        sub: u8,
+        /// The object.
+        object: ObjectAddress,
         /// Why.
         code: AbortCode,
     },
@@ -207,19 +196,18 @@ pub enum SdoResponse {
 
 const CS_ABORT: u8 = 4;
 
-fn put_mux(out: &mut [u8; SDO_LEN], index: u16, sub: u8) {
-    out[1..3].copy_from_slice(&index.to_le_bytes());
-    out[3] = sub;
+fn put_mux(out: &mut [u8; SDO_LEN], object: ObjectAddress) {
+    out[1..4].copy_from_slice(&object.to_mux());
 }
 
-fn mux(b: &[u8; SDO_LEN]) -> (u16, u8) {
-    (u16::from_le_bytes([b[1], b[2]]), b[3])
+fn mux(b: &[u8; SDO_LEN]) -> ObjectAddress {
+    ObjectAddress::from_mux([b[1], b[2], b[3]])
 }
 
-fn encode_abort(index: u16, sub: u8, code: AbortCode) -> [u8; SDO_LEN] {
+fn encode_abort(object: ObjectAddress, code: AbortCode) -> [u8; SDO_LEN] {
     let mut out = [0u8; SDO_LEN];
     out[0] = CS_ABORT << 5;
-    put_mux(&mut out, index, sub);
+    put_mux(&mut out, object);
     out[4..].copy_from_slice(&code.to_u32().to_le_bytes());
     out
 }
@@ -239,17 +227,17 @@ impl SdoRequest {
     pub fn encode(&self) -> [u8; SDO_LEN] {
         let mut out = [0u8; SDO_LEN];
         match *self {
-            Self::InitiateDownload { index, sub, data } => {
+            Self::InitiateDownload { object, data } => {
                 data.encode(1, &mut out);
-                put_mux(&mut out, index, sub);
+                put_mux(&mut out, object);
             }
             Self::DownloadSegment(seg) => seg.encode(0, &mut out),
-            Self::InitiateUpload { index, sub } => {
+            Self::InitiateUpload { object } => {
                 out[0] = 2 << 5;
-                put_mux(&mut out, index, sub);
+                put_mux(&mut out, object);
             }
             Self::UploadSegment { toggle } => out[0] = 3 << 5 | u8::from(toggle) << 4,
-            Self::Abort { index, sub, code } => out = encode_abort(index, sub, code),
+            Self::Abort { object, code } => out = encode_abort(object, code),
         }
         out
     }
@@ -259,29 +247,18 @@ impl SdoRequest {
         let b = eight(payload)?;
         Ok(match b[0] >> 5 {
             0 => Self::DownloadSegment(Segment::decode(b)),
-            1 => {
-                let (index, sub) = mux(b);
-                Self::InitiateDownload {
-                    index,
-                    sub,
-                    data: InitData::decode(b),
-                }
-            }
-            2 => {
-                let (index, sub) = mux(b);
-                Self::InitiateUpload { index, sub }
-            }
+            1 => Self::InitiateDownload {
+                object: mux(b),
+                data: InitData::decode(b),
+            },
+            2 => Self::InitiateUpload { object: mux(b) },
             3 => Self::UploadSegment {
                 toggle: b[0] & 0x10 != 0,
             },
-            CS_ABORT => {
-                let (index, sub) = mux(b);
-                Self::Abort {
-                    index,
-                    sub,
-                    code: abort_code(b),
-                }
-            }
+            CS_ABORT => Self::Abort {
+                object: mux(b),
+                code: abort_code(b),
+            },
             _ => return Err(SdoFrameError::UnknownCommand(b[0])),
         })
     }
@@ -297,17 +274,17 @@ impl SdoResponse {
     pub fn encode(&self) -> [u8; SDO_LEN] {
         let mut out = [0u8; SDO_LEN];
         match *self {
-            Self::InitiateDownload { index, sub } => {
+            Self::InitiateDownload { object } => {
                 out[0] = 3 << 5;
-                put_mux(&mut out, index, sub);
+                put_mux(&mut out, object);
             }
             Self::DownloadSegment { toggle } => out[0] = 1 << 5 | u8::from(toggle) << 4,
-            Self::InitiateUpload { index, sub, data } => {
+            Self::InitiateUpload { object, data } => {
                 data.encode(2, &mut out);
-                put_mux(&mut out, index, sub);
+                put_mux(&mut out, object);
             }
             Self::UploadSegment(seg) => seg.encode(0, &mut out),
-            Self::Abort { index, sub, code } => out = encode_abort(index, sub, code),
+            Self::Abort { object, code } => out = encode_abort(object, code),
         }
         out
     }
@@ -320,26 +297,15 @@ impl SdoResponse {
             1 => Self::DownloadSegment {
                 toggle: b[0] & 0x10 != 0,
             },
-            2 => {
-                let (index, sub) = mux(b);
-                Self::InitiateUpload {
-                    index,
-                    sub,
-                    data: InitData::decode(b),
-                }
-            }
-            3 => {
-                let (index, sub) = mux(b);
-                Self::InitiateDownload { index, sub }
-            }
-            CS_ABORT => {
-                let (index, sub) = mux(b);
-                Self::Abort {
-                    index,
-                    sub,
-                    code: abort_code(b),
-                }
-            }
+            2 => Self::InitiateUpload {
+                object: mux(b),
+                data: InitData::decode(b),
+            },
+            3 => Self::InitiateDownload { object: mux(b) },
+            CS_ABORT => Self::Abort {
+                object: mux(b),
+                code: abort_code(b),
+            },
             _ => return Err(SdoFrameError::UnknownCommand(b[0])),
         })
     }
@@ -359,14 +325,12 @@ mod tests {
     fn known_wire_bytes() {
         // Read 0x6041:00 -> 40 41 60 00 00 00 00 00.
         let r = SdoRequest::InitiateUpload {
-            index: 0x6041,
-            sub: 0,
+            object: ObjectAddress::new(0x6041, 0),
         };
         assert_eq!(r.encode(), [0x40, 0x41, 0x60, 0, 0, 0, 0, 0]);
         // Write u16 800 to 0x6072:00 -> 2B 72 60 00 20 03 00 00.
         let w = SdoRequest::InitiateDownload {
-            index: 0x6072,
-            sub: 0,
+            object: ObjectAddress::new(0x6072, 0),
             data: InitData::expedited(&800u16.to_le_bytes()).unwrap(),
         };
         assert_eq!(w.encode(), [0x2B, 0x72, 0x60, 0, 0x20, 0x03, 0, 0]);
@@ -375,8 +339,7 @@ mod tests {
         assert_eq!(
             u,
             SdoResponse::InitiateUpload {
-                index: 0x1000,
-                sub: 0,
+                object: ObjectAddress::new(0x1000, 0),
                 data: InitData::Expedited {
                     data: [0x92, 0x01, 0x02, 0x00],
                     len: Some(4)
@@ -386,8 +349,7 @@ mod tests {
         // Download response 60, abort 80.
         assert_eq!(
             SdoResponse::InitiateDownload {
-                index: 0x6072,
-                sub: 0
+                object: ObjectAddress::new(0x6072, 0)
             }
             .encode()[0],
             0x60
@@ -396,8 +358,7 @@ mod tests {
         assert_eq!(
             a,
             SdoResponse::Abort {
-                index: 0x2000,
-                sub: 0,
+                object: ObjectAddress::new(0x2000, 0),
                 code: AbortCode::NoObject
             }
         );
@@ -450,38 +411,34 @@ mod tests {
             .prop_map(|(t, d, l)| Segment::new(t, &d, l))
     }
 
+    fn object() -> impl Strategy<Value = ObjectAddress> {
+        (any::<u16>(), any::<u8>()).prop_map(|(index, sub)| ObjectAddress::new(index, sub))
+    }
+
     fn request() -> impl Strategy<Value = SdoRequest> {
         prop_oneof![
-            (any::<u16>(), any::<u8>(), init_data())
-                .prop_map(|(index, sub, data)| SdoRequest::InitiateDownload { index, sub, data }),
+            (object(), init_data())
+                .prop_map(|(object, data)| SdoRequest::InitiateDownload { object, data }),
             segment().prop_map(SdoRequest::DownloadSegment),
-            (any::<u16>(), any::<u8>())
-                .prop_map(|(index, sub)| SdoRequest::InitiateUpload { index, sub }),
+            object().prop_map(|object| SdoRequest::InitiateUpload { object }),
             any::<bool>().prop_map(|toggle| SdoRequest::UploadSegment { toggle }),
-            (any::<u16>(), any::<u8>(), any::<u32>()).prop_map(|(index, sub, c)| {
-                SdoRequest::Abort {
-                    index,
-                    sub,
-                    code: AbortCode::from_u32(c),
-                }
+            (object(), any::<u32>()).prop_map(|(object, c)| SdoRequest::Abort {
+                object,
+                code: AbortCode::from_u32(c),
             }),
         ]
     }
 
     fn response() -> impl Strategy<Value = SdoResponse> {
         prop_oneof![
-            (any::<u16>(), any::<u8>())
-                .prop_map(|(index, sub)| SdoResponse::InitiateDownload { index, sub }),
+            object().prop_map(|object| SdoResponse::InitiateDownload { object }),
             any::<bool>().prop_map(|toggle| SdoResponse::DownloadSegment { toggle }),
-            (any::<u16>(), any::<u8>(), init_data())
-                .prop_map(|(index, sub, data)| SdoResponse::InitiateUpload { index, sub, data }),
+            (object(), init_data())
+                .prop_map(|(object, data)| SdoResponse::InitiateUpload { object, data }),
             segment().prop_map(SdoResponse::UploadSegment),
-            (any::<u16>(), any::<u8>(), any::<u32>()).prop_map(|(index, sub, c)| {
-                SdoResponse::Abort {
-                    index,
-                    sub,
-                    code: AbortCode::from_u32(c),
-                }
+            (object(), any::<u32>()).prop_map(|(object, c)| SdoResponse::Abort {
+                object,
+                code: AbortCode::from_u32(c),
             }),
         ]
     }

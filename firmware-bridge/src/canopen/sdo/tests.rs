@@ -4,6 +4,7 @@ use std::collections::HashMap;
 use std::time::Duration;
 
 use super::*;
+use crate::canopen::ObjectAddress;
 use crate::canopen::node_id::{NodeId, sdo_request_cob_id, sdo_response_cob_id};
 use crate::frame::CanFrame;
 
@@ -28,11 +29,11 @@ enum Fault {
 /// An SDO server over a map of objects, expedited and segmented, as the codec allows.
 struct Server {
     node: NodeId,
-    objects: HashMap<(u16, u8), Vec<u8>>,
+    objects: HashMap<ObjectAddress, Vec<u8>>,
     fault: Fault,
-    /// (index, sub, data, next position, toggle) of the running segmented transfer.
+    /// The running segmented transfers: the upload's data and next position, the download's object and data.
     upload: Option<(Vec<u8>, usize)>,
-    download: Option<(u16, u8, Vec<u8>)>,
+    download: Option<(ObjectAddress, Vec<u8>)>,
     segments: usize,
     aborts_seen: Vec<AbortCode>,
 }
@@ -40,9 +41,18 @@ struct Server {
 impl Server {
     fn new(node: NodeId, fault: Fault) -> Self {
         let mut objects = HashMap::new();
-        objects.insert((0x1000, 0), 0x0002_0192u32.to_le_bytes().to_vec());
-        objects.insert((0x1008, 0), b"TBM drive emulator v1".to_vec());
-        objects.insert((0x6072, 0), 1000u16.to_le_bytes().to_vec());
+        objects.insert(
+            ObjectAddress::new(0x1000, 0),
+            0x0002_0192u32.to_le_bytes().to_vec(),
+        );
+        objects.insert(
+            ObjectAddress::new(0x1008, 0),
+            b"TBM drive emulator v1".to_vec(),
+        );
+        objects.insert(
+            ObjectAddress::new(0x6072, 0),
+            1000u16.to_le_bytes().to_vec(),
+        );
         Self {
             node,
             objects,
@@ -66,12 +76,12 @@ impl Server {
         let response = match self.fault {
             Fault::Silent => return None,
             Fault::Abort(code) => {
-                let (index, sub) = match request {
-                    SdoRequest::InitiateDownload { index, sub, .. }
-                    | SdoRequest::InitiateUpload { index, sub } => (index, sub),
-                    _ => (0, 0),
+                let object = match request {
+                    SdoRequest::InitiateDownload { object, .. }
+                    | SdoRequest::InitiateUpload { object } => object,
+                    _ => ObjectAddress::new(0, 0),
                 };
-                SdoResponse::Abort { index, sub, code }
+                SdoResponse::Abort { object, code }
             }
             Fault::ShortFrame => {
                 return Some(CanFrame::std(sdo_response_cob_id(self.node), &[0x60, 0, 0]).unwrap());
@@ -83,23 +93,20 @@ impl Server {
 
     fn serve(&mut self, request: SdoRequest) -> SdoResponse {
         match request {
-            SdoRequest::InitiateUpload { index, sub } => match self.objects.get(&(index, sub)) {
+            SdoRequest::InitiateUpload { object } => match self.objects.get(&object) {
                 None => SdoResponse::Abort {
-                    index,
-                    sub,
+                    object,
                     code: AbortCode::NoObject,
                 },
                 Some(v) if (1..=4).contains(&v.len()) => SdoResponse::InitiateUpload {
-                    index,
-                    sub,
+                    object,
                     data: InitData::expedited(v).unwrap(),
                 },
                 Some(v) => {
                     let size = v.len() as u32 + u32::from(self.fault == Fault::WrongSize);
                     self.upload = Some((v.clone(), 0));
                     SdoResponse::InitiateUpload {
-                        index,
-                        sub,
+                        object,
                         data: InitData::Segmented { size: Some(size) },
                     }
                 }
@@ -116,26 +123,26 @@ impl Server {
                 }
                 SdoResponse::UploadSegment(Segment::new(toggle, &data[pos..end], last))
             }
-            SdoRequest::InitiateDownload { index, sub, data } => match data {
+            SdoRequest::InitiateDownload { object, data } => match data {
                 InitData::Expedited { data, len } => {
                     let n = usize::from(len.unwrap_or(4));
-                    self.objects.insert((index, sub), data[..n].to_vec());
-                    SdoResponse::InitiateDownload { index, sub }
+                    self.objects.insert(object, data[..n].to_vec());
+                    SdoResponse::InitiateDownload { object }
                 }
                 InitData::Segmented { .. } => {
-                    self.download = Some((index, sub, vec![]));
-                    SdoResponse::InitiateDownload { index, sub }
+                    self.download = Some((object, vec![]));
+                    SdoResponse::InitiateDownload { object }
                 }
             },
             SdoRequest::DownloadSegment(seg) => {
-                let (index, sub, mut buf) = self.download.take().expect("download running");
+                let (object, mut buf) = self.download.take().expect("download running");
                 buf.extend_from_slice(seg.bytes());
                 let n = self.segments;
                 self.segments += 1;
                 if seg.last {
-                    self.objects.insert((index, sub), buf);
+                    self.objects.insert(object, buf);
                 } else {
-                    self.download = Some((index, sub, buf));
+                    self.download = Some((object, buf));
                 }
                 SdoResponse::DownloadSegment {
                     toggle: seg.toggle ^ (self.fault == Fault::WrongToggle(n)),
@@ -178,16 +185,14 @@ fn expedited_and_segmented_upload_and_download() {
     c.submit(
         TransferId(1),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         now,
     );
     c.submit(
         TransferId(2),
         SdoOp::Read {
-            index: 0x1008,
-            sub: 0,
+            object: ObjectAddress::new(0x1008, 0),
         },
         now,
     );
@@ -195,8 +200,7 @@ fn expedited_and_segmented_upload_and_download() {
     c.submit(
         TransferId(3),
         SdoOp::Write {
-            index: 0x2000,
-            sub: 1,
+            object: ObjectAddress::new(0x2000, 1),
             data: long.clone(),
         },
         now,
@@ -204,8 +208,7 @@ fn expedited_and_segmented_upload_and_download() {
     c.submit(
         TransferId(4),
         SdoOp::Write {
-            index: 0x6072,
-            sub: 0,
+            object: ObjectAddress::new(0x6072, 0),
             data: 800u16.to_le_bytes().to_vec(),
         },
         now,
@@ -223,8 +226,11 @@ fn expedited_and_segmented_upload_and_download() {
             (4, Ok(SdoDone::Written)),
         ]
     );
-    assert_eq!(s.objects[&(0x2000, 1)], long);
-    assert_eq!(s.objects[&(0x6072, 0)], 800u16.to_le_bytes());
+    assert_eq!(s.objects[&ObjectAddress::new(0x2000, 1)], long);
+    assert_eq!(
+        s.objects[&ObjectAddress::new(0x6072, 0)],
+        800u16.to_le_bytes()
+    );
     assert!(s.aborts_seen.is_empty());
 }
 
@@ -238,15 +244,14 @@ fn empty_and_exactly_seven_byte_downloads() {
         c.submit(
             TransferId(0),
             SdoOp::Write {
-                index: 0x2001,
-                sub: 0,
+                object: ObjectAddress::new(0x2001, 0),
                 data: data.clone(),
             },
             now,
         );
         let ev = run(&mut c, &mut s, &mut now);
         assert_eq!(ev[0].result, Ok(SdoDone::Written));
-        assert_eq!(s.objects[&(0x2001, 0)], data);
+        assert_eq!(s.objects[&ObjectAddress::new(0x2001, 0)], data);
     }
 }
 
@@ -258,16 +263,14 @@ fn server_abort_is_named_and_the_queue_goes_on() {
     c.submit(
         TransferId(1),
         SdoOp::Read {
-            index: 0x2222,
-            sub: 0,
+            object: ObjectAddress::new(0x2222, 0),
         },
         now,
     );
     c.submit(
         TransferId(2),
         SdoOp::Read {
-            index: 0x6072,
-            sub: 0,
+            object: ObjectAddress::new(0x6072, 0),
         },
         now,
     );
@@ -279,8 +282,7 @@ fn server_abort_is_named_and_the_queue_goes_on() {
     c.submit(
         TransferId(3),
         SdoOp::Write {
-            index: 0x6041,
-            sub: 0,
+            object: ObjectAddress::new(0x6041, 0),
             data: vec![0, 0],
         },
         now,
@@ -299,8 +301,7 @@ fn wrong_toggle_aborts_upload_and_download() {
         c.submit(
             TransferId(1),
             SdoOp::Read {
-                index: 0x1008,
-                sub: 0,
+                object: ObjectAddress::new(0x1008, 0),
             },
             now,
         );
@@ -315,8 +316,7 @@ fn wrong_toggle_aborts_upload_and_download() {
         c.submit(
             TransferId(2),
             SdoOp::Write {
-                index: 0x2000,
-                sub: 0,
+                object: ObjectAddress::new(0x2000, 0),
                 data: vec![1; 20],
             },
             now,
@@ -338,8 +338,7 @@ fn size_mismatch_and_short_frame_abort() {
     c.submit(
         TransferId(1),
         SdoOp::Read {
-            index: 0x1008,
-            sub: 0,
+            object: ObjectAddress::new(0x1008, 0),
         },
         now,
     );
@@ -354,8 +353,7 @@ fn size_mismatch_and_short_frame_abort() {
     c.submit(
         TransferId(2),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         now,
     );
@@ -377,8 +375,7 @@ fn upload_larger_than_accepted_is_aborted() {
     c.submit(
         TransferId(1),
         SdoOp::Read {
-            index: 0x1008,
-            sub: 0,
+            object: ObjectAddress::new(0x1008, 0),
         },
         now,
     );
@@ -399,16 +396,14 @@ fn timeout_sends_abort_and_starts_the_next() {
     c.submit(
         TransferId(1),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         now,
     );
     c.submit(
         TransferId(2),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         now,
     );
@@ -434,8 +429,7 @@ fn unsolicited_and_unexpected_responses() {
     c.submit(
         TransferId(1),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         Duration::ZERO,
     );
@@ -448,8 +442,7 @@ fn unsolicited_and_unexpected_responses() {
     assert_eq!(
         abort,
         SdoRequest::Abort {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
             code: AbortCode::CommandSpecifier
         }
     );
@@ -457,22 +450,19 @@ fn unsolicited_and_unexpected_responses() {
     c.submit(
         TransferId(2),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         Duration::ZERO,
     );
     let _ = c.poll_transmit();
     let other = SdoResponse::InitiateUpload {
-        index: 0x1001,
-        sub: 0,
+        object: ObjectAddress::new(0x1001, 0),
         data: InitData::expedited(&[0]).unwrap(),
     };
     assert_eq!(
         c.handle_response(&other.encode(), Duration::ZERO),
         Err(ProtocolError::WrongObject {
-            index: 0x1001,
-            sub: 0
+            object: ObjectAddress::new(0x1001, 0)
         })
     );
 }
@@ -483,16 +473,14 @@ fn cancel_all_fails_everything() {
     c.submit(
         TransferId(1),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         Duration::ZERO,
     );
     c.submit(
         TransferId(2),
         SdoOp::Read {
-            index: 0x1000,
-            sub: 0,
+            object: ObjectAddress::new(0x1000, 0),
         },
         Duration::ZERO,
     );
@@ -517,9 +505,9 @@ mod prop {
         ) {
             let mut c = SdoClient::new(node(), DEFAULT_SDO_TIMEOUT);
             let op = if write {
-                SdoOp::Write { index: 0x2000, sub: 0, data: vec![7; len] }
+                SdoOp::Write { object: ObjectAddress::new(0x2000, 0), data: vec![7; len] }
             } else {
-                SdoOp::Read { index: 0x2000, sub: 0 }
+                SdoOp::Read { object: ObjectAddress::new(0x2000, 0) }
             };
             c.submit(TransferId(0), op, Duration::ZERO);
             for f in frames {
@@ -536,8 +524,8 @@ mod prop {
             let mut c = SdoClient::new(node(), DEFAULT_SDO_TIMEOUT);
             let mut s = Server::new(node(), Fault::None);
             let mut now = Duration::ZERO;
-            c.submit(TransferId(0), SdoOp::Write { index: 0x2100, sub: 3, data: data.clone() }, now);
-            c.submit(TransferId(1), SdoOp::Read { index: 0x2100, sub: 3 }, now);
+            c.submit(TransferId(0), SdoOp::Write { object: ObjectAddress::new(0x2100, 3), data: data.clone() }, now);
+            c.submit(TransferId(1), SdoOp::Read { object: ObjectAddress::new(0x2100, 3) }, now);
             let ev = run(&mut c, &mut s, &mut now);
             prop_assert_eq!(&ev[0].result, &Ok(SdoDone::Written));
             if data.is_empty() {
