@@ -19,7 +19,7 @@ pub enum Axis {
 }
 
 impl Axis {
-    /// Both axes, in command order (`commands[0]` is A).
+    /// Both axes, A first.
     pub const BOTH: [Axis; 2] = [Axis::A, Axis::B];
 
     /// Index into per-axis arrays: A = 0, B = 1.
@@ -32,13 +32,41 @@ impl Axis {
 }
 
 /// One value per axis, indexed by [`Axis`] (never by a bare number).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct PerAxis<T>([T; 2]);
 
 impl<T: Copy> PerAxis<T> {
     /// `value` for both axes.
     pub const fn both(value: T) -> Self {
         Self([value; 2])
+    }
+}
+
+impl<T> PerAxis<T> {
+    /// `a` for axis A and `b` for axis B.
+    pub const fn new(a: T, b: T) -> Self {
+        Self([a, b])
+    }
+
+    /// The value of each axis from `f`.
+    pub fn from_fn(mut f: impl FnMut(Axis) -> T) -> Self {
+        Self(Axis::BOTH.map(&mut f))
+    }
+
+    /// Each value through `f`.
+    pub fn map<U>(self, mut f: impl FnMut(Axis, T) -> U) -> PerAxis<U> {
+        let [a, b] = self.0;
+        PerAxis([f(Axis::A, a), f(Axis::B, b)])
+    }
+
+    /// The values with their axes, A first.
+    pub fn iter(&self) -> impl Iterator<Item = (Axis, &T)> {
+        Axis::BOTH.into_iter().zip(&self.0)
+    }
+
+    /// The values, A first.
+    pub fn values(&self) -> impl Iterator<Item = &T> {
+        self.0.iter()
     }
 }
 

@@ -19,7 +19,7 @@
 
 use protocols::{DriveFeedback, DriveStatus, NodeState};
 
-use crate::cause::Axis;
+use crate::cause::{Axis, PerAxis};
 
 /// Cycles a drive has to confirm the quick stop before it is reset: the RPDO goes out in the
 /// trip's cycle, acts at the next SYNC, and its statusword comes back with that SYNC's TPDOs
@@ -56,8 +56,8 @@ pub enum Rung {
 /// What the ladder asks of the bus this cycle, besides the stop commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LadderActions {
-    /// Send an NMT reset node to drive A (`[0]`) and drive B (`[1]`).
-    pub reset_node: [bool; 2],
+    /// Send an NMT reset node to the drive of each axis.
+    pub reset_node: PerAxis<bool>,
     /// Keep the master's own heartbeat off this cycle.
     pub silence_heartbeat: bool,
 }
@@ -127,7 +127,7 @@ impl StopLadder {
             self.rungs[i] = match self.rungs[i] {
                 Rung::Armed => {
                     if on && not_operational {
-                        out.reset_node[i] = true;
+                        out.reset_node[axis] = true;
                         reset(cycle)
                     } else if on {
                         Rung::QuickStop { since: cycle }
@@ -139,7 +139,7 @@ impl StopLadder {
                     if fresh_off || !on {
                         Rung::Confirmed
                     } else if not_operational || cycle >= since + CONFIRM_CYCLES {
-                        out.reset_node[i] = true;
+                        out.reset_node[axis] = true;
                         reset(cycle)
                     } else {
                         Rung::QuickStop { since }
@@ -157,7 +157,7 @@ impl StopLadder {
                     } else if fresh_off {
                         Rung::Confirmed
                     } else if cycle >= last_reset + RESET_REPEAT_CYCLES {
-                        out.reset_node[i] = true;
+                        out.reset_node[axis] = true;
                         Rung::Reset {
                             since,
                             last_reset: cycle,
@@ -174,7 +174,7 @@ impl StopLadder {
                 Rung::Confirmed => {
                     if on && d.status.is_some() {
                         // Enabled again while tripped: someone else commands it.
-                        out.reset_node[i] = true;
+                        out.reset_node[axis] = true;
                         reset(cycle)
                     } else {
                         Rung::Confirmed
@@ -238,7 +238,7 @@ mod tests {
             );
         }
         let a = l.cycle(1 + CONFIRM_CYCLES, true, [&on, &off]);
-        assert_eq!(a.reset_node, [true, false]);
+        assert_eq!(a.reset_node, PerAxis::new(true, false));
         assert!(a.silence_heartbeat);
         // Silent afterwards (no statusword), no boot-up: the reset repeats every period.
         let silent = DriveFeedback { status: None, ..on };
@@ -246,7 +246,7 @@ mod tests {
         for c in 2 + CONFIRM_CYCLES..2 + CONFIRM_CYCLES + 2 * RESET_REPEAT_CYCLES {
             let a = l.cycle(c, true, [&silent, &off]);
             assert!(a.silence_heartbeat);
-            resets += usize::from(a.reset_node[0]);
+            resets += usize::from(a.reset_node[Axis::A]);
         }
         assert_eq!(resets, 3);
         // The boot-up confirms; the heartbeat comes back.
@@ -264,7 +264,7 @@ mod tests {
         // NMT stop-all: no more TPDOs, the heartbeat says Stopped.
         let stopped = fb(None, NodeState::Stopped, 1);
         let a = l.cycle(1, true, [&stopped, &stopped]);
-        assert_eq!(a.reset_node, [true, true]);
+        assert_eq!(a.reset_node, PerAxis::both(true));
         assert!(a.silence_heartbeat);
     }
 
@@ -286,7 +286,10 @@ mod tests {
         let off = fb(Some(DriveStatus::Disabled), OP, 1);
         let on = fb(ON, OP, 1);
         l.cycle(0, true, [&off, &off]);
-        assert_eq!(l.cycle(1, true, [&on, &off]).reset_node, [true, false]);
+        assert_eq!(
+            l.cycle(1, true, [&on, &off]).reset_node,
+            PerAxis::new(true, false)
+        );
     }
 
     #[test]

@@ -46,7 +46,8 @@ mod supervisor;
 mod tests;
 
 pub use cause::{
-    Axis, BusFault, CauseKind, CauseSet, Field, RecorderFault, SetpointFault, Trip, TripCause,
+    Axis, BusFault, CauseKind, CauseSet, Field, PerAxis, RecorderFault, SetpointFault, Trip,
+    TripCause,
 };
 pub use demand::{BeyondLimits, DemandBounds, DemandKind, check_demands};
 pub use filter::DriveCommand;

@@ -150,8 +150,8 @@ pub struct CycleOutput {
     pub state: SafetyState,
     /// A torque is in the warning band (also while tripped): the protocol holds or reverses.
     pub warning: bool,
-    /// The commands for drive A (`[0]`) and drive B (`[1]`).
-    pub commands: [DriveCommand; 2],
+    /// The command of each drive.
+    pub commands: PerAxis<DriveCommand>,
     /// The trip that began in this cycle (its primary cause), for events.jsonl.
     pub new_trip: Option<Trip>,
     /// Every cause latched in this cycle (details: [`Supervisor::trip`]).
@@ -621,8 +621,8 @@ impl Supervisor {
                 Ok(commands) => commands,
                 Err(faults) => {
                     let mut refused = Found::new();
-                    for (axis, fault) in Axis::BOTH.into_iter().zip(faults) {
-                        if let Some(fault) = fault {
+                    for (axis, fault) in faults.iter() {
+                        if let Some(fault) = *fault {
                             refused.put(TripCause::InvalidSetpoint { axis, fault });
                         }
                     }
@@ -631,7 +631,7 @@ impl Supervisor {
                 }
             }
         };
-        for (axis, cmd) in Axis::BOTH.into_iter().zip(commands.iter()) {
+        for (axis, cmd) in commands.iter() {
             self.last_position_deg[axis] = match cmd {
                 DriveCommand::Follow(AxisSetpoint::Position { angle_deg, .. }) => Some(*angle_deg),
                 _ => None,
@@ -863,11 +863,10 @@ impl Supervisor {
         &self,
         proposed: &Setpoint,
         s: &Sample,
-    ) -> Result<[DriveCommand; 2], [Option<SetpointFault>; 2]> {
-        let mut refused = [None; 2];
-        let mut commands = [DriveCommand::Disable; 2];
+    ) -> Result<PerAxis<DriveCommand>, PerAxis<Option<SetpointFault>>> {
+        let mut refused = PerAxis::both(None);
+        let mut commands = PerAxis::both(DriveCommand::Disable);
         for axis in Axis::BOTH {
-            let i = axis.index();
             let limits = self.limits.axis(axis);
             let rom = match axis {
                 Axis::A => self.limits.rom.as_ref(),
@@ -884,11 +883,11 @@ impl Supervisor {
                 reference_deg,
             };
             match filter_axis(axis_setpoint(proposed, axis), &ctx) {
-                Ok(cmd) => commands[i] = cmd,
-                Err(fault) => refused[i] = Some(fault),
+                Ok(cmd) => commands[axis] = cmd,
+                Err(fault) => refused[axis] = Some(fault),
             }
         }
-        if refused.iter().all(Option::is_none) {
+        if refused.values().all(Option::is_none) {
             Ok(commands)
         } else {
             Err(refused)
@@ -902,9 +901,9 @@ impl Supervisor {
     /// option 2 ends in Switch on disabled by itself): it keeps getting quick stop, because
     /// "disable voltage" in that state (CiA 402 transition 12) would cut the ramp short and
     /// let the axis coast.
-    fn stop_commands(&mut self, s: &Sample) -> [DriveCommand; 2] {
+    fn stop_commands(&mut self, s: &Sample) -> PerAxis<DriveCommand> {
         let max = self.limits.quick_stop_max_cycles;
-        Axis::BOTH.map(|axis| {
+        PerAxis::from_fn(|axis| {
             let stage = &mut self.stop[axis];
             if let StopStage::QuickStop { sent } = *stage {
                 let stopped = matches!(

@@ -120,7 +120,7 @@ struct Rig {
     next_cycle: u64,
     last: Sample,
     /// The last cycle's commands: an obedient drive reports enabled while it follows.
-    commands: [DriveCommand; 2],
+    commands: PerAxis<DriveCommand>,
 }
 
 impl Rig {
@@ -135,7 +135,7 @@ impl Rig {
             sup: Supervisor::new(limits).unwrap(),
             next_cycle: 1,
             last: good(0),
-            commands: [DriveCommand::Disable; 2],
+            commands: PerAxis::both(DriveCommand::Disable),
         };
         let out = rig.step(base);
         assert!(matches!(out.state, SafetyState::Tripped { .. }));
@@ -170,7 +170,7 @@ impl Rig {
         let mut s = good(self.next_cycle);
         for (d, c) in [&mut s.drive_a, &mut s.drive_b]
             .into_iter()
-            .zip(self.commands)
+            .zip(self.commands.values())
         {
             d.status = Some(if c.is_follow() {
                 DriveStatus::Enabled
@@ -205,10 +205,10 @@ fn causes(out: &CycleOutput) -> CauseSet {
     }
 }
 
-const QUICK_STOP: [DriveCommand; 2] = [DriveCommand::QuickStop; 2];
+const QUICK_STOP: PerAxis<DriveCommand> = PerAxis::both(DriveCommand::QuickStop);
 
 fn no_follow(out: &CycleOutput) -> bool {
-    out.commands.iter().all(|c| !c.is_follow())
+    out.commands.values().all(|c| !c.is_follow())
 }
 
 // ------------------------------------------------------------------------------ torque limit
@@ -228,7 +228,7 @@ fn starts_tripped_by_the_restart_interlock() {
     let out = sup.cycle(&input(&good(2), &torque, Flags::default()));
     assert_eq!(out.state, SafetyState::Armed);
     assert_eq!(
-        out.commands[0],
+        out.commands[Axis::A],
         DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 10.0 })
     );
 }
@@ -245,7 +245,7 @@ fn torque_a_trips_on_the_first_sample_over_80_not_at_80() {
             !matches!(out.state, SafetyState::Tripped { .. }),
             "tripped at {t} N m"
         );
-        assert!(out.commands[0].is_follow(), "at {t} N m");
+        assert!(out.commands[Axis::A].is_follow(), "at {t} N m");
     }
     let out = rig.step(|s| {
         s.torque_a_nm = Some(80.0001);
@@ -320,13 +320,13 @@ fn quick_stop_then_disable_when_the_drive_reports_disabled() {
     });
     assert_eq!(
         out.commands,
-        [DriveCommand::QuickStop, DriveCommand::Disable]
+        PerAxis::new(DriveCommand::QuickStop, DriveCommand::Disable)
     );
     let out = rig.step(|s| s.drive_a.status = Some(DriveStatus::Disabled));
-    assert_eq!(out.commands, [DriveCommand::Disable; 2]);
+    assert_eq!(out.commands, PerAxis::both(DriveCommand::Disable));
     // Stays disabled whatever the drives report.
     let out = rig.step(|_| {});
-    assert_eq!(out.commands, [DriveCommand::Disable; 2]);
+    assert_eq!(out.commands, PerAxis::both(DriveCommand::Disable));
 }
 
 #[test]
@@ -345,7 +345,10 @@ fn quick_stop_gives_up_after_n_cycles_and_disables() {
     };
     assert_eq!(rig.step(enabled).commands, QUICK_STOP);
     assert_eq!(rig.step(enabled).commands, QUICK_STOP);
-    assert_eq!(rig.step(enabled).commands, [DriveCommand::Disable; 2]);
+    assert_eq!(
+        rig.step(enabled).commands,
+        PerAxis::both(DriveCommand::Disable)
+    );
 }
 
 // ------------------------------------------------------------------------------ acknowledge
@@ -367,7 +370,7 @@ fn acknowledge_refused_while_the_cause_remains_then_accepted() {
     rig.sup.acknowledge(&rig.last).unwrap();
     let out = rig.step(|_| {});
     assert_eq!(out.state, SafetyState::Armed);
-    assert!(out.commands[0].is_follow());
+    assert!(out.commands[Axis::A].is_follow());
 }
 
 #[test]
@@ -899,7 +902,7 @@ fn drive_fault_when_it_should_be_enabled() {
     };
     let out = rig.step_full(fault_a, &off, Flags::default());
     assert!(!rig.sup.is_tripped(), "{:?}", out.state);
-    assert_eq!(out.commands[0], DriveCommand::Disable);
+    assert_eq!(out.commands[Axis::A], DriveCommand::Disable);
 }
 
 #[test]
@@ -1161,14 +1164,14 @@ fn warning_band_holds_torque_and_is_reported() {
     assert_eq!(out.state, SafetyState::Armed);
     assert!(!out.warning);
     assert_eq!(
-        out.commands[0],
+        out.commands[Axis::A],
         DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 79.0 })
     );
     let out = rig.step_full(|s| s.torque_a_nm = Some(72.0), &push, Flags::default());
     assert_eq!(out.state, SafetyState::Warning);
     assert!(out.warning);
     assert_eq!(
-        out.commands[0],
+        out.commands[Axis::A],
         DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 72.0 })
     );
     // Backing off is allowed.
@@ -1178,7 +1181,7 @@ fn warning_band_holds_torque_and_is_reported() {
     };
     let out = rig.step_full(|s| s.torque_a_nm = Some(75.0), &back, Flags::default());
     assert_eq!(
-        out.commands[0],
+        out.commands[Axis::A],
         DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 50.0 })
     );
     // B's band is its own.
@@ -1201,11 +1204,11 @@ fn no_setpoint_beyond_the_limits_leaves() {
     };
     let out = rig.step_full(|_| {}, &wild, Flags::default());
     assert_eq!(
-        out.commands[0],
+        out.commands[Axis::A],
         DriveCommand::Follow(AxisSetpoint::Torque { torque_nm: 80.0 })
     );
     assert_eq!(
-        out.commands[1],
+        out.commands[Axis::B],
         DriveCommand::Follow(AxisSetpoint::Profile {
             angle_deg: Limits::default().axis_b.angle_max_deg,
             velocity_deg_s: 10.0
@@ -1225,9 +1228,9 @@ fn no_setpoint_beyond_the_limits_leaves() {
         let DriveCommand::Follow(AxisSetpoint::Position {
             angle_deg,
             velocity_deg_s,
-        }) = out.commands[0]
+        }) = out.commands[Axis::A]
         else {
-            panic!("{:?}", out.commands[0]);
+            panic!("{:?}", out.commands[Axis::A]);
         };
         assert!(angle_deg - last <= 0.4 + 1e-9, "step {}", angle_deg - last);
         assert!(angle_deg <= -20.0);
@@ -1635,12 +1638,12 @@ mod property {
                 for axis in Axis::BOTH {
                     let ax = axis.index();
                     let al = limits.axis(axis);
-                    let rom = if ax == 0 { limits.rom.as_ref() } else { None };
+                    let rom = if axis == Axis::A { limits.rom.as_ref() } else { None };
                     let allowed = al.allowed_deg(rom);
                     let step = al.max_velocity_deg_s * SAMPLE_PERIOD_S;
-                    let measured_torque = usable(if ax == 0 { s.torque_a_nm } else { s.torque_b_nm });
+                    let measured_torque = usable(if axis == Axis::A { s.torque_a_nm } else { s.torque_b_nm });
                     let mut position = None;
-                    match out.commands[ax] {
+                    match out.commands[axis] {
                         DriveCommand::Follow(sp) => {
                             followed += 1;
                             armed_follows += usize::from(!latched);
@@ -1735,7 +1738,7 @@ fn a_drive_that_leaves_operational_trips_and_is_reset() {
     assert_eq!(primary_kind(&out), Some(CauseKind::DriveNotOperationalA));
     assert!(no_follow(&out));
     // It was last seen enabled and cannot receive the quick stop: reset at once, heartbeat off.
-    assert_eq!(out.ladder.reset_node, [true, false]);
+    assert_eq!(out.ladder.reset_node, PerAxis::new(true, false));
     assert!(out.ladder.silence_heartbeat);
     // The drive boots (reset node) and comes back disabled: the heartbeat returns.
     let out = rig.step(|s| {
@@ -1763,7 +1766,7 @@ fn a_drive_enabled_while_commanded_off_trips_after_its_tolerance() {
     // The ladder resets it when it goes on ignoring the stop.
     let mut resets = 0;
     for _ in 0..=CONFIRM_CYCLES {
-        resets += usize::from(rig.step(enabled).ladder.reset_node[1]);
+        resets += usize::from(rig.step(enabled).ladder.reset_node[Axis::B]);
     }
     assert_eq!(resets, 1);
 }

@@ -6,6 +6,7 @@
 
 use firmware_bridge::cia402::{PowerState, Statusword};
 use protocols::{DriveFeedback, DriveStatus, NodeState, PdoCopies, Sample};
+use safety::{Axis, PerAxis};
 
 use super::signals::{DriveSlots, Signals, Slot};
 use crate::recorder::MAX_EXTRA;
@@ -237,19 +238,23 @@ impl SampleAssembler {
     }
 
     /// Record the drives' heartbeat health and any EMCY of this cycle.
-    pub fn set_drive_health(&mut self, heartbeat_ok: [bool; 2], emcy_code: [Option<u16>; 2]) {
-        self.sample.drive_a.heartbeat_ok = heartbeat_ok[0];
-        self.sample.drive_b.heartbeat_ok = heartbeat_ok[1];
-        self.sample.drive_a.emcy_code = emcy_code[0];
-        self.sample.drive_b.emcy_code = emcy_code[1];
+    pub fn set_drive_health(
+        &mut self,
+        heartbeat_ok: PerAxis<bool>,
+        emcy_code: PerAxis<Option<u16>>,
+    ) {
+        self.sample.drive_a.heartbeat_ok = heartbeat_ok[Axis::A];
+        self.sample.drive_b.heartbeat_ok = heartbeat_ok[Axis::B];
+        self.sample.drive_a.emcy_code = emcy_code[Axis::A];
+        self.sample.drive_b.emcy_code = emcy_code[Axis::B];
     }
 
     /// Each drive's NMT state from its last heartbeat and its boot-ups since the start.
-    pub fn set_drive_nmt(&mut self, nmt: [Option<NodeState>; 2], boot_ups: [u32; 2]) {
-        self.sample.drive_a.nmt = nmt[0];
-        self.sample.drive_b.nmt = nmt[1];
-        self.sample.drive_a.boot_ups = boot_ups[0];
-        self.sample.drive_b.boot_ups = boot_ups[1];
+    pub fn set_drive_nmt(&mut self, nmt: PerAxis<Option<NodeState>>, boot_ups: PerAxis<u32>) {
+        self.sample.drive_a.nmt = nmt[Axis::A];
+        self.sample.drive_b.nmt = nmt[Axis::B];
+        self.sample.drive_a.boot_ups = boot_ups[Axis::A];
+        self.sample.drive_b.boot_ups = boot_ups[Axis::B];
     }
 
     /// A frame on one of the controller's own COB-IDs that it did not send (the first since the

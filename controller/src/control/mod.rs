@@ -23,7 +23,7 @@ use firmware_bridge::{
     frame::CanFrame,
 };
 use protocols::{NodeState, Sample};
-use safety::LadderActions;
+use safety::{Axis, LadderActions, PerAxis};
 
 use crate::bridge::{SampleAssembler, Signals, SignalsError, SimValues};
 pub use command::AxisCommand;
@@ -140,7 +140,7 @@ const OTHER_NODES: [NodeRole; 2] = [NodeRole::Sensor, NodeRole::Instrument];
 pub struct Control {
     master: Master,
     drives: [DriveLink; 2],
-    drive_nodes: [NodeId; 2],
+    drive_nodes: PerAxis<NodeId>,
     /// Start-ups of the other nodes on this bus, with their names.
     others: Vec<(NodeRole, NodeStartupLink)>,
     /// Nodes outside the safety chain (the instrument) that rebooted while the connection was
@@ -152,9 +152,9 @@ pub struct Control {
     assembler: SampleAssembler,
     connection: Connection,
     booted: Vec<NodeId>,
-    emcy: [Option<u16>; 2],
+    emcy: PerAxis<Option<u16>>,
     /// Boot-ups heard from each drive since the start (its reset node shows as one more).
-    boot_ups: [u32; 2],
+    boot_ups: PerAxis<u32>,
     events: std::collections::VecDeque<ControlEvent>,
     rpdo: command::RpdoImage,
     /// The profile-position handshake of each drive.
@@ -186,12 +186,14 @@ impl Control {
                 .filter(|id| nodes.contains(id))
         });
         let signals = Signals::resolve(map, simulated)?;
-        let link = |i: usize| {
-            let role = NodeRole::DRIVES[i];
+        let link = |axis| {
+            let role = drive_role(axis);
             DriveLink::from_busmap(map, role).ok_or(ControlError::NoDrive(role))
         };
-        let drives = [link(0)?, link(1)?];
-        let drive_nodes = [drives[0].node(), drives[1].node()];
+        // `drives[axis.index()]`: the RPDO packer and the profile-position handshakes are kept
+        // in the same order.
+        let drives = [link(Axis::A)?, link(Axis::B)?];
+        let drive_nodes = PerAxis::new(drives[0].node(), drives[1].node());
         if map.node(NodeRole::Sensor).is_none() {
             return Err(ControlError::NoSensor);
         }
@@ -213,8 +215,8 @@ impl Control {
             assembler: SampleAssembler::new(signals),
             connection: Connection::Booting,
             booted: Vec::new(),
-            emcy: [None; 2],
-            boot_ups: [0; 2],
+            emcy: PerAxis::both(None),
+            boot_ups: PerAxis::both(0),
             events: std::collections::VecDeque::with_capacity(
                 firmware_bridge::canopen::QUEUE_CAPACITY,
             ),
@@ -317,7 +319,7 @@ impl Control {
             }
         }
         self.assembler.begin(cycle, now.as_secs_f64());
-        self.emcy = [None; 2];
+        self.emcy = PerAxis::both(None);
         self.awaiting_pdos = self.connection == Connection::Ready;
     }
 
@@ -382,7 +384,9 @@ impl Control {
     /// Close the cycle's sample: what arrived, plus the drives' and the sensor's heartbeat health
     /// and the drives' EMCYs.
     pub fn close_cycle(&mut self) -> Sample {
-        let hb = [0, 1].map(|i| self.master.liveness(self.drive_nodes[i]) == Some(Liveness::Alive));
+        let hb = self
+            .drive_nodes
+            .map(|_, n| self.master.liveness(n) == Some(Liveness::Alive));
         self.assembler.set_drive_health(hb, self.emcy);
         // The sensor's heartbeat is safety-relevant; the instrument's (simulation only) is not.
         let sensor = self.heartbeat_nodes[NodeRole::Sensor.index()];
@@ -390,7 +394,7 @@ impl Control {
         self.assembler.set_sensor_health(sensor_ok);
         let nmt = self
             .drive_nodes
-            .map(|n| self.master.node_state(n).map(node_state));
+            .map(|_, n| self.master.node_state(n).map(node_state));
         self.assembler.set_drive_nmt(nmt, self.boot_ups);
         *self.assembler.close()
     }
@@ -408,9 +412,15 @@ impl Control {
 
     /// Pack the cycle's decision into RPDOs (once the nodes are operational) and let the drive
     /// links submit their SDO accesses.
-    pub fn send_commands(&mut self, now: Duration, commands: &[AxisCommand; 2], sync_pulse: bool) {
+    pub fn send_commands(
+        &mut self,
+        now: Duration,
+        commands: &PerAxis<AxisCommand>,
+        sync_pulse: bool,
+    ) {
         if self.connection == Connection::Ready {
-            for (i, c) in commands.iter().enumerate() {
+            for (axis, c) in commands.iter() {
+                let i = axis.index();
                 let client = self.drives[i].client_mut();
                 if client.goal() != c.goal {
                     client.set_goal(c.goal, now);
@@ -446,12 +456,14 @@ impl Control {
     /// named, and the master's heartbeat silenced or resumed. Whatever the connection's state:
     /// a stopped or unconfigured drive still obeys NMT.
     pub fn apply_ladder(&mut self, actions: &LadderActions, now: Duration) {
-        for (i, reset) in actions.reset_node.iter().enumerate() {
+        for (axis, reset) in actions.reset_node.iter() {
             if *reset {
-                self.master
-                    .nmt(NmtCommand::ResetNode, NmtTarget::Node(self.drive_nodes[i]));
+                self.master.nmt(
+                    NmtCommand::ResetNode,
+                    NmtTarget::Node(self.drive_nodes[axis]),
+                );
                 self.events
-                    .push_back(ControlEvent::ResetNodeSent(NodeRole::DRIVES[i]));
+                    .push_back(ControlEvent::ResetNodeSent(drive_role(axis)));
             }
         }
         if actions.silence_heartbeat != self.master.heartbeat_silenced() {
@@ -505,8 +517,8 @@ impl Control {
                 }
                 // An error reset (0x0000) says an error is over: no cause to trip on.
                 MasterEvent::Emergency { node, emergency } if !emergency.is_reset() => {
-                    if let Some(i) = self.drive_nodes.iter().position(|n| n == node) {
-                        self.emcy[i] = Some(emergency.code);
+                    if let Some(axis) = self.axis_of(*node) {
+                        self.emcy[axis] = Some(emergency.code);
                     }
                 }
                 MasterEvent::Heartbeat(HeartbeatEvent::BootUp { node }) => {
@@ -527,7 +539,7 @@ impl Control {
                         .others
                         .iter()
                         .any(|(n, l)| *n == NodeRole::Sensor && l.node() == *node);
-                    if self.drive_nodes.contains(node) || sensor {
+                    if self.axis_of(*node).is_some() || sensor {
                         self.set_connection(Connection::Configuring);
                     } else if self.others.iter().any(|(_, l)| l.node() == *node)
                         && !self.restarting.contains(node)
@@ -587,9 +599,17 @@ impl Control {
     }
 
     fn count_boot_up(&mut self, node: NodeId) {
-        if let Some(i) = self.drive_nodes.iter().position(|n| *n == node) {
-            self.boot_ups[i] = self.boot_ups[i].saturating_add(1);
+        if let Some(axis) = self.axis_of(node) {
+            self.boot_ups[axis] = self.boot_ups[axis].saturating_add(1);
         }
+    }
+
+    /// The axis whose drive `node` is.
+    fn axis_of(&self, node: NodeId) -> Option<Axis> {
+        self.drive_nodes
+            .iter()
+            .find(|(_, n)| **n == node)
+            .map(|(axis, _)| axis)
     }
 
     /// Run the start-up of the nodes in `restarting` and start each once it is done (a failed
@@ -620,6 +640,14 @@ impl Control {
                 self.restarting.retain(|n| *n != node);
             }
         }
+    }
+}
+
+/// The bus map's role of the drive of `axis`.
+fn drive_role(axis: Axis) -> NodeRole {
+    match axis {
+        Axis::A => NodeRole::DriveA,
+        Axis::B => NodeRole::DriveB,
     }
 }
 

@@ -8,7 +8,7 @@ use protocols::{
 use crate::{control::Connection, rt::CycleInfo};
 use ipc::{ConnectionState, DrivePower, LivePhase, LiveState, Text};
 use protocols::AxisSetpoint;
-use safety::{CycleOutput, DriveCommand, Limits, SafetyState};
+use safety::{Axis, CycleOutput, DriveCommand, Limits, SafetyState};
 
 fn nan(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
@@ -65,7 +65,7 @@ pub(super) fn update(
     live.angle_s_deg = nan(s.angle_s_deg);
     live.lumbar_deg = nan(s.lumbar_deg);
     // Only the target drive A follows (a quick stop or a disabled drive follows none).
-    let (torque_nm, angle_deg) = match out.commands[0] {
+    let (torque_nm, angle_deg) = match out.commands[Axis::A] {
         DriveCommand::Follow(AxisSetpoint::Torque { torque_nm }) => (torque_nm, f64::NAN),
         DriveCommand::Follow(
             AxisSetpoint::Position { angle_deg, .. } | AxisSetpoint::Profile { angle_deg, .. },

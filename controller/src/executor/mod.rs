@@ -30,7 +30,7 @@ use crate::{
     rt::{CycleHandler, CycleInfo, Decision},
 };
 use ipc::{CommandServer, LiveState, StatePublisher};
-use safety::{CycleInput, DriveCommand, Limits, SafetyState, Supervisor};
+use safety::{Axis, CycleInput, DriveCommand, Limits, PerAxis, SafetyState, Supervisor};
 
 pub use error::{ExecutorError, StartRefused};
 pub use outcome::{EXIT_CODES_HELP, ExitCode, TrialOutcome};
@@ -551,16 +551,15 @@ impl CycleHandler for Executor {
         }
         self.warning = out.warning;
         // Before the nodes are operational nothing is followed, whatever was proposed.
+        let position_deg = |axis| match axis {
+            Axis::A => sample.drive_a.position_deg,
+            Axis::B => sample.drive_b.position_deg,
+        };
         let commands = if ready {
-            [
-                to_axis_command(&out.commands[0], sample.drive_a.position_deg),
-                to_axis_command(&out.commands[1], sample.drive_b.position_deg),
-            ]
+            out.commands
+                .map(|axis, command| to_axis_command(&command, position_deg(axis)))
         } else {
-            [
-                AxisCommand::disabled(sample.drive_a.position_deg.unwrap_or(0.0)),
-                AxisCommand::disabled(sample.drive_b.position_deg.unwrap_or(0.0)),
-            ]
+            PerAxis::from_fn(|axis| AxisCommand::disabled(position_deg(axis).unwrap_or(0.0)))
         };
         // The row of this cycle, labelled as the protocol labelled it (stop when tripped).
         let phase = match out.state {

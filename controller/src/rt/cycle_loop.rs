@@ -30,7 +30,7 @@ use super::{MonotonicClock, Pacer, Wake};
 use crate::bridge::SimValues;
 use crate::control::{AxisCommand, Connection, Control, ControlEvent};
 use ipc::LoopTiming;
-use safety::{BusFault, LadderActions};
+use safety::{BusFault, LadderActions, PerAxis};
 
 /// Lock-step: how long a TPDO that was missing in the previous cycle is still waited for once
 /// everything else has arrived (a silent node must not cost the full guard every cycle; the
@@ -121,8 +121,8 @@ pub trait CycleHandler {
 /// The handler's output for one cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decision {
-    /// Drive A and B.
-    pub commands: [AxisCommand; 2],
+    /// The command of each drive.
+    pub commands: PerAxis<AxisCommand>,
     /// Raise the sync pulse output.
     pub sync_pulse: bool,
     /// The safety stop ladder's NMT reset nodes and heartbeat silence.
