@@ -2,13 +2,15 @@
 //! the Enter/refusal bookkeeping shared by the protocol form and the limits form. A form says
 //! only how a value is checked and where an accepted value goes ([`CheckedForm`]).
 
+use crate::refusal::Refusal;
+
 /// The value being typed into the selected field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Edit {
     /// What has been typed.
     pub buffer: String,
     /// Why the typed value would be refused (`None`: valid).
-    pub refusal: Option<String>,
+    pub refusal: Option<Refusal>,
 }
 
 /// The editing state of one form: at most one value being typed, and the last refusal on Enter.
@@ -16,7 +18,7 @@ pub struct Edit {
 pub struct FieldEditor {
     max_len: usize,
     edit: Option<Edit>,
-    last_refusal: Option<(String, String)>,
+    last_refusal: Option<(String, Refusal)>,
 }
 
 impl FieldEditor {
@@ -35,10 +37,8 @@ impl FieldEditor {
     }
 
     /// The last value refused on Enter: (key, reason).
-    pub fn last_refusal(&self) -> Option<(&str, &str)> {
-        self.last_refusal
-            .as_ref()
-            .map(|(k, r)| (k.as_str(), r.as_str()))
+    pub fn last_refusal(&self) -> Option<(&str, &Refusal)> {
+        self.last_refusal.as_ref().map(|(k, r)| (k.as_str(), r))
     }
 
     /// Stop typing and forget the last refusal (the form changed under it).
@@ -65,7 +65,7 @@ pub trait CheckedForm {
     /// The selected field's current value as text.
     fn selected_value(&self) -> Option<String>;
     /// Why `text` would be refused for the selected field (`Ok`: it would be taken).
-    fn check_selected(&self, text: &str) -> Result<(), String>;
+    fn check_selected(&self, text: &str) -> Result<(), Refusal>;
     /// Take `text` (already checked) into the selected field.
     fn take_selected(&mut self, text: &str);
 
@@ -80,7 +80,7 @@ pub trait CheckedForm {
     }
 
     /// The last value refused on Enter: (key, reason).
-    fn last_refusal(&self) -> Option<(&str, &str)> {
+    fn last_refusal(&self) -> Option<(&str, &Refusal)> {
         self.editor().last_refusal()
     }
 
@@ -194,11 +194,18 @@ mod tests {
         fn selected_value(&self) -> Option<String> {
             Some(self.value.to_string())
         }
-        fn check_selected(&self, text: &str) -> Result<(), String> {
+        fn check_selected(&self, text: &str) -> Result<(), Refusal> {
             match text.parse::<u32>() {
                 Ok(n) if n < 100 => Ok(()),
-                Ok(n) => Err(format!("{n} is 100 or more")),
-                Err(_) => Err(format!("{text:?} is not a whole number")),
+                Ok(n) => Err(Refusal::OutOfBounds {
+                    label: "n".into(),
+                    value: n.to_string(),
+                    reason: "100 or more".into(),
+                }),
+                Err(_) => Err(Refusal::NotAWholeNumber {
+                    label: "n".into(),
+                    text: text.into(),
+                }),
             }
         }
         fn take_selected(&mut self, text: &str) {
@@ -221,11 +228,19 @@ mod tests {
         f.type_char('2');
         f.type_char('3');
         assert_eq!(
-            f.edit().unwrap().refusal.as_deref(),
-            Some("123 is 100 or more")
+            f.edit()
+                .unwrap()
+                .refusal
+                .as_ref()
+                .map(Refusal::to_string)
+                .as_deref(),
+            Some("n = 123: 100 or more")
         );
         assert!(!f.commit(), "refused on Enter");
-        assert_eq!(f.last_refusal(), Some(("n", "123 is 100 or more")));
+        assert_eq!(
+            f.last_refusal().map(|(k, r)| (k, r.to_string())),
+            Some(("n", "n = 123: 100 or more".to_string()))
+        );
         assert!(f.is_editing(), "still typing after a refusal");
         f.backspace();
         assert!(f.commit());

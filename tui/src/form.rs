@@ -5,6 +5,7 @@
 //! A field holds a TOML value as written (`10.0`, `20`, `{ mode = "hold" }`); an empty field
 //! removes the key (the protocol's default, or "absent" for optional keys).
 
+use crate::refusal::Refusal;
 use protocols::protocol::ProtocolSpec;
 use safety::{BeyondLimits, DemandBounds};
 
@@ -174,24 +175,24 @@ impl ProtocolForm {
     }
 
     /// The spec with `key` set to the TOML value `text` (empty: removed), or the reason why not.
-    fn check(&self, key: &str, text: &str) -> Result<ProtocolSpec, String> {
+    fn check(&self, key: &str, text: &str) -> Result<ProtocolSpec, Refusal> {
         let mut table: toml::Table =
-            toml::from_str(&self.body_toml()).map_err(|e| e.to_string())?;
+            toml::from_str(&self.body_toml()).map_err(|e| Refusal::FormToml(e.to_string()))?;
         let text = text.trim();
         if text.is_empty() {
             table.remove(key);
         } else {
             let value: toml::Table = toml::from_str(&format!("v = {text}"))
-                .map_err(|_| format!("`{text}` is not a value (a number, \"text\" or {{ .. }})"))?;
+                .map_err(|_| Refusal::NotAValue(text.to_string()))?;
             let Some(v) = value.get("v") else {
-                return Err("no value".into());
+                return Err(Refusal::NotAValue(text.to_string()));
             };
             table.insert(key.to_string(), v.clone());
         }
-        let text = toml::to_string(&table).map_err(|e| e.to_string())?;
-        let spec = ProtocolSpec::from_toml(&text).map_err(|e| one_line(&e.to_string()))?;
+        let text = toml::to_string(&table).map_err(|e| Refusal::FormToml(e.to_string()))?;
+        let spec = ProtocolSpec::from_toml(&text).map_err(Refusal::Protocol)?;
         if let Some(b) = &self.bounds {
-            safety::check_demands(&spec, b).map_err(|e| e.to_string())?;
+            safety::check_demands(&spec, b).map_err(Refusal::Demands)?;
         }
         Ok(spec)
     }
@@ -262,8 +263,8 @@ impl CheckedForm for ProtocolForm {
         self.fields.get(self.selected).map(|f| f.value.clone())
     }
 
-    fn check_selected(&self, text: &str) -> Result<(), String> {
-        let key = self.selected_key().ok_or("no field selected")?;
+    fn check_selected(&self, text: &str) -> Result<(), Refusal> {
+        let key = self.selected_key().ok_or(Refusal::NoField)?;
         self.check(&key, text).map(|_| ())
     }
 

@@ -17,6 +17,7 @@ pub mod form;
 pub mod history;
 pub mod limits;
 pub mod plot;
+pub mod refusal;
 pub mod rehearsal;
 pub mod shell;
 pub mod subject_form;

@@ -6,6 +6,7 @@
 //! runs.
 
 use super::field_edit::{CheckedForm, FieldEditor};
+use crate::refusal::Refusal;
 use ipc::LiveState;
 use safety::{Limits, LimitsError};
 
@@ -173,7 +174,7 @@ impl LimitsForm {
     }
 
     /// The form as TOML, with `value` in place of the field `at` (if given).
-    fn toml_with(&self, at: Option<(usize, &str)>) -> Result<String, String> {
+    fn toml_with(&self, at: Option<(usize, &str)>) -> Result<String, Refusal> {
         let mut tables = [String::new(), String::new(), String::new()];
         for (i, f) in self.fields.iter().enumerate() {
             let raw = match at {
@@ -187,13 +188,19 @@ impl LimitsForm {
             let value = if f.integer {
                 raw.parse::<u32>()
                     .map(|n| n.to_string())
-                    .map_err(|_| format!("{}: {raw:?} is not a whole number", f.label))?
+                    .map_err(|_| Refusal::NotAWholeNumber {
+                        label: f.label.into(),
+                        text: raw.into(),
+                    })?
             } else {
                 raw.parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
                     .map(|v| format!("{v:?}"))
-                    .ok_or_else(|| format!("{}: {raw:?} is not a number", f.label))?
+                    .ok_or_else(|| Refusal::NotANumber {
+                        label: f.label.into(),
+                        text: raw.into(),
+                    })?
             };
             let t = match f.table {
                 Table::Top => 0,
@@ -217,24 +224,23 @@ impl LimitsForm {
     }
 
     /// Whether every field is filled and the whole is valid (`Err`: why not).
-    pub fn check_all(&self) -> Result<(), String> {
+    pub fn check_all(&self) -> Result<(), Refusal> {
         if let Some(f) = self.fields.iter().find(|f| f.value.trim().is_empty()) {
-            return Err(format!(
-                "{} is not known: reload from the controller (D)",
-                f.label
-            ));
+            return Err(Refusal::NotKnown {
+                label: f.label.into(),
+            });
         }
         let text = self.toml_with(None)?;
         self.judge(&text)
     }
 
-    fn check(&self, at: usize, value: &str) -> Result<(), String> {
+    fn check(&self, at: usize, value: &str) -> Result<(), Refusal> {
         let text = self.toml_with(Some((at, value)))?;
         self.judge(&text)
     }
 
     /// The limits' own check of `text`, a refusal naming the field as the screen shows it.
-    fn judge(&self, text: &str) -> Result<(), String> {
+    fn judge(&self, text: &str) -> Result<(), Refusal> {
         match Limits::default().with_toml(text) {
             Ok(_) => Ok(()),
             Err(LimitsError::Invalid { key, value, reason }) => {
@@ -243,9 +249,13 @@ impl LimitsForm {
                     .iter()
                     .find(|f| f.key == key)
                     .map_or(key, |f| f.label);
-                Err(format!("{label} = {value}: {reason}"))
+                Err(Refusal::OutOfBounds {
+                    label: label.into(),
+                    value: value.to_string(),
+                    reason: reason.into(),
+                })
             }
-            Err(e) => Err(e.to_string()),
+            Err(e) => Err(Refusal::Limits(e)),
         }
     }
 
@@ -275,7 +285,7 @@ impl CheckedForm for LimitsForm {
         self.fields.get(self.selected).map(|f| f.value.clone())
     }
 
-    fn check_selected(&self, text: &str) -> Result<(), String> {
+    fn check_selected(&self, text: &str) -> Result<(), Refusal> {
         self.check(self.selected, text)
     }
 
@@ -327,7 +337,7 @@ mod tests {
         let mut f = loaded();
         f.begin_edit_with('9');
         f.type_char('0');
-        let why = f.edit().unwrap().refusal.clone().unwrap();
+        let why = f.edit().unwrap().refusal.clone().unwrap().to_string();
         assert!(why.starts_with("torque limit A = 90: "), "{why}");
         assert!(!f.commit());
         assert_eq!(f.last_refusal().unwrap().0, "axis_a.torque_limit_nm");
@@ -343,14 +353,10 @@ mod tests {
         f.begin_edit_with('1');
         f.type_char('.');
         f.type_char('5');
-        assert!(
-            f.edit()
-                .unwrap()
-                .refusal
-                .as_deref()
-                .unwrap()
-                .contains("whole number")
-        );
+        assert!(matches!(
+            f.edit().unwrap().refusal,
+            Some(Refusal::NotAWholeNumber { .. })
+        ));
         f.cancel_edit();
         assert!(f.check_all().is_ok());
     }
@@ -358,6 +364,6 @@ mod tests {
     #[test]
     fn an_unloaded_form_cannot_be_sent() {
         let f = LimitsForm::new();
-        assert!(f.check_all().unwrap_err().contains("not known"));
+        assert!(f.check_all().unwrap_err().to_string().contains("not known"));
     }
 }

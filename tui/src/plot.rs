@@ -195,36 +195,29 @@ impl Widget for Plot<'_> {
                 }
             }
         }
+        // One symbol at the data point (x, y), if it falls inside the plot.
+        let point = |buf: &mut Buffer, (x, y): (f64, f64), symbol: char, style: Style| {
+            if let (Some(cx), Some(cy)) =
+                (cell(x, x0, x1, plot.width), cell(y, y0, y1, plot.height))
+            {
+                let mut b = [0u8; 4];
+                put(
+                    buf,
+                    plot.x + cx,
+                    plot.y + plot.height - 1 - cy,
+                    symbol.encode_utf8(&mut b),
+                    style,
+                    right,
+                );
+            }
+        };
         for s in &self.series {
-            for &(x, y) in s.points {
-                if let (Some(cx), Some(cy)) =
-                    (cell(x, x0, x1, plot.width), cell(y, y0, y1, plot.height))
-                {
-                    let mut b = [0u8; 4];
-                    put(
-                        buf,
-                        plot.x + cx,
-                        plot.y + plot.height - 1 - cy,
-                        s.symbol.encode_utf8(&mut b),
-                        s.style,
-                        right,
-                    );
-                }
+            for &xy in s.points {
+                point(buf, xy, s.symbol, s.style);
             }
         }
-        if let Some((x, y, symbol, style)) = self.marker
-            && let (Some(cx), Some(cy)) =
-                (cell(x, x0, x1, plot.width), cell(y, y0, y1, plot.height))
-        {
-            let mut b = [0u8; 4];
-            put(
-                buf,
-                plot.x + cx,
-                plot.y + plot.height - 1 - cy,
-                symbol.encode_utf8(&mut b),
-                style,
-                right,
-            );
+        if let Some((x, y, symbol, style)) = self.marker {
+            point(buf, (x, y), symbol, style);
         }
     }
 }

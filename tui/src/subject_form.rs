@@ -3,6 +3,7 @@
 //! file is read with ([`analysis::subjects::Subject::from_fields`]). The form is pure; the shell
 //! reads and writes the file.
 
+use crate::refusal::Refusal;
 use std::path::PathBuf;
 
 use analysis::subjects::{Subject, SubjectsError};
@@ -175,8 +176,8 @@ impl SubjectForm {
     }
 
     /// The row as it would be saved, checked as the file is.
-    pub fn subject(&self) -> Result<Subject, String> {
-        self.with(None).map_err(|e| words(&e))
+    pub fn subject(&self) -> Result<Subject, Refusal> {
+        self.with(None).map_err(words)
     }
 
     /// The row with `text` in field `at` (if given).
@@ -190,18 +191,21 @@ impl SubjectForm {
 }
 
 /// A refusal in the form's words: the field's label, not the file's line.
-fn words(e: &SubjectsError) -> String {
+fn words(e: SubjectsError) -> Refusal {
     match e {
         SubjectsError::Value {
             column, message, ..
         } => {
             let label = FIELDS
                 .iter()
-                .find(|f| f.column == *column)
-                .map_or(*column, |f| f.label);
-            format!("{label}: {message}")
+                .find(|f| f.column == column)
+                .map_or(column, |f| f.label);
+            Refusal::Field {
+                label: label.into(),
+                message,
+            }
         }
-        other => other.to_string(),
+        other => Refusal::Subject(other),
     }
 }
 
@@ -223,14 +227,14 @@ impl CheckedForm for SubjectForm {
     }
 
     /// The typed value alone is judged: a sex not yet given does not refuse the age.
-    fn check_selected(&self, text: &str) -> Result<(), String> {
+    fn check_selected(&self, text: &str) -> Result<(), Refusal> {
         let mut probe = self.clone();
         if self.selected != 0 && probe.values[0].trim().is_empty() {
             probe.values[0] = "f".into();
         }
         match probe.with(Some((self.selected, text))) {
             Ok(_) => Ok(()),
-            Err(e) => Err(words(&e)),
+            Err(e) => Err(words(e)),
         }
     }
 
@@ -260,7 +264,7 @@ mod tests {
         for c in "82".chars() {
             f.type_char(c);
         }
-        let why = f.edit().unwrap().refusal.clone().unwrap();
+        let why = f.edit().unwrap().refusal.clone().unwrap().to_string();
         assert_eq!(why, "height: 182 is outside 0.5 .. 2.5");
         assert!(!f.commit());
         f.cancel_edit();
@@ -272,7 +276,7 @@ mod tests {
         n.begin_edit_with('3');
         n.type_char('0');
         assert!(n.commit());
-        assert!(n.subject().unwrap_err().starts_with("sex: "));
+        assert!(n.subject().unwrap_err().to_string().starts_with("sex: "));
         n.move_selection(-1);
         n.begin_edit_with('f');
         assert!(n.commit());

@@ -10,7 +10,7 @@ use super::app::{App, Key, Link, Reply, Screen, UiAction};
 use super::field_edit::CheckedForm;
 use super::history::{History, phase};
 use super::rehearsal::{Channel, PlantRequest};
-use super::trials::{TrialEntry, analyse_trial};
+use super::trials::{TrialEntry, Unanalysable, analyse_trial};
 use super::view;
 use ipc::{LiveState, RequestKind, Text};
 
@@ -687,7 +687,8 @@ fn a_value_beyond_the_controllers_limits_is_refused_as_typed() {
         .form()
         .edit()
         .and_then(|e| e.refusal.clone())
-        .expect("25 deg/s refused");
+        .expect("25 deg/s refused")
+        .to_string();
     assert!(why.contains("max velocity A of 20 deg/s"), "{why}");
     press(&mut a, &[Key::Backspace; 2]);
     press(&mut a, &typed("18"));
@@ -811,7 +812,9 @@ fn snapshot_trials() {
                 outcome: analysis::trial::TrialOutcome::NoOutcomeYet,
                 outcome_words: None,
             },
-            summary: Err("samples.csv has no column \"lumbar_deg\"".into()),
+            summary: Err(Unanalysable::Samples(std::sync::Arc::new(
+                analysis::trial::TrialError::MissingColumn("lumbar_deg"),
+            ))),
         },
     ]));
     press(&mut a, &[Key::F(5)]);
@@ -1352,7 +1355,14 @@ fn a_bad_value_is_refused_with_the_reason_as_typed() {
     press(&mut a, &[Key::Char('3')]);
     assert_eq!(a.form().edit().unwrap().refusal, None, "3 deg/s is fine");
     press(&mut a, &[Key::Char('5')]);
-    let why = a.form().edit().unwrap().refusal.clone().unwrap();
+    let why = a
+        .form()
+        .edit()
+        .unwrap()
+        .refusal
+        .clone()
+        .unwrap()
+        .to_string();
     assert!(
         why.contains("cyclic_flexion.velocity_deg_s") && why.contains("at most 30"),
         "{why}"
@@ -1399,7 +1409,14 @@ fn every_protocol_has_a_valid_default_form_and_refuses_zero_repetitions() {
         &mut a,
         &[Key::Enter, Key::Backspace, Key::Char('0'), Key::Enter],
     );
-    let why = a.form().edit().unwrap().refusal.clone().unwrap();
+    let why = a
+        .form()
+        .edit()
+        .unwrap()
+        .refusal
+        .clone()
+        .unwrap()
+        .to_string();
     assert!(why.contains("static_hold.repetitions"), "{why}");
 }
 
@@ -1517,9 +1534,9 @@ fn trial_folders_are_analysed_or_say_why_not() {
     let good = entries[0].summary.as_ref().unwrap();
     assert_eq!((good.counts.flexion, good.counts.extension), (2, 2));
     assert_eq!(good.counts.flexion_accepted, 2, "{good:?}");
-    let bad = entries[1].summary.as_ref().unwrap_err();
+    let bad = entries[1].summary.as_ref().unwrap_err().to_string();
     assert!(bad.contains("no column"), "{bad}");
-    let missing = entries[2].summary.as_ref().unwrap_err();
+    let missing = entries[2].summary.as_ref().unwrap_err().to_string();
     assert!(missing.contains("cannot read"), "{missing}");
     assert_eq!(entries[2].path, analyse_trial(&entries[2].path).path);
 

@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 
 use analysis::characteristic::{AnalysisOptions, AngleSource, analyze};
 use analysis::summary::{BranchCounts, Quantity, QuantitySummary, summarize};
-use analysis::trial::{TrialInfo, TrialOutcome, read_trial_dir};
+use analysis::trial::{TrialError, TrialInfo, TrialOutcome, read_trial_dir};
+use std::sync::Arc;
 
 /// The summary of one analysed trial.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,14 +42,31 @@ impl TrialSummary {
 }
 
 /// One trial folder.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct TrialEntry {
     /// The folder.
     pub path: PathBuf,
     /// What `trial.json` says.
     pub info: TrialInfo,
     /// Its summary, or why there is none.
-    pub summary: Result<TrialSummary, String>,
+    pub summary: Result<TrialSummary, Unanalysable>,
+}
+
+/// Why a trial folder gives no summary.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum Unanalysable {
+    /// `samples.csv` could not be read (shared: the entry is cloned with the list).
+    #[error("{0}")]
+    Samples(Arc<TrialError>),
+    /// It has a header and no rows.
+    #[error("samples.csv has no rows")]
+    NoRows,
+    /// Rows, but no flexion or extension branch.
+    #[error("{rows} rows, but no flexion or extension branch to analyse")]
+    NoBranch {
+        /// The rows it has.
+        rows: usize,
+    },
 }
 
 impl TrialEntry {
@@ -112,17 +130,16 @@ impl TrialEntry {
 /// Read and analyse one trial folder.
 pub fn analyse_trial(dir: &Path) -> TrialEntry {
     let summary = read_trial_dir(dir)
-        .map_err(|e| e.to_string())
+        .map_err(|e| Unanalysable::Samples(Arc::new(e)))
         .and_then(|samples| {
             if samples.is_empty() {
-                return Err("samples.csv has no rows".to_string());
+                return Err(Unanalysable::NoRows);
             }
             let analysis = analyze(&samples, &AnalysisOptions::default());
             if analysis.branches.is_empty() {
-                return Err(format!(
-                    "{} rows, but no flexion or extension branch to analyse",
-                    samples.len()
-                ));
+                return Err(Unanalysable::NoBranch {
+                    rows: samples.len(),
+                });
             }
             let (counts, quantities) = summarize(&analysis.branches);
             let mut not_accepted: Vec<(String, usize)> = Vec::new();
@@ -209,7 +226,7 @@ mod tests {
                 outcome: TrialOutcome::Unknown,
                 outcome_words: None,
             },
-            summary: Err(String::new()),
+            summary: Err(Unanalysable::NoRows),
         };
         assert_eq!(e.label(), "12-18 13:32    s01      hold");
     }

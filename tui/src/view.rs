@@ -853,7 +853,7 @@ fn draw_protocol(frame: &mut Frame, area: Rect, app: &App) {
         lines.push(Line::raw("  (no parameters)"));
     }
     lines.push(Line::raw(""));
-    if let Some(why) = form.edit().and_then(|e| e.refusal.as_deref()) {
+    if let Some(why) = form.edit().and_then(|e| e.refusal.as_ref()) {
         lines.push(Line::styled(format!("[!] REFUSED: {why}"), bold()));
     } else if form.edit().is_some() {
         lines.push(Line::raw("value ok: Enter takes it"));
@@ -905,7 +905,7 @@ fn draw_limits(frame: &mut Frame, area: Rect, app: &App) {
         ]));
     }
     lines.push(Line::raw(""));
-    if let Some(why) = form.edit().and_then(|e| e.refusal.as_deref()) {
+    if let Some(why) = form.edit().and_then(|e| e.refusal.as_ref()) {
         lines.push(Line::styled(format!("[!] REFUSED: {why}"), bold()));
     } else if app.protocol_running() {
         lines.push(Line::styled(
@@ -947,7 +947,7 @@ fn draw_subject(frame: &mut Frame, area: Rect, app: &App) {
     }
     lines.push(Line::raw(""));
     let path = app.trials_dir().join(SUBJECTS_FILE);
-    if let Some(why) = form.edit().and_then(|e| e.refusal.as_deref()) {
+    if let Some(why) = form.edit().and_then(|e| e.refusal.as_ref()) {
         lines.push(Line::styled(format!("[!] REFUSED: {why}"), bold()));
     } else {
         lines.push(Line::raw(match form.state() {
@@ -1129,7 +1129,7 @@ fn draw_trials(frame: &mut Frame, area: Rect, app: &App) {
             match &e.summary {
                 Err(why) => {
                     lines.push(Line::styled("[!] cannot be analysed:", bold()));
-                    lines.push(Line::raw(why.clone()));
+                    lines.push(Line::raw(why.to_string()));
                 }
                 Ok(sum) => {
                     let c = sum.counts;
