@@ -87,7 +87,10 @@ pub fn cleanup_dead_nodes(config: &Config) -> usize {
         CallbackProgression::Continue
     });
     if cleaned > 0 {
-        tracing::info!(cleaned, "removed resources of dead iceoryx2 nodes");
+        // Routine after a killed run (the crash tests kill on purpose): said as what it is.
+        tracing::info!(
+            "tidied the shared memory left by {cleaned} earlier process(es) that ended without closing it"
+        );
     }
     cleaned
 }
