@@ -65,6 +65,48 @@ impl NodeRole {
     }
 }
 
+/// One value per node of the machine's bus, indexed by [`NodeRole`] (never by a bare number).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PerRole<T>([T; 4]);
+
+impl<T> PerRole<T> {
+    /// The value of each role from `f`.
+    pub fn from_fn(mut f: impl FnMut(NodeRole) -> T) -> Self {
+        Self(NodeRole::ALL.map(&mut f))
+    }
+
+    /// Each value through `f`.
+    pub fn map<U>(self, mut f: impl FnMut(NodeRole, T) -> U) -> PerRole<U> {
+        let [r0, r1, r2, r3] = NodeRole::ALL;
+        let [a, b, c, d] = self.0;
+        PerRole([f(r0, a), f(r1, b), f(r2, c), f(r3, d)])
+    }
+
+    /// The values with their roles, in [`NodeRole::ALL`]'s order.
+    pub fn iter(&self) -> impl Iterator<Item = (NodeRole, &T)> {
+        NodeRole::ALL.into_iter().zip(&self.0)
+    }
+
+    /// The values in [`NodeRole::ALL`]'s order: the layout of a fixed-size wire array.
+    pub fn into_array(self) -> [T; 4] {
+        self.0
+    }
+}
+
+impl<T> std::ops::Index<NodeRole> for PerRole<T> {
+    type Output = T;
+
+    fn index(&self, role: NodeRole) -> &T {
+        &self.0[role.index()]
+    }
+}
+
+impl<T> std::ops::IndexMut<NodeRole> for PerRole<T> {
+    fn index_mut(&mut self, role: NodeRole) -> &mut T {
+        &mut self.0[role.index()]
+    }
+}
+
 /// A node name that is no role of the machine's bus (its message lists the names there are).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("no node {0:?}: one of {names}", names = role_names())]

@@ -7,6 +7,8 @@ use iceoryx2::{
 
 use super::{Instance, IpcError, Text, ipc_err, node, service_name};
 use crate::codes::{ConnectionState, DrivePower, LivePhase, SafetyLevel};
+use firmware_bridge::busmap::NodeRole;
+use safety::PerAxis;
 
 /// [`LiveState::nmt_state`] of a node whose state is not known.
 pub const NMT_UNKNOWN: u8 = 0xFF;
@@ -69,10 +71,11 @@ pub struct LiveState {
     pub overruns: u64,
     /// Cycles closed without all their PDOs.
     pub incomplete_cycles: u64,
-    /// Heartbeat age per node (drive A, drive B, sensor, instrument), ms; u32::MAX = never.
+    /// Heartbeat age per node in [`NodeRole::ALL`]'s order, ms; u32::MAX = never (read it with
+    /// [`Self::heartbeat_age_ms_of`]).
     pub heartbeat_age_ms: [u32; 4],
     /// NMT state per node (same order) as its heartbeat byte (0x05 operational, 0x7F
-    /// pre-operational, 0x04 stopped, 0x00 boot-up); 0xFF: unknown.
+    /// pre-operational, 0x04 stopped, 0x00 boot-up); 0xFF: unknown ([`Self::nmt_state_of`]).
     pub nmt_state: [u8; 4],
     /// Current repetition.
     pub repetition: u32,
@@ -124,6 +127,16 @@ pub struct LiveState {
 }
 
 impl LiveState {
+    /// How long ago `role`'s node was last heard, ms; `u32::MAX`: never.
+    pub fn heartbeat_age_ms_of(&self, role: NodeRole) -> u32 {
+        self.heartbeat_age_ms[role.index()]
+    }
+
+    /// `role`'s NMT state as its heartbeat byte; [`NMT_UNKNOWN`]: unknown.
+    pub fn nmt_state_of(&self, role: NodeRole) -> u8 {
+        self.nmt_state[role.index()]
+    }
+
     /// The supervisor's state (`None`: a byte no controller sends).
     pub fn safety_level(&self) -> Option<SafetyLevel> {
         SafetyLevel::from_code(self.safety)
@@ -139,9 +152,10 @@ impl LiveState {
         ConnectionState::from_code(self.connection)
     }
 
-    /// Drive A's and B's power state (`None`: not known).
-    pub fn drive_power(&self) -> [Option<DrivePower>; 2] {
-        self.drive_status.map(DrivePower::from_code)
+    /// Each drive's power state (`None`: not known).
+    pub fn drive_power(&self) -> PerAxis<Option<DrivePower>> {
+        let [a, b] = self.drive_status.map(DrivePower::from_code);
+        PerAxis::new(a, b)
     }
 
     /// The running protocol's phase (`None`: none runs).

@@ -68,6 +68,16 @@ impl<T> PerAxis<T> {
     pub fn values(&self) -> impl Iterator<Item = &T> {
         self.0.iter()
     }
+
+    /// The values to change, A first.
+    pub fn values_mut(&mut self) -> impl Iterator<Item = &mut T> {
+        self.0.iter_mut()
+    }
+
+    /// The values to change with their axes, A first.
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = (Axis, &mut T)> {
+        Axis::BOTH.into_iter().zip(&mut self.0)
+    }
 }
 
 impl<T> std::ops::Index<Axis> for PerAxis<T> {

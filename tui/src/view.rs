@@ -1,12 +1,14 @@
 //! Rendering, pure: [`draw`] paints an [`App`] into a ratatui [`Frame`]. Every state is also
 //! said in words or symbols (`TRIPPED`, `[!]`, `stale`), so the screen reads without colour.
 
+use firmware_bridge::busmap::NodeRole;
 use protocols::protocol::ProtocolSpec;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph, Wrap};
+use safety::{Axis, TORQUE_A_HARD_MAX_NM};
 
 use super::app::{App, Link, Screen};
 use super::field_edit::{CheckedForm, Edit};
@@ -16,7 +18,6 @@ use super::trials::quantity_label;
 use analysis::subjects::SUBJECTS_FILE;
 use ipc::LoopTiming;
 use ipc::{ConnectionState, DrivePower, LiveState, SafetyLevel};
-use safety::TORQUE_A_HARD_MAX_NM;
 
 /// The window of the torque-over-time chart, s.
 pub const TORQUE_TIME_WINDOW_S: f64 = 10.0;
@@ -153,20 +154,24 @@ fn draw_status(frame: &mut Frame, area: Rect, app: &App) {
                     s.t_s
                 )),
             ]));
-            let hb = s.heartbeat_age_ms;
+            let hb = |role| s.heartbeat_age_ms_of(role);
             lines.push(Line::raw(format!(
                 "drive A {} {}  drive B {} {}  sensor {} {}  instr {}",
-                drive_status(s.drive_power()[0]),
-                heartbeat(hb[0]),
-                drive_status(s.drive_power()[1]),
-                heartbeat(hb[1]),
-                nmt(s.nmt_state[2]),
-                heartbeat(hb[2]),
+                drive_status(s.drive_power()[Axis::A]),
+                heartbeat(hb(NodeRole::DriveA)),
+                drive_status(s.drive_power()[Axis::B]),
+                heartbeat(hb(NodeRole::DriveB)),
+                nmt(s.nmt_state_of(NodeRole::Sensor)),
+                heartbeat(hb(NodeRole::Sensor)),
                 // The instrument node is optional (simulated plant only): none is no fault.
-                if hb[3] == u32::MAX {
+                if hb(NodeRole::Instrument) == u32::MAX {
                     "none".to_string()
                 } else {
-                    format!("{} {}", nmt(s.nmt_state[3]), heartbeat(hb[3]))
+                    format!(
+                        "{} {}",
+                        nmt(s.nmt_state_of(NodeRole::Instrument)),
+                        heartbeat(hb(NodeRole::Instrument))
+                    )
                 },
             )));
             let safety_style = match s.safety_level() {

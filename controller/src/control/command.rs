@@ -6,6 +6,7 @@ use firmware_bridge::{
     cia402::{Controlword, Goal, Mode},
 };
 use protocols::AxisSetpoint;
+use safety::Axis;
 
 use crate::bridge::{Signals, Slot};
 
@@ -168,7 +169,8 @@ impl RpdoImage {
         }
     }
 
-    pub(super) fn set_drive(&mut self, i: usize, c: &AxisCommand, controlword: u16) {
+    pub(super) fn set_drive(&mut self, axis: Axis, c: &AxisCommand, controlword: u16) {
+        let i = axis.index();
         let [pos, torque, cw] = self.drive[i];
         self.set(pos, c.position_deg);
         self.set(torque, c.torque_nm);

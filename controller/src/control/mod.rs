@@ -13,7 +13,7 @@ mod command;
 use std::time::Duration;
 
 use firmware_bridge::{
-    busmap::{BusMap, BusMapError, NodeRole},
+    busmap::{BusMap, BusMapError, NodeRole, PerRole},
     canopen::{
         Master, MasterEvent, NodeId,
         heartbeat::{HeartbeatEvent, Liveness},
@@ -139,7 +139,7 @@ const OTHER_NODES: [NodeRole; 2] = [NodeRole::Sensor, NodeRole::Instrument];
 /// The control core.
 pub struct Control {
     master: Master,
-    drives: [DriveLink; 2],
+    drives: PerAxis<DriveLink>,
     drive_nodes: PerAxis<NodeId>,
     /// Start-ups of the other nodes on this bus, with their names.
     others: Vec<(NodeRole, NodeStartupLink)>,
@@ -147,7 +147,7 @@ pub struct Control {
     /// ready: configured and started again on their own, the run going on.
     restarting: Vec<NodeId>,
     /// The watched nodes, in [`NodeRole::ALL`]'s order (`None`: not on this bus).
-    heartbeat_nodes: [Option<NodeId>; 4],
+    heartbeat_nodes: PerRole<Option<NodeId>>,
     nodes: Vec<NodeId>,
     assembler: SampleAssembler,
     connection: Connection,
@@ -158,7 +158,7 @@ pub struct Control {
     events: std::collections::VecDeque<ControlEvent>,
     rpdo: command::RpdoImage,
     /// The profile-position handshake of each drive.
-    pp: [command::PpHandshake; 2],
+    pp: PerAxis<command::PpHandshake>,
     started: bool,
     /// The cycle's SYNC went out with the nodes operational, so its PDOs are due.
     awaiting_pdos: bool,
@@ -180,7 +180,7 @@ impl Control {
     pub fn new(map: &BusMap, simulated: bool) -> Result<Self, ControlError> {
         let config = map.master_config(simulated)?;
         let nodes: Vec<NodeId> = config.nodes.iter().map(|n| n.id).collect();
-        let heartbeat_nodes = NodeRole::ALL.map(|role| {
+        let heartbeat_nodes = PerRole::from_fn(|role| {
             map.node(role)
                 .and_then(|n| n.node_id())
                 .filter(|id| nodes.contains(id))
@@ -190,10 +190,8 @@ impl Control {
             let role = drive_role(axis);
             DriveLink::from_busmap(map, role).ok_or(ControlError::NoDrive(role))
         };
-        // `drives[axis.index()]`: the RPDO packer and the profile-position handshakes are kept
-        // in the same order.
-        let drives = [link(Axis::A)?, link(Axis::B)?];
-        let drive_nodes = PerAxis::new(drives[0].node(), drives[1].node());
+        let drives = PerAxis::new(link(Axis::A)?, link(Axis::B)?);
+        let drive_nodes = PerAxis::from_fn(|axis| drives[axis].node());
         if map.node(NodeRole::Sensor).is_none() {
             return Err(ControlError::NoSensor);
         }
@@ -240,7 +238,8 @@ impl Control {
         map: &BusMap,
         record: &firmware_bridge::cia402::commissioning::CommissioningRecord,
     ) -> Result<(), firmware_bridge::cia402::commissioning::RecordError> {
-        for (link, role) in self.drives.iter_mut().zip(NodeRole::DRIVES) {
+        for (axis, link) in self.drives.iter_mut() {
+            let role = drive_role(axis);
             let Some(config) = map.startup_config(role) else {
                 continue;
             };
@@ -250,19 +249,19 @@ impl Control {
         Ok(())
     }
 
-    /// How long ago each node of [`NodeRole::ALL`] was last heard at `now` (heartbeat or
-    /// boot-up); `None` when never heard or not on this bus.
-    pub fn heartbeat_ages(&self, now: Duration) -> [Option<Duration>; 4] {
-        self.heartbeat_nodes.map(|n| {
+    /// How long ago each node was last heard at `now` (heartbeat or boot-up); `None` when never
+    /// heard or not on this bus.
+    pub fn heartbeat_ages(&self, now: Duration) -> PerRole<Option<Duration>> {
+        self.heartbeat_nodes.map(|_, n| {
             n.and_then(|n| self.master.heartbeat_heard_at(n))
                 .map(|t| now.saturating_sub(t))
         })
     }
 
-    /// The NMT state each node (in [`Control::heartbeat_ages`]'s order) last announced.
-    pub fn nmt_states(&self) -> [Option<NmtState>; 4] {
+    /// The NMT state each node last announced.
+    pub fn nmt_states(&self) -> PerRole<Option<NmtState>> {
         self.heartbeat_nodes
-            .map(|n| n.and_then(|n| self.master.node_state(n)))
+            .map(|_, n| n.and_then(|n| self.master.node_state(n)))
     }
 
     /// Where the connection stands.
@@ -353,7 +352,7 @@ impl Control {
 
     /// No SDO access of any node is in flight.
     fn sdo_idle(&self) -> bool {
-        !self.drives.iter().any(DriveLink::sdo_in_flight)
+        !self.drives.values().any(DriveLink::sdo_in_flight)
             && !self.others.iter().any(|(_, l)| l.sdo_in_flight())
     }
 
@@ -376,8 +375,8 @@ impl Control {
             self.awaiting_pdos,
             self.assembler.complete(),
             missing.join(", "),
-            self.drives[0].sdo_in_flight(),
-            self.drives[1].sdo_in_flight()
+            self.drives[Axis::A].sdo_in_flight(),
+            self.drives[Axis::B].sdo_in_flight()
         )
     }
 
@@ -389,7 +388,7 @@ impl Control {
             .map(|_, n| self.master.liveness(n) == Some(Liveness::Alive));
         self.assembler.set_drive_health(hb, self.emcy);
         // The sensor's heartbeat is safety-relevant; the instrument's (simulation only) is not.
-        let sensor = self.heartbeat_nodes[NodeRole::Sensor.index()];
+        let sensor = self.heartbeat_nodes[NodeRole::Sensor];
         let sensor_ok = sensor.is_some_and(|n| self.master.liveness(n) == Some(Liveness::Alive));
         self.assembler.set_sensor_health(sensor_ok);
         let nmt = self
@@ -420,8 +419,7 @@ impl Control {
     ) {
         if self.connection == Connection::Ready {
             for (axis, c) in commands.iter() {
-                let i = axis.index();
-                let client = self.drives[i].client_mut();
+                let client = self.drives[axis].client_mut();
                 if client.goal() != c.goal {
                     client.set_goal(c.goal, now);
                 }
@@ -437,14 +435,14 @@ impl Control {
                 let ack = client
                     .statusword()
                     .is_some_and(|w| w.contains(Statusword::MODE_12));
-                client.set_mode_bits(self.pp[i].bits(pp_active, c.position_deg, ack));
+                client.set_mode_bits(self.pp[axis].bits(pp_active, c.position_deg, ack));
                 let cw = client.controlword().bits();
-                self.rpdo.set_drive(i, c, cw);
+                self.rpdo.set_drive(axis, c, cw);
             }
             self.rpdo.set_sync_pulse(sync_pulse);
             self.rpdo.send(&mut self.master);
         }
-        for d in &mut self.drives {
+        for d in self.drives.values_mut() {
             d.pump(&mut self.master, now);
         }
         for (_, l) in &mut self.others {
@@ -498,7 +496,7 @@ impl Control {
 
     fn process(&mut self, now: Duration) {
         while let Some(ev) = self.master.poll_event() {
-            for d in &mut self.drives {
+            for d in self.drives.values_mut() {
                 d.handle_event(&ev, now);
             }
             for (_, l) in &mut self.others {
@@ -560,15 +558,16 @@ impl Control {
             self.set_connection(Connection::Configuring);
         }
         if self.connection == Connection::Configuring {
-            for d in &mut self.drives {
+            for d in self.drives.values_mut() {
                 d.pump(&mut self.master, now);
             }
             for (_, l) in &mut self.others {
                 l.pump(&mut self.master, now);
             }
-            let statuses = NodeRole::DRIVES
+            let drives = &self.drives;
+            let statuses = Axis::BOTH
                 .into_iter()
-                .zip(self.drives.iter().map(DriveLink::startup_status))
+                .map(|axis| (drive_role(axis), drives[axis].startup_status()))
                 .chain(self.others.iter().map(|(n, l)| (*n, l.startup_status())));
             let mut all_done = true;
             for (name, status) in statuses {
@@ -587,7 +586,7 @@ impl Control {
             if all_done {
                 self.restarting.clear();
                 self.master.nmt(NmtCommand::Start, NmtTarget::All);
-                for d in &mut self.drives {
+                for d in self.drives.values_mut() {
                     d.client_mut().set_goal(Goal::Disabled, now);
                 }
                 self.set_connection(Connection::Ready);

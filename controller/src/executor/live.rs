@@ -75,14 +75,18 @@ pub(super) fn update(
     live.command_torque_a_nm = torque_nm;
     live.command_angle_a_deg = angle_deg;
     live.drive_status = [status(s.drive_a.status), status(s.drive_b.status)];
-    live.heartbeat_age_ms = info.heartbeat_age.map(|a| {
-        a.map_or(u32::MAX, |d| {
-            u32::try_from(d.as_millis()).unwrap_or(u32::MAX - 1)
+    live.heartbeat_age_ms = info
+        .heartbeat_age
+        .map(|_, a| {
+            a.map_or(u32::MAX, |d| {
+                u32::try_from(d.as_millis()).unwrap_or(u32::MAX - 1)
+            })
         })
-    });
+        .into_array();
     live.nmt_state = info
         .nmt_state
-        .map(|n| n.map_or(ipc::NMT_UNKNOWN, |n| n.to_byte()));
+        .map(|_, n| n.map_or(ipc::NMT_UNKNOWN, |n| n.to_byte()))
+        .into_array();
     live.connection = match info.connection {
         Connection::Booting => ConnectionState::Booting,
         Connection::Configuring => ConnectionState::Configuring,

@@ -20,6 +20,7 @@ use std::{
 
 use firmware_bridge::{
     bus::{Bus, BusError, BusErrorKind, BusEvent},
+    busmap::PerRole,
     canopen::nmt::NmtState,
     frame::CanFrame,
 };
@@ -92,11 +93,11 @@ pub struct CycleInfo {
     pub last_pdo_to_decision: Option<Duration>,
     /// The simulation-only values of the cycle, for `samples.csv`'s `sim_` columns only.
     pub sim_values: SimValues,
-    /// How long ago each node (drive A, drive B, sensor, instrument) was last heard, at the
-    /// cycle's deadline; `None`: never, or not on this bus.
-    pub heartbeat_age: [Option<Duration>; 4],
-    /// The NMT state each node (same order) last announced in its heartbeat; `None`: unknown.
-    pub nmt_state: [Option<NmtState>; 4],
+    /// How long ago each node was last heard, at the cycle's deadline; `None`: never, or not on
+    /// this bus.
+    pub heartbeat_age: PerRole<Option<Duration>>,
+    /// The NMT state each node last announced in its heartbeat; `None`: unknown.
+    pub nmt_state: PerRole<Option<NmtState>>,
     /// The worst bus fault since the last decision (a failed send of the last cycle's commands,
     /// this cycle's failed receives and error frames); `None`: the bus is healthy.
     pub bus_fault: Option<BusFault>,
