@@ -15,6 +15,14 @@ use super::view;
 use ipc::{LiveState, RequestKind, Text};
 
 /// The screen as text, one line per row, trailing blanks cut.
+/// The protocol form's refusal of the value being typed, in the operator's words.
+fn form_refusal(a: &App) -> Option<String> {
+    a.form()
+        .edit()
+        .and_then(|e| e.refusal.as_ref())
+        .map(ToString::to_string)
+}
+
 fn render(app: &App, width: u16, height: u16) -> String {
     let mut terminal = Terminal::new(TestBackend::new(width, height)).unwrap();
     terminal.draw(|f| view::draw(f, app)).unwrap();
@@ -683,12 +691,7 @@ fn a_value_beyond_the_controllers_limits_is_refused_as_typed() {
     press(&mut a, &[Key::F(4), Key::Enter]);
     press(&mut a, &[Key::Backspace; 4]);
     press(&mut a, &typed("25"));
-    let why = a
-        .form()
-        .edit()
-        .and_then(|e| e.refusal.clone())
-        .expect("25 deg/s refused")
-        .to_string();
+    let why = form_refusal(&a).expect("25 deg/s refused");
     assert!(why.contains("max velocity A of 20 deg/s"), "{why}");
     press(&mut a, &[Key::Backspace; 2]);
     press(&mut a, &typed("18"));
@@ -1355,14 +1358,7 @@ fn a_bad_value_is_refused_with_the_reason_as_typed() {
     press(&mut a, &[Key::Char('3')]);
     assert_eq!(a.form().edit().unwrap().refusal, None, "3 deg/s is fine");
     press(&mut a, &[Key::Char('5')]);
-    let why = a
-        .form()
-        .edit()
-        .unwrap()
-        .refusal
-        .clone()
-        .unwrap()
-        .to_string();
+    let why = form_refusal(&a).expect("35 deg/s refused");
     assert!(
         why.contains("cyclic_flexion.velocity_deg_s") && why.contains("at most 30"),
         "{why}"
@@ -1409,14 +1405,7 @@ fn every_protocol_has_a_valid_default_form_and_refuses_zero_repetitions() {
         &mut a,
         &[Key::Enter, Key::Backspace, Key::Char('0'), Key::Enter],
     );
-    let why = a
-        .form()
-        .edit()
-        .unwrap()
-        .refusal
-        .clone()
-        .unwrap()
-        .to_string();
+    let why = form_refusal(&a).expect("0 repetitions refused");
     assert!(why.contains("static_hold.repetitions"), "{why}");
 }
 
